@@ -1,0 +1,55 @@
+# The virtual rig: the embedded default data source (used when ingest.source is "virtual").
+rig:
+  seed: 20231
+  holdout_seed: 90731        # the frozen holdout set is drawn from its own seed
+  duration_s: 300            # length of each recording
+  warmup_s: 20               # no fault before the engine has settled
+  pla: {min: 45, max: 60}    # throttle range of the PLA profiles (the paper's)
+  faults_per_recording: 3    # on different sensors, at different times
+  recordings_per_fault: {train: 5, val: 2, test: 2, holdout: 2}   # per (sensor, fault type)
+  healthy_recordings: {train: 8, val: 2, test: 2, holdout: 2}
+
+# The fault injector, shared by the virtual rig and open-loop injection into rig data.
+faults:
+  bias: {min: 0.02, max: 0.05}          # relative to the reading
+  drift: {min: 0.02, max: 0.05}         # reached at the end of the fault
+  spike: {min: 0.02, max: 0.05}
+  spike_rate: 0.03                      # share of samples in the interval that spike
+  periodic: {min: 0.01, max: 0.04}
+  periodic_hz: {min: 0.5, max: 10.0}
+  duration_s: {min: 30, max: 60}
+
+# The rig-data contract.
+contract:
+  sample_rate_hz: 40
+  rate_tolerance: 0.02       # relative tolerance on each time step
+  sensor_range:              # measuring range; short circuit reads its min, open circuit its max
+    N1: {min: 0, max: 12000}
+    N2: {min: 0, max: 16000}
+    P31: {min: 0, max: 3000}
+    P6: {min: 0, max: 600}
+    T25: {min: 200, max: 700}
+    PH: {min: 0, max: 600}
+  plausible:                 # readings outside these must carry a fault label
+    N1: {min: 3000, max: 11800}
+    N2: {min: 6000, max: 15500}
+    P31: {min: 150, max: 2900}
+    P6: {min: 101, max: 580}
+    T25: {min: 250, max: 650}
+    PH: {min: 101, max: 580}
+    LM: {min: 0, max: 20}
+    D8: {min: 300, max: 560}
+    A1: {min: -40, max: 20}
+    A2: {min: -50, max: 20}
+
+ingest:
+  source: virtual            # "virtual", or a directory of rig files (under data/raw/ for DVC to track it)
+  split:                     # shares of recordings, by a hash of the recording id; holdout/ folders are always holdout
+    val: 0.2
+    test: 0.2
+    holdout: 0.0
+    salt: aerofdi-split-v1
+
+physics:
+  model: virtual             # "virtual" linearises the rig; else the path of an aerofdi-linear-model YAML
+  operating_pla: [52.5]      # linearisation point(s) of the virtual rig: mid-range by default
