@@ -116,3 +116,23 @@ class Params(Strict):
 def load_params(path: str | Path = "params.yaml") -> Params:
     """Read and check `params.yaml` whole: an unknown or misspelt key anywhere is an error."""
     return Params.model_validate(yaml.safe_load(Path(path).read_text()))
+
+
+def merge(base: dict, overrides: dict) -> dict:
+    """`base` with `overrides` applied key by key (nested mappings merge, everything else replaces)."""
+    out = dict(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def apply_profile(profile: str | Path, params_path: str | Path = "params.yaml") -> Params:
+    """Rewrite params.yaml with a profile's overrides, refusing keys that params.yaml lacks."""
+    base = yaml.safe_load(Path(params_path).read_text())
+    merged = merge(base, yaml.safe_load(Path(profile).read_text()) or {})
+    params = Params.model_validate(merged)
+    Path(params_path).write_text(yaml.safe_dump(merged, sort_keys=False))
+    return params

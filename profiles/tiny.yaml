@@ -1,0 +1,10 @@
+# The tiny profile: the whole pipeline in about a minute, for tests and a first look.
+# Overrides of params.yaml; apply in a scratch clone with `aerofdi profile profiles/tiny.yaml`.
+rig:
+  duration_s: 60
+  warmup_s: 5
+  faults_per_recording: 2
+  recordings_per_fault: {train: 1, val: 1, test: 1, holdout: 1}
+  healthy_recordings: {train: 2, val: 1, test: 1, holdout: 1}
+faults:
+  duration_s: {min: 15, max: 20}

@@ -1,0 +1,82 @@
+"""The `aerofdi` command line: the virtual rig, the data contract, and the pipeline's tools."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from aerofdi import paths
+
+app = typer.Typer(help="Physics-guided sensor fault diagnosis for aeroengine rigs.", no_args_is_help=True)
+
+
+@app.command()
+def simulate(
+    out: Path = typer.Option(..., "--out", help="Folder to write the rig files into (created)."),
+    recordings: int = typer.Option(4, help="Number of recordings."),
+    duration: float = typer.Option(120.0, help="Length of each recording in seconds."),
+    faults: int = typer.Option(1, help="Faults per recording (0 for healthy runs), on different sensors."),
+    seed: int = typer.Option(0, help="Seed of throttle profiles, noise and faults."),
+    file_format: str = typer.Option("csv", "--format", help="csv, parquet or mat."),
+    params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml with the rig, fault and contract settings."),
+) -> None:
+    """Run the virtual rig and write recordings in the rig-data contract."""
+    import numpy as np
+
+    from aerofdi.channels import FAULT_TYPES, SENSORS
+    from aerofdi.config import load_params
+    from aerofdi.recordings import write_recording
+    from aerofdi.rig.scenario import RecordingPlan, place_faults, simulate_scenario
+
+    if file_format not in ("csv", "parquet", "mat"):
+        raise typer.BadParameter("choose csv, parquet or mat", param_hint="--format")
+    params = load_params(params_file)
+    rig = params.rig.model_copy(update={"duration_s": duration, "faults_per_recording": max(faults, 1)})
+    params = params.model_copy(update={"rig": rig})
+    rng = np.random.default_rng(seed)
+    plans = []
+    for i in range(recordings):
+        queue = {s: [(str(rng.choice(FAULT_TYPES)), int(rng.choice([-1, 1])))] for s in SENSORS}
+        events = place_faults(params, queue, rng) if faults else []
+        plans.append(RecordingPlan(f"rig-{seed:03d}-{i:04d}", "", int(rng.integers(2**31)), events))
+    out.mkdir(parents=True, exist_ok=True)
+    with typer.progressbar(simulate_scenario(plans, params), length=len(plans), label="simulating") as bar:
+        for plan, frame in bar:
+            write_recording(frame, out / f"{plan.recording_id}.{file_format}")
+    typer.echo(f"wrote {len(plans)} recordings of {duration:g} s to {out}")
+
+
+@app.command()
+def validate(
+    files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat) or folders of them."),
+    params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml with the contract settings."),
+    plausibility: bool = typer.Option(True, help="Also check readings against the plausibility limits."),
+) -> None:
+    """Check rig files against the data contract and print every problem found."""
+    from aerofdi.config import load_params
+    from aerofdi.contract import format_report, validate_files
+    from aerofdi.recordings import find_recordings
+
+    contract = load_params(params_file).contract
+    targets = [p for f in files for p in (find_recordings(f) if f.is_dir() else [f])]
+    problems = validate_files(targets, contract, check_plausibility=plausibility)
+    typer.echo(format_report(problems))
+    if any(problems.values()):
+        raise typer.Exit(1)
+
+
+@app.command()
+def profile(
+    profile_file: Path = typer.Argument(..., help="A profile of params overrides, e.g. profiles/tiny.yaml."),
+    params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml to rewrite."),
+) -> None:
+    """Apply a params profile (for a scratch clone: it rewrites params.yaml)."""
+    from aerofdi.config import apply_profile
+
+    apply_profile(profile_file, params_file)
+    typer.echo(f"{params_file}: applied {profile_file}")
+
+
+if __name__ == "__main__":
+    app()

@@ -1,0 +1,246 @@
+"""The rig-data contract: what a rig file must hold before any stage trusts it.
+
+One recording per file: `.csv`, `.parquet`, or `.mat` (MATLAB v5/v7, not v7.3), one column per
+channel (in a MAT file: one vector per top-level variable, or the fields of a single struct).
+
+Required columns, numeric and finite on every row:
+- `time` in s: strictly increasing and uniform: every step within `contract.rate_tolerance`
+  (relative) of 1 / `contract.sample_rate_hz`.
+- the inputs `LM, D8, A1, A2` and the sensors `N1, N2, P31, P6, T25, PH`
+  (units in `aerofdi.channels.UNITS`).
+
+Optional columns:
+- `PLA` in deg; if present, numeric and finite too.
+- the labels `fault_N1` ... `fault_PH`, one of `short_circuit, open_circuit, bias, spike, drift,
+  periodic, normal` on every row; a missing label column means the sensor is normal throughout.
+
+Plausibility (skipped with `check_plausibility=False`, e.g. for a rig run known to go off-design):
+- a sensor reading outside `contract.plausible[sensor]` must carry a fault label for that sensor;
+- an input outside `contract.plausible[input]` is a problem.
+
+A file needs at least 2 rows. Other columns (the virtual rig's `true_N1` ...) are ignored and kept.
+Every problem is reported, each with its file, column and first bad row (0-based, counting data
+rows; a time step is reported at the row it arrives at).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from aerofdi.channels import CLASSES, INPUTS, NORMAL, SENSORS, UNITS, fault_column
+from aerofdi.config import ContractParams, Interval
+
+REQUIRED: tuple[str, ...] = ("time",) + INPUTS + SENSORS
+NUMERIC: tuple[str, ...] = REQUIRED + ("PLA",)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One breach of the contract, located as precisely as the breach allows."""
+
+    file: str
+    reason: str
+    column: str | None = None
+    row: int | None = None
+
+    def __str__(self) -> str:
+        where = ", ".join(
+            ([f"column {self.column}"] if self.column is not None else [])
+            + ([f"row {self.row}"] if self.row is not None else [])
+        )
+        return f"{self.file}: {where}: {self.reason}" if where else f"{self.file}: {self.reason}"
+
+
+class ContractError(Exception):
+    """A file (or files) broke the contract; the message is the full report, one problem a line."""
+
+    def __init__(self, problems: list[Problem]) -> None:
+        super().__init__(problems)  # picklable: args rebuild the error
+        self.problems = list(problems)
+
+    def __str__(self) -> str:
+        return "\n".join(str(problem) for problem in self.problems)
+
+
+def check_recording(
+    df: pd.DataFrame, file: str, contract: ContractParams, check_plausibility: bool = True
+) -> list[Problem]:
+    """Every breach of the contract in `df`, read from `file`; empty if it holds."""
+    return _checked(df, file, contract, check_plausibility)[0]
+
+
+def validate_recording(
+    df: pd.DataFrame, file: str, contract: ContractParams, check_plausibility: bool = True
+) -> pd.DataFrame:
+    """The recording in the form every stage relies on: channels float64, all six labels as str.
+
+    Raises:
+        ContractError: with every problem found, if the contract does not hold.
+    """
+    problems, numbers = _checked(df, file, contract, check_plausibility)
+    if problems:
+        raise ContractError(problems)
+    out = df.reset_index(drop=True)
+    for name, values in numbers.items():
+        if out[name].dtype != np.float64:
+            out[name] = values
+    for sensor in SENSORS:
+        label = fault_column(sensor)
+        out[label] = out[label].astype(str) if label in out.columns else NORMAL
+    return out
+
+
+def load_recording(
+    path: Path, contract: ContractParams, check_plausibility: bool = True
+) -> pd.DataFrame:
+    """Read and validate one rig file; a file that cannot be read is a ContractError too."""
+    from aerofdi.recordings import read_recording  # recordings raises our errors, so it imports us
+
+    return validate_recording(read_recording(path), str(path), contract, check_plausibility)
+
+
+def validate_files(
+    paths: Iterable[Path], contract: ContractParams, check_plausibility: bool = True
+) -> dict[str, list[Problem]]:
+    """Problems per file (none for a good one): a bad file never hides the files after it."""
+    from aerofdi.recordings import read_recording  # recordings raises our errors, so it imports us
+
+    problems: dict[str, list[Problem]] = {}
+    for path in paths:
+        try:
+            df = read_recording(path)
+        except ContractError as err:
+            problems[str(path)] = err.problems
+        else:
+            problems[str(path)] = check_recording(df, str(path), contract, check_plausibility)
+    return problems
+
+
+def format_report(problems_by_file: Mapping[str, list[Problem]]) -> str:
+    """Every problem of every file, one a line, then how many files failed."""
+    lines = [str(problem) for problems in problems_by_file.values() for problem in problems]
+    failed = sum(1 for problems in problems_by_file.values() if problems)
+    lines.append(f"{failed} of {len(problems_by_file)} files failed the rig-data contract")
+    return "\n".join(lines)
+
+
+def _checked(
+    df: pd.DataFrame, file: str, contract: ContractParams, check_plausibility: bool
+) -> tuple[list[Problem], dict[str, np.ndarray]]:
+    """The problems of `df`, and its numeric channels as float64 arrays for the caller to keep."""
+    problems: list[Problem] = []
+    if len(df) < 2:
+        problems.append(Problem(file, f"{len(df)} data rows: a recording needs at least 2"))
+    duplicated = set(df.columns[df.columns.duplicated()])
+    problems += [Problem(file, "appears more than once", column=str(name)) for name in duplicated]
+    problems += [
+        Problem(file, "missing required column", column=name) for name in REQUIRED if name not in df
+    ]
+    present = [name for name in df.columns if name not in duplicated]
+
+    numbers: dict[str, np.ndarray] = {}
+    for name in NUMERIC:
+        if name in present:
+            numbers[name], found = _as_numbers(df[name], file, name)
+            problems += found
+    if "time" in numbers:
+        problems += _time_problems(numbers["time"], file, contract)
+    labels = {s: df[fault_column(s)] for s in SENSORS if fault_column(s) in present}
+    for sensor, label in labels.items():
+        problems += _unknown_labels(label, file, fault_column(sensor))
+    if check_plausibility:
+        for name in INPUTS + SENSORS:
+            if name in numbers:
+                problems += _implausible(
+                    numbers[name], labels.get(name), contract.plausible[name], file, name
+                )
+    return problems, numbers
+
+
+def _as_numbers(column: pd.Series, file: str, name: str) -> tuple[np.ndarray, list[Problem]]:
+    """`column` as float64 (NaN where not a number); its non-numeric and non-finite rows."""
+    if column.dtype.kind in "iuf":
+        values = column.to_numpy(dtype=np.float64, na_value=np.nan)
+        not_number = np.zeros(len(values), dtype=bool)
+    else:
+        raw = column.to_numpy(dtype=object)
+        # Text that reads as a number is a number; a column of booleans or dates is not.
+        if column.dtype.kind in "OSU":
+            values = pd.to_numeric(raw, errors="coerce").astype(np.float64)
+        else:
+            values = np.full(len(raw), np.nan)
+        not_number = np.isnan(values) & ~pd.isna(raw)
+    problems = _first_bad(not_number, file, name, lambda row: f"not a number: {column.iloc[row]!r}")
+    problems += _first_bad(~np.isfinite(values) & ~not_number, file, name, lambda row: "NaN or inf")
+    return values, problems
+
+
+def _unknown_labels(label: pd.Series, file: str, column: str) -> list[Problem]:
+    """Label values outside the fault classes (a blank cell too)."""
+    return _first_bad(
+        ~label.isin(CLASSES).to_numpy(dtype=bool),
+        file,
+        column,
+        lambda row: f"unknown label {label.iloc[row]!r}: expected one of {', '.join(CLASSES)}",
+    )
+
+
+def _time_problems(time: np.ndarray, file: str, contract: ContractParams) -> list[Problem]:
+    """Steps that go backwards or off the nominal period, each reported at the row it arrives at."""
+    step = np.diff(time)
+    forward = step > 0  # False for NaN steps, which the finiteness check already reports
+    backward = np.isfinite(step) & ~forward
+    period = 1.0 / contract.sample_rate_hz
+    off_rate = forward & (np.abs(step - period) > contract.rate_tolerance * period)
+    tolerance = f"{contract.sample_rate_hz:g} Hz ± {100 * contract.rate_tolerance:g}%"
+    expected = f"expected {period:g} s ({tolerance})"
+    problems = _first_bad(
+        np.r_[False, backward],
+        file,
+        "time",
+        lambda row: f"not strictly increasing: {time[row]:g} s after {time[row - 1]:g} s",
+    )
+    problems += _first_bad(
+        np.r_[False, off_rate],
+        file,
+        "time",
+        lambda row: f"time step {time[row] - time[row - 1]:g} s, {expected}",
+    )
+    return problems
+
+
+def _implausible(
+    values: np.ndarray, label: pd.Series | None, limits: Interval, file: str, name: str
+) -> list[Problem]:
+    """Readings outside the plausible interval that no fault label explains (inputs have none)."""
+    outside = np.isfinite(values) & ((values < limits.min) | (values > limits.max))
+    if label is not None:
+        outside &= (label == NORMAL).to_numpy(dtype=bool, na_value=False)
+    if name in INPUTS:
+        unexplained = ""
+    else:
+        unexplained = " on a row labelled normal" if label is not None else " and no fault label"
+    return _first_bad(
+        outside,
+        file,
+        name,
+        lambda row: f"{values[row]:g} {UNITS[name]} outside plausible "
+        f"[{limits.min:g}, {limits.max:g}]{unexplained}",
+    )
+
+
+def _first_bad(
+    mask: np.ndarray, file: str, column: str, describe: Callable[[int], str]
+) -> list[Problem]:
+    """A problem at the first True row of `mask`, saying how many rows share it; none if no row."""
+    count = int(np.count_nonzero(mask))
+    if count == 0:
+        return []
+    row = int(np.argmax(mask))
+    more = f" (first of {count} rows)" if count > 1 else ""
+    return [Problem(file, describe(row) + more, column=column, row=row)]

@@ -1,0 +1,103 @@
+"""Ingestion: every rig file of a source validated, consolidated and split by recording."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column, true_column
+from aerofdi.config import SPLITS, Params
+from aerofdi.contract import ContractError, Problem, format_report, load_recording
+from aerofdi.recordings import find_recordings, recording_id
+from aerofdi.splits import split_of
+
+LABELS = [fault_column(s) for s in SENSORS]
+TRUTH = [true_column(s) for s in SENSORS]
+KEPT = ["time", "PLA", *INPUTS, *SENSORS, *LABELS, *TRUTH]
+
+
+class IngestError(RuntimeError):
+    """The source failed the contract; carries the report of every problem in every file."""
+
+
+def file_md5(path: Path) -> str:
+    digest = hashlib.md5()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def read_source(source: Path, params: Params) -> tuple[dict[str, pd.DataFrame], list[dict]]:
+    """Load and validate every recording below `source`; all problems of all files in one error."""
+    files = find_recordings(source)
+    if not files:
+        raise IngestError(f"{source}: no rig files (.csv, .parquet, .mat) found")
+    problems: dict[str, list[Problem]] = {str(path): [] for path in files}
+    parts: dict[str, list[pd.DataFrame]] = {s: [] for s in SPLITS}
+    manifest, seen = [], {}
+    for path in files:
+        rec_id = recording_id(path, source)
+        if rec_id in seen:
+            problems[str(path)] = [Problem(str(path), f"same recording id as {seen[rec_id]}")]
+            continue
+        seen[rec_id] = path
+        try:
+            frame = load_recording(path, params.contract)
+        except ContractError as error:
+            problems[str(path)] = error.problems
+            continue
+        split = split_of(rec_id, params.ingest.split)
+        frame = frame[[c for c in KEPT if c in frame.columns]]
+        frame.insert(0, "recording", rec_id)
+        parts[split].append(frame)
+        manifest.append(_manifest_entry(path, rec_id, split, frame))
+    if any(problems.values()):
+        raise IngestError(format_report(problems))
+    return {s: _concat(parts[s]) for s in SPLITS}, manifest
+
+
+def _manifest_entry(path: Path, rec_id: str, split: str, frame: pd.DataFrame) -> dict:
+    faults = {
+        s: sorted(set(frame[fault_column(s)].unique()) - {NORMAL}) for s in SENSORS
+    }
+    return {
+        "recording": rec_id,
+        "split": split,
+        "file": str(path),
+        "md5": file_md5(path),
+        "samples": len(frame),
+        "faults": {s: k for s, k in faults.items() if k},
+    }
+
+
+def _concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    """One split as a frame; columns absent from some recordings (PLA, truth) are NaN there."""
+    if not frames:
+        return pd.DataFrame({c: pd.Series(dtype="float64") for c in ["recording", *KEPT[:11]]})
+    data = pd.concat(frames, ignore_index=True)
+    for column in LABELS + ["recording"]:
+        data[column] = data[column].astype("string")
+    return data
+
+
+def split_summary(manifest: list[dict]) -> dict:
+    """Recordings, samples and faulty recordings per (split, sensor, fault type): the class balance."""
+    summary: dict = {}
+    for entry in manifest:
+        s = summary.setdefault(entry["split"], {"recordings": 0, "samples": 0, "faults": {}})
+        s["recordings"] += 1
+        s["samples"] += entry["samples"]
+        for sensor, kinds in entry["faults"].items():
+            for kind in kinds:
+                key = f"{sensor}/{kind}"
+                s["faults"][key] = s["faults"].get(key, 0) + 1
+    return summary
+
+
+def healthy_mask(frame: pd.DataFrame) -> np.ndarray:
+    """Samples where every sensor is labelled normal."""
+    return np.logical_and.reduce([frame[c].to_numpy() == NORMAL for c in LABELS])

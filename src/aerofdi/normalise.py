@@ -1,0 +1,52 @@
+"""Z-score normalisation per channel (the paper's Eq. 5), fitted on healthy training samples only."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from aerofdi.channels import INPUTS, SENSORS, physics_column, true_column
+
+CHANNELS = (*INPUTS, *SENSORS)
+
+
+@dataclass(frozen=True)
+class Scaler:
+    """Mean and standard deviation of each input and sensor channel, in physical units."""
+
+    mean: dict[str, float]
+    std: dict[str, float]
+
+    def transform(self, frame: pd.DataFrame) -> pd.DataFrame:
+        """Z-score the channels; a sensor's truth and physics prediction share the sensor's scale."""
+        out = frame.copy()
+        for name in CHANNELS:
+            for column in (name, true_column(name), physics_column(name)):
+                if column in out.columns:
+                    out[column] = (out[column] - self.mean[name]) / self.std[name]
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps({"mean": self.mean, "std": self.std}, indent=2) + "\n"
+
+    @classmethod
+    def from_json(cls, path: Path) -> "Scaler":
+        raw = json.loads(Path(path).read_text())
+        missing = set(CHANNELS) - set(raw.get("mean", {})) | set(CHANNELS) - set(raw.get("std", {}))
+        if missing:
+            raise ValueError(f"{path}: scaler lacks channels {sorted(missing)}")
+        return cls(mean=raw["mean"], std=raw["std"])
+
+
+def fit_scaler(train: pd.DataFrame, healthy: np.ndarray) -> Scaler:
+    """Fit on the training split's healthy samples: a pinned short circuit must not set the scale."""
+    rows = train.loc[healthy]
+    if len(rows) < 2:
+        raise ValueError("the training split has fewer than 2 healthy samples to fit the scaler on")
+    mean = {c: float(rows[c].mean()) for c in CHANNELS}
+    std = {c: float(rows[c].std(ddof=0)) or 1.0 for c in CHANNELS}
+    return Scaler(mean=mean, std=std)

@@ -1,0 +1,1 @@
+"""The physics model: a user's linear engine model, loaded, discretised and simulated."""

@@ -1,0 +1,124 @@
+"""The sensor fault injector: one pure function of a reading and a fault, reusable on any recording.
+
+A fault is an overlay on the measured signal: either the reading is pinned (short circuit to the
+measuring range's minimum, open circuit to its maximum) or it deviates relatively, y(1 + rel(t)):
+`bias` a constant, `drift` a ramp from 0 to its amplitude at the end of the interval, `spike` sparse
+random pulses, `periodic` a sine up to 10 Hz. The virtual rig applies the overlay inside the closed
+loop (the controller reads the faulty value); on recorded data it is applied open-loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from aerofdi.channels import FAULT_TYPES, NORMAL, SENSORS
+from aerofdi.config import ContractParams, FaultParams
+
+
+@dataclass(frozen=True)
+class FaultEvent:
+    """One fault on one sensor: type, interval, amplitude, sign, and (periodic) frequency."""
+
+    sensor: str
+    kind: str
+    onset_s: float
+    duration_s: float
+    amplitude: float = 0.0  # relative to the reading; unused for short and open circuit
+    sign: int = 1
+    frequency_hz: float = 0.0  # periodic only
+    seed: int = 0  # spike positions and periodic phase
+
+    def __post_init__(self) -> None:
+        if self.sensor not in SENSORS or self.kind not in FAULT_TYPES:
+            raise ValueError(f"unknown fault {self.kind!r} on {self.sensor!r}")
+
+    @property
+    def end_s(self) -> float:
+        return self.onset_s + self.duration_s
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def draw_fault(
+    sensor: str, kind: str, onset_s: float, duration_s: float, sign: int, faults: FaultParams,
+    rng: np.random.Generator,
+) -> FaultEvent:
+    """A randomised realisation of one fault type with amplitudes from the params."""
+    amplitude = {"bias": faults.bias, "drift": faults.drift, "spike": faults.spike,
+                 "periodic": faults.periodic}.get(kind)
+    return FaultEvent(
+        sensor=sensor,
+        kind=kind,
+        onset_s=onset_s,
+        duration_s=duration_s,
+        amplitude=amplitude.draw(rng) if amplitude else 0.0,
+        sign=sign,
+        frequency_hz=faults.periodic_hz.draw(rng) if kind == "periodic" else 0.0,
+        seed=int(rng.integers(2**31)),
+    )
+
+
+@dataclass
+class Overlay:
+    """Per-sample fault overlay of one recording: relative deviation and pinned values (NaN: not pinned)."""
+
+    relative: np.ndarray  # (T, 6)
+    pinned: np.ndarray  # (T, 6)
+    labels: np.ndarray  # (T, 6) of str
+
+    @classmethod
+    def healthy(cls, n: int) -> "Overlay":
+        return cls(
+            relative=np.zeros((n, len(SENSORS))),
+            pinned=np.full((n, len(SENSORS)), np.nan),
+            labels=np.full((n, len(SENSORS)), NORMAL, dtype=object),
+        )
+
+
+def fault_overlay(
+    events: list[FaultEvent], time: np.ndarray, contract: ContractParams, spike_rate: float
+) -> Overlay:
+    """The overlay of a list of faults on a time base (faults of one sensor must not overlap)."""
+    overlay = Overlay.healthy(len(time))
+    for event in events:
+        j = SENSORS.index(event.sensor)
+        inside = (time >= event.onset_s) & (time < event.end_s)
+        if np.any(overlay.labels[inside, j] != NORMAL):
+            raise ValueError(f"faults overlap on {event.sensor} at {event.onset_s} s")
+        overlay.labels[inside, j] = event.kind
+        rng = np.random.default_rng(event.seed)
+        elapsed = time[inside] - event.onset_s
+        if event.kind == "short_circuit":
+            overlay.pinned[inside, j] = contract.sensor_range[event.sensor].min
+        elif event.kind == "open_circuit":
+            overlay.pinned[inside, j] = contract.sensor_range[event.sensor].max
+        elif event.kind == "bias":
+            overlay.relative[inside, j] = event.sign * event.amplitude
+        elif event.kind == "drift":
+            overlay.relative[inside, j] = event.sign * event.amplitude * elapsed / event.duration_s
+        elif event.kind == "spike":
+            hits = rng.random(elapsed.size) < spike_rate
+            size = event.amplitude * rng.uniform(0.5, 1.0, elapsed.size)
+            overlay.relative[inside, j] = np.where(hits, event.sign * size, 0.0)
+        elif event.kind == "periodic":
+            phase = rng.uniform(0, 2 * np.pi)
+            wave = np.sin(2 * np.pi * event.frequency_hz * elapsed + phase)
+            overlay.relative[inside, j] = event.sign * event.amplitude * wave
+    return overlay
+
+
+def apply_overlay(reading: np.ndarray, relative: np.ndarray, pinned: np.ndarray) -> np.ndarray:
+    """The faulty reading: pinned where a circuit fault holds it, else the relative deviation applied."""
+    return np.where(np.isnan(pinned), reading * (1.0 + relative), pinned)
+
+
+def inject(
+    sensors: np.ndarray, time: np.ndarray, events: list[FaultEvent], contract: ContractParams,
+    spike_rate: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Open-loop injection into recorded sensor signals (T, 6); returns the faulty signals and labels."""
+    overlay = fault_overlay(events, time, contract, spike_rate)
+    return apply_overlay(sensors, overlay.relative, overlay.pinned), overlay.labels

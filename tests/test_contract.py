@@ -1,0 +1,246 @@
+"""The rig-data contract: every breach is found and named by file, column and first bad row."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import scipy.io
+
+from aerofdi.channels import SENSORS, fault_column
+from aerofdi.config import ContractParams, load_params
+from aerofdi.contract import (
+    ContractError,
+    check_recording,
+    format_report,
+    load_recording,
+    validate_files,
+    validate_recording,
+)
+from aerofdi.atomic import atomic_write, atomic_write_text
+from aerofdi.recordings import (
+    find_recordings,
+    read_recording,
+    recording_id,
+    write_recording,
+)
+
+FILE = "data/raw/rig-0001.csv"
+NOMINAL = {
+    "LM": 10.0, "D8": 440.0, "A1": -10.0, "A2": -15.0,
+    "N1": 8000.0, "N2": 12500.0, "P31": 1400.0, "P6": 210.0, "T25": 370.0, "PH": 200.0,
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def contract() -> ContractParams:
+    return load_params("/work/main/params.yaml").contract
+
+
+def rig_frame(rows: int = 400, rate_hz: float = 40.0, seed: int = 0) -> pd.DataFrame:
+    """A plausible recording: small noise around a steady operating point."""
+    rng = np.random.default_rng(seed)
+    frame = pd.DataFrame({"time": np.arange(rows) / rate_hz, "PLA": 52.5})
+    for name, value in NOMINAL.items():
+        frame[name] = value * (1 + 0.001 * rng.standard_normal(rows))
+    return frame
+
+
+def only_problem(problems):
+    assert len(problems) == 1, problems
+    return problems[0], str(problems[0])
+
+
+def test_valid_frame_has_no_problems_and_gains_normal_labels(contract):
+    frame = rig_frame()
+    assert check_recording(frame, FILE, contract) == []
+    out = validate_recording(frame, FILE, contract)
+    assert all(out[name].dtype == np.float64 for name in ["time", *NOMINAL])
+    assert all((out[fault_column(s)] == "normal").all() for s in SENSORS)
+
+
+def test_every_missing_column_is_named(contract):
+    problems = check_recording(rig_frame().drop(columns=["N1", "time"]), FILE, contract)
+    assert sorted(p.column for p in problems) == ["N1", "time"]
+    assert all(str(p).startswith(f"{FILE}: column ") and "missing" in str(p) for p in problems)
+
+
+def test_non_numeric_value_is_named_with_its_row(contract):
+    frame = rig_frame()
+    frame["P31"] = frame["P31"].astype(object)
+    frame.loc[[7, 9], "P31"] = "n/a"
+    problem, message = only_problem(check_recording(frame, FILE, contract))
+    assert (problem.column, problem.row) == ("P31", 7)
+    assert message.startswith(f"{FILE}: column P31, row 7: ") and "'n/a'" in message
+    assert "first of 2 rows" in message
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_nan_or_inf_is_named_with_its_first_row(contract, bad):
+    frame = rig_frame()
+    frame.loc[[123, 200, 300], "T25"] = bad
+    problem, message = only_problem(check_recording(frame, FILE, contract))
+    assert message == f"{FILE}: column T25, row 123: NaN or inf (first of 3 rows)"
+
+
+def test_time_going_back_is_named_at_the_row_it_fails(contract):
+    frame = rig_frame()
+    frame.loc[50, "time"] = frame.loc[49, "time"]
+    problems = check_recording(frame, FILE, contract)
+    backward = [p for p in problems if "not strictly increasing" in p.reason]
+    assert (backward[0].column, backward[0].row) == ("time", 50)
+    assert str(backward[0]).startswith(f"{FILE}: column time, row 50: ")
+
+
+def test_20_hz_file_breaks_the_rate_with_measured_and_expected_step(contract):
+    problem, message = only_problem(check_recording(rig_frame(rate_hz=20.0), FILE, contract))
+    assert message.startswith(f"{FILE}: column time, row 1: time step 0.05 s, expected 0.025 s")
+    assert "first of 399 rows" in message
+
+
+def test_jitter_within_tolerance_is_accepted(contract):
+    frame = rig_frame()
+    frame["time"] += np.random.default_rng(1).uniform(-1e-4, 1e-4, len(frame))  # 0.4 % of a step
+    assert check_recording(frame, FILE, contract) == []
+
+
+def test_implausible_reading_without_fault_label_is_a_problem(contract):
+    frame = rig_frame()
+    frame.loc[100:139, "N1"] = 12000.0  # above the plausible 11800 rpm
+    problem, message = only_problem(check_recording(frame, FILE, contract))
+    assert message.startswith(f"{FILE}: column N1, row 100: 12000 rpm outside plausible")
+    assert "first of 40 rows" in message
+
+
+def test_implausible_reading_with_fault_label_is_accepted(contract):
+    frame = rig_frame()
+    frame.loc[100:139, "N1"] = 12000.0
+    frame[fault_column("N1")] = "normal"
+    frame.loc[100:139, fault_column("N1")] = "open_circuit"
+    assert check_recording(frame, FILE, contract) == []
+    frame.loc[139, fault_column("N1")] = "normal"
+    problem, _ = only_problem(check_recording(frame, FILE, contract))
+    assert (problem.column, problem.row) == ("N1", 139)
+
+
+def test_implausible_input_is_a_problem_unless_plausibility_is_off(contract):
+    frame = rig_frame()
+    frame.loc[5, "LM"] = 25.0
+    frame.loc[6, "N2"] = 2000.0
+    assert {(p.column, p.row) for p in check_recording(frame, FILE, contract)} == {
+        ("LM", 5),
+        ("N2", 6),
+    }
+    assert check_recording(frame, FILE, contract, check_plausibility=False) == []
+    assert len(validate_recording(frame, FILE, contract, check_plausibility=False)) == len(frame)
+
+
+def test_unknown_label_is_named_with_its_row_and_value(contract):
+    frame = rig_frame()
+    frame[fault_column("PH")] = "normal"
+    frame.loc[17, fault_column("PH")] = "stuck"
+    problem, message = only_problem(check_recording(frame, FILE, contract))
+    assert message.startswith(f"{FILE}: column fault_PH, row 17: unknown label 'stuck'")
+
+
+def test_fewer_than_two_rows_is_a_problem(contract):
+    problem, message = only_problem(check_recording(rig_frame(rows=1), FILE, contract))
+    assert message == f"{FILE}: 1 data rows: a recording needs at least 2"
+
+
+def test_every_problem_of_every_file_is_in_one_report(contract, tmp_path):
+    good, many, corrupt = tmp_path / "good.csv", tmp_path / "many.parquet", tmp_path / "bad.mat"
+    write_recording(rig_frame(), good)
+    broken = rig_frame().drop(columns="PH")
+    broken.loc[3, "N2"] = np.nan
+    broken.loc[8, "time"] = 0.0
+    write_recording(broken, many)
+    corrupt.write_bytes(b"not a MAT file at all" * 10)
+
+    problems = validate_files([good, many, corrupt], contract)
+    report = format_report(problems)
+    assert problems[str(good)] == []
+    assert f"{many}: column PH: missing required column" in report
+    assert f"{many}: column N2, row 3: NaN or inf" in report
+    assert f"{many}: column time, row 8: not strictly increasing" in report
+    assert f"{corrupt}: cannot read as MAT" in report
+    assert report.endswith("2 of 3 files failed the rig-data contract")
+    with pytest.raises(ContractError) as raised:
+        load_recording(many, contract)
+    assert str(raised.value) == "\n".join(str(p) for p in problems[str(many)])
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet", ".mat"])
+def test_each_format_round_trips(contract, tmp_path, suffix):
+    frame = rig_frame()
+    frame["true_N1"] = frame["N1"]
+    frame[fault_column("N1")] = "normal"
+    frame.loc[100:150, fault_column("N1")] = "bias"
+    frame[fault_column("P6")] = "normal"
+    path = tmp_path / "rig" / f"rig-0001{suffix}"
+    write_recording(frame, path)
+    back = validate_recording(read_recording(path), str(path), contract)
+    pd.testing.assert_frame_equal(back, validate_recording(frame, FILE, contract), check_exact=True)
+
+
+def test_mat_struct_fields_are_the_columns(contract, tmp_path):
+    frame = rig_frame()
+    fields = {name: frame[name].to_numpy() for name in frame.columns}
+    fields[fault_column("T25")] = np.array(["normal"] * 200 + ["drift"] * 200, dtype=object)
+    path = tmp_path / "rig.mat"
+    scipy.io.savemat(path, {"rec": fields}, oned_as="column")
+    out = load_recording(path, contract)
+    assert list(out[fault_column("T25")].unique()) == ["normal", "drift"]
+    np.testing.assert_array_equal(out["N1"], frame["N1"])
+
+
+def test_mat_v73_asks_for_v7(tmp_path):
+    # MATLAB's v7.3 layout: a 512-byte MAT header (version 0x0200), then HDF5; scipy raises
+    # NotImplementedError on the header alone, so no h5py is needed to build one.
+    header = b"MATLAB 7.3 MAT-file, Platform: GLNXA64, HDF5 schema 1.00 ."
+    path = tmp_path / "rig.mat"
+    path.write_bytes(header.ljust(124) + b"\x00\x02IM" + bytes(384) + b"\x89HDF\r\n\x1a\n")
+    with pytest.raises(ContractError) as raised:
+        read_recording(path)
+    assert str(raised.value) == f"{path}: MAT v7.3 (HDF5) is not supported: save with -v7"
+
+
+def test_corrupt_parquet_names_the_file(contract, tmp_path):
+    path = tmp_path / "rig.parquet"
+    path.write_bytes(b"PAR1 this is not parquet")
+    with pytest.raises(ContractError) as raised:
+        load_recording(path, contract)
+    (problem,) = raised.value.problems
+    assert problem.file == str(path) and problem.reason.startswith("cannot read as PARQUET: ")
+    assert "Traceback" not in str(raised.value)
+
+
+def test_unknown_suffix_is_a_contract_error(tmp_path):
+    path = tmp_path / "rig.xlsx"
+    path.write_bytes(b"")
+    with pytest.raises(ContractError, match="unknown file type '.xlsx'"):
+        read_recording(path)
+
+
+def test_atomic_write_keeps_previous_file_when_writer_raises(tmp_path):
+    path = tmp_path / "out" / "report.txt"
+    atomic_write_text(path, "previous")
+    with pytest.raises(RuntimeError), atomic_write(path) as temp:
+        temp.write_text("half")
+        raise RuntimeError("writer crashed")
+    assert path.read_text() == "previous"
+    assert [p.name for p in path.parent.iterdir()] == ["report.txt"]
+
+
+def test_find_recordings_skips_hidden_and_dvc_files(tmp_path):
+    for name in [
+        "b.csv", "a/x.parquet", "holdout/rig-0003.mat", "notes.txt",
+        "b.csv.dvc", ".hidden.csv", ".dvc/cache/c.csv", "a/.tmp/y.csv",
+    ]:  # fmt: skip
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).touch()
+    found = find_recordings(tmp_path)
+    assert [recording_id(p, tmp_path) for p in found] == ["a/x", "b", "holdout/rig-0003"]
+    assert all(isinstance(p, Path) for p in found)
