@@ -11,17 +11,16 @@ import yaml
 
 from aerofdi.channels import INPUTS, SAMPLE_RATE_HZ, SENSORS
 from aerofdi.physics.linear_model import (
+    POINT_KEYS,
     LinearEngineModel,
     LinearModelError,
     OperatingPoint,
     discretise,
-    load_linear_model,
-    save_linear_model,
-    simulate,
-    simulate_batch,
     steady_state_gain,
     to_control,
 )
+from aerofdi.physics.model_file import load_linear_model, save_linear_model
+from aerofdi.physics.simulation import simulate, simulate_batch
 
 DT = 1.0 / SAMPLE_RATE_HZ
 U0 = np.array([10.0, 440.0, -10.0, -15.0])
@@ -94,6 +93,30 @@ def test_yaml_round_trip_is_exact(make, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["model.yaml"]  # no temp file left behind
 
 
+HAND_WRITTEN = """
+format: aerofdi-linear-model/1
+dt: 0.0
+inputs: [LM, D8, A1, A2]
+outputs: [N1, N2, P31, P6, T25, PH]
+states: [n_lp]
+u0: {LM: 10, D8: 440, A1: -10, A2: -15}
+y0: {N1: 8000, N2: 11000, P31: 900, P6: 150, T25: 380, PH: 120}
+x0: [0]
+A: [[-2]]
+B: [[1e-3, 0, 0, 0]]
+C: [[4e5], [5e5], [2e4], [3e3], [1e4], [2e3]]
+D: [[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]]
+"""
+
+
+def test_hand_written_file_with_integers_and_bare_exponents_loads(tmp_path):
+    (tmp_path / "engine.yaml").write_text(HAND_WRITTEN)
+    model = load_linear_model(tmp_path / "engine.yaml")
+    gain = steady_state_gain(model.points[0], model.dt)
+    np.testing.assert_allclose(gain[:, 0], [200.0, 250.0, 10.0, 1.5, 5.0, 1.0])  # rpm or kPa or K per mm of LM
+    assert model.states == ("n_lp",) and model.schedule is None
+
+
 def test_file_inputs_and_outputs_in_any_order_with_extras_map_to_channel_order(tmp_path):
     model = single_model()
     doc = model_doc(model, tmp_path)
@@ -147,7 +170,8 @@ def test_schedule_must_name_an_input_or_state_not_a_sensor(schedule, tmp_path):
 def test_points_out_of_schedule_order_are_refused(tmp_path):
     doc = model_doc(scheduled_model(), tmp_path)
     doc["points"] = doc["points"][::-1]
-    with pytest.raises(LinearModelError, match=r"bad\.yaml: points: not strictly increasing in schedule 'LM'"):
+    message = r"bad\.yaml: points: not strictly increasing in schedule 'LM'"
+    with pytest.raises(LinearModelError, match=message):
         load_linear_model(write_yaml(tmp_path / "bad.yaml", doc))
 
 
@@ -205,9 +229,10 @@ def test_modal_simulation_equals_plain_recursion():
     model = single_model()
     point = discretise(model, DT).points[0]
     u = random_inputs(3000)
+    equilibrium = point.x0 + np.linalg.solve(np.eye(4) - point.A, point.B @ (u[0] - U0))
     x_init = point.x0 + np.array([1.0, -2.0, 0.5, 3.0])
-    for x_start, y in [(x_init, simulate(model, u, DT, x_init=x_init)),
-                       (point.x0 + np.linalg.solve(np.eye(4) - point.A, point.B @ (u[0] - U0)), simulate(model, u, DT))]:
+    for x_start, kwargs in [(equilibrium, {}), (x_init, {"x_init": x_init})]:
+        y = simulate(model, u, DT, **kwargs)
         ref = plain_recursion(point, u, x_start)
         np.testing.assert_allclose(y - Y0, ref - Y0, rtol=0, atol=1e-9 * np.abs(ref - Y0).max())
 
@@ -234,7 +259,8 @@ def test_batch_simulation_equals_one_recording_at_a_time():
 def same_system_elsewhere(point: OperatingPoint, du: np.ndarray) -> OperatingPoint:
     """The same linear system, linearised about another point of its own equilibrium line."""
     dx = -np.linalg.solve(point.A, point.B @ du)
-    return dataclasses.replace(point, u0=point.u0 + du, x0=point.x0 + dx, y0=steady_output(point, point.u0 + du))
+    u0 = point.u0 + du
+    return dataclasses.replace(point, u0=u0, x0=point.x0 + dx, y0=steady_output(point, u0))
 
 
 @pytest.mark.parametrize("schedule", ["LM", "n_hp"])
@@ -263,11 +289,12 @@ def test_scheduled_model_between_points_blends_every_discrete_matrix_and_operati
     model = scheduled_model()
     a, b = discretise(model, DT).points[:2]
     w = 0.25  # LM 10.5, between the points at LM 10 and 12
-    blend = OperatingPoint(*((1 - w) * getattr(a, k) + w * getattr(b, k) for k in ("u0", "y0", "x0", "A", "B", "C", "D")))
+    blend = OperatingPoint(*((1 - w) * getattr(a, k) + w * getattr(b, k) for k in POINT_KEYS))
     u = np.tile(blend.u0 + np.array([0.0, -2.0, 1.0, 1.0]), (300, 1))
     y = simulate(model, u, DT)
     np.testing.assert_allclose(y, simulate(LinearEngineModel((blend,), dt=DT), u, DT), rtol=1e-12)
-    np.testing.assert_allclose(y[-1], blend.y0 + steady_state_gain(blend, DT) @ (u[-1] - blend.u0), rtol=1e-12)
+    steady = blend.y0 + steady_state_gain(blend, DT) @ (u[-1] - blend.u0)
+    np.testing.assert_allclose(y[-1], steady, rtol=1e-12)
 
 
 @pytest.mark.parametrize(("end", "lm_offset"), [(0, -4.0), (-1, 5.0)])
@@ -275,19 +302,16 @@ def test_scheduled_model_clamps_to_the_end_point_outside_its_span(end, lm_offset
     model = scheduled_model()
     point = model.points[end]
     u = np.tile(point.u0 + np.array([lm_offset, 1.0, 0.0, -1.0]), (10, 1))
-    np.testing.assert_allclose(simulate(model, u, DT), np.tile(steady_output(point, u[0]), (10, 1)), rtol=1e-12)
+    expected = np.tile(steady_output(point, u[0]), (10, 1))
+    np.testing.assert_allclose(simulate(model, u, DT), expected, rtol=1e-12)
 
 
-def test_state_scheduled_model_starts_at_its_equilibrium():
-    points = []
-    for seed, du in ((1, 0.0), (2, 2.0)):
-        base = random_point(seed)
-        points.append(same_system_elsewhere(base, np.array([du, 0, 0, 0])) if du else base)
-    # Schedule by the state that rises with LM, points ordered along it.
-    col = int(np.argmax(np.abs(points[1].x0 - points[0].x0)))
-    states = tuple(f"s{i}" for i in range(4))
-    points.sort(key=lambda p: p.x0[col])
-    model = LinearEngineModel(tuple(points), dt=0.0, states=states, schedule=states[col])
-    u = np.tile(U0 + np.array([1.0, 0, 0, 0]), (400, 1))
+def test_state_scheduled_model_starts_at_its_blended_equilibrium():
+    low = random_point()
+    col = int(np.argmax(-np.linalg.solve(low.A, low.B[:, 0])))  # the state that rises most with LM
+    high = same_system_elsewhere(low, np.array([2.0, 0, 0, 0]))
+    high = dataclasses.replace(high, y0=1.01 * high.y0, C=2 * high.C, D=-high.D)  # other outputs, same states
+    model = LinearEngineModel((low, high), dt=0.0, states=STATES, schedule=STATES[col])
+    u = np.tile(low.u0 + np.array([0.5, 0, 0, 0]), (400, 1))  # a quarter of the way from low to high
     y = simulate(model, u, DT)
-    np.testing.assert_allclose(y, np.tile(y[0], (400, 1)), rtol=1e-11)
+    np.testing.assert_allclose(y, np.tile(0.75 * low.y0 + 0.25 * high.y0, (400, 1)), rtol=1e-11)

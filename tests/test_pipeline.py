@@ -107,7 +107,7 @@ def test_changed_physics_param_reruns_only_physics(repo):
 
 
 def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
-    from aerofdi.physics.linear_model import save_linear_model
+    from aerofdi.physics.model_file import save_linear_model
     from aerofdi.physics.virtual import virtual_linear_model
 
     bench = repo / "data/raw/bench_b"

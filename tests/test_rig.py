@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from aerofdi.channels import NORMAL, SENSORS
-from aerofdi.physics.linear_model import discretise, simulate, steady_state_gain
+from aerofdi.physics.linear_model import discretise, steady_state_gain
+from aerofdi.physics.simulation import simulate
 from aerofdi.physics.virtual import linearise_rig, virtual_linear_model
 from aerofdi.rig import engine
 from aerofdi.rig.faults import FaultEvent, fault_overlay, inject

@@ -44,6 +44,8 @@ def atomic_write(path: Path) -> Iterator[Path]:
     temp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
     try:
         yield temp
+        with open(temp, "rb+") as written:  # on disk before it takes the name: a power cut keeps one
+            os.fsync(written.fileno())
         os.replace(temp, path)
     except BaseException:
         temp.unlink(missing_ok=True)

@@ -5,9 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from aerofdi.channels import INPUTS, NORMAL, SAMPLE_RATE_HZ, SENSORS, fault_column, physics_column, true_column
+from aerofdi.channels import (
+    INPUTS,
+    NORMAL,
+    SAMPLE_RATE_HZ,
+    SENSORS,
+    fault_column,
+    physics_column,
+    true_column,
+)
 from aerofdi.config import ContractParams
-from aerofdi.physics.linear_model import LinearEngineModel, discretise, simulate
+from aerofdi.physics.linear_model import LinearEngineModel, discretise
+from aerofdi.physics.simulation import simulate
 
 PLA_BANDS = 3  # low, middle and top third of the throttle range: where a single linearisation fails
 

@@ -8,7 +8,8 @@ import pandas as pd
 
 from aerofdi import paths
 from aerofdi.config import SPLITS, PhysicsParams, load_params
-from aerofdi.physics.linear_model import LinearModelError, load_linear_model, save_linear_model
+from aerofdi.physics.linear_model import LinearModelError
+from aerofdi.physics.model_file import load_linear_model, save_linear_model
 from aerofdi.physics.predict import physics_errors, predict_recordings
 from aerofdi.stages import atomic_dir, run, write_json
 
