@@ -16,7 +16,7 @@ from aerofdi.channels import (
 )
 from aerofdi.config import ContractParams
 from aerofdi.physics.linear_model import LinearEngineModel, discretise
-from aerofdi.physics.simulation import simulate
+from aerofdi.physics.simulation import simulate_batch
 
 PLA_BANDS = 3  # low, middle and top third of the throttle range: where a single linearisation fails
 
@@ -26,8 +26,13 @@ def predict_recordings(model: LinearEngineModel, frame: pd.DataFrame) -> pd.Data
     dt = 1.0 / SAMPLE_RATE_HZ
     discrete = discretise(model, dt) if model.dt == 0 else model
     out = np.empty((len(frame), len(SENSORS)))
-    for _, rows in frame.groupby("recording", sort=False).indices.items():
-        out[rows] = simulate(discrete, frame[list(INPUTS)].to_numpy()[rows], dt)
+    u = frame[list(INPUTS)].to_numpy()
+    by_length: dict[int, list[np.ndarray]] = {}
+    for rows in frame.groupby("recording", sort=False).indices.values():
+        by_length.setdefault(len(rows), []).append(rows)
+    for group in by_length.values():  # equal-length recordings run as one batch
+        rows = np.stack(group)
+        out[rows] = simulate_batch(discrete, u[rows], dt)
     return pd.DataFrame(
         {"recording": frame["recording"].to_numpy(), "time": frame["time"].to_numpy()}
         | {physics_column(s): out[:, j] for j, s in enumerate(SENSORS)}
