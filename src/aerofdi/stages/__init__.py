@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 
 from aerofdi.atomic import atomic_dir
+from aerofdi.tracking import TrackingError
 
 RESTORE_HINT = (
     "Nothing was written. DVC removed this stage's previous outputs before running it; "
@@ -19,7 +21,7 @@ def run(stage: str, body: Callable[[], None], expected: tuple[type[Exception], .
     """Run a stage; an expected failure (bad data, bad model) prints its report, not a traceback."""
     try:
         body()
-    except expected as error:
+    except (*expected, TrackingError) as error:
         print(f"aerofdi {stage}: {error}\n{RESTORE_HINT}", file=sys.stderr)
         sys.exit(1)
 
@@ -31,4 +33,29 @@ def write_json(path: Path, payload: dict) -> None:
     atomic_write_text(path, json.dumps(payload, indent=2, sort_keys=True) + "\n")
 
 
-__all__ = ["atomic_dir", "run", "write_json", "RESTORE_HINT"]
+def raw_params(path: Path) -> dict:
+    """params.yaml as plain data, for logging sections under their own keys."""
+    import yaml
+
+    return yaml.safe_load(Path(path).read_text())
+
+
+@contextmanager
+def tracked(stage: str, sections: list[str], inputs: list[Path]):
+    """An MLflow run for the stage, opened before any output is written (a dead store fails fast)."""
+    from aerofdi import paths
+    from aerofdi.tracking import input_md5, stage_run
+
+    raw = raw_params(paths.PARAMS)
+    with stage_run(stage, {k: raw[k] for k in sections if k in raw}, input_md5(*inputs)) as run:
+        yield run
+
+
+def log_metrics(metrics: dict[str, float], step: int | None = None) -> None:
+    import mlflow
+
+    finite = {k: float(v) for k, v in metrics.items() if v == v}  # NaN (an empty split) is left out
+    mlflow.log_metrics(finite, step=step)
+
+
+__all__ = ["atomic_dir", "log_metrics", "run", "tracked", "write_json", "RESTORE_HINT"]

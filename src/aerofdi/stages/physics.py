@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mlflow
 import pandas as pd
 
 from aerofdi import paths
@@ -11,7 +12,7 @@ from aerofdi.config import SPLITS, PhysicsParams, load_params
 from aerofdi.physics.linear_model import LinearModelError
 from aerofdi.physics.model_file import load_linear_model, save_linear_model
 from aerofdi.physics.predict import physics_errors, predict_recordings
-from aerofdi.stages import atomic_dir, run, write_json
+from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json
 
 
 def engine_model(physics: PhysicsParams):
@@ -25,7 +26,28 @@ def engine_model(physics: PhysicsParams):
 
 def main() -> None:
     params = load_params(paths.PARAMS)
-    model = engine_model(params.physics)
+    with tracked("physics", ["physics", "contract"], [paths.INTERIM]):
+        model = engine_model(params.physics)
+        metrics = predict_and_score(model, params)
+        log_metrics(flat_metrics("physics", metrics))
+        mlflow.log_artifact(str(paths.LINEAR_MODEL))
+    for split, per_sensor in metrics.items():
+        cells = "  ".join(f"{s} {m['rmse']:.4g}" for s, m in per_sensor.items())
+        print(f"physics: {split:8s} RMSE {cells}")
+
+
+def flat_metrics(stage: str, metrics: dict) -> dict[str, float]:
+    """`{split: {sensor: {metric: v}}}` as the flat, stable names users compare: physics/test/rmse_N1."""
+    return {
+        f"{stage}/{split}/{name}_{sensor}": value
+        for split, per_sensor in metrics.items()
+        for sensor, values in per_sensor.items()
+        for name, value in values.items()
+    }
+
+
+def predict_and_score(model, params) -> dict:
+    """Write the model, the predictions of every split and the error metrics; return the metrics."""
     paths.MODELS.mkdir(exist_ok=True)
     save_linear_model(model, paths.LINEAR_MODEL)
     metrics = {}
@@ -37,9 +59,7 @@ def main() -> None:
             if len(frame):
                 metrics[split] = physics_errors(frame, predicted, params.contract)
     write_json(paths.METRICS / "physics.json", metrics)
-    for split, per_sensor in metrics.items():
-        cells = "  ".join(f"{s} {m['rmse']:.4g}" for s, m in per_sensor.items())
-        print(f"physics: {split:8s} RMSE {cells}")
+    return metrics
 
 
 if __name__ == "__main__":
