@@ -67,6 +67,25 @@ def validate(
 
 
 @app.command()
+def bench(
+    out: Path = typer.Option(paths.REPORTS / "bench.json", help="Where to write the figures (JSON)."),
+    pipeline: bool = typer.Option(True, help="Also run the default `dvc repro` from a clean state (minutes)."),
+) -> None:
+    """Measure what the pipeline costs and how fast its parts run; print a table, write JSON."""
+    import json
+    import tempfile
+
+    from aerofdi.atomic import atomic_write_text
+    from aerofdi.bench import format_table, run_bench
+
+    with tempfile.TemporaryDirectory(prefix="aerofdi-bench-") as work:
+        report = run_bench(Path.cwd(), Path(work), with_pipeline=pipeline)
+    typer.echo(format_table(report))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, json.dumps(report, indent=2) + "\n")
+
+
+@app.command()
 def profile(
     profile_file: Path = typer.Argument(..., help="A profile of params overrides, e.g. profiles/tiny.yaml."),
     params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml to rewrite."),
