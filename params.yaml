@@ -53,3 +53,45 @@ ingest:
 physics:
   model: virtual             # "virtual" linearises the rig; else the path of an aerofdi-linear-model YAML
   operating_pla: [52.5]      # linearisation point(s) of the virtual rig: mid-range by default
+residuals:
+  window: 500                # samples per window (the paper's 1 x 500 input; 12.5 s at 40 Hz)
+  stride: 50                 # between fault windows
+  normal_stride: 250         # between normal windows: healthy data is plentiful
+  drift_k: 1.0               # a drift window counts once its deviation > k x the healthy residual spread
+  drift_probe: 20            # samples at a window's start averaged to measure that deviation
+  injection:                 # recordings without fault labels (real rig data) get open-loop injected faults
+    mode: auto               # auto: inject when no recording carries a fault label; off: never
+    per_recording: 2         # faults per recording, in disjoint time slots
+    warmup_s: 20             # no fault before this
+    seed: 41
+
+# One classifier per sensor: the CNN (PGNN-CNN) and the SVM baseline (PGNN-SVM).
+classifier:
+  cnn:                       # LeNet-style 1-D CNN, Table 4 as we read it
+    filters: [6, 16]
+    kernel: 5
+    pool: 2
+    hidden: 120
+    dropout: 0.5
+    scaling: raw             # raw residual; "window": standardised window plus its mean and log-std
+  learning_rate: 0.001       # Adam
+  max_steps: 2000            # optimiser steps (the paper's 2000 iterations)
+  batch_size: 64
+  val_every: 100             # steps between validation checks; the best val balanced accuracy is kept
+  patience: null             # validation checks without improvement before stopping; null: no early stop
+  seed: 7
+  class_weights: inverse     # Eq. 16's w_i: inverse training frequency (mean weight 1); "none": all 1
+  trainer:
+    accelerator: cpu
+    devices: 1
+    deterministic: true
+    threads: null            # torch CPU threads; null: torch's default (all cores)
+  svm:
+    C: 10.0
+    gamma: scale
+    downsample: 1            # block mean over this many samples; 1: the raw window
+    compress: true           # robust scaling + asinh first: circuit faults must not set the scale
+    max_train: 20000         # cap on training windows (RBF fit grows as n^2), stratified and seeded
+
+tracking:
+  experiment: aerofdi        # the MLflow experiment every run of the project goes to

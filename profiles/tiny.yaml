@@ -8,3 +8,10 @@ rig:
   healthy_recordings: {train: 2, val: 1, test: 1, holdout: 1}
 faults:
   duration_s: {min: 15, max: 20}
+residuals:
+  window: 200
+  stride: 25
+  normal_stride: 100
+classifier:
+  max_steps: 60
+  val_every: 20

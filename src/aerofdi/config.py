@@ -6,29 +6,13 @@ from pathlib import Path
 
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
 from aerofdi.channels import FAULT_TYPES, INPUTS, SENSORS
+from aerofdi.diagnosis.params import ClassifierParams, ResidualParams
+from aerofdi.schema import Interval, Strict
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "holdout")
-
-class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-class Interval(Strict):
-    """A closed interval [min, max]."""
-
-    min: float
-    max: float
-
-    @model_validator(mode="after")
-    def _ordered(self) -> "Interval":
-        if not self.min < self.max:
-            raise ValueError(f"min ({self.min}) must be below max ({self.max})")
-        return self
-
-    def draw(self, rng) -> float:
-        return float(rng.uniform(self.min, self.max))
 
 class PerSplit(Strict):
     train: int = Field(ge=0)
@@ -106,12 +90,19 @@ class PhysicsParams(Strict):
     model: str  # "virtual" or the path of an aerofdi-linear-model YAML
     operating_pla: list[float]  # PLA of the linearisation point(s) when model is "virtual"
 
+class TrackingParams(Strict):
+    experiment: str  # the MLflow experiment every run of the project goes to
+
+
 class Params(Strict):
     rig: RigParams
     faults: FaultParams
     contract: ContractParams
     ingest: IngestParams
     physics: PhysicsParams
+    residuals: ResidualParams
+    classifier: ClassifierParams
+    tracking: TrackingParams
 
 def load_params(path: str | Path = "params.yaml") -> Params:
     """Read and check `params.yaml` whole: an unknown or misspelt key anywhere is an error."""

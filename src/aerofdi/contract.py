@@ -33,7 +33,8 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.channels import CLASSES, INPUTS, NORMAL, SENSORS, UNITS, fault_column
-from aerofdi.config import ContractParams, Interval
+from aerofdi.config import ContractParams
+from aerofdi.schema import Interval
 
 REQUIRED: tuple[str, ...] = ("time",) + INPUTS + SENSORS
 NUMERIC: tuple[str, ...] = REQUIRED + ("PLA",)

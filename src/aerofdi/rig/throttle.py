@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aerofdi.config import Interval
+from aerofdi.schema import Interval
 
 
 def pla_profile(n_samples: int, dt: float, pla: Interval, rng: np.random.Generator) -> np.ndarray:

@@ -47,7 +47,9 @@ def tracked(stage: str, sections: list[str], inputs: list[Path]):
     from aerofdi.tracking import input_md5, stage_run
 
     raw = raw_params(paths.PARAMS)
-    with stage_run(stage, {k: raw[k] for k in sections if k in raw}, input_md5(*inputs)) as run:
+    experiment = raw["tracking"]["experiment"]
+    logged = {k: raw[k] for k in sections if k in raw}
+    with stage_run(stage, logged, input_md5(*inputs), experiment=experiment) as run:
         yield run
 
 

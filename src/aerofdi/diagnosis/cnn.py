@@ -1,0 +1,252 @@
+"""The per-sensor fault classifier: a LeNet-style 1-D CNN on residual windows (paper §3.5, Table 4).
+
+Trained with the class-weighted cross-entropy of Eq. 16 (weights inverse to the training frequencies)
+and Adam for a fixed number of optimiser steps. Validation runs every `val_every` steps; the weights of
+the best validation balanced accuracy are kept (the first best on ties), optionally with early stopping.
+
+Input scaling: residuals are already z-scored per sensor, so the default feeds the window as it is
+(`raw`), keeping the level that tells a bias. `window` standardises each window and hands its mean and
+log-std to the fully connected layer instead. On the virtual rig's physics-only residuals (2000 steps,
+seed 7) raw had the higher validation balanced accuracy on 5 of the 6 sensors (P31 the exception).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import DataLoader, TensorDataset
+
+from aerofdi.channels import CLASSES
+from aerofdi.diagnosis.metrics import balanced_accuracy, confusion_matrix
+from aerofdi.diagnosis.params import ClassifierParams
+
+WEIGHTS_FILE = "cnn.pt"
+HPARAMS_FILE = "cnn.json"
+FORMAT = "aerofdi-cnn-1"
+EPS = 1e-6
+
+
+class ModelFileError(ValueError):
+    """A saved classifier that cannot be read back; the message names the file."""
+
+
+class LeNet1d(nn.Module):
+    """conv(k) -> ReLU -> pool -> conv(k) -> ReLU -> pool -> FC -> ReLU -> dropout -> FC to the classes.
+
+    scaling "window" standardises each window and appends its mean and log-std to the flattened
+    features, so the convolutions see the shape and the fully connected layer still sees the level.
+    """
+
+    def __init__(self, window: int = 500, n_classes: int = len(CLASSES), filters=(6, 16),
+                 kernel: int = 5, pool: int = 2, hidden: int = 120, dropout: float = 0.5,
+                 scaling: str = "raw"):
+        super().__init__()
+        if scaling not in ("raw", "window"):
+            raise ValueError(f"unknown scaling {scaling!r}")
+        self.arch = {"window": window, "n_classes": n_classes, "filters": list(filters),
+                        "kernel": kernel, "pool": pool, "hidden": hidden, "dropout": dropout,
+                        "scaling": scaling}
+        self.scaling = scaling
+        length = window
+        for _ in filters:
+            length = (length - kernel + 1) // pool
+        if length < 1:
+            raise ValueError(f"window {window} too short for {len(filters)} conv/pool blocks")
+        layers, channels = [], 1
+        for f in filters:
+            layers += [nn.Conv1d(channels, f, kernel), nn.ReLU(), nn.MaxPool1d(pool)]
+            channels = f
+        self.features = nn.Sequential(*layers, nn.Flatten())
+        extra = 2 if scaling == "window" else 0
+        self.head = nn.Sequential(nn.Linear(channels * length + extra, hidden), nn.ReLU(),
+                                  nn.Dropout(dropout), nn.Linear(hidden, n_classes))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.scaling == "window":
+            mean = x.mean(dim=-1, keepdim=True)
+            std = x.std(dim=-1, keepdim=True)
+            z = self.features((x - mean) / (std + EPS))
+            return self.head(torch.cat([z, mean[:, :, 0], torch.log(std[:, :, 0] + EPS)], dim=1))
+        return self.head(self.features(x))
+
+
+def class_weights(y: np.ndarray, n_classes: int = len(CLASSES), scheme: str = "inverse") -> np.ndarray:
+    """Eq. 16's w_i: N / (K_present x n_i), so the mean weight per training window is 1; absent classes 0."""
+    counts = np.bincount(np.asarray(y, int), minlength=n_classes).astype(float)
+    if scheme == "none":
+        return np.ones(n_classes)
+    if scheme != "inverse":
+        raise ValueError(f"unknown class weighting {scheme!r}")
+    present = counts > 0
+    weights = np.zeros(n_classes)
+    weights[present] = counts.sum() / (present.sum() * counts[present])
+    return weights
+
+
+def weighted_cross_entropy(logits: torch.Tensor, target: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Eq. 16: -(1/N) sum_n sum_i w_i t_ni ln y_ni (mean over windows, not over the weights)."""
+    log_p = torch.log_softmax(logits, dim=1).gather(1, target[:, None])[:, 0]
+    return -(weights[target] * log_p).mean()
+
+
+class CNNClassifier(L.LightningModule):
+    """LightningModule around LeNet1d: weighted cross-entropy, Adam, val/balanced_accuracy."""
+
+    def __init__(self, net_hparams: dict, learning_rate: float, weights: list[float]):
+        super().__init__()
+        self.save_hyperparameters()
+        self.net = LeNet1d(**net_hparams)
+        self.register_buffer("weights", torch.tensor(weights, dtype=torch.float32))
+        self._best = -np.inf
+        self._val_true: list[torch.Tensor] = []
+        self._val_pred: list[torch.Tensor] = []
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+    def training_step(self, batch, batch_idx):
+        x, y = batch
+        loss = weighted_cross_entropy(self(x), y, self.weights)
+        self.log("train/loss", loss, on_step=True, on_epoch=False)
+        return loss
+
+    def validation_step(self, batch, batch_idx):
+        x, y = batch
+        logits = self(x)
+        self.log("val/loss", weighted_cross_entropy(logits, y, self.weights), on_epoch=True)
+        self._val_true.append(y)
+        self._val_pred.append(logits.argmax(dim=1))
+
+    def on_validation_epoch_end(self):
+        y, p = torch.cat(self._val_true).cpu().numpy(), torch.cat(self._val_pred).cpu().numpy()
+        self._val_true.clear(), self._val_pred.clear()
+        cm = confusion_matrix(y, p, self.net.arch["n_classes"])
+        score = balanced_accuracy(cm)
+        self._best = max(self._best, score)
+        self.log("val/balanced_accuracy", score)
+        self.log("val/balanced_accuracy_best", self._best)
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.hparams.learning_rate)
+
+
+class _BestAndHistory(L.Callback):
+    """Records every validation check and keeps the weights of the best val/balanced_accuracy."""
+
+    def __init__(self):
+        self.checks: list[dict] = []
+        self.best_score, self.best_step, self.best_state = -np.inf, None, None
+        self._losses: list[float] = []
+
+    def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
+        self._losses.append(float(outputs["loss"]))
+
+    def on_validation_end(self, trainer, module):
+        m = trainer.callback_metrics
+        score = float(m["val/balanced_accuracy"])
+        self.checks.append({"step": trainer.global_step,
+                            "train/loss": float(np.mean(self._losses)) if self._losses else None,
+                            "val/loss": float(m["val/loss"]), "val/balanced_accuracy": score})
+        self._losses = []
+        if score > self.best_score:
+            self.best_score, self.best_step = score, trainer.global_step
+            self.best_state = copy.deepcopy(module.net.state_dict())
+
+
+def _loader(X: np.ndarray, y: np.ndarray, batch_size: int, seed: int | None) -> DataLoader:
+    data = TensorDataset(torch.as_tensor(X, dtype=torch.float32), torch.as_tensor(y, dtype=torch.long))
+    if seed is None:
+        return DataLoader(data, batch_size=batch_size, shuffle=False)
+    return DataLoader(data, batch_size=batch_size, shuffle=True,
+                      generator=torch.Generator().manual_seed(seed))
+
+
+def train_cnn(
+    X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray, y_val: np.ndarray,
+    params: ClassifierParams, out_dir: str | Path, loggers=None, fast_dev_run: bool = False,
+) -> tuple[LeNet1d, dict]:
+    """Train one sensor's CNN; saves the best weights and the history to `out_dir`; returns both."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if params.trainer.threads is not None:
+        torch.set_num_threads(params.trainer.threads)
+    L.seed_everything(params.seed, workers=True, verbose=False)
+    weights = class_weights(y_train, len(CLASSES), params.class_weights)
+    net_hparams = {"window": int(X_train.shape[-1]), "n_classes": len(CLASSES),
+                   **params.cnn.model_dump()}
+    module = CNNClassifier(net_hparams, params.learning_rate, weights.tolist())
+    tracker = _BestAndHistory()
+    callbacks: list[L.Callback] = [tracker]
+    if params.patience is not None:
+        callbacks.append(L.pytorch.callbacks.EarlyStopping(
+            "val/balanced_accuracy", mode="max", patience=params.patience))
+    trainer = L.Trainer(
+        max_steps=params.max_steps, val_check_interval=params.val_every,
+        check_val_every_n_epoch=None, accelerator=params.trainer.accelerator,
+        devices=params.trainer.devices, deterministic=params.trainer.deterministic,
+        logger=loggers if loggers else False, callbacks=callbacks, enable_checkpointing=False,
+        enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
+        fast_dev_run=fast_dev_run, default_root_dir=out_dir,
+    )
+    started = time.perf_counter()
+    trainer.fit(module, _loader(X_train, y_train, params.batch_size, params.seed),
+                _loader(X_val, y_val, 1024, None))
+    elapsed = time.perf_counter() - started
+    net = module.net.cpu().eval()
+    if tracker.best_state is not None:
+        net.load_state_dict(tracker.best_state)
+    history = {"checks": tracker.checks, "best_step": tracker.best_step,
+               "val/balanced_accuracy_best": tracker.best_score if tracker.checks else None,
+               "steps": trainer.global_step, "train_time_s": elapsed,
+               "class_weights": dict(zip(CLASSES, weights.tolist()))}
+    save_cnn(net, out_dir)
+    (out_dir / "history.json").write_text(json.dumps(history, indent=2) + "\n")
+    return net, history
+
+
+@torch.no_grad()
+def predict_cnn(net: nn.Module, X: np.ndarray, batch_size: int = 1024) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted class index and the softmax probabilities (n, n_classes) of each window."""
+    net.eval()
+    probs = [torch.softmax(net(torch.as_tensor(X[i:i + batch_size], dtype=torch.float32)), dim=1)
+             for i in range(0, len(X), batch_size)]
+    p = torch.cat(probs).numpy() if probs else np.empty((0, len(CLASSES)), np.float32)
+    return p.argmax(axis=1), p
+
+
+def save_cnn(net: LeNet1d, directory: str | Path) -> None:
+    """state_dict via torch.save (cnn.pt) and the architecture as JSON (cnn.json)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    torch.save(net.state_dict(), directory / WEIGHTS_FILE)
+    (directory / HPARAMS_FILE).write_text(
+        json.dumps({"format": FORMAT, "arch": net.arch}, indent=2) + "\n")
+
+
+def load_cnn(directory: str | Path) -> LeNet1d:
+    """Rebuild a saved CNN; a missing, corrupt or mismatched file is a ModelFileError naming it."""
+    directory = Path(directory)
+    hp_path, w_path = directory / HPARAMS_FILE, directory / WEIGHTS_FILE
+    for path in (hp_path, w_path):
+        if not path.is_file():
+            raise ModelFileError(f"{path}: no such file")
+    try:
+        meta = json.loads(hp_path.read_text())
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"format is {meta.get('format')!r}, expected {FORMAT!r}")
+        net = LeNet1d(**meta["arch"])
+    except (ValueError, TypeError, KeyError, AttributeError) as error:
+        raise ModelFileError(f"{hp_path}: not a readable CNN description ({error})") from error
+    try:
+        state = torch.load(w_path, map_location="cpu", weights_only=True)
+        net.load_state_dict(state)
+    except Exception as error:  # torch raises several types for a damaged file
+        raise ModelFileError(f"{w_path}: not a readable CNN state_dict ({error})") from error
+    return net.eval()

@@ -1,0 +1,80 @@
+"""Typed `residuals:` and `classifier:` sections of params.yaml (strict: a misspelt key is an error)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from aerofdi.schema import Strict
+
+
+class InjectionParams(Strict):
+    """Open-loop injection into recordings that carry no fault labels (real rig data, all normal)."""
+
+    mode: Literal["auto", "off"] = "auto"  # auto: inject only when no recording has a fault label
+    per_recording: int = Field(default=2, ge=1)  # faults per recording, in disjoint time slots
+    warmup_s: float = Field(default=20.0, ge=0)  # no fault before this, from each recording's start
+    seed: int = 41
+
+
+class ResidualParams(Strict):
+    """How residuals become labelled windows."""
+
+    window: int = Field(default=500, ge=8)  # samples per window (the paper's 1 x 500 input)
+    stride: int = Field(default=50, ge=1)  # between fault windows
+    normal_stride: int = Field(default=250, ge=1)  # between normal windows: healthy data is plentiful
+    drift_k: float = Field(default=1.0, ge=0)  # a drift is labelled once its deviation > k x healthy spread
+    drift_probe: int = Field(default=20, ge=1)  # samples at a window's start averaged to measure that deviation
+    injection: InjectionParams = InjectionParams()
+
+    @model_validator(mode="after")
+    def _probe_fits(self) -> ResidualParams:
+        if self.drift_probe > self.window:
+            raise ValueError(f"drift_probe ({self.drift_probe}) exceeds the window ({self.window})")
+        return self
+
+
+class CNNParams(Strict):
+    """LeNet-style 1-D CNN (the paper's Table 4 as we read it: 1-D kernels, two conv + pool blocks)."""
+
+    filters: tuple[int, int] = (6, 16)
+    kernel: int = Field(default=5, ge=1)
+    pool: int = Field(default=2, ge=1)
+    hidden: int = Field(default=120, ge=1)
+    dropout: float = Field(default=0.5, ge=0, lt=1)
+    # raw: the residual window as it is; window: each window standardised, its mean and log-std fed to
+    # the fully connected layer, so that a bias (a level shift) stays visible
+    scaling: Literal["raw", "window"] = "raw"
+
+
+class TrainerParams(Strict):
+    accelerator: str = "cpu"
+    devices: int | str = 1
+    deterministic: bool = True
+    threads: int | None = Field(default=None, ge=1)  # torch CPU threads; None leaves torch's default
+
+
+class SVMParams(Strict):
+    """The PGNN-SVM baseline: RBF SVM on standardised (optionally block-averaged) residual windows."""
+
+    C: float = Field(default=10.0, gt=0)
+    gamma: float | Literal["scale", "auto"] = "scale"
+    downsample: int = Field(default=1, ge=1)  # block mean over this many samples; 1 keeps the raw window
+    compress: bool = True  # robust scaling + asinh before standardising, so circuit faults do not set the scale
+    max_train: int = Field(default=20000, ge=1)  # SVM fit is O(n^2): a seeded, stratified cap
+
+
+class ClassifierParams(Strict):
+    """One classifier per sensor: the CNN (PGNN-CNN) and the SVM baseline (PGNN-SVM)."""
+
+    cnn: CNNParams = CNNParams()
+    learning_rate: float = Field(default=0.001, gt=0)  # Adam
+    max_steps: int = Field(default=2000, ge=1)  # optimiser steps (the paper's 2000 iterations)
+    batch_size: int = Field(default=64, ge=1)
+    val_every: int = Field(default=100, ge=1)  # steps between validation checks
+    patience: int | None = Field(default=None, ge=1)  # validation checks without improvement; None: no early stop
+    seed: int = 7
+    class_weights: Literal["inverse", "none"] = "inverse"  # Eq. 16's w_i
+    trainer: TrainerParams = TrainerParams()
+    svm: SVMParams = SVMParams()

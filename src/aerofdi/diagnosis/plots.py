@@ -1,0 +1,88 @@
+"""Figures of the diagnosis: the confusion matrix, and 2-D PCA / t-SNE maps of residual windows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from sklearn.decomposition import PCA
+from sklearn.manifold import TSNE
+from threadpoolctl import threadpool_limits
+
+from aerofdi.channels import CLASSES
+from aerofdi.diagnosis.metrics import row_normalised
+
+
+def plot_confusion(cm: np.ndarray, path: str | Path, title: str = "", classes=CLASSES) -> Path:
+    """Row-normalised colours with the counts written in each cell, saved as PNG."""
+    cm = np.asarray(cm)
+    shares = row_normalised(cm)
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    image = ax.imshow(shares, cmap="Blues", vmin=0, vmax=1)
+    for i in range(len(cm)):
+        for j in range(len(cm)):
+            if cm[i, j]:
+                ax.text(j, i, f"{cm[i, j]}\n{shares[i, j]:.0%}", ha="center", va="center",
+                        fontsize=7, color="white" if shares[i, j] > 0.5 else "black")
+    ax.set_xticks(range(len(classes)), classes, rotation=45, ha="right")
+    ax.set_yticks(range(len(classes)), classes)
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    ax.set_title(title)
+    fig.colorbar(image, ax=ax, fraction=0.046, label="share of the true class")
+    return _save(fig, path)
+
+
+def _scatter(points: np.ndarray, y: np.ndarray, path: str | Path, title: str, classes) -> Path:
+    fig, ax = plt.subplots(figsize=(6, 5))
+    colours = plt.get_cmap("tab10")
+    for i, name in enumerate(classes):
+        mine = y == i
+        if mine.any():
+            ax.scatter(points[mine, 0], points[mine, 1], s=6, alpha=0.7, color=colours(i), label=name)
+    ax.legend(markerscale=2, fontsize=7)
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _subsample(X: np.ndarray, y: np.ndarray, limit: int, seed: int):
+    flat = np.asarray(X, float).reshape(len(X), -1)
+    if len(flat) > limit:
+        idx = np.sort(np.random.default_rng(seed).choice(len(flat), limit, replace=False))
+        return flat[idx], np.asarray(y)[idx]
+    return flat, np.asarray(y)
+
+
+def plot_pca(X: np.ndarray, y: np.ndarray, path: str | Path, title: str = "PCA",
+             classes=CLASSES, max_points: int = 5000, seed: int = 0) -> Path:
+    """First two principal components of the windows, coloured by class."""
+    flat, y = _subsample(X, y, max_points, seed)
+    return _scatter(PCA(n_components=2, random_state=seed).fit_transform(flat), y, path, title, classes)
+
+
+def plot_tsne(X: np.ndarray, y: np.ndarray, path: str | Path, title: str = "t-SNE",
+              classes=CLASSES, max_points: int = 2000, seed: int = 0, threads: int = 1) -> Path:
+    """2-D t-SNE of at most `max_points` windows (seeded subsample), coloured by class.
+
+    OpenMP threads are capped (`threads`): on a loaded 2-core machine the Barnes-Hut threads spin, and
+    30 points took 32 s instead of 0.1 s; 2000 windows of 500 take about 17 s on one thread.
+    """
+    flat, y = _subsample(X, y, max_points, seed)
+    perplexity = min(30.0, max(2.0, (len(flat) - 1) / 3))
+    with threadpool_limits(threads, user_api="openmp"):
+        points = TSNE(n_components=2, perplexity=perplexity, init="pca",
+                      random_state=seed).fit_transform(flat)
+    return _scatter(points, y, path, title, classes)

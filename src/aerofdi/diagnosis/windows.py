@@ -1,0 +1,267 @@
+"""Residual windows with one label each: the classifiers' samples.
+
+Labelling rule, per sensor and per recording (only that sensor's label column counts, so a window of a
+healthy sensor in a recording where another sensor is faulty is `normal`):
+- a fault window lies wholly inside one fault interval of the sensor (one run of one label);
+- a `normal` window lies wholly outside every fault of the sensor;
+- a window that straddles a boundary is excluded (left to the streaming evaluation);
+- a `drift` window is kept only once the drift is measurable: its deviation, averaged over the `drift_probe`
+  samples at the window's start, exceeds `drift_k` x the sensor's healthy residual spread (the standard
+  deviation of the residual over healthy training windows). Below that it is excluded, not called normal.
+- a window with a non-finite residual sample is excluded.
+Fault windows are taken every `stride` samples, normal windows every `normal_stride`, both from each
+recording's first sample.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from numpy.lib.stride_tricks import sliding_window_view
+
+from aerofdi.channels import (
+    CLASSES,
+    NORMAL,
+    SENSORS,
+    fault_column,
+    physics_column,
+    true_column,
+)
+from aerofdi.diagnosis.params import ResidualParams
+
+CLASS_INDEX = {name: i for i, name in enumerate(CLASSES)}
+DRIFT = "drift"
+
+
+def residual_column(sensor: str) -> str:
+    """Name of the column that carries `sensor`'s residual (measured - predicted, normalised units)."""
+    return f"residual_{sensor}"
+
+
+@dataclass
+class Windows:
+    """Labelled windows of one sensor: X (n, 1, L) float32, y (n,) class index, one table row per window."""
+
+    X: np.ndarray
+    y: np.ndarray
+    table: pd.DataFrame  # recording, start (sample within the recording), time (of the start), label
+    excluded: dict[str, int] = field(default_factory=dict)  # straddling, drift_unmeasurable, nonfinite
+
+
+def residual_frame(
+    measured: pd.DataFrame, predicted: pd.DataFrame, sensors=SENSORS,
+    predicted_column: Callable[[str], str] = physics_column,
+) -> pd.DataFrame:
+    """Residual frame (row-aligned inputs, same normalised units): residual_*, labels, readings and truth."""
+    if len(measured) != len(predicted) or not (
+        measured["recording"].to_numpy() == predicted["recording"].to_numpy()).all():
+        raise ValueError("measured and predicted frames are not row-aligned by recording")
+    out = measured[["recording", "time"]].copy()
+    for s in sensors:
+        out[residual_column(s)] = measured[s].to_numpy() - predicted[predicted_column(s)].to_numpy()
+    kept = [c for s in sensors for c in (fault_column(s), s, true_column(s)) if c in measured.columns]
+    return pd.concat([out, measured[kept]], axis=1)
+
+
+def injected_deviation(frame: pd.DataFrame, sensor: str) -> np.ndarray | None:
+    """The deviation a fault added to the reading (reading - truth), where the frame carries the truth."""
+    if sensor in frame.columns and true_column(sensor) in frame.columns:
+        return frame[sensor].to_numpy(float) - frame[true_column(sensor)].to_numpy(float)
+    return None
+
+
+def _runs(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Run id of each sample and the first sample of each run (a run: consecutive equal labels)."""
+    change = np.r_[False, labels[1:] != labels[:-1]]
+    run_id = np.cumsum(change)
+    return run_id, np.flatnonzero(np.r_[True, change[1:]])
+
+
+def _mean_ahead(values: np.ndarray, run_id: np.ndarray, probe: int) -> np.ndarray:
+    """Mean of `values` over the `probe` samples from each sample on, truncated at the end of its run."""
+    n = len(values)
+    csum = np.r_[0.0, np.cumsum(values)]
+    last = np.r_[np.flatnonzero(run_id[1:] != run_id[:-1]), n - 1][run_id]  # last sample of each run
+    end = np.minimum(np.arange(n) + probe, last + 1)
+    return (csum[end] - csum[np.arange(n)]) / (end - np.arange(n))
+
+
+def drift_deviation(
+    residual: np.ndarray, labels: np.ndarray, deviation: np.ndarray | None = None, probe: int = 20
+) -> np.ndarray:
+    """Per sample of a drift interval, the drift's deviation measured over the `probe` samples from it.
+
+    With the injected deviation known (reading - truth, the residual's units) it is |mean(deviation)|:
+    averaging removes the sensor noise. Without it, the residual's level change since the onset:
+    |mean(residual ahead) - mean(residual over the `probe` samples before the onset)| (0 when the
+    recording starts in the drift). NaN outside drift intervals.
+    """
+    residual = np.asarray(residual, float)
+    labels = np.asarray(labels)
+    out = np.full(len(labels), np.nan)
+    drift = labels == DRIFT
+    if not drift.any():
+        return out
+    run_id, run_start = _runs(labels)
+    if deviation is not None:
+        out[drift] = np.abs(_mean_ahead(np.asarray(deviation, float), run_id, probe))[drift]
+        return out
+    ahead = _mean_ahead(residual, run_id, probe)
+    onset = run_start[run_id]
+    before = np.zeros(len(labels))
+    for start in np.unique(onset[drift]):
+        if start > 0:
+            before[onset == start] = residual[max(0, start - probe):start].mean()
+    out[drift] = np.abs(ahead - before)[drift]
+    return out
+
+
+def drift_measurable(
+    residual: np.ndarray, labels: np.ndarray, spread: float, params: ResidualParams,
+    deviation: np.ndarray | None = None,
+) -> np.ndarray:
+    """The drift rule per sample: a drift window starting there counts if its deviation > k x spread."""
+    dev = drift_deviation(residual, labels, deviation, params.drift_probe)
+    return np.nan_to_num(dev, nan=-np.inf) > params.drift_k * spread
+
+
+def label_windows(
+    labels: np.ndarray, window: int, stride: int, normal_stride: int,
+    measurable: np.ndarray | None = None, finite: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+    """Window starts and labels of one recording's label sequence, by the module's rule.
+
+    Args:
+        measurable: per sample, whether a drift window starting there is measurable (default: all).
+        finite: per sample, whether the residual is finite (default: all).
+    """
+    labels = np.asarray(labels)
+    n = len(labels)
+    excluded = {"straddling": 0, "drift_unmeasurable": 0, "nonfinite": 0}
+    if n < window:
+        return np.empty(0, int), np.empty(0, object), excluded
+    run_id, _ = _runs(labels)
+    bad = np.r_[0, np.cumsum(~finite)] if finite is not None else None
+
+    def pure(starts: np.ndarray) -> np.ndarray:
+        return run_id[starts] == run_id[starts + window - 1]
+
+    def clean(starts: np.ndarray) -> np.ndarray:
+        return np.ones(len(starts), bool) if bad is None else bad[starts + window] == bad[starts]
+
+    grid = np.arange(0, n - window + 1, stride)
+    fault = grid[labels[grid] != NORMAL]
+    excluded["straddling"] = int((~pure(grid)).sum())
+    fault = fault[pure(fault)]
+    if measurable is not None:
+        low = (labels[fault] == DRIFT) & ~np.asarray(measurable)[fault]
+        excluded["drift_unmeasurable"] = int(low.sum())
+        fault = fault[~low]
+    normal = np.arange(0, n - window + 1, normal_stride)
+    normal = normal[(labels[normal] == NORMAL) & pure(normal)]
+    starts = np.sort(np.r_[fault, normal])
+    ok = clean(starts)
+    excluded["nonfinite"] = int((~ok).sum())
+    starts = starts[ok]
+    return starts, labels[starts], excluded
+
+
+def _recordings(frame: pd.DataFrame) -> list[np.ndarray]:
+    """Row positions of each recording, in order of first appearance."""
+    return list(frame.groupby("recording", sort=False).indices.values())
+
+
+def healthy_spread(frame: pd.DataFrame, sensor: str, params: ResidualParams) -> float:
+    """Standard deviation of the sensor's residual over the samples of its healthy (normal) windows."""
+    residual = frame[residual_column(sensor)].to_numpy(float)
+    labels = frame[fault_column(sensor)].to_numpy()
+    parts = []
+    for rows in _recordings(frame):
+        r = residual[rows]
+        starts, names, _ = label_windows(labels[rows], params.window, params.normal_stride,
+                                         params.normal_stride, finite=np.isfinite(r))
+        covered = np.zeros(len(rows), bool)
+        for s in starts[names == NORMAL]:
+            covered[s:s + params.window] = True
+        parts.append(r[covered])
+    samples = np.concatenate(parts) if parts else np.empty(0)
+    if samples.size < 2:
+        raise ValueError(f"{sensor}: no healthy windows to measure the residual spread on")
+    return float(samples.std())
+
+
+def sensor_windows(
+    frame: pd.DataFrame, sensor: str, params: ResidualParams, spread: float | None = None
+) -> Windows:
+    """Labelled residual windows of one sensor over every recording of a residual frame.
+
+    `spread` is the healthy training spread (`healthy_spread` on the training split); without it,
+    drift windows are not checked for measurability. The injected deviation is read from the frame's
+    reading and truth columns where present, else estimated from the residual (see `drift_deviation`).
+    """
+    residual = frame[residual_column(sensor)].to_numpy(float)
+    labels = frame[fault_column(sensor)].to_numpy().astype(object)
+    unknown = set(np.unique(labels)) - set(CLASSES)
+    if unknown:
+        raise ValueError(f"{fault_column(sensor)}: unknown labels {sorted(unknown)}")
+    deviation = injected_deviation(frame, sensor)
+    times = frame["time"].to_numpy(float)
+    recordings = frame["recording"].to_numpy()
+    X, rows_out, excluded = [], [], {"straddling": 0, "drift_unmeasurable": 0, "nonfinite": 0}
+    for rows in _recordings(frame):
+        r, lab = residual[rows], labels[rows]
+        measurable = None if spread is None else drift_measurable(
+            r, lab, spread, params, None if deviation is None else deviation[rows])
+        starts, names, dropped = label_windows(lab, params.window, params.stride,
+                                               params.normal_stride, measurable, np.isfinite(r))
+        for key, count in dropped.items():
+            excluded[key] += count
+        if len(starts):
+            X.append(sliding_window_view(r, params.window)[starts])
+            rows_out.append(pd.DataFrame({
+                "recording": recordings[rows[0]], "start": starts, "time": times[rows][starts],
+                "label": names,
+            }))
+    if not X:
+        return Windows(np.empty((0, 1, params.window), np.float32), np.empty(0, np.int64),
+                       pd.DataFrame(columns=["recording", "start", "time", "label"]), excluded)
+    table = pd.concat(rows_out, ignore_index=True)
+    y = table["label"].map(CLASS_INDEX).to_numpy(np.int64)
+    return Windows(np.concatenate(X)[:, None, :].astype(np.float32), y, table, excluded)
+
+
+def stream_windows(frame: pd.DataFrame, sensor: str, window: int, stride: int) -> tuple[np.ndarray, pd.DataFrame]:
+    """Every window on the stride grid, unlabelled and unfiltered (non-finite windows aside): for streaming."""
+    residual = frame[residual_column(sensor)].to_numpy(float)
+    X, tables = [], []
+    for rows in _recordings(frame):
+        r = residual[rows]
+        if len(r) < window:
+            continue
+        starts = np.arange(0, len(r) - window + 1, stride)
+        bad = np.r_[0, np.cumsum(~np.isfinite(r))]
+        starts = starts[bad[starts + window] == bad[starts]]
+        X.append(sliding_window_view(r, window)[starts])
+        tables.append(pd.DataFrame({"recording": frame["recording"].iat[rows[0]], "start": starts,
+                                    "time": frame["time"].to_numpy(float)[rows][starts]}))
+    if not X:
+        return np.empty((0, 1, window), np.float32), pd.DataFrame(columns=["recording", "start", "time"])
+    return np.concatenate(X)[:, None, :].astype(np.float32), pd.concat(tables, ignore_index=True)
+
+
+def class_counts(y: np.ndarray) -> dict[str, int]:
+    """Windows per class, in CLASSES order (absent classes count 0)."""
+    counts = np.bincount(np.asarray(y, int), minlength=len(CLASSES))
+    return {name: int(c) for name, c in zip(CLASSES, counts)}
+
+
+def class_balance(windows: Mapping[tuple[str, str], Windows]) -> pd.DataFrame:
+    """Class balance per (sensor, split): window counts per class plus the excluded counts."""
+    rows = []
+    for (sensor, split), w in windows.items():
+        rows.append({"sensor": sensor, "split": split, **class_counts(w.y), "total": len(w.y),
+                     **{f"excluded_{k}": v for k, v in w.excluded.items()}})
+    return pd.DataFrame(rows)

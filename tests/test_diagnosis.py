@@ -1,0 +1,365 @@
+"""Residual windows, injected labels, the per-sensor classifiers, Eq. 18 and fault reconstruction."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+import yaml
+
+from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, true_column
+from aerofdi.diagnosis.cnn import (
+    LeNet1d,
+    ModelFileError,
+    class_weights,
+    load_cnn,
+    predict_cnn,
+    save_cnn,
+    train_cnn,
+    weighted_cross_entropy,
+)
+from aerofdi.diagnosis.injection import inject_faults
+from aerofdi.diagnosis.metrics import (
+    balanced_accuracy,
+    confusion_matrix,
+    macro_averages,
+    main_confusions,
+    metrics_dict,
+    per_class,
+    row_normalised,
+    total_accuracy,
+)
+from aerofdi.diagnosis.params import ClassifierParams, ResidualParams
+from aerofdi.diagnosis.plots import plot_confusion, plot_pca, plot_tsne
+from aerofdi.diagnosis.reconstruction import (
+    fault_intervals,
+    reconstruction_rmse,
+    sample_decisions,
+)
+from aerofdi.diagnosis.svm import fit_svm, load_svm, predict_svm, save_svm
+from aerofdi.diagnosis.windows import (
+    class_balance,
+    drift_deviation,
+    healthy_spread,
+    residual_column,
+    sensor_windows,
+    stream_windows,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+IDX = {name: i for i, name in enumerate(CLASSES)}
+
+
+def residual_frame(labels: dict[str, list[tuple[int, int, str]]], n: int = 100,
+                   recording: str = "rig-0001") -> pd.DataFrame:
+    """One recording: residual_N1 = sample index (so a window's first value is its start), labels by run."""
+    frame = pd.DataFrame({"recording": recording, "time": np.arange(n) / 40.0,
+                          residual_column("N1"): np.arange(n, dtype=float)})
+    for sensor in SENSORS:
+        column = np.full(n, NORMAL, dtype=object)
+        for a, b, kind in labels.get(sensor, []):
+            column[a:b] = kind
+        frame[fault_column(sensor)] = column
+    return frame
+
+
+# --- windows -------------------------------------------------------------------------------------
+
+def small(**overrides) -> ResidualParams:
+    """Window params scaled to the tiny frames (the probe must fit the window)."""
+    return ResidualParams(**{"drift_probe": 1, **overrides})
+
+
+def test_windows_lie_wholly_inside_one_interval_and_straddlers_are_excluded():
+    frame = residual_frame({"N1": [(40, 70, "bias")]})
+    params = small(window=10, stride=5, normal_stride=5)
+    w = sensor_windows(frame, "N1", params)
+    expected = [*range(0, 31, 5), *range(40, 61, 5), *range(70, 91, 5)]
+    assert w.table["start"].tolist() == expected
+    assert w.table["label"].tolist() == ["normal"] * 7 + ["bias"] * 5 + ["normal"] * 5
+    assert w.y.tolist() == [IDX["normal"]] * 7 + [IDX["bias"]] * 5 + [IDX["normal"]] * 5
+    assert w.X.shape == (17, 1, 10) and w.X.dtype == np.float32
+    assert w.X[:, 0, 0].tolist() == expected  # each window starts at its own sample
+    assert w.table["time"].tolist() == [s / 40.0 for s in expected]
+    assert w.excluded["straddling"] == 2  # starts 35 and 65 cross a boundary
+    X, table = stream_windows(frame, "N1", window=10, stride=5)  # streaming keeps the straddlers
+    assert table["start"].tolist() == list(range(0, 91, 5)) and X[:, 0, 0].tolist() == list(range(0, 91, 5))
+
+
+def test_normal_windows_use_their_own_stride():
+    frame = residual_frame({"N1": [(40, 70, "spike")]})
+    w = sensor_windows(frame, "N1", small(window=10, stride=5, normal_stride=30))
+    assert w.table.loc[w.table["label"] == "normal", "start"].tolist() == [0, 30, 90]
+
+
+def drift_frame(with_truth: bool) -> pd.DataFrame:
+    """A drift on 20..119 whose deviation ramps 0.05 per sample; healthy residual 0 before it."""
+    n = 120
+    frame = residual_frame({"N1": [(20, n, "drift")]}, n=n)
+    deviation = np.where(np.arange(n) >= 20, 0.05 * (np.arange(n) - 20), 0.0)
+    frame[residual_column("N1")] = deviation
+    if with_truth:
+        frame[true_column("N1")] = 1.0
+        frame["N1"] = 1.0 + deviation
+    return frame
+
+
+@pytest.mark.parametrize("with_truth", [True, False])
+def test_drift_window_below_the_measurable_threshold_is_excluded_not_normal(with_truth):
+    params = small(window=10, stride=10, normal_stride=10, drift_k=2.0, drift_probe=1)
+    w = sensor_windows(drift_frame(with_truth), "N1", params, spread=0.5)
+    # deviation at start s is 0.05 (s - 20): above 2 x 0.5 from s = 50 on; 20, 30, 40 are dropped
+    drift = w.table[w.table["label"] == "drift"]
+    assert drift["start"].tolist() == list(range(50, 111, 10))
+    assert w.table.loc[w.table["label"] == "normal", "start"].tolist() == [0, 10]
+    assert w.excluded["drift_unmeasurable"] == 3
+
+
+def test_drift_deviation_averages_the_probe_and_is_nan_outside_drifts():
+    frame = drift_frame(with_truth=False)
+    dev = drift_deviation(frame[residual_column("N1")], frame[fault_column("N1")], probe=4)
+    assert np.isnan(dev[:20]).all()
+    assert dev[20] == pytest.approx(0.05 * 1.5)  # mean of 0, .05, .10, .15
+    assert dev[119] == pytest.approx(0.05 * 99)  # truncated at the interval's end
+
+
+def test_windows_of_a_recording_with_another_sensor_faulty_are_normal():
+    frame = residual_frame({"N2": [(10, 90, "bias")], "P6": [(0, 100, "short_circuit")]})
+    w = sensor_windows(frame, "N1", small(window=10, stride=10, normal_stride=10))
+    assert set(w.table["label"]) == {"normal"} and len(w.y) == 10
+
+
+def test_healthy_spread_uses_only_normal_windows_and_balance_counts_classes():
+    frame = residual_frame({"N1": [(50, 100, "bias")]})
+    frame[residual_column("N1")] = np.r_[np.tile([-1.0, 1.0], 25), np.full(50, 40.0)]
+    params = small(window=10, stride=10, normal_stride=10)
+    assert healthy_spread(frame, "N1", params) == pytest.approx(1.0)
+    balance = class_balance({("N1", "train"): sensor_windows(frame, "N1", params)})
+    row = balance.iloc[0]
+    assert (row["normal"], row["bias"], row["drift"], row["total"]) == (5, 5, 0, 10)
+
+
+def test_window_with_a_missing_residual_is_excluded():
+    frame = residual_frame({})
+    frame.loc[3, residual_column("N1")] = np.nan
+    w = sensor_windows(frame, "N1", small(window=10, stride=10, normal_stride=10))
+    assert w.table["start"].tolist() == list(range(10, 91, 10)) and w.excluded["nonfinite"] == 1
+
+
+# --- injection -----------------------------------------------------------------------------------
+
+NOMINAL = {"N1": 8000.0, "N2": 12500.0, "P31": 1400.0, "P6": 210.0, "T25": 370.0, "PH": 200.0}
+
+
+def unlabeled_rig(recordings: int = 3, seconds: float = 60.0) -> pd.DataFrame:
+    parts = []
+    rng = np.random.default_rng(0)
+    for r in range(recordings):
+        n = int(seconds * 40)
+        part = pd.DataFrame({"recording": f"rig-{r:04d}", "time": np.arange(n) / 40.0})
+        for s, v in NOMINAL.items():
+            part[s] = v * (1 + 0.001 * rng.standard_normal(n))
+        part[[fault_column(s) for s in SENSORS]] = NORMAL
+        parts.append(part)
+    return pd.concat(parts, ignore_index=True)
+
+
+def test_injected_labels_match_the_injectors_intervals(params):
+    frame = unlabeled_rig()
+    out, events = inject_faults(frame, SENSORS, params.faults, params.contract,
+                                np.random.default_rng(3), per_recording=2, warmup_s=5.0)
+    assert len(events) == 6  # one round of the deck: every sensor and every fault type once
+    assert events["kind"].nunique() == 6 and events["sensor"].nunique() == 6
+    expected = pd.DataFrame(NORMAL, index=out.index, columns=[fault_column(s) for s in SENSORS])
+    for e in events.itertuples():
+        time = out["time"]
+        inside = (out["recording"] == e.recording) & (time >= e.onset_s) & (time < e.onset_s + e.duration_s)
+        assert e.onset_s >= 5.0
+        expected.loc[inside, fault_column(e.sensor)] = e.kind
+        if e.kind == "short_circuit":
+            assert (out.loc[inside, e.sensor] == params.contract.sensor_range[e.sensor].min).all()
+    pd.testing.assert_frame_equal(out[expected.columns], expected)
+    healthy = (expected == NORMAL).to_numpy()
+    assert np.array_equal(out[list(SENSORS)].to_numpy()[healthy], frame[list(SENSORS)].to_numpy()[healthy])
+    assert np.array_equal(out[[true_column(s) for s in SENSORS]].to_numpy(), frame[list(SENSORS)].to_numpy())
+
+
+def test_injection_is_seeded_and_refuses_labelled_recordings(params):
+    frame = unlabeled_rig(recordings=2)
+    a = inject_faults(frame, ["N1"], params.faults, params.contract, np.random.default_rng(1))[1]
+    b = inject_faults(frame, ["N1"], params.faults, params.contract, np.random.default_rng(1))[1]
+    pd.testing.assert_frame_equal(a, b)
+    frame.loc[5, fault_column("P6")] = "bias"
+    with pytest.raises(ValueError, match="already carries fault labels"):
+        inject_faults(frame, ["N1"], params.faults, params.contract, np.random.default_rng(1))
+
+
+# --- the weighted loss ---------------------------------------------------------------------------
+
+def test_class_weights_are_inverse_frequency_and_a_rare_error_costs_more():
+    y = np.r_[np.full(90, IDX["normal"]), np.full(10, IDX["bias"])]
+    w = class_weights(y)
+    assert w[IDX["normal"]] == pytest.approx(100 / (2 * 90))
+    assert w[IDX["bias"]] == pytest.approx(100 / (2 * 10))
+    assert w[[IDX["spike"], IDX["drift"]]].tolist() == [0.0, 0.0]  # absent from training
+    weights = torch.tensor(w, dtype=torch.float32)
+    logits = torch.zeros(1, len(CLASSES))
+    logits_rare_wrong = logits.clone()
+    logits_rare_wrong[0, IDX["normal"]] = 3.0  # a bias window called normal
+    logits_common_wrong = logits.clone()
+    logits_common_wrong[0, IDX["bias"]] = 3.0  # a normal window called bias
+    rare = weighted_cross_entropy(logits_rare_wrong, torch.tensor([IDX["bias"]]), weights)
+    common = weighted_cross_entropy(logits_common_wrong, torch.tensor([IDX["normal"]]), weights)
+    assert rare > common
+    assert float(rare / common) == pytest.approx(9.0)
+    # Eq. 16: mean over the windows of -w_i ln y_ni
+    both = weighted_cross_entropy(torch.cat([logits_rare_wrong, logits_common_wrong]),
+                                  torch.tensor([IDX["bias"], IDX["normal"]]), weights)
+    assert float(both) == pytest.approx(float(rare + common) / 2)
+
+
+# --- metrics -------------------------------------------------------------------------------------
+
+CM = np.array([[5, 1, 0],
+               [2, 6, 2],
+               [0, 0, 4]])
+
+
+def test_per_class_metrics_match_a_hand_computed_confusion_matrix():
+    table = per_class(CM, classes=["a", "b", "c"])
+    assert table["precision"].tolist() == pytest.approx([5 / 7, 6 / 7, 4 / 6])
+    assert table["recall"].tolist() == pytest.approx([5 / 6, 6 / 10, 4 / 4])
+    assert table["f1"].tolist() == pytest.approx([10 / 13, 12 / 17, 8 / 10])
+    assert table["accuracy"].tolist() == pytest.approx([17 / 20, 15 / 20, 18 / 20])
+    assert table["specificity"].tolist() == pytest.approx([12 / 14, 9 / 10, 14 / 16])
+    assert table["support"].tolist() == [6, 10, 4]
+
+
+def test_summary_metrics_match_hand_computed_values():
+    assert total_accuracy(CM) == pytest.approx(15 / 20)
+    assert balanced_accuracy(CM) == pytest.approx((5 / 6 + 0.6 + 1.0) / 3)
+    macro = macro_averages(CM)
+    assert macro["macro_precision"] == pytest.approx((5 / 7 + 6 / 7 + 4 / 6) / 3)
+    assert macro["macro_f1"] == pytest.approx((10 / 13 + 12 / 17 + 0.8) / 3)
+    assert row_normalised(CM)[1].tolist() == pytest.approx([0.2, 0.6, 0.2])
+    assert main_confusions(CM, top=2, classes="abc") == [("b", "a", 2), ("b", "c", 2)]
+
+
+def test_a_class_absent_from_the_truth_is_left_out_of_the_balanced_accuracy():
+    cm = np.array([[3, 1, 1], [0, 4, 0], [0, 0, 0]])
+    assert balanced_accuracy(cm) == pytest.approx((0.6 + 1.0) / 2)
+    table = per_class(cm, classes="abc")
+    assert np.isnan(table.loc["c", "recall"]) and table.loc["c", "precision"] == 0.0
+
+
+def test_confusion_matrix_counts_truth_by_row_and_names_metrics_flat(tmp_path):
+    cm = confusion_matrix([0, 0, 1, 6, 6], [0, 1, 1, 6, 0])
+    assert cm.shape == (7, 7) and cm[0, 0] == 1 and cm[0, 1] == 1 and cm[6, 0] == 1 and cm.sum() == 5
+    flat = metrics_dict(cm, "cnn_N1/test")
+    assert flat["cnn_N1/test/total_accuracy"] == pytest.approx(3 / 5)
+    assert flat["cnn_N1/test/recall_normal"] == pytest.approx(0.5)
+    assert plot_confusion(cm, tmp_path / "cm.png", "N1").stat().st_size > 1000
+
+
+def test_pca_and_tsne_maps_are_written(tmp_path):
+    rng = np.random.default_rng(0)
+    X = rng.standard_normal((40, 1, 20)) + np.repeat([0, 3], 20)[:, None, None]
+    y = np.repeat([IDX["bias"], IDX["normal"]], 20)
+    assert plot_pca(X, y, tmp_path / "pca.png").is_file()
+    assert plot_tsne(X, y, tmp_path / "tsne.png", max_points=30).is_file()
+
+
+# --- the classifiers -----------------------------------------------------------------------------
+
+def tiny_windows(n_per_class: int = 16, length: int = 64, seed: int = 0):
+    """Normal windows around 0 and bias windows around 1."""
+    rng = np.random.default_rng(seed)
+    X = 0.1 * rng.standard_normal((2 * n_per_class, 1, length)).astype(np.float32)
+    X[n_per_class:] += 1.0
+    y = np.repeat([IDX["normal"], IDX["bias"]], n_per_class)
+    return X, y
+
+
+def test_cnn_trains_one_fast_dev_run_step_and_saves(tmp_path):
+    X, y = tiny_windows()
+    net, history = train_cnn(X, y, X, y, ClassifierParams(batch_size=8), tmp_path, fast_dev_run=True)
+    assert history["steps"] == 1 and len(history["checks"]) == 1
+    assert (tmp_path / "cnn.pt").is_file() and (tmp_path / "history.json").is_file()
+    classes, probs = predict_cnn(net, X)
+    assert classes.shape == (len(X),) and probs.shape == (len(X), len(CLASSES))
+
+
+def test_cnn_training_is_deterministic_for_a_seed(tmp_path):
+    X, y = tiny_windows()
+    params = ClassifierParams(batch_size=8, max_steps=4, val_every=2, cnn={"scaling": "window"})
+    a, _ = train_cnn(X, y, X, y, params, tmp_path / "a")
+    b, _ = train_cnn(X, y, X, y, params, tmp_path / "b")
+    for key, value in a.state_dict().items():
+        assert torch.equal(value, b.state_dict()[key]), key
+
+
+def test_cnn_save_load_round_trip_and_corrupt_files_are_named(tmp_path):
+    net = LeNet1d(window=64, scaling="window")
+    save_cnn(net, tmp_path)
+    X, _ = tiny_windows()
+    assert np.array_equal(predict_cnn(load_cnn(tmp_path), X)[1], predict_cnn(net, X)[1])
+    (tmp_path / "cnn.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ModelFileError, match=r"cnn\.pt: not a readable CNN state_dict"):
+        load_cnn(tmp_path)
+    save_cnn(net, tmp_path)
+    (tmp_path / "cnn.json").write_text("{broken")
+    with pytest.raises(ModelFileError, match=r"cnn\.json"):
+        load_cnn(tmp_path)
+
+
+def test_svm_fits_predicts_and_round_trips(tmp_path):
+    X, y = tiny_windows()
+    params = ClassifierParams(svm={"downsample": 4}).svm
+    model = fit_svm(X, y, params)
+    assert (predict_svm(model, X) == y).all()
+    save_svm(model, tmp_path / "svm.joblib")
+    assert (predict_svm(load_svm(tmp_path / "svm.joblib"), X) == y).all()
+    (tmp_path / "bad.joblib").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="bad.joblib"):
+        load_svm(tmp_path / "bad.joblib")
+
+
+# --- decisions and reconstruction ----------------------------------------------------------------
+
+def test_window_decisions_become_sample_intervals():
+    table = pd.DataFrame({"recording": "r", "start": [0, 10, 20, 30]})
+    predicted = np.array([IDX["normal"], IDX["bias"], IDX["bias"], IDX["normal"]])
+    decisions = sample_decisions(table, predicted, window=10, lengths={"r": 45})
+    cls, share = decisions["r"]
+    assert (cls[40:] == -1).all() and (share[10:30] == 1.0).all()
+    intervals = fault_intervals(decisions)
+    assert intervals[["kind", "start", "end"]].values.tolist() == [["bias", 10, 30]]
+
+
+def test_reconstruction_replaces_diagnosed_samples_with_the_prediction():
+    truth = np.zeros(10)
+    measured = truth.copy()
+    measured[3:7] = 2.0  # a bias of 2 on 4 samples
+    predicted = truth + 0.1
+    diagnosed = np.zeros(10, bool)
+    diagnosed[3:7] = True
+    signal, rmse = reconstruction_rmse(measured, predicted, truth, diagnosed)
+    assert signal.tolist() == pytest.approx([0, 0, 0, 0.1, 0.1, 0.1, 0.1, 0, 0, 0])
+    assert rmse == {"rmse_reconstructed": pytest.approx(0.1), "rmse_raw": pytest.approx(2.0), "samples": 4}
+    late = diagnosed.copy()
+    late[3] = False  # the first faulty sample missed: sqrt((4 + 3 x 0.01) / 4)
+    _, missed = reconstruction_rmse(measured, predicted, truth, late, faulty=diagnosed)
+    assert missed["rmse_reconstructed"] == pytest.approx(np.sqrt((4 + 3 * 0.01) / 4))
+
+
+# --- params --------------------------------------------------------------------------------------
+
+def test_example_params_sections_validate_and_misspelt_keys_fail():
+    example = yaml.safe_load((ROOT / "diagnosis_params.example.yaml").read_text())
+    assert ResidualParams.model_validate(example["residuals"]) == ResidualParams()
+    assert ClassifierParams.model_validate(example["classifier"]) == ClassifierParams()
+    with pytest.raises(ValueError, match="strid"):
+        ResidualParams.model_validate({"strid": 10})
