@@ -55,3 +55,69 @@ stages:
     metrics:
       - reports/metrics/physics.json:
           cache: false
+  train_predictor:
+    cmd: python -m aerofdi.stages.train_predictor
+    deps:
+      - data/processed
+      - data/physics
+      - models/scaler.json
+      - models/linear_model.yaml
+      - src/aerofdi/predictor
+      - src/aerofdi/stages/train_predictor.py
+    params:
+      - predictor
+    outs:
+      - models/predictor
+    metrics:
+      - reports/metrics/predictor.json:
+          cache: false
+  residuals:
+    cmd: python -m aerofdi.stages.residuals
+    deps:
+      - data/processed
+      - data/physics
+      - models/scaler.json
+      - models/predictor
+      - src/aerofdi/diagnosis/injection.py
+      - src/aerofdi/diagnosis/windows.py
+      - src/aerofdi/predictor/predict.py
+      - src/aerofdi/stages/residuals.py
+    params:
+      - residuals.injection
+      - faults
+      - contract.sensor_range
+      - predictor.predict
+    outs:
+      - data/residuals
+  classify:
+    foreach: [N1, N2, P31, P6, T25, PH]
+    do:
+      cmd: python -m aerofdi.stages.classify ${item}
+      deps:
+        - data/residuals
+        - src/aerofdi/diagnosis
+        - src/aerofdi/stages/classify.py
+      params:
+        - residuals
+        - classifier
+      outs:
+        - models/cnn/${item}
+        - reports/figures/cnn_${item}_confusion_val.png:
+            cache: false
+        - reports/figures/cnn_${item}_confusion_test.png:
+            cache: false
+        - reports/figures/cnn_${item}_confusion_holdout.png:
+            cache: false
+      metrics:
+        - reports/metrics/cnn_${item}.json:
+            cache: false
+      plots:
+        - reports/plots/cnn_${item}_confusion.csv:
+            cache: false
+            template: confusion
+            x: actual
+            y: predicted
+        - reports/plots/cnn_${item}_training.csv:
+            cache: false
+            x: step
+            y: val/balanced_accuracy

@@ -53,6 +53,27 @@ ingest:
 physics:
   model: virtual             # "virtual" linearises the rig; else the path of an aerofdi-linear-model YAML
   operating_pla: [52.5]      # linearisation point(s) of the virtual rig: mid-range by default
+# The physics-guided predictor (PGNN) and its baselines, one variant at a time.
+predictor:
+  variant: pgnn_lstm         # lstm_data | lstm_hybrid | pgnn_dnn | pgnn_lstm | pgnn_lstm_paper
+  seed: 0
+  steps: 400                 # optimiser steps (the paper's 400 "iterations": one step each)
+  val_every: 50              # steps between validations; the best val/rmse checkpoint is kept
+  network: {hidden: [128, 64], dropout: [0.2, 0.1], fc: 50}     # Table 3
+  optimiser: {lr: 0.005, decay: 0.2, period: 125}              # x0.2 every 125 steps
+  window: {length: 240, stride: 120, burn_in: 40, batch_size: 32, val_batch_size: 256}
+  loss: {w_phy: 0.0, lam: auto}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
+  mono: {levels: 5, span: 0.5, share: 0.25, every: 1, probe_windows: 256}
+  priors:                    # checked against the linear model's steady-state gains before training
+    - {output: N1, input: LM, sign: 1}
+    - {output: P6, input: LM, sign: 1}
+    - {output: T25, input: LM, sign: 1}
+    - {output: P6, input: D8, sign: -1}
+  force_priors: false
+  trainer: {accelerator: cpu, devices: 1, strategy: auto, precision: 32, num_nodes: 1}
+  predict: {chunk: 2000, warmup: 200, batch_chunks: 64}
+
+# Residual windows: the classifiers' samples.
 residuals:
   window: 500                # samples per window (the paper's 1 x 500 input; 12.5 s at 40 Hz)
   stride: 50                 # between fault windows
@@ -85,7 +106,7 @@ classifier:
     accelerator: cpu
     devices: 1
     deterministic: true
-    threads: null            # torch CPU threads; null: torch's default (all cores)
+    threads: 1               # torch CPU threads: the small CNN gains nothing from more, and loses much under load
   svm:
     C: 10.0
     gamma: scale

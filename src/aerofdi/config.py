@@ -10,6 +10,7 @@ from pydantic import Field, model_validator
 
 from aerofdi.channels import FAULT_TYPES, INPUTS, SENSORS
 from aerofdi.diagnosis.params import ClassifierParams, ResidualParams
+from aerofdi.predictor.params import PredictorParams
 from aerofdi.schema import Interval, Strict
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "holdout")
@@ -100,6 +101,7 @@ class Params(Strict):
     contract: ContractParams
     ingest: IngestParams
     physics: PhysicsParams
+    predictor: PredictorParams
     residuals: ResidualParams
     classifier: ClassifierParams
     tracking: TrackingParams

@@ -148,3 +148,21 @@ def input_md5(*paths: Path) -> dict[str, str]:
             digest.update(f.read_bytes())
         out[Path(path).as_posix()] = digest.hexdigest()
     return out
+
+
+def lightning_metrics_callback(prefix: str):
+    """A Lightning callback that logs the trainer's metrics to the active MLflow run at each validation.
+
+    The step is the optimiser step: with windowed training that is the paper's "epoch" (one update).
+    """
+    import lightning as L
+    import mlflow
+
+    class _Log(L.Callback):
+        def on_validation_end(self, trainer, module):
+            if trainer.sanity_checking or not trainer.is_global_zero:
+                return
+            values = {f"{prefix}/{k}": float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
+            mlflow.log_metrics(values, step=trainer.global_step)
+
+    return _Log()

@@ -5,10 +5,10 @@ from __future__ import annotations
 import pandas as pd
 
 from aerofdi import paths
+from aerofdi.atomic import atomic_write_text
 from aerofdi.config import SPLITS
 from aerofdi.ingest import healthy_mask
 from aerofdi.normalise import fit_scaler
-from aerofdi.atomic import atomic_write_text
 from aerofdi.stages import atomic_dir, run
 
 

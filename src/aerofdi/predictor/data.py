@@ -1,0 +1,197 @@
+"""The predictor's data: hybrid inputs per sample (Eq. 7), training windows, and the Lightning DataModule.
+
+Every sample carries the full hybrid feature row `FEATURES` = [phys_N1 .. phys_PH, LM, D8, A1, A2] in
+normalised units; a variant's network reads the columns it needs (`input_columns`), so the monotonicity
+probes perturb one layout whatever the variant.
+
+Faulty samples stay in the windows and are masked out of the supervised loss (weight `healthy`) rather
+than dropped: the inputs are actuator positions and the physics model's response to them, which a sensor
+fault does not corrupt, so the LSTM's state runs on through a fault and every window keeps its length.
+The label-free terms (physics deviation, monotonicity) use every sample (weight `valid`). That matters:
+a fault on a sensor the controller reads (N1, N2) drives the actuators far outside the healthy range,
+where only those terms teach the network anything (on the default profile w_phy 0.1 brought the
+validation RMSE from 0.157 to 0.092, mostly on such samples).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import pandas as pd
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column, physics_column, true_column
+from aerofdi.ingest import healthy_mask
+from aerofdi.normalise import Scaler
+from aerofdi.paths import split_file
+from aerofdi.predictor.params import WindowParams
+
+FEATURES: tuple[str, ...] = tuple(physics_column(s) for s in SENSORS) + INPUTS
+PHYSICS_SLICE = slice(0, len(SENSORS))  # where the physics predictions sit in a feature row
+INPUT_OFFSET = len(SENSORS)  # feature index of INPUTS[0]
+
+
+def input_columns(hybrid: bool) -> list[int]:
+    """Feature indices a network reads: all ten (hybrid) or the four measured inputs."""
+    return list(range(len(FEATURES))) if hybrid else list(range(INPUT_OFFSET, len(FEATURES)))
+
+
+def load_split(data_dir: Path, physics_dir: Path, split: str, scaler: Scaler) -> pd.DataFrame:
+    """A processed split with its physics predictions joined as normalised phys_* columns."""
+    data = pd.read_parquet(split_file(Path(data_dir), split))
+    physics = pd.read_parquet(split_file(Path(physics_dir), split))
+    aligned = len(physics) == len(data) and np.array_equal(
+        physics["recording"].to_numpy(dtype=str), data["recording"].to_numpy(dtype=str)
+    )
+    if not aligned or not np.allclose(physics["time"].to_numpy(), data["time"].to_numpy()):
+        raise ValueError(f"{physics_dir}/{split}: physics predictions are not row-aligned with {data_dir}/{split}")
+    physics = scaler.transform(physics)
+    for s in SENSORS:
+        data[physics_column(s)] = physics[physics_column(s)].to_numpy()
+    return data
+
+
+@dataclass(frozen=True)
+class SplitArrays:
+    """One split as arrays: features (N, 10), readings (N, 6), health, truth (N, 6) or None, bounds (R, 2)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    healthy: np.ndarray  # (N,): every sensor normal
+    normal: np.ndarray  # (N, 6): that sensor normal
+    truth: np.ndarray | None
+    bounds: np.ndarray  # [start, end) of each recording's rows
+    recordings: tuple[str, ...]
+
+
+def recording_bounds(recording: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+    """[start, end) of each run of equal ids; an id in two runs is an error (recordings must be contiguous)."""
+    recording = np.asarray(recording, dtype=str)
+    if recording.size == 0:
+        return np.zeros((0, 2), dtype=np.int64), ()
+    cut = np.flatnonzero(recording[1:] != recording[:-1]) + 1
+    starts = np.concatenate([[0], cut])
+    ids = tuple(recording[starts].tolist())
+    if len(set(ids)) != len(ids):
+        raise ValueError("a recording's rows are not contiguous in the frame")
+    return np.stack([starts, np.append(cut, recording.size)], axis=1).astype(np.int64), ids
+
+
+def split_arrays(frame: pd.DataFrame) -> SplitArrays:
+    """The frame's features, readings, health and truth as float32 arrays."""
+    bounds, ids = recording_bounds(frame["recording"].to_numpy())
+    healthy = healthy_mask(frame)
+    normal = np.stack([frame[fault_column(s)].to_numpy() == NORMAL for s in SENSORS], axis=1)
+    y = np.nan_to_num(frame[list(SENSORS)].to_numpy(dtype=np.float32))
+    truth_cols = [true_column(s) for s in SENSORS]
+    truth = None
+    if all(c in frame for c in truth_cols) and frame[truth_cols].notna().all().all():
+        truth = frame[truth_cols].to_numpy(dtype=np.float32)
+    x = frame[list(FEATURES)].to_numpy(dtype=np.float32)
+    if not np.all(np.isfinite(x)):
+        raise ValueError("non-finite inputs or physics predictions")
+    return SplitArrays(x=x, y=y, healthy=healthy, normal=normal, truth=truth, bounds=bounds, recordings=ids)
+
+
+def window_starts(bounds: np.ndarray, length: int, stride: int, burn_in: int) -> np.ndarray:
+    """(first row, recording start, recording end) of each window.
+
+    A recording's first window starts `burn_in` rows before it, so that its first sample is scored; the
+    last one ends at its end. Rows outside the recording are clipped into it (see `window_rows`).
+    """
+    rows = []
+    for start, end in bounds:
+        first = int(start) - burn_in
+        last = max(first, int(end) - length)
+        firsts = list(range(first, last + 1, stride))
+        if firsts[-1] != last:
+            firsts.append(last)
+        rows += [(s, start, end) for s in firsts]
+    return np.array(rows, dtype=np.int64).reshape(-1, 3)
+
+
+def window_rows(first: int, length: int, start: int, end: int) -> np.ndarray:
+    """Row indices of a window from `first`, clipped into [start, end).
+
+    Before the recording this repeats its first sample: the engine is taken to be steady before the
+    recording starts, as the physics model is (it starts at the equilibrium of the first input).
+    After the end the last sample repeats; a training window gives those rows weight 0.
+    """
+    return np.clip(np.arange(first, first + length), start, end - 1)
+
+
+class WindowDataset(Dataset):
+    """Fixed-length windows of the features with their readings and weights.
+
+    Each item: x (L, 10), y (L, 6), healthy (L,) weight of the supervised loss, valid (L,) weight of the
+    label-free terms, normal (L, 6) weight of each sensor's validation error. A window's first `burn_in`
+    samples have weight 0: the LSTM starts each window from a zero state and has settled by then.
+    """
+
+    def __init__(self, arrays: SplitArrays, length: int, stride: int, burn_in: int):
+        self.x = torch.from_numpy(arrays.x)
+        self.y = torch.from_numpy(arrays.y)
+        self.healthy = torch.from_numpy(arrays.healthy.astype(np.float32))
+        self.normal = torch.from_numpy(arrays.normal.astype(np.float32))
+        self.windows = window_starts(arrays.bounds, length, stride, burn_in)
+        self.length, self.burn_in = length, burn_in
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        first, start, end = (int(v) for v in self.windows[i])
+        rows = torch.from_numpy(window_rows(first, self.length, start, end))
+        position = torch.arange(first, first + self.length)
+        valid = ((position >= start) & (position < end)).float()
+        valid[: self.burn_in] = 0.0
+        return {
+            "x": self.x[rows],
+            "y": self.y[rows],
+            "healthy": self.healthy[rows] * valid,
+            "valid": valid,
+            "normal": self.normal[rows] * valid[:, None],
+        }
+
+
+def probe_batch(arrays: SplitArrays, length: int, burn_in: int, count: int) -> dict[str, torch.Tensor]:
+    """Up to `count` windows spread evenly over a split: the inconsistency metric's probe set."""
+    data = WindowDataset(arrays, length, length - burn_in, burn_in)
+    picks = np.unique(np.linspace(0, len(data) - 1, min(count, len(data))).round().astype(int))
+    items = [data[int(i)] for i in picks]
+    return {k: torch.stack([item[k] for item in items]) for k in items[0]}
+
+
+class PredictorDataModule(L.LightningDataModule):
+    """Training windows (shuffled, with stride) and validation windows (each sample scored once) of two frames."""
+
+    def __init__(self, train: pd.DataFrame, val: pd.DataFrame, window: WindowParams):
+        super().__init__()
+        self.window = window
+        self.train_arrays, self.val_arrays = split_arrays(train), split_arrays(val)
+        if not self.train_arrays.healthy.any():
+            raise ValueError("the training split has no sample with every sensor normal")
+        if not len(self.val_arrays.x):
+            raise ValueError("the validation split is empty: the checkpoint kept is chosen on it")
+
+    @classmethod
+    def from_dirs(
+        cls, data_dir: Path, physics_dir: Path, scaler: Scaler, window: WindowParams
+    ) -> "PredictorDataModule":
+        return cls(*(load_split(data_dir, physics_dir, s, scaler) for s in ("train", "val")), window)
+
+    def setup(self, stage: str | None = None) -> None:
+        w = self.window
+        self.train_set = WindowDataset(self.train_arrays, w.length, w.stride, w.burn_in)
+        self.val_set = WindowDataset(self.val_arrays, w.length, w.length - w.burn_in, w.burn_in)
+
+    def train_dataloader(self) -> DataLoader:
+        # In memory and a slice per item: worker processes would cost more than they save on 2 cores.
+        return DataLoader(self.train_set, batch_size=self.window.batch_size, shuffle=True, num_workers=0)
+
+    def val_dataloader(self) -> DataLoader:
+        return DataLoader(self.val_set, batch_size=self.window.val_batch_size, shuffle=False, num_workers=0)

@@ -1,0 +1,203 @@
+"""The physics-guided loss (Eq. 8-14): supervised MSE, physics deviation, and the monotonicity penalty R_mono.
+
+R_mono probes the network at `n_d` levels of one input around its measured value. The physics
+predictions in the hybrid input move with the level by the linear model's steady-state gain: for a
+perturbation held over the whole recording from an equilibrium start this is exact for a linear model,
+dy_phy = G[:, input] * delta. A violation is the ReLU of the wrong-signed slope between adjacent levels,
+in normalised output per normalised input, so it does not depend on how many levels span the range.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from aerofdi.channels import INPUTS, SAMPLE_RATE_HZ, SENSORS
+from aerofdi.normalise import Scaler
+from aerofdi.physics.linear_model import LinearEngineModel, discretise, steady_state_gain
+from aerofdi.predictor.data import INPUT_OFFSET, PHYSICS_SLICE
+
+PriorLike = tuple[str, str, int]  # (output, input, sign): a Prior or its fields
+
+
+class PriorError(ValueError):
+    """A prior contradicts the physics model's steady-state gain."""
+
+
+def _fields(prior) -> PriorLike:
+    return (prior.output, prior.input, prior.sign) if hasattr(prior, "output") else tuple(prior)
+
+
+def _name(prior) -> str:
+    o, i, sign = _fields(prior)
+    return f"{o} {'does not decrease' if sign > 0 else 'does not increase'} as {i} increases"
+
+
+# ---------------------------------------------------------------- gains of the physics model
+
+
+@dataclass(frozen=True)
+class GainTable:
+    """Steady-state gains per operating point in normalised units, (P, 6, 4), and how they are blended."""
+
+    gains: np.ndarray
+    schedule_input: int | None = None  # index in INPUTS of the scheduling input, if any
+    schedule: tuple[float, ...] = ()  # its normalised value at each point
+
+    def to_dict(self) -> dict:
+        return {"gains": self.gains.tolist(), "schedule_input": self.schedule_input, "schedule": list(self.schedule)}
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> "GainTable":
+        return cls(np.asarray(raw["gains"], dtype=float), raw["schedule_input"], tuple(raw["schedule"]))
+
+
+def gain_table(model: LinearEngineModel, scaler: Scaler, dt: float = 1.0 / SAMPLE_RATE_HZ) -> GainTable:
+    """G of every point of the discretised model, as g_norm = G * std_input / std_sensor."""
+    discrete = discretise(model, dt) if model.dt == 0 else model
+    std_in = np.array([scaler.std[c] for c in INPUTS])
+    std_out = np.array([scaler.std[s] for s in SENSORS])
+    gains = np.stack([steady_state_gain(p, discrete.dt) * std_in[None] / std_out[:, None] for p in discrete.points])
+    if len(gains) == 1 or model.schedule not in INPUTS:
+        # One point, or scheduled by a state: the points' mean gain stands for all (an approximation).
+        return GainTable(gains.mean(axis=0, keepdims=True))
+    k = INPUTS.index(model.schedule)
+    values = tuple((p.u0[k] - scaler.mean[model.schedule]) / scaler.std[model.schedule] for p in discrete.points)
+    return GainTable(gains, k, values)
+
+
+def window_gains(table: GainTable, x: Tensor) -> Tensor:
+    """The gain (B, 6, 4) for each window of x (B, T, 10), blended at the window's mean schedule input."""
+    g = torch.as_tensor(table.gains, dtype=x.dtype, device=x.device)
+    if table.schedule_input is None:
+        return g[0].expand(x.shape[0], *g.shape[1:])
+    sv = torch.as_tensor(table.schedule, dtype=x.dtype, device=x.device)
+    s = x[..., INPUT_OFFSET + table.schedule_input].mean(dim=1)
+    i = (torch.searchsorted(sv, s.contiguous(), right=True) - 1).clamp(0, len(sv) - 2)
+    a = ((s - sv[i]) / (sv[i + 1] - sv[i])).clamp(0, 1)[:, None, None]
+    return g[i] + a * (g[i + 1] - g[i])
+
+
+def check_priors(priors: Sequence, table: GainTable, force: bool = False, tol: float = 1e-9) -> list[str]:
+    """Each prior against sign(G[o, i]) at each operating point; a contradiction is refused unless forced.
+
+    Returns the contradictions (when forced, they are warned about and kept).
+    """
+    bad = []
+    for prior in priors:
+        o, i, sign = _fields(prior)
+        for p, g in enumerate(table.gains[:, SENSORS.index(o), INPUTS.index(i)]):
+            if sign * g < -tol:
+                bad.append(f"'{_name(prior)}' contradicts the physics model (gain {g:+.4g} at operating point {p})")
+    if bad and not force:
+        raise PriorError("; ".join(bad) + ". Remove the prior or set predictor.force_priors: true.")
+    for line in bad:
+        warnings.warn(f"forced prior: {line}", stacklevel=2)
+    return bad
+
+
+# ---------------------------------------------------------------- the loss terms
+
+
+def masked_mse(y_hat: Tensor, y: Tensor, weight: Tensor) -> Tensor:
+    """Mean squared error over the samples of weight 1 (weight (B, T)) and all outputs."""
+    return (((y_hat - y) ** 2) * weight[..., None]).sum() / (weight.sum() * y.shape[-1]).clamp_min(1.0)
+
+
+def physics_deviation(y_hat: Tensor, y_phy: Tensor, weight: Tensor) -> Tensor:
+    """mean ||Y_hat - Y_phy||^2, averaged over outputs too so that it is on the MSE's scale."""
+    return masked_mse(y_hat, y_phy, weight)
+
+
+def _weighted_std(v: Tensor, weight: Tensor) -> Tensor:
+    w = weight[..., None]
+    n = w.sum().clamp_min(1.0)
+    mean = (v * w).sum(dim=(0, 1)) / n
+    return (((v - mean) ** 2) * w).sum(dim=(0, 1)).div(n).sqrt()
+
+
+def balance_weight(y: Tensor, y_hat: Tensor, weight: Tensor, lam: str | float = "auto") -> Tensor:
+    """lambda of Eq. 9: a fixed number, or ("auto") std(Y)/std(Y_hat) per output, averaged, detached.
+
+    The paper sums the ratio over the n outputs; the mean keeps lambda near 1 whatever n is.
+    """
+    if lam != "auto":
+        return torch.tensor(float(lam), dtype=y_hat.dtype, device=y_hat.device)
+    with torch.no_grad():
+        ratio = _weighted_std(y, weight) / _weighted_std(y_hat, weight).clamp_min(1e-6)
+        return ratio.mean()
+
+
+# ---------------------------------------------------------------- levels and R_mono
+
+
+def level_offsets(levels: int, span: float, dtype=torch.float32) -> Tensor:
+    """n_d offsets of an input, evenly from -span to +span (normalised units)."""
+    return torch.linspace(-span, span, levels, dtype=dtype)
+
+
+def perturb(x: Tensor, gains: Tensor, input_index: int, offsets: Tensor) -> Tensor:
+    """x (B, T, 10) at each level of one input -> (B, n_d, T, 10); physics columns move by the gain."""
+    xp = x[:, None].repeat(1, len(offsets), 1, 1)
+    xp[..., INPUT_OFFSET + input_index] += offsets.view(1, -1, 1)
+    xp[..., PHYSICS_SLICE] += offsets.view(1, -1, 1, 1) * gains[:, None, None, :, input_index]
+    return xp
+
+
+def level_slopes(
+    f: Callable[[Tensor], Tensor], x: Tensor, gains: Tensor, inputs: Sequence[int], offsets: Tensor
+) -> Tensor:
+    """Slopes between adjacent levels of f's outputs, (B, n_inputs, n_d - 1, T, 6), in one batched call."""
+    b, t, c = x.shape
+    offsets = offsets.to(dtype=x.dtype, device=x.device)
+    xs = torch.stack([perturb(x, gains, i, offsets) for i in inputs], dim=1)
+    y = f(xs.reshape(-1, t, c)).reshape(b, len(inputs), len(offsets), t, -1)
+    return (y[:, :, 1:] - y[:, :, :-1]) / (offsets[1] - offsets[0])
+
+
+def probed_inputs(priors: Sequence) -> list[int]:
+    """The INPUTS indices the priors speak about, in INPUTS order."""
+    return sorted({INPUTS.index(_fields(p)[1]) for p in priors})
+
+
+def prior_violations(slopes: Tensor, priors: Sequence, inputs: Sequence[int]) -> Tensor:
+    """ReLU of each prior's wrong-signed slope, (n_priors, B, n_d - 1, T)."""
+    out = []
+    for prior in priors:
+        o, i, sign = _fields(prior)
+        out.append(torch.relu(-sign * slopes[:, list(inputs).index(INPUTS.index(i)), :, :, SENSORS.index(o)]))
+    return torch.stack(out)
+
+
+def monotonicity_penalty(
+    f: Callable[[Tensor], Tensor], x: Tensor, gains: Tensor, priors: Sequence, offsets: Tensor, weight: Tensor
+) -> Tensor:
+    """R_mono (Eq. 13): per prior the mean violation over time steps and adjacent level pairs, summed over priors.
+
+    weight (B, T) marks the time steps that count.
+    """
+    inputs = probed_inputs(priors)
+    v = prior_violations(level_slopes(f, x, gains, inputs, offsets), priors, inputs)
+    w = weight[None, :, None, :]
+    per_prior = (v * w).sum(dim=(1, 2, 3)) / (w.sum() * v.shape[2]).clamp_min(1.0)
+    return per_prior.sum()
+
+
+def inconsistency(
+    f: Callable[[Tensor], Tensor], x: Tensor, gains: Tensor, priors: Sequence, offsets: Tensor, weight: Tensor
+) -> dict[str, float]:
+    """Mean violation and % of probe pairs (prior, window, level pair, time step) that violate, without grad."""
+    with torch.no_grad():
+        inputs = probed_inputs(priors)
+        v = prior_violations(level_slopes(f, x, gains, inputs, offsets), priors, inputs)
+        w = weight[None, :, None, :].expand_as(v)
+        n = float(w.sum())
+        mean = float((v * w).sum()) / n if n else math.nan
+        pct = 100.0 * float(((v > 0).float() * w).sum()) / n if n else math.nan
+    return {"mono_violation": mean, "mono_violation_pct": pct}

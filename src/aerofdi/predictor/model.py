@@ -1,0 +1,201 @@
+"""The networks (Table 3's LSTM and a per-time-step MLP), the LightningModule that trains them, and their files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import lightning as L
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from aerofdi.atomic import atomic_write, atomic_write_text
+from aerofdi.channels import SENSORS
+from aerofdi.predictor.data import PHYSICS_SLICE
+from aerofdi.predictor.loss import (
+    GainTable,
+    balance_weight,
+    level_offsets,
+    masked_mse,
+    monotonicity_penalty,
+    physics_deviation,
+    window_gains,
+)
+
+FORMAT = "aerofdi-predictor/1"
+
+
+class LSTMNet(nn.Module):
+    """Stacked LSTMs, each followed by dropout, then a fully connected layer and the linear output."""
+
+    def __init__(self, n_in: int, hidden: list[int], dropout: list[float], fc: int, n_out: int = len(SENSORS)):
+        super().__init__()
+        sizes = [n_in, *hidden]
+        self.layers = nn.ModuleList(nn.LSTM(a, b, batch_first=True) for a, b in zip(sizes, sizes[1:]))
+        self.rates = list(dropout)
+        self.fc = nn.Linear(hidden[-1], fc)
+        self.out = nn.Linear(fc, n_out)
+
+    def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
+        h = x
+        for layer, p in zip(self.layers, self.rates):
+            h = F.dropout(layer(h)[0], p, self.training and dropout)
+        return self.out(torch.relu(self.fc(h)))
+
+
+class MLPNet(nn.Module):
+    """The same widths applied to each time step alone: no memory, the pgnn_dnn baseline."""
+
+    def __init__(self, n_in: int, hidden: list[int], dropout: list[float], fc: int, n_out: int = len(SENSORS)):
+        super().__init__()
+        sizes = [n_in, *hidden]
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes, sizes[1:]))
+        self.rates = list(dropout)
+        self.fc = nn.Linear(hidden[-1], fc)
+        self.out = nn.Linear(fc, n_out)
+
+    def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
+        h = x
+        for layer, p in zip(self.layers, self.rates):
+            h = F.dropout(torch.relu(layer(h)), p, self.training and dropout)
+        return self.out(torch.relu(self.fc(h)))
+
+
+NETWORKS = {"lstm": LSTMNet, "mlp": MLPNet}
+
+
+class PredictorModule(L.LightningModule):
+    """Trains a network on loss = MSE + w_phy * physics deviation + lambda * R_mono (see predictor.loss).
+
+    R_mono runs on the first `mono_windows` windows of each batch every `mono_every` steps, with dropout
+    off, so that level differences measure the weights and not the dropout noise. Validation evaluates it
+    on as many windows per batch, so that val/loss costs little more than val/rmse.
+    """
+
+    def __init__(
+        self,
+        network: str,
+        columns: list[int],
+        hidden: list[int],
+        dropout: list[float],
+        fc: int,
+        lr: float = 0.005,
+        lr_decay: float = 0.2,
+        lr_period: int = 125,
+        w_phy: float = 0.0,
+        lam: str | float = "auto",
+        priors: list | None = None,  # [(output, input, sign)], empty: no R_mono
+        levels: int = 5,
+        span: float = 0.5,
+        mono_windows: int = 8,  # of each batch, training and validation
+        mono_every: int = 1,
+        gains: dict | None = None,  # GainTable.to_dict()
+    ):
+        super().__init__()
+        self.save_hyperparameters()
+        self.net = NETWORKS[network](len(columns), hidden, dropout, fc)
+        self.register_buffer("columns", torch.tensor(columns, dtype=torch.long), persistent=False)
+        self.priors = [tuple(p) for p in (priors or [])]
+        self.gain_table = GainTable.from_dict(gains) if gains else None
+        if self.priors and self.gain_table is None:
+            raise ValueError("priors need the physics model's gains")
+        self.best_rmse = float("inf")
+
+    def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
+        """Predicted sensors (B, T, 6) from the full hybrid features (B, T, 10)."""
+        return self.net(x.index_select(-1, self.columns), dropout=dropout)
+
+    def _terms(self, batch: dict[str, Tensor], with_mono: bool) -> tuple[Tensor, dict[str, Tensor], Tensor]:
+        x, y, healthy, valid = batch["x"], batch["y"], batch["healthy"], batch["valid"]
+        y_hat = self(x)
+        terms = {"mse": masked_mse(y_hat, y, healthy), "phy": physics_deviation(y_hat, x[..., PHYSICS_SLICE], valid)}
+        loss = terms["mse"] + self.hparams.w_phy * terms["phy"] if self.hparams.w_phy else terms["mse"]
+        if with_mono and self.priors:
+            k = min(len(x), self.hparams.mono_windows)
+            terms["lambda"] = balance_weight(y, y_hat, healthy, self.hparams.lam)
+            terms["mono"] = monotonicity_penalty(
+                lambda v: self(v, dropout=False),
+                x[:k],
+                window_gains(self.gain_table, x[:k]),
+                self.priors,
+                level_offsets(self.hparams.levels, self.hparams.span),
+                valid[:k],
+            )
+            loss = loss + terms["lambda"] * terms["mono"]
+        return loss, terms, y_hat
+
+    def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
+        loss, terms, _ = self._terms(batch, self.global_step % self.hparams.mono_every == 0)
+        self.log("train/loss", loss, batch_size=len(batch["x"]))
+        for name, value in terms.items():
+            self.log(f"train/{name}", value, batch_size=len(batch["x"]))
+        return loss
+
+    def on_validation_epoch_start(self) -> None:
+        self._val = torch.zeros(2 * len(SENSORS) + 2, dtype=torch.float64, device=self.device)
+
+    def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
+        loss, _, y_hat = self._terms(batch, with_mono=True)
+        w = batch["normal"]  # each sensor scored where it is normal, as the metrics do
+        sse = (((y_hat - batch["y"]) ** 2) * w).sum(dim=(0, 1))
+        n = w.sum(dim=(0, 1))
+        self._val += torch.cat([sse, n, (loss * len(y_hat))[None], y_hat.new_tensor([len(y_hat)])]).double()
+
+    def on_validation_epoch_end(self) -> None:
+        total = self.trainer.strategy.reduce(self._val, reduce_op="sum")
+        p = len(SENSORS)
+        rmse = (total[:p] / total[p:2 * p].clamp_min(1)).sqrt().mean()
+        self.best_rmse = min(self.best_rmse, float(rmse))
+        # Already summed over ranks: identical everywhere, so the sync is a no-op that keeps Lightning quiet.
+        self.log("val/rmse", rmse.float(), sync_dist=True)
+        self.log("val/rmse_best", torch.tensor(self.best_rmse), sync_dist=True)
+        self.log("val/loss", (total[-2] / total[-1].clamp_min(1)).float(), sync_dist=True)
+
+    def configure_optimizers(self):
+        optimiser = torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
+        schedule = torch.optim.lr_scheduler.StepLR(optimiser, self.hparams.lr_period, self.hparams.lr_decay)
+        return {"optimizer": optimiser, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["best_rmse"] = self.best_rmse
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self.best_rmse = checkpoint.get("best_rmse", float("inf"))
+
+
+# ---------------------------------------------------------------- files
+
+
+class PredictorFileError(ValueError):
+    """A saved predictor that cannot be read or does not fit its hyperparameters."""
+
+
+def save_predictor(module: PredictorModule, weights: Path, hparams: Path) -> None:
+    """The network's state_dict (torch.save) and the hyperparameters that rebuild it (JSON), atomically."""
+    with atomic_write(Path(weights)) as tmp:
+        torch.save(module.state_dict(), tmp)
+    atomic_write_text(Path(hparams), json.dumps({"format": FORMAT, **dict(module.hparams)}, indent=2) + "\n")
+
+
+def load_predictor(weights: Path, hparams: Path) -> PredictorModule:
+    """Rebuild the module from its JSON and load the weights (weights_only), in eval mode."""
+    try:
+        raw = json.loads(Path(hparams).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise PredictorFileError(f"{hparams}: not a readable predictor hyperparameter file: {err}") from err
+    if not isinstance(raw, dict) or raw.pop("format", None) != FORMAT:
+        raise PredictorFileError(f"{hparams}: expected format {FORMAT!r}")
+    try:
+        module = PredictorModule(**raw)
+    except (TypeError, ValueError, KeyError) as err:
+        raise PredictorFileError(f"{hparams}: hyperparameters do not build a predictor: {err}") from err
+    try:
+        state = torch.load(Path(weights), map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises several types for a truncated or foreign file
+        raise PredictorFileError(f"{weights}: not a readable state_dict: {err}") from err
+    try:
+        module.load_state_dict(state)
+    except (RuntimeError, TypeError, AttributeError) as err:
+        raise PredictorFileError(f"{weights}: does not fit the network described by {hparams}: {err}") from err
+    return module.eval()

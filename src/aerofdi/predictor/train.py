@@ -1,0 +1,166 @@
+"""Train the predictor: check the priors, fit with Lightning, keep the best validation checkpoint, save, measure.
+
+A step budget replaces the paper's epochs: the paper trains on one long sequence, so its epoch is one
+optimiser step; here each step is a batch of windows. Validation runs every `val_every` steps; the
+checkpoint with the lowest `val/rmse` is the model saved (early stopping by selection), `last.ckpt`
+is kept for resuming.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+import warnings
+from pathlib import Path
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.utilities import rank_zero_only
+
+from aerofdi.normalise import Scaler
+from aerofdi.physics.linear_model import LinearEngineModel
+from aerofdi.predictor.data import PredictorDataModule, input_columns, load_split, probe_batch, split_arrays
+from aerofdi.predictor.loss import GainTable, check_priors, gain_table
+from aerofdi.predictor.metrics import inconsistency_metrics, rmse_metrics
+from aerofdi.predictor.model import PredictorModule, save_predictor
+from aerofdi.predictor.params import PredictorParams, Setup, resolve
+from aerofdi.predictor.predict import predict_recordings
+
+WEIGHTS = "predictor.pt"
+HPARAMS = "predictor.json"
+CHECKPOINTS = "checkpoints"
+EVAL_SPLITS = ("val", "test")
+
+
+def build_module(params: PredictorParams, setup: Setup, table: GainTable) -> PredictorModule:
+    """The LightningModule of the variant: its network, input columns and loss terms."""
+    net, opt, mono = params.network, params.optimiser, params.mono
+    return PredictorModule(
+        network=setup.network,
+        columns=input_columns(setup.hybrid),
+        hidden=list(net.hidden),
+        dropout=list(net.dropout),
+        fc=net.fc,
+        lr=opt.lr,
+        lr_decay=opt.decay,
+        lr_period=opt.period,
+        w_phy=setup.w_phy,
+        lam=params.loss.lam,
+        priors=[[p.output, p.input, p.sign] for p in setup.priors] if setup.mono else [],
+        levels=mono.levels,
+        span=mono.span,
+        mono_windows=max(1, round(mono.share * params.window.batch_size)),
+        mono_every=mono.every,
+        gains=table.to_dict(),
+    )
+
+
+def build_trainer(params: PredictorParams, out_dir: Path, loggers=None, callbacks=(), **overrides) -> L.Trainer:
+    """A Trainer from params.trainer, validating every `val_every` steps and keeping best.ckpt and last.ckpt."""
+    t = params.trainer
+    checkpoint = ModelCheckpoint(
+        dirpath=Path(out_dir) / CHECKPOINTS,
+        filename="best",
+        monitor="val/rmse",
+        mode="min",
+        save_top_k=1,
+        save_last=True,
+        enable_version_counter=False,
+    )
+    settings = dict(
+        accelerator=t.accelerator,
+        devices=t.devices,
+        strategy=t.strategy,
+        precision=t.precision,
+        num_nodes=t.num_nodes,
+        max_steps=params.steps,
+        max_epochs=-1,
+        val_check_interval=params.val_every,
+        check_val_every_n_epoch=None,  # validate by step count, across epoch boundaries
+        num_sanity_val_steps=0,
+        deterministic=True,
+        logger=loggers if loggers else t.default_logger,
+        enable_progress_bar=t.progress_bar,
+        enable_model_summary=False,
+        log_every_n_steps=t.log_every_n_steps,
+        callbacks=[checkpoint, *callbacks],
+        default_root_dir=str(out_dir),
+    )
+    return L.Trainer(**(settings | overrides))
+
+
+def train_predictor(
+    params: PredictorParams,
+    data_dir: Path,
+    physics_dir: Path,
+    scaler: Scaler,
+    linear_model: LinearEngineModel,
+    out_dir: Path,
+    loggers=None,
+    resume: bool = False,
+    callbacks=(),
+) -> dict[str, float]:
+    """Train, save `predictor.pt` + `predictor.json` in `out_dir`, and return the metrics.
+
+    `resume` continues from `out_dir/checkpoints/last.ckpt` when there is one: step count, optimiser,
+    schedule and best score; not the window order of the interrupted epoch. Under DDP only global rank 0
+    writes the model and measures; the other ranks return an empty dict.
+    """
+    out_dir = Path(out_dir)
+    setup = resolve(params)
+    table = gain_table(linear_model, scaler)
+    if setup.mono:
+        check_priors(setup.priors, table, force=setup.force_priors)
+    last = out_dir / CHECKPOINTS / "last.ckpt"
+    if not resume and rank_zero_only.rank == 0:  # a DDP child starts this function again: leave it to rank 0
+        shutil.rmtree(out_dir / CHECKPOINTS, ignore_errors=True)
+    if params.trainer.threads:
+        torch.set_num_threads(params.trainer.threads)
+    L.seed_everything(params.seed, workers=True, verbose=False)
+    frames = {s: load_split(data_dir, physics_dir, s, scaler) for s in ("train", *EVAL_SPLITS)}
+    data = PredictorDataModule(frames["train"], frames["val"], params.window)
+    module = build_module(params, setup, table)
+    trainer = build_trainer(params, out_dir, loggers, callbacks)
+    started = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", ".*does not have many workers.*")  # in-memory data: workers cost more
+        warnings.filterwarnings("ignore", ".*exists and is not empty.*")  # ours: emptied unless resuming
+        trainer.fit(module, data, ckpt_path=str(last) if resume and last.exists() else None)
+    train_time = time.perf_counter() - started
+    if not trainer.is_global_zero:
+        return {}
+    best = trainer.checkpoint_callback.best_model_path
+    if best:
+        module.load_state_dict(torch.load(best, map_location="cpu", weights_only=True)["state_dict"])
+    module = module.cpu().eval()
+    save_predictor(module, out_dir / WEIGHTS, out_dir / HPARAMS)
+    metrics = evaluate(module, {s: frames[s] for s in EVAL_SPLITS}, scaler, params, table)
+    score = trainer.checkpoint_callback.best_model_score
+    return {
+        "train_time_s": train_time,
+        "steps": float(trainer.global_step),
+        "val/rmse_best": float(score) if score is not None else float("nan"),
+        **metrics,
+    }
+
+
+def evaluate(
+    module: PredictorModule, frames: dict, scaler: Scaler, params: PredictorParams, table: GainTable
+) -> dict[str, float]:
+    """RMSE and inconsistency (the params' priors, dropout off) per split; prediction time of the last split."""
+    p, metrics = params.predict, {}
+    module.eval()
+    for split, frame in frames.items():
+        if not len(frame):
+            continue
+        started = time.perf_counter()
+        predictions = predict_recordings(module, frame, p.chunk, p.warmup, p.batch_chunks)
+        elapsed = time.perf_counter() - started
+        metrics["predict_time_s"], metrics["predict_samples_per_s"] = elapsed, len(frame) / elapsed
+        metrics |= rmse_metrics(frame, predictions, scaler, split)
+        w, m = params.window, params.mono
+        probes = probe_batch(split_arrays(frame), w.length, w.burn_in, m.probe_windows)
+        net = lambda v: module(v, dropout=False)  # noqa: E731
+        metrics |= inconsistency_metrics(net, probes, table, params.priors, m.levels, m.span, split)
+    return metrics

@@ -1,0 +1,78 @@
+"""Stage `classify@<sensor>`: train one sensor's CNN on its residual windows and score every split."""
+
+from __future__ import annotations
+
+import sys
+
+import mlflow
+import numpy as np
+import pandas as pd
+
+from aerofdi import paths
+from aerofdi.channels import CLASSES, SENSORS
+from aerofdi.config import SPLITS, load_params
+from aerofdi.diagnosis.cnn import predict_cnn, train_cnn
+from aerofdi.diagnosis.metrics import confusion_matrix, main_confusions, metrics_dict
+from aerofdi.diagnosis.plots import plot_confusion
+from aerofdi.diagnosis.windows import class_counts, healthy_spread, sensor_windows
+from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json
+
+SCORED = ("val", "test", "holdout")
+
+
+def main(sensor: str) -> None:
+    if sensor not in SENSORS:
+        raise ValueError(f"unknown sensor {sensor!r}: one of {', '.join(SENSORS)}")
+    params = load_params(paths.PARAMS)
+    frames = {s: pd.read_parquet(paths.split_file(paths.RESIDUALS, s)) for s in SPLITS}
+    spread = healthy_spread(frames["train"], sensor, params.residuals)
+    windows = {s: sensor_windows(frames[s], sensor, params.residuals, spread) for s in SPLITS}
+    stage = f"cnn_{sensor}"
+    with tracked(stage, ["residuals", "classifier"], [paths.RESIDUALS]):
+        with atomic_dir(paths.cnn_dir(sensor)) as out:
+            net, history = train_cnn(
+                windows["train"].X, windows["train"].y, windows["val"].X, windows["val"].y,
+                params.classifier, out,
+            )
+        report = {"healthy_spread": spread, "train_time_s": history["train_time_s"],
+                  "best_step": history["best_step"], "class_balance": {}, "confusions": {}}
+        metrics = {f"{stage}/train/time_s": history["train_time_s"]}
+        for check in history["checks"]:  # training curves, the optimiser step as the step
+            curve = {f"{stage}/{k}": v for k, v in check.items() if k != "step" and v is not None}
+            log_metrics(curve, step=check["step"])
+        for split in SPLITS:
+            report["class_balance"][split] = class_counts(windows[split].y) | windows[split].excluded
+        plot_rows = []
+        for split in SCORED:
+            w = windows[split]
+            if not len(w.y):
+                continue
+            predicted, _ = predict_cnn(net, w.X)
+            cm = confusion_matrix(w.y, predicted, len(CLASSES))
+            metrics |= metrics_dict(cm, f"{stage}/{split}")
+            report["confusions"][split] = {"matrix": cm.tolist(), "main": main_confusions(cm)}
+            figure = paths.FIGURES / f"{stage}_confusion_{split}.png"
+            plot_confusion(cm, figure, f"{sensor} CNN, {split}")
+            mlflow.log_artifact(str(figure))
+            if split == "test":
+                plot_rows = [{"actual": CLASSES[a], "predicted": CLASSES[p]} for a, p in zip(w.y, predicted)]
+        report["metrics"] = metrics
+        log_metrics(metrics)
+    write_json(paths.METRICS / f"{stage}.json", _headline(stage, metrics) | {"details": report})
+    paths.PLOTS.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(plot_rows, columns=["actual", "predicted"]).to_csv(
+        paths.PLOTS / f"{stage}_confusion.csv", index=False
+    )
+    pd.DataFrame(history["checks"]).to_csv(paths.PLOTS / f"{stage}_training.csv", index=False)
+    best = metrics.get(f"{stage}/test/balanced_accuracy", np.nan)
+    print(f"classify: {sensor} test balanced accuracy {best:.3f}, trained in {history['train_time_s']:.0f} s")
+
+
+def _headline(stage: str, metrics: dict) -> dict:
+    """The figures `dvc metrics show` and `dvc exp show` put in columns."""
+    keep = ("balanced_accuracy", "total_accuracy", "recall_normal")
+    return {k: v for k, v in metrics.items() if k.rsplit("/", 1)[-1] in keep}
+
+
+if __name__ == "__main__":
+    run("classify", lambda: main(sys.argv[1]), (ValueError,))

@@ -1,0 +1,43 @@
+"""Stage `train_predictor`: the physics-guided predictor (or a baseline variant) on the healthy training split."""
+
+from __future__ import annotations
+
+import mlflow
+
+from aerofdi import paths
+from aerofdi.config import load_params
+from aerofdi.normalise import Scaler
+from aerofdi.physics.linear_model import LinearModelError
+from aerofdi.physics.model_file import load_linear_model
+from aerofdi.predictor.loss import PriorError
+from aerofdi.predictor.train import train_predictor
+from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json
+from aerofdi.tracking import lightning_metrics_callback
+
+PREFIX = "pgnn"
+
+
+def main() -> None:
+    params = load_params(paths.PARAMS)
+    scaler = Scaler.from_json(paths.SCALER)
+    linear_model = load_linear_model(paths.LINEAR_MODEL)
+    inputs = [paths.PROCESSED, paths.PHYSICS, paths.SCALER, paths.LINEAR_MODEL]
+    with tracked("train_predictor", ["predictor"], inputs):
+        mlflow.set_tag("aerofdi.variant", params.predictor.variant)
+        with atomic_dir(paths.PREDICTOR) as out:
+            metrics = train_predictor(
+                params.predictor, paths.PROCESSED, paths.PHYSICS, scaler, linear_model, out,
+                callbacks=[lightning_metrics_callback(PREFIX)],
+            )
+        flat = {f"{PREFIX}/{k}": v for k, v in metrics.items()}
+        log_metrics(flat)
+        mlflow.log_artifacts(str(paths.PREDICTOR), artifact_path="predictor")
+    write_json(paths.METRICS / "predictor.json", flat)
+    print(
+        f"train_predictor: {params.predictor.variant}, test RMSE (normalised) "
+        f"{metrics.get('test/rmse_norm', float('nan')):.4f}, trained in {metrics['train_time_s']:.0f} s"
+    )
+
+
+if __name__ == "__main__":
+    run("train_predictor", main, (PriorError, LinearModelError, ValueError))
