@@ -102,11 +102,7 @@ stages:
         - classifier
       outs:
         - models/cnn/${item}
-        - reports/figures/cnn_${item}_confusion_val.png:
-            cache: false
-        - reports/figures/cnn_${item}_confusion_test.png:
-            cache: false
-        - reports/figures/cnn_${item}_confusion_holdout.png:
+        - reports/figures/cnn_${item}:
             cache: false
       metrics:
         - reports/metrics/cnn_${item}.json:

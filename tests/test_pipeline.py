@@ -96,14 +96,51 @@ def test_second_repro_does_nothing(repo):
     assert (repo / "dvc.lock").read_text() == lock
 
 
-def test_changed_physics_param_reruns_only_physics(repo):
+def stale_stages(repo: Path) -> set[str]:
+    return set(json.loads(sh(repo, sys.executable, "-m", "dvc", "status", "--json").stdout))
+
+
+CLASSIFY = {f"classify@{s}" for s in ("N1", "N2", "P31", "P6", "T25", "PH")}
+
+
+def test_a_changed_param_makes_stale_only_the_stages_that_read_it(repo):
     set_params(repo, physics__operating_pla=[50.0])
-    out = sh(repo, sys.executable, "-m", "dvc", "repro").stdout
-    assert "Running stage 'physics'" in out
-    for stage in ("simulate", "ingest", "normalise"):
-        assert f"Running stage '{stage}'" not in out
-    set_params(repo, physics__operating_pla=[52.5])
-    sh(repo, sys.executable, "-m", "dvc", "repro")
+    assert stale_stages(repo) == {"physics"}  # DVC re-runs what follows once physics' outputs change
+    set_params(repo, physics__operating_pla=[52.5], classifier__seed=8)
+    assert stale_stages(repo) == CLASSIFY
+    set_params(repo, classifier__seed=7)
+    assert stale_stages(repo) == set()
+
+
+def test_predictor_residuals_and_one_cnn_per_sensor(repo):
+    assert (repo / "models/predictor/predictor.pt").exists()
+    predictor = json.loads((repo / "reports/metrics/predictor.json").read_text())
+    assert predictor["pgnn/test/rmse_norm"] > 0
+    residuals = pd.read_parquet(repo / "data/residuals/test.parquet")
+    interim = pd.read_parquet(repo / "data/interim/test.parquet")
+    assert len(residuals) == len(interim) and residuals.filter(like="residual_").notna().all().all()
+    for sensor in ("N1", "N2", "P31", "P6", "T25", "PH"):
+        assert (repo / f"models/cnn/{sensor}/cnn.pt").exists()
+        metrics = json.loads((repo / f"reports/metrics/cnn_{sensor}.json").read_text())
+        assert 0 <= metrics[f"cnn_{sensor}/test/balanced_accuracy"] <= 1
+
+
+def test_every_stage_is_one_mlflow_run_under_the_execution(repo):
+    import mlflow
+
+    client = mlflow.MlflowClient(f"sqlite:///{repo / 'mlflow.db'}")
+    experiment = client.get_experiment_by_name("aerofdi")
+    runs = client.search_runs([experiment.experiment_id])
+    parents = [r for r in runs if r.data.tags.get("aerofdi.kind") == "execution"]
+    stages = [r for r in runs if r.data.tags.get("aerofdi.kind") == "stage"]
+    assert len(parents) == 1
+    assert {r.data.tags["aerofdi.stage"] for r in stages} == {"physics", "train_predictor"} | {
+        f"cnn_{s}" for s in ("N1", "N2", "P31", "P6", "T25", "PH")
+    }
+    assert all(r.data.tags["mlflow.parentRunId"] == parents[0].info.run_id for r in stages)
+    physics = next(r for r in stages if r.data.tags["aerofdi.stage"] == "physics")
+    assert "physics/test/rmse_N1" in physics.data.metrics
+    assert physics.data.params["physics.model"] == "virtual"
 
 
 def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
@@ -111,14 +148,17 @@ def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
     from aerofdi.physics.virtual import virtual_linear_model
 
     bench = repo / "data/raw/bench_b"
-    sh(repo, "aerofdi", "simulate", "--out", str(bench), "--recordings", "8", "--duration", "30",
-       "--format", "csv", "--seed", "11")
+    # Healthy runs without labels, as real rigs mostly record: the residual stage injects faults.
+    sh(repo, "aerofdi", "simulate", "--out", str(bench), "--recordings", "10", "--duration", "60",
+       "--faults", "0", "--format", "csv", "--seed", "11")
     save_linear_model(virtual_linear_model([48.0, 57.0]), repo / "data/raw/bench_b_model.yaml")
     set_params(repo, ingest__source="data/raw/bench_b", physics__model="data/raw/bench_b_model.yaml")
     out = sh(repo, sys.executable, "-m", "dvc", "repro").stdout
     assert "Running stage 'physics'" in out
     manifest = json.loads((repo / "data/interim/manifest.json").read_text())
-    assert {m["recording"] for m in manifest} == {f"rig-011-{i:04d}" for i in range(8)}
+    assert {m["recording"] for m in manifest} == {f"rig-011-{i:04d}" for i in range(10)}
+    assert "faults injected" in out
+    assert (repo / "data/residuals/injected_faults.json").exists()
     model = yaml.safe_load((repo / "models/linear_model.yaml").read_text())
     assert model["schedule"] == "LM" and len(model["points"]) == 2
     before = tree_md5(repo / "data/interim")
@@ -133,7 +173,7 @@ def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
     assert result.returncode != 0
     assert "rig-011-0003.csv: column P6, row 57: NaN or inf" in result.stderr
     assert "rig-011-0005.csv: column T25" in result.stderr
-    assert "2 of 8 files failed" in result.stderr
+    assert "2 of 10 files failed" in result.stderr
     assert "dvc checkout" in result.stderr
     assert not list((repo / "data").glob(".interim*"))  # nothing half-written
     sh(repo, sys.executable, "-m", "dvc", "checkout", "data/interim")

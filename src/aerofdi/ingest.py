@@ -76,8 +76,10 @@ def _manifest_entry(path: Path, rec_id: str, split: str, frame: pd.DataFrame) ->
 
 def _concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
     """One split as a frame; columns absent from some recordings (PLA, truth) are NaN there."""
-    if not frames:
-        return pd.DataFrame({c: pd.Series(dtype="float64") for c in ["recording", *KEPT[:11]]})
+    if not frames:  # an empty split keeps the schema, so every stage can read it
+        numeric = {c: pd.Series(dtype="float64") for c in ["time", *INPUTS, *SENSORS]}
+        text = {c: pd.Series(dtype="string") for c in ["recording", *LABELS]}
+        return pd.DataFrame(text | numeric)[["recording", "time", *INPUTS, *SENSORS, *LABELS]]
     data = pd.concat(frames, ignore_index=True)
     for column in LABELS + ["recording"]:
         data[column] = data[column].astype("string")

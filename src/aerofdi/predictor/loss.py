@@ -68,7 +68,9 @@ def gain_table(model: LinearEngineModel, scaler: Scaler, dt: float = 1.0 / SAMPL
         # One point, or scheduled by a state: the points' mean gain stands for all (an approximation).
         return GainTable(gains.mean(axis=0, keepdims=True))
     k = INPUTS.index(model.schedule)
-    values = tuple((p.u0[k] - scaler.mean[model.schedule]) / scaler.std[model.schedule] for p in discrete.points)
+    values = tuple(
+        float((p.u0[k] - scaler.mean[model.schedule]) / scaler.std[model.schedule]) for p in discrete.points
+    )  # plain floats: the checkpoint's hyperparameters must load with weights_only=True
     return GainTable(gains, k, values)
 
 
@@ -122,8 +124,10 @@ def _weighted_std(v: Tensor, weight: Tensor) -> Tensor:
     return (((v - mean) ** 2) * w).sum(dim=(0, 1)).div(n).sqrt()
 
 
-def balance_weight(y: Tensor, y_hat: Tensor, weight: Tensor, lam: str | float = "auto") -> Tensor:
-    """lambda of Eq. 9: a fixed number, or ("auto") std(Y)/std(Y_hat) per output, averaged, detached.
+def balance_weight(
+    y: Tensor, y_hat: Tensor, weight: Tensor, lam: str | float = "auto", lam_max: float = math.inf
+) -> Tensor:
+    """lambda of Eq. 9: a fixed number, or ("auto") std(Y)/std(Y_hat) per output, averaged, capped, detached.
 
     The paper sums the ratio over the n outputs; the mean keeps lambda near 1 whatever n is.
     """
@@ -131,7 +135,7 @@ def balance_weight(y: Tensor, y_hat: Tensor, weight: Tensor, lam: str | float = 
         return torch.tensor(float(lam), dtype=y_hat.dtype, device=y_hat.device)
     with torch.no_grad():
         ratio = _weighted_std(y, weight) / _weighted_std(y_hat, weight).clamp_min(1e-6)
-        return ratio.mean()
+        return ratio.mean().clamp_max(lam_max)
 
 
 # ---------------------------------------------------------------- levels and R_mono

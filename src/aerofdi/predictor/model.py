@@ -85,11 +85,13 @@ class PredictorModule(L.LightningModule):
         lr_period: int = 125,
         w_phy: float = 0.0,
         lam: str | float = "auto",
+        lam_max: float = 2.0,
         priors: list | None = None,  # [(output, input, sign)], empty: no R_mono
         levels: int = 5,
         span: float = 0.5,
         mono_windows: int = 8,  # of each batch, training and validation
         mono_every: int = 1,
+        mono_start: int = 0,
         gains: dict | None = None,  # GainTable.to_dict()
     ):
         super().__init__()
@@ -110,10 +112,10 @@ class PredictorModule(L.LightningModule):
         x, y, healthy, valid = batch["x"], batch["y"], batch["healthy"], batch["valid"]
         y_hat = self(x)
         terms = {"mse": masked_mse(y_hat, y, healthy), "phy": physics_deviation(y_hat, x[..., PHYSICS_SLICE], valid)}
-        loss = terms["mse"] + self.hparams.w_phy * terms["phy"] if self.hparams.w_phy else terms["mse"]
+        loss = terms["mse"] + self.hparams.w_phy * terms["phy"]
         if with_mono and self.priors:
             k = min(len(x), self.hparams.mono_windows)
-            terms["lambda"] = balance_weight(y, y_hat, healthy, self.hparams.lam)
+            terms["lambda"] = balance_weight(y, y_hat, healthy, self.hparams.lam, self.hparams.lam_max)
             terms["mono"] = monotonicity_penalty(
                 lambda v: self(v, dropout=False),
                 x[:k],
@@ -126,7 +128,8 @@ class PredictorModule(L.LightningModule):
         return loss, terms, y_hat
 
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
-        loss, terms, _ = self._terms(batch, self.global_step % self.hparams.mono_every == 0)
+        step = self.global_step
+        loss, terms, _ = self._terms(batch, step >= self.hparams.mono_start and step % self.hparams.mono_every == 0)
         self.log("train/loss", loss, batch_size=len(batch["x"]))
         for name, value in terms.items():
             self.log(f"train/{name}", value, batch_size=len(batch["x"]))

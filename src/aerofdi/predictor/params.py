@@ -90,6 +90,9 @@ class LossParams(Strict):
 
     w_phy: float = Field(default=0.1, ge=0)
     lam: Literal["auto"] | float = "auto"
+    # Cap of the auto lambda: an untrained network's outputs barely vary, so std(Y)/std(Y_hat) starts
+    # near 200 (see mono.start).
+    lam_max: float = Field(default=2.0, gt=0)
 
     @model_validator(mode="after")
     def _lam(self) -> "LossParams":
@@ -105,6 +108,10 @@ class MonoParams(Strict):
     span: float = Field(default=0.5, gt=0)  # half-width, in standard deviations of the input
     share: float = Field(default=0.25, gt=0, le=1)  # of each training batch's windows
     every: int = Field(default=4, ge=1)  # optimiser steps between evaluations
+    # First step it is evaluated at. From step 0 (auto lambda near 200 there, 2 with the cap) R_mono set
+    # the direction of Adam's first steps, and N2 and T25 stayed at the physics model's error all through
+    # training (measured on the default profile); from step 50 the fit matched lstm_hybrid's.
+    start: int = Field(default=50, ge=0)
     probe_windows: int = Field(default=256, ge=1)  # val/test windows of the inconsistency metric
 
 
@@ -125,7 +132,7 @@ class TrainerParams(Strict):
 
 
 class PredictParams(Strict):
-    """Whole-recording prediction in chunks; each chunk after the first re-reads `warmup` samples before it."""
+    """Whole-recording prediction in chunks, each run from `warmup` samples before it (see predictor.predict)."""
 
     chunk: int = Field(default=2000, ge=1)
     warmup: int = Field(default=200, ge=0)

@@ -47,11 +47,13 @@ def build_module(params: PredictorParams, setup: Setup, table: GainTable) -> Pre
         lr_period=opt.period,
         w_phy=setup.w_phy,
         lam=params.loss.lam,
+        lam_max=params.loss.lam_max,
         priors=[[p.output, p.input, p.sign] for p in setup.priors] if setup.mono else [],
         levels=mono.levels,
         span=mono.span,
         mono_windows=max(1, round(mono.share * params.window.batch_size)),
         mono_every=mono.every,
+        mono_start=mono.start,
         gains=table.to_dict(),
     )
 

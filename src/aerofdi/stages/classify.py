@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 
 import mlflow
@@ -35,30 +36,20 @@ def main(sensor: str) -> None:
                 params.classifier, out,
             )
         report = {"healthy_spread": spread, "train_time_s": history["train_time_s"],
-                  "best_step": history["best_step"], "class_balance": {}, "confusions": {}}
+                  "best_step": history["best_step"], "class_balance": {}}
         metrics = {f"{stage}/train/time_s": history["train_time_s"]}
         for check in history["checks"]:  # training curves, the optimiser step as the step
             curve = {f"{stage}/{k}": v for k, v in check.items() if k != "step" and v is not None}
             log_metrics(curve, step=check["step"])
         for split in SPLITS:
             report["class_balance"][split] = class_counts(windows[split].y) | windows[split].excluded
-        plot_rows = []
-        for split in SCORED:
-            w = windows[split]
-            if not len(w.y):
-                continue
-            predicted, _ = predict_cnn(net, w.X)
-            cm = confusion_matrix(w.y, predicted, len(CLASSES))
-            metrics |= metrics_dict(cm, f"{stage}/{split}")
-            report["confusions"][split] = {"matrix": cm.tolist(), "main": main_confusions(cm)}
-            figure = paths.FIGURES / f"{stage}_confusion_{split}.png"
-            plot_confusion(cm, figure, f"{sensor} CNN, {split}")
-            mlflow.log_artifact(str(figure))
-            if split == "test":
-                plot_rows = [{"actual": CLASSES[a], "predicted": CLASSES[p]} for a, p in zip(w.y, predicted)]
-        report["metrics"] = metrics
+        with atomic_dir(paths.FIGURES / stage) as figure_dir:
+            scored, report["confusions"], plot_rows = score(net, windows, sensor, figure_dir)
+            metrics |= scored
+            (figure_dir / "report.json").write_text(json.dumps(report | {"metrics": metrics}, indent=1))
+        mlflow.log_artifacts(str(paths.FIGURES / stage), artifact_path="figures")
         log_metrics(metrics)
-    write_json(paths.METRICS / f"{stage}.json", _headline(stage, metrics) | {"details": report})
+    write_json(paths.METRICS / f"{stage}.json", _headline(stage, metrics))
     paths.PLOTS.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(plot_rows, columns=["actual", "predicted"]).to_csv(
         paths.PLOTS / f"{stage}_confusion.csv", index=False
@@ -66,6 +57,24 @@ def main(sensor: str) -> None:
     pd.DataFrame(history["checks"]).to_csv(paths.PLOTS / f"{stage}_training.csv", index=False)
     best = metrics.get(f"{stage}/test/balanced_accuracy", np.nan)
     print(f"classify: {sensor} test balanced accuracy {best:.3f}, trained in {history['train_time_s']:.0f} s")
+
+
+def score(net, windows: dict, sensor: str, figure_dir) -> tuple[dict, dict, list[dict]]:
+    """Metrics, confusion matrices and plots of every scored split; test windows as (actual, predicted)."""
+    stage = f"cnn_{sensor}"
+    metrics, confusions, plot_rows = {}, {}, []
+    for split in SCORED:
+        w = windows[split]
+        if not len(w.y):
+            continue
+        predicted, _ = predict_cnn(net, w.X)
+        cm = confusion_matrix(w.y, predicted, len(CLASSES))
+        metrics |= metrics_dict(cm, f"{stage}/{split}")
+        confusions[split] = {"matrix": cm.tolist(), "main": main_confusions(cm)}
+        plot_confusion(cm, figure_dir / f"confusion_{split}.png", f"{sensor} CNN, {split}")
+        if split == "test":
+            plot_rows = [{"actual": CLASSES[a], "predicted": CLASSES[p]} for a, p in zip(w.y, predicted)]
+    return metrics, confusions, plot_rows
 
 
 def _headline(stage: str, metrics: dict) -> dict:
