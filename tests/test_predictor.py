@@ -1,0 +1,404 @@
+"""The physics-guided predictor: loss terms, prior check, variants, checkpoints, determinism, DDP, prediction."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from lightning.pytorch.loggers.logger import Logger
+
+from aerofdi.channels import INPUTS, NORMAL, SAMPLE_RATE_HZ, SENSORS, fault_column, physics_column, true_column
+from aerofdi.normalise import Scaler
+from aerofdi.physics.linear_model import LinearEngineModel, OperatingPoint
+from aerofdi.physics.simulation import simulate
+from aerofdi.predictor.data import (
+    FEATURES,
+    PredictorDataModule,
+    WindowDataset,
+    load_split,
+    split_arrays,
+)
+from aerofdi.predictor.loss import (
+    PriorError,
+    balance_weight,
+    check_priors,
+    gain_table,
+    level_offsets,
+    monotonicity_penalty,
+    perturb,
+    window_gains,
+)
+from aerofdi.predictor.metrics import rmse_metrics
+from aerofdi.predictor.model import PredictorFileError, load_predictor
+from aerofdi.predictor.params import PAPER_PRIORS, VARIANTS, PredictorParams, Prior, resolve
+from aerofdi.predictor.predict import PREDICTIONS, predict_features, predict_recordings, to_physical
+from aerofdi.predictor.train import HPARAMS, WEIGHTS, build_module, build_trainer, train_predictor
+
+DT = 1.0 / SAMPLE_RATE_HZ
+U0 = np.array([14.0, 446.0, -9.0, -15.0])
+Y0 = np.array([9200.0, 12200.0, 860.0, 230.0, 389.0, 237.0])
+U_SCALE = np.array([2.0, 6.0, 3.0, 5.0])
+# Steady-state gains (physical units): fuel raises everything; a wider nozzle lowers P6 and PH, raises N1.
+GAIN = np.array([
+    [300.0, 4.0, -10.0, -5.0],
+    [400.0, 1.0, 0.0, -20.0],
+    [120.0, 0.5, 0.0, -3.0],
+    [10.0, -0.5, 0.0, 0.0],
+    [5.0, 0.1, 0.0, -0.1],
+    [9.0, -0.1, 0.0, -0.2],
+])
+
+
+def hand_model(gain: np.ndarray = GAIN) -> LinearEngineModel:
+    """Four first-order lags (tau 0.5 s), one per input, mixed into the outputs: steady-state gain = `gain`."""
+    point = OperatingPoint(
+        u0=U0, y0=Y0, x0=np.zeros(4), A=-2.0 * np.eye(4), B=2.0 * np.eye(4), C=gain, D=np.zeros((6, 4))
+    )
+    return LinearEngineModel((point,), dt=0.0)
+
+
+def recording(rng: np.random.Generator, name: str, n: int, fault: bool) -> pd.DataFrame:
+    """Steps of the inputs, the model's response plus a nonlinearity (truth), noisy readings, an optional fault."""
+    levels = rng.uniform(-1, 1, (n // 40 + 1, 4))
+    u = U0 + U_SCALE * np.repeat(levels, 40, axis=0)[:n]
+    phys = simulate(hand_model(), u, DT)
+    truth = phys + 0.05 * (GAIN @ U_SCALE) * np.tanh((u[:, :1] - U0[0]) / U_SCALE[0]) ** 2
+    readings = truth + 0.01 * Y0 * rng.standard_normal(truth.shape) * 0.1
+    frame = pd.DataFrame({"recording": name, "time": np.arange(n) * DT})
+    frame[list(INPUTS)] = u
+    frame[list(SENSORS)] = readings
+    for j, s in enumerate(SENSORS):
+        frame[fault_column(s)] = NORMAL
+        frame[true_column(s)] = truth[:, j]
+        frame[physics_column(s)] = phys[:, j]
+    if fault:
+        frame.loc[100:160, "N1"] = 0.0
+        frame.loc[100:160, fault_column("N1")] = "short_circuit"
+    return frame
+
+
+def synthetic_splits(seed: int = 0, n: int = 400) -> dict[str, pd.DataFrame]:
+    rng = np.random.default_rng(seed)
+    counts = {"train": 4, "val": 2, "test": 2}
+    return {
+        split: pd.concat(
+            [recording(rng, f"{split}-{i}", n, fault=i == 0) for i in range(count)], ignore_index=True
+        )
+        for split, count in counts.items()
+    }
+
+
+def scaler_of(frame: pd.DataFrame) -> Scaler:
+    cols = [*INPUTS, *SENSORS]
+    healthy = frame[[true_column(s) for s in SENSORS]].rename(columns=lambda c: c[5:])
+    values = pd.concat([frame[list(INPUTS)], healthy], axis=1)
+    return Scaler(mean={c: float(values[c].mean()) for c in cols}, std={c: float(values[c].std()) for c in cols})
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """Tiny networks run faster on one thread, and two threads on busy cores run many times slower."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory) -> dict:
+    """Processed and physics folders of a small synthetic rig, as the pipeline lays them out."""
+    root = tmp_path_factory.mktemp("rig")
+    splits = synthetic_splits()
+    scaler = scaler_of(splits["train"])
+    for folder in ("processed", "physics"):
+        (root / folder).mkdir()
+    for split, frame in splits.items():
+        phys = [physics_column(s) for s in SENSORS]
+        frame[["recording", "time", *phys]].to_parquet(root / "physics" / f"{split}.parquet", index=False)
+        scaler.transform(frame.drop(columns=phys)).to_parquet(root / "processed" / f"{split}.parquet", index=False)
+    return {"data": root / "processed", "physics": root / "physics", "scaler": scaler, "model": hand_model()}
+
+
+def tiny(**overrides) -> PredictorParams:
+    """Small network, short windows, few steps: the test budget."""
+    base = {
+        "steps": 4,
+        "val_every": 2,
+        "network": {"hidden": [16, 8], "dropout": [0.2, 0.1], "fc": 8},
+        "window": {"length": 60, "stride": 30, "burn_in": 10, "batch_size": 8, "val_batch_size": 16},
+        "mono": {"levels": 3, "probe_windows": 8, "start": 0},
+        "predict": {"chunk": 100, "warmup": 40, "batch_chunks": 4},
+    }
+    return PredictorParams.model_validate(base | overrides)
+
+
+def train(rig: dict, out: Path, params: PredictorParams, **kwargs) -> dict:
+    return train_predictor(params, rig["data"], rig["physics"], rig["scaler"], rig["model"], out, **kwargs)
+
+
+# ---------------------------------------------------------------- the loss
+
+
+def probe_inputs(batch: int = 3, steps: int = 20) -> torch.Tensor:
+    return torch.randn(batch, steps, len(FEATURES))
+
+
+def test_monotonicity_penalty_is_zero_when_the_priors_hold_and_positive_when_they_do_not():
+    x = probe_inputs()
+    gains = torch.zeros(len(x), 6, 4)
+    offsets, weight = level_offsets(5, 0.5), torch.ones(x.shape[:2])
+    priors = [("N1", "LM", 1), ("P6", "D8", -1)]
+
+    def network(w: torch.Tensor):
+        return lambda v: torch.cat([w * v[..., 6:7], v[..., :2], -w * v[..., 7:8], v[..., 4:6]], dim=-1)
+
+    obeying = monotonicity_penalty(network(torch.tensor(2.0)), x, gains, priors, offsets, weight)
+    assert obeying.item() == 0.0
+    w = torch.tensor(-2.0, requires_grad=True)
+    violating = monotonicity_penalty(network(w), x, gains, priors, offsets, weight)
+    assert violating.item() == pytest.approx(2 * 2.0)  # slope -2 against each of the two priors
+    violating.backward()
+    assert w.grad is not None and w.grad.item() < 0  # raising w reduces the violation
+
+
+def test_levels_move_the_physics_inputs_exactly_as_the_linear_model_responds():
+    model, scaler = hand_model(), Scaler(mean=dict.fromkeys([*INPUTS, *SENSORS], 0.0),
+                                         std={**dict(zip(INPUTS, U_SCALE)), **dict(zip(SENSORS, Y0 / 10))})
+    u = U0 + U_SCALE * np.random.default_rng(1).uniform(-1, 1, (200, 4))
+    delta = 0.3  # normalised units of LM
+    shifted = u + np.array([delta * U_SCALE[0], 0, 0, 0])
+    phys = [(simulate(model, v, DT) - 0) / (Y0 / 10) for v in (u, shifted)]
+    x = torch.tensor(np.hstack([phys[0], u / U_SCALE]), dtype=torch.float32)[None]
+    gains = torch.tensor(gain_table(model, scaler).gains, dtype=torch.float32)
+    levels = perturb(x, gains, INPUTS.index("LM"), torch.tensor([0.0, delta]))
+    np.testing.assert_allclose(levels[0, 1, :, :6].numpy(), phys[1], rtol=1e-4, atol=1e-4)
+
+
+def test_lambda_auto_is_the_std_ratio_and_a_fixed_lambda_is_that_number():
+    y = torch.randn(4, 50, 6) * 3.0
+    weight = torch.ones(4, 50)
+    assert balance_weight(y, y / 3.0, weight, "auto").item() == pytest.approx(3.0, rel=1e-5)
+    assert balance_weight(y, y, weight, 0.7).item() == pytest.approx(0.7)
+    assert balance_weight(y, y / 3.0, weight, "auto", lam_max=2.0).item() == pytest.approx(2.0)
+    y_hat = (y / 2.0).requires_grad_()
+    assert not balance_weight(y, y_hat, weight, "auto").requires_grad  # detached
+
+
+def test_prior_check_refuses_a_prior_the_linear_model_contradicts_unless_forced():
+    scaler = Scaler(mean=dict.fromkeys([*INPUTS, *SENSORS], 0.0), std=dict.fromkeys([*INPUTS, *SENSORS], 1.0))
+    table = gain_table(hand_model(), scaler)
+    check_priors(PredictorParams().priors, table)  # the defaults agree with GAIN
+    contradicted = Prior(output="N1", input="D8", sign=-1)  # GAIN says N1 rises with D8
+    with pytest.raises(PriorError, match="N1 does not increase as D8 increases"):
+        check_priors([contradicted], table)
+    with pytest.warns(UserWarning, match="forced prior"):
+        assert len(check_priors([contradicted], table, force=True)) == 1
+
+
+def test_a_scheduled_model_blends_its_gains_and_every_point_must_agree_with_a_prior():
+    flipped = GAIN.copy()
+    flipped[SENSORS.index("P6"), INPUTS.index("D8")] *= -1  # P6 rises with D8 at the second point only
+    points = [hand_model(g).points[0] for g in (GAIN, flipped)]
+    points[1] = OperatingPoint(**{k: getattr(points[1], k) for k in ("y0", "x0", "A", "B", "C", "D")},
+                               u0=U0 + np.array([2.0, 0, 0, 0]))
+    model = LinearEngineModel(tuple(points), dt=0.0, schedule="LM")
+    unit = dict.fromkeys([*INPUTS, *SENSORS], 1.0)
+    table = gain_table(model, Scaler(mean=dict.fromkeys(unit, 0.0) | {"LM": U0[0]}, std=unit))
+    x = torch.zeros(2, 5, len(FEATURES))
+    x[1, :, 6] = 1.0  # the second window sits halfway between the points (LM normalised 0 and 2)
+    blended = window_gains(table, x)
+    np.testing.assert_allclose(blended[0].numpy(), GAIN, rtol=1e-4)
+    np.testing.assert_allclose(blended[1].numpy(), (GAIN + flipped) / 2, rtol=1e-4)
+    with pytest.raises(PriorError, match="operating point 1"):
+        check_priors([Prior(output="P6", input="D8", sign=-1)], table)
+
+
+def test_the_paper_variant_forces_the_papers_priors_and_the_baselines_drop_the_physics_loss():
+    assert resolve(PredictorParams(variant="pgnn_lstm_paper")).priors == PAPER_PRIORS
+    assert resolve(PredictorParams(variant="pgnn_lstm_paper")).w_phy == 1.0
+    for variant in ("lstm_data", "lstm_hybrid"):
+        setup = resolve(PredictorParams(variant=variant, loss={"w_phy": 0.5}))
+        assert setup.w_phy == 0 and not setup.mono
+    assert not resolve(PredictorParams(variant="lstm_data")).hybrid
+
+
+def test_the_example_params_section_is_the_defaults():
+    import yaml
+
+    raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "predictor_params.example.yaml").read_text())
+    assert PredictorParams.model_validate(raw["predictor"]) == PredictorParams()
+
+
+def test_default_network_is_table_3():
+    params = PredictorParams()
+    scaler = Scaler(mean=dict.fromkeys([*INPUTS, *SENSORS], 0.0), std=dict.fromkeys([*INPUTS, *SENSORS], 1.0))
+    net = build_module(params, resolve(params), gain_table(hand_model(), scaler)).net
+    shapes = [(m.input_size, m.hidden_size) for m in net.layers]
+    assert shapes == [(10, 128), (128, 64)] and net.rates == [0.2, 0.1]
+    assert (net.fc.out_features, net.out.out_features) == (50, 6)
+
+
+# ---------------------------------------------------------------- data
+
+
+def test_windows_score_every_sample_and_mask_faults_out_of_the_supervised_loss():
+    frame = synthetic_splits(n=150)["train"]
+    arrays = split_arrays(frame.assign(**{physics_column(s): 0.0 for s in SENSORS}))
+    data = WindowDataset(arrays, length=60, stride=50, burn_in=10)
+    scored = np.zeros(len(frame))
+    for i, (first, _, _) in enumerate(data.windows):
+        item = data[i]
+        rows = np.arange(first, first + 60)
+        scored[rows[item["valid"].numpy() > 0]] += 1
+        assert item["x"].shape == (60, 10)
+        assert not item["healthy"][item["valid"] == 0].any()
+    assert (scored > 0).all()
+    first = data[0]  # starts 10 rows before the recording: those repeat its first sample
+    assert torch.equal(first["x"][0], first["x"][10])
+    faulty = np.flatnonzero(~arrays.healthy)
+    in_window = [i for i, (f, _, _) in enumerate(data.windows) if f <= faulty[0] < f + 60]
+    assert data[in_window[0]]["healthy"][faulty[0] - data.windows[in_window[0]][0]] == 0
+
+
+# ---------------------------------------------------------------- training
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_each_variant_builds_and_trains_one_fast_dev_run_step(rig, tmp_path, variant):
+    params = tiny(variant=variant)
+    frames = {s: load_split(rig["data"], rig["physics"], s, rig["scaler"]) for s in ("train", "val")}
+    table = gain_table(rig["model"], rig["scaler"])
+    module = build_module(params, resolve(params), table)
+    trainer = build_trainer(params, tmp_path, fast_dev_run=True)
+    trainer.fit(module, PredictorDataModule(frames["train"], frames["val"], params.window))
+    assert trainer.global_step == 1
+    metrics = trainer.callback_metrics
+    assert {"train/loss", "train/mse", "train/phy", "val/rmse", "val/loss"} <= set(metrics)
+    if resolve(params).mono:
+        assert {"train/mono", "train/lambda"} <= set(metrics)
+    assert module.net.layers[0].__class__.__name__ == ("Linear" if variant == "pgnn_dnn" else "LSTM")
+
+
+class StepRecorder(Logger):
+    """Remembers the steps it was given metrics at."""
+
+    def __init__(self):
+        super().__init__()
+        self.steps: list[int] = []
+
+    name, version = "recorder", 0
+
+    def log_metrics(self, metrics, step=None):
+        self.steps.append(step)
+
+    def log_hyperparams(self, params, *args, **kwargs):
+        pass
+
+
+def test_training_resumes_from_the_last_checkpoint(rig, tmp_path):
+    train(rig, tmp_path, tiny(steps=4, trainer={"log_every_n_steps": 1}))
+    assert (tmp_path / "checkpoints" / "last.ckpt").exists()
+    recorder = StepRecorder()
+    metrics = train(rig, tmp_path, tiny(steps=6, trainer={"log_every_n_steps": 1}), loggers=[recorder], resume=True)
+    assert metrics["steps"] == 6
+    assert min(recorder.steps) >= 4  # continued, not restarted
+
+
+def test_one_seed_gives_identical_metrics_and_the_saved_model_predicts_the_same(rig, tmp_path):
+    runs = [train(rig, tmp_path / name, tiny(seed=3)) for name in ("a", "b")]
+    timing = ("train_time_s", "predict_time_s", "predict_samples_per_s")
+    strip = [{k: v for k, v in run.items() if k not in timing} for run in runs]
+    assert strip[0] == strip[1]
+    assert {"test/rmse_true_norm", "test/rmse_N1", "test/mono_violation_pct", "train_time_s"} <= set(runs[0])
+    other = train(rig, tmp_path / "c", tiny(seed=4))
+    assert other["val/rmse_norm"] != runs[0]["val/rmse_norm"]
+
+    module = load_predictor(tmp_path / "a" / WEIGHTS, tmp_path / "a" / HPARAMS)
+    frame = load_split(rig["data"], rig["physics"], "val", rig["scaler"])
+    p = tiny().predict
+    predictions = predict_recordings(module, frame, p.chunk, p.warmup, p.batch_chunks)
+    assert rmse_metrics(frame, predictions, rig["scaler"], "val")["val/rmse_norm"] == pytest.approx(
+        runs[0]["val/rmse_norm"], rel=1e-6
+    )
+
+
+def test_a_corrupt_or_mismatched_model_file_is_a_clear_error(rig, tmp_path):
+    train(rig, tmp_path, tiny(steps=2))
+    hparams = json.loads((tmp_path / HPARAMS).read_text())
+    (tmp_path / "wide.json").write_text(json.dumps(hparams | {"hidden": [32, 8]}))
+    with pytest.raises(PredictorFileError, match="does not fit"):
+        load_predictor(tmp_path / WEIGHTS, tmp_path / "wide.json")
+    (tmp_path / "broken.pt").write_bytes((tmp_path / WEIGHTS).read_bytes()[:100])
+    with pytest.raises(PredictorFileError, match="not a readable state_dict"):
+        load_predictor(tmp_path / "broken.pt", tmp_path / HPARAMS)
+
+
+DDP_SCRIPT = """
+import json, sys
+from pathlib import Path
+from aerofdi.normalise import Scaler
+from aerofdi.physics.model_file import load_linear_model
+from aerofdi.predictor.params import PredictorParams
+from aerofdi.predictor.train import train_predictor
+
+root = Path(sys.argv[1])
+params = PredictorParams.model_validate(json.loads((root / "params.json").read_text()))
+scaler = Scaler.from_json(root / "scaler.json")
+metrics = train_predictor(params, root / "processed", root / "physics", scaler,
+                          load_linear_model(root / "model.yaml"), root / "out")
+if metrics:  # global rank 0 only
+    (root / "metrics.json").write_text(json.dumps(metrics))
+"""
+
+
+@pytest.mark.slow
+def test_ddp_on_two_cpu_processes(rig, tmp_path):
+    from aerofdi.physics.model_file import save_linear_model
+
+    for name in ("processed", "physics"):
+        os.symlink(rig[{"processed": "data", "physics": "physics"}[name]], tmp_path / name)
+    (tmp_path / "scaler.json").write_text(rig["scaler"].to_json())
+    save_linear_model(rig["model"], tmp_path / "model.yaml")
+    params = tiny(trainer={"strategy": "ddp", "devices": 2, "accelerator": "cpu", "threads": 1})
+    (tmp_path / "params.json").write_text(params.model_dump_json())
+    (tmp_path / "ddp.py").write_text(textwrap.dedent(DDP_SCRIPT))
+    result = subprocess.run([sys.executable, "ddp.py", str(tmp_path)], cwd=tmp_path, capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["steps"] == 4 and np.isfinite(metrics["test/rmse_norm"])
+
+
+# ---------------------------------------------------------------- prediction
+
+
+def test_whole_recording_prediction_covers_every_sample_once_and_chunks_match_one_pass(rig):
+    params = tiny()
+    module = build_module(params, resolve(params), gain_table(rig["model"], rig["scaler"]))
+    frame = load_split(rig["data"], rig["physics"], "test", rig["scaler"])
+    predictions = predict_recordings(module, frame, chunk=70, warmup=60, batch_chunks=3)
+    assert len(predictions) == len(frame) and predictions[PREDICTIONS].notna().all().all()
+    assert (predictions["recording"].to_numpy() == frame["recording"].to_numpy()).all()
+    arrays = split_arrays(frame)
+    one_pass = predict_features(module, arrays.x, arrays.bounds, chunk=10_000, warmup=60)
+    np.testing.assert_allclose(predictions[PREDICTIONS].to_numpy(), one_pass, atol=1e-4)
+    physical = to_physical(predictions, rig["scaler"])
+    s = rig["scaler"]
+    np.testing.assert_allclose(physical["pred_N1"], predictions["pred_N1"] * s.std["N1"] + s.mean["N1"])
+
+
+def test_rmse_is_zero_against_the_truth_for_a_perfect_prediction(rig):
+    frame = load_split(rig["data"], rig["physics"], "val", rig["scaler"])
+    perfect = pd.DataFrame({p: frame[true_column(s)] for p, s in zip(PREDICTIONS, SENSORS)})
+    metrics = rmse_metrics(frame, perfect, rig["scaler"], "val")
+    assert metrics["val/rmse_true_norm"] == 0.0
+    assert metrics["val/rmse_N1"] == pytest.approx(metrics["val/rmse_norm_N1"] * rig["scaler"].std["N1"])
+    assert 0 < metrics["val/rmse_norm_N1"] < 0.1  # only the noise: the short circuit is not scored
