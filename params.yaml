@@ -70,7 +70,7 @@ predictor:
     - {output: T25, input: LM, sign: 1}
     - {output: P6, input: D8, sign: -1}
   force_priors: false
-  trainer: {accelerator: cpu, devices: 1, strategy: auto, precision: 32, num_nodes: 1}
+  trainer: {accelerator: cpu, devices: 1, strategy: auto, precision: 32, num_nodes: 1, threads: 1}
   predict: {chunk: 2000, warmup: 200, batch_chunks: 64}
 
 # Residual windows: the classifiers' samples.

@@ -244,3 +244,18 @@ def test_find_recordings_skips_hidden_and_dvc_files(tmp_path):
     found = find_recordings(tmp_path)
     assert [recording_id(p, tmp_path) for p in found] == ["a/x", "b", "holdout/rig-0003"]
     assert all(isinstance(p, Path) for p in found)
+
+
+def test_atomic_dir_replaces_whole_and_clears_what_a_killed_run_left(tmp_path):
+    from aerofdi.atomic import atomic_dir
+
+    target = tmp_path / "interim"
+    (tmp_path / ".interim.dead1234").mkdir()  # a run killed with SIGKILL leaves its temp folder
+    with atomic_dir(target) as out:
+        (out / "train.parquet").write_text("new")
+    assert (target / "train.parquet").read_text() == "new"
+    assert [p.name for p in tmp_path.iterdir()] == ["interim"]
+    with pytest.raises(RuntimeError), atomic_dir(target) as out:
+        (out / "train.parquet").write_text("half")
+        raise RuntimeError("stage failed")
+    assert (target / "train.parquet").read_text() == "new"

@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 import pandas as pd
+import torch
 
 from aerofdi import paths
 from aerofdi.channels import SENSORS, true_column
@@ -26,6 +27,8 @@ from aerofdi.stages import atomic_dir, run
 
 def main() -> None:
     params = load_params(paths.PARAMS)
+    if params.predictor.trainer.threads:  # two threads on busy cores run many times slower than one
+        torch.set_num_threads(params.predictor.trainer.threads)
     scaler = Scaler.from_json(paths.SCALER)
     module = load_predictor(paths.PREDICTOR / WEIGHTS, paths.PREDICTOR / HPARAMS)
     frames = {s: load_split(paths.PROCESSED, paths.PHYSICS, s, scaler) for s in SPLITS}
