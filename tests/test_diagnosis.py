@@ -357,9 +357,9 @@ def test_reconstruction_replaces_diagnosed_samples_with_the_prediction():
 
 # --- params --------------------------------------------------------------------------------------
 
-def test_example_params_sections_validate_and_misspelt_keys_fail():
-    example = yaml.safe_load((ROOT / "diagnosis_params.example.yaml").read_text())
-    assert ResidualParams.model_validate(example["residuals"]) == ResidualParams()
-    assert ClassifierParams.model_validate(example["classifier"]) == ClassifierParams()
+def test_params_sections_validate_and_misspelt_keys_fail():
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    assert ResidualParams.model_validate(raw["residuals"]).window == raw["residuals"]["window"]
+    assert ClassifierParams.model_validate(raw["classifier"]).max_steps == raw["classifier"]["max_steps"]
     with pytest.raises(ValueError, match="strid"):
         ResidualParams.model_validate({"strid": 10})
