@@ -57,13 +57,13 @@ physics:
 predictor:
   variant: pgnn_lstm         # lstm_data | lstm_hybrid | pgnn_dnn | pgnn_lstm | pgnn_lstm_paper
   seed: 0
-  steps: 400                 # optimiser steps (the paper's 400 "iterations": one step each)
-  val_every: 50              # steps between validations; the best val/rmse checkpoint is kept
+  steps: 800                 # optimiser steps; chosen with w_phy on validation RMSE (see issue 3's note)
+  val_every: 100             # steps between validations; the best val/rmse checkpoint is kept
   network: {hidden: [128, 64], dropout: [0.2, 0.1], fc: 50}     # Table 3
-  optimiser: {lr: 0.005, decay: 0.2, period: 125}              # x0.2 every 125 steps
+  optimiser: {lr: 0.005, decay: 0.2, period: 250}              # x0.2 every 250 steps (the paper: 125 of 400)
   window: {length: 240, stride: 120, burn_in: 40, batch_size: 32, val_batch_size: 256}
-  loss: {w_phy: 0.0, lam: auto}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
-  mono: {levels: 5, span: 0.5, share: 0.25, every: 1, probe_windows: 256}
+  loss: {w_phy: 0.1, lam: auto, lam_max: 2.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
+  mono: {levels: 3, span: 0.5, share: 0.25, every: 4, start: 50, probe_windows: 256}
   priors:                    # checked against the linear model's steady-state gains before training
     - {output: N1, input: LM, sign: 1}
     - {output: P6, input: LM, sign: 1}

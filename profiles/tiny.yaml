@@ -19,5 +19,5 @@ predictor:
   steps: 20
   val_every: 10
   network: {hidden: [32, 16], dropout: [0.2, 0.1], fc: 16}
-  mono: {levels: 3, span: 0.5, share: 0.25, every: 1, probe_windows: 32}
+  mono: {levels: 3, span: 0.5, share: 0.25, every: 1, start: 5, probe_windows: 32}
   trainer: {threads: 1}

@@ -230,10 +230,10 @@ def test_the_paper_variant_forces_the_papers_priors_and_the_baselines_drop_the_p
     assert not resolve(PredictorParams(variant="lstm_data")).hybrid
 
 
-def test_the_example_params_section_is_the_defaults():
+def test_params_yaml_predictor_section_is_the_code_defaults():
     import yaml
 
-    raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "predictor_params.example.yaml").read_text())
+    raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
     assert PredictorParams.model_validate(raw["predictor"]) == PredictorParams()
 
 

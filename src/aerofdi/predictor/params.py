@@ -72,7 +72,7 @@ class WindowParams(Strict):
 
     length: int = Field(default=240, ge=2)
     stride: int = Field(default=120, ge=1)
-    burn_in: int = Field(default=40, ge=0)  # the LSTM starts from a zero state; a recording's start is scored
+    burn_in: int = Field(default=40, ge=0)  # the LSTM starts each window from a zero state
     batch_size: int = Field(default=32, ge=1)
     val_batch_size: int = Field(default=256, ge=1)
 
@@ -126,9 +126,10 @@ class TrainerParams(Strict):
     progress_bar: bool = False  # costs a few % per step on 2 cores
     default_logger: bool = False  # Lightning's own logger; tracking loggers are passed in
     log_every_n_steps: int = Field(default=10, ge=1)
-    # torch's CPU threads (None: torch's default, one per core). Measured: two threads on two cores that
-    # another process keeps busy run 10-100x slower than one thread (OpenMP barriers); set 1 there.
-    threads: int | None = Field(default=None, ge=1)
+    # torch's CPU threads (None: torch's default, one per core). Measured on 2 cores: two threads trained
+    # no faster than one (130 s vs 133 s for 400 steps), and ran 10-100x slower while another process
+    # kept the cores busy (OpenMP barriers).
+    threads: int | None = Field(default=1, ge=1)
 
 
 class PredictParams(Strict):

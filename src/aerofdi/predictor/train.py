@@ -114,6 +114,8 @@ def train_predictor(
     table = gain_table(linear_model, scaler)
     if setup.mono:
         check_priors(setup.priors, table, force=setup.force_priors)
+        if params.mono.start >= params.steps:
+            warnings.warn(f"mono.start ({params.mono.start}) >= steps ({params.steps}): R_mono is never evaluated")
     last = out_dir / CHECKPOINTS / "last.ckpt"
     if not resume and rank_zero_only.rank == 0:  # a DDP child starts this function again: leave it to rank 0
         shutil.rmtree(out_dir / CHECKPOINTS, ignore_errors=True)
