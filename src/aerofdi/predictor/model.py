@@ -26,13 +26,23 @@ from aerofdi.predictor.loss import (
 FORMAT = "aerofdi-predictor/1"
 
 
-class LSTMNet(nn.Module):
-    """Stacked LSTMs, each followed by dropout, then a fully connected layer and the linear output."""
+class PredictorNet(nn.Module):
+    """Stacked layers, each followed by dropout, then a fully connected layer and the linear output.
 
-    def __init__(self, n_in: int, hidden: list[int], dropout: list[float], fc: int, n_out: int = len(SENSORS)):
+    `lstm` stacks LSTMs (the method); `mlp` applies the same widths to each time step alone, with no
+    memory (the pgnn_dnn baseline).
+    """
+
+    def __init__(
+        self, kind: str, n_in: int, hidden: list[int], dropout: list[float], fc: int, n_out: int = len(SENSORS)
+    ):
         super().__init__()
+        if kind not in ("lstm", "mlp"):
+            raise ValueError(f"unknown network {kind!r}")
+        self.recurrent = kind == "lstm"
         sizes = [n_in, *hidden]
-        self.layers = nn.ModuleList(nn.LSTM(a, b, batch_first=True) for a, b in zip(sizes, sizes[1:]))
+        layer = (lambda a, b: nn.LSTM(a, b, batch_first=True)) if self.recurrent else nn.Linear
+        self.layers = nn.ModuleList(layer(a, b) for a, b in zip(sizes, sizes[1:]))
         self.rates = list(dropout)
         self.fc = nn.Linear(hidden[-1], fc)
         self.out = nn.Linear(fc, n_out)
@@ -40,29 +50,9 @@ class LSTMNet(nn.Module):
     def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
         h = x
         for layer, p in zip(self.layers, self.rates):
-            h = F.dropout(layer(h)[0], p, self.training and dropout)
+            h = layer(h)[0] if self.recurrent else torch.relu(layer(h))
+            h = F.dropout(h, p, self.training and dropout)
         return self.out(torch.relu(self.fc(h)))
-
-
-class MLPNet(nn.Module):
-    """The same widths applied to each time step alone: no memory, the pgnn_dnn baseline."""
-
-    def __init__(self, n_in: int, hidden: list[int], dropout: list[float], fc: int, n_out: int = len(SENSORS)):
-        super().__init__()
-        sizes = [n_in, *hidden]
-        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes, sizes[1:]))
-        self.rates = list(dropout)
-        self.fc = nn.Linear(hidden[-1], fc)
-        self.out = nn.Linear(fc, n_out)
-
-    def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
-        h = x
-        for layer, p in zip(self.layers, self.rates):
-            h = F.dropout(torch.relu(layer(h)), p, self.training and dropout)
-        return self.out(torch.relu(self.fc(h)))
-
-
-NETWORKS = {"lstm": LSTMNet, "mlp": MLPNet}
 
 
 class PredictorModule(L.LightningModule):
@@ -96,7 +86,7 @@ class PredictorModule(L.LightningModule):
     ):
         super().__init__()
         self.save_hyperparameters()
-        self.net = NETWORKS[network](len(columns), hidden, dropout, fc)
+        self.net = PredictorNet(network, len(columns), hidden, dropout, fc)
         self.register_buffer("columns", torch.tensor(columns, dtype=torch.long), persistent=False)
         self.priors = [tuple(p) for p in (priors or [])]
         self.gain_table = GainTable.from_dict(gains) if gains else None
