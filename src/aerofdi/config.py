@@ -123,7 +123,7 @@ def merge(base: dict, overrides: dict) -> dict:
 
 
 def apply_profile(profile: str | Path, params_path: str | Path = "params.yaml") -> Params:
-    """Rewrite params.yaml with a profile's overrides, refusing keys that params.yaml lacks."""
+    """Rewrite params.yaml with a profile's overrides; the typed params refuse an unknown key."""
     base = yaml.safe_load(Path(params_path).read_text())
     merged = merge(base, yaml.safe_load(Path(profile).read_text()) or {})
     params = Params.model_validate(merged)
