@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from aerofdi.atomic import file_md5
 from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column, true_column
 from aerofdi.config import SPLITS, Params
 from aerofdi.contract import ContractError, Problem, format_report, load_recording
@@ -21,14 +21,6 @@ KEPT = ["time", "PLA", *INPUTS, *SENSORS, *LABELS, *TRUTH]
 
 class IngestError(RuntimeError):
     """The source failed the contract; carries the report of every problem in every file."""
-
-
-def file_md5(path: Path) -> str:
-    digest = hashlib.md5()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def read_source(source: Path, params: Params) -> tuple[dict[str, pd.DataFrame], list[dict]]:

@@ -16,6 +16,8 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
+from aerofdi.atomic import file_md5
+
 EXPERIMENT = "aerofdi"
 KIND_TAG = "aerofdi.kind"
 EXECUTION_TAG = "aerofdi.execution"
@@ -142,10 +144,11 @@ def input_md5(*paths: Path) -> dict[str, str]:
     out = {}
     for path in paths:
         digest = hashlib.md5()
-        files = sorted(p for p in Path(path).rglob("*") if p.is_file()) if Path(path).is_dir() else [Path(path)]
+        root = Path(path)
+        files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
         for f in files:
-            digest.update(f.name.encode())
-            digest.update(f.read_bytes())
+            digest.update(str(f.relative_to(root) if root.is_dir() else f.name).encode())
+            digest.update(file_md5(f).encode())
         out[Path(path).as_posix()] = digest.hexdigest()
     return out
 
