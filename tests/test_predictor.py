@@ -16,6 +16,7 @@ import torch
 from lightning.pytorch.loggers.logger import Logger
 
 from aerofdi.channels import INPUTS, NORMAL, SAMPLE_RATE_HZ, SENSORS, fault_column, physics_column, true_column
+from aerofdi.ingest import healthy_mask
 from aerofdi.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel, OperatingPoint
 from aerofdi.physics.simulation import simulate
@@ -25,6 +26,7 @@ from aerofdi.predictor.data import (
     WindowDataset,
     load_split,
     split_arrays,
+    training_subset,
 )
 from aerofdi.predictor.loss import (
     PriorError,
@@ -402,3 +404,63 @@ def test_rmse_is_zero_against_the_truth_for_a_perfect_prediction(rig):
     assert metrics["val/rmse_true_norm"] == 0.0
     assert metrics["val/rmse_N1"] == pytest.approx(metrics["val/rmse_norm_N1"] * rig["scaler"].std["N1"])
     assert 0 < metrics["val/rmse_norm_N1"] < 0.1  # only the noise: the short circuit is not scored
+
+
+# ---------------------------------------------------------------- the comparison study
+
+
+def test_training_subset_keeps_fault_free_stretches_of_different_recordings(rig):
+    frame = load_split(rig["data"], rig["physics"], "train", rig["scaler"])
+    subset = training_subset(frame, 600, 3)
+    assert len(subset) == 600 and healthy_mask(subset).all()
+    stretches = subset.groupby("recording")["time"]
+    assert stretches.ngroups == 3  # one stretch per recording
+    assert (stretches.apply(lambda t: np.allclose(np.diff(t), DT))).all()  # each contiguous
+    with pytest.raises(ValueError, match="fault-free samples in a row"):
+        training_subset(frame, 2000, 2)  # 1000 in a row: no 400-sample recording has them
+
+
+def test_predictor_study_reports_every_variant_and_size_and_resumes_without_retraining(rig, tmp_path, monkeypatch):
+    import mlflow
+    import yaml
+
+    from aerofdi.physics.model_file import save_linear_model
+    from aerofdi.studies.predictors import Size, run_predictor_study
+
+    root = Path(__file__).resolve().parents[1]
+    for name, folder in (("processed", rig["data"]), ("physics", rig["physics"])):
+        (tmp_path / "data" / name).mkdir(parents=True)
+        for f in folder.glob("*.parquet"):
+            (tmp_path / "data" / name / f.name).write_bytes(f.read_bytes())
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "scaler.json").write_text(rig["scaler"].to_json())
+    save_linear_model(rig["model"], tmp_path / "models" / "linear_model.yaml")
+    raw = yaml.safe_load((root / "params.yaml").read_text())
+    raw["predictor"] |= json.loads(tiny(steps=3, val_every=3).model_dump_json(include={
+        "steps", "val_every", "network", "window", "mono", "predict"}))
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+
+    sizes = [Size("paper", 500, 2), Size("full", None, 2)]
+    said: list[str] = []
+    run_predictor_study(["lstm_data", "pgnn_lstm"], sizes, tmp_path / "reports", progress=said.append)
+    report = json.loads((tmp_path / "reports" / "predictor_comparison.json").read_text())
+    assert set(report) == {"paper", "full"}
+    for size in report.values():
+        assert set(size) == {"lstm_data", "pgnn_lstm", "physics"}
+        for variant in ("lstm_data", "pgnn_lstm"):
+            for key in ("test_rmse_mean", "test_rmse_true_mean", "test_mono_violation_pct", "train_time_s"):
+                assert set(size[variant][key]) == {"mean", "std", "n"} and size[variant][key]["n"] == 2
+        assert size["physics"]["test_rmse_true_mean"]["std"] == 0.0
+    assert report["paper"]["pgnn_lstm"]["train_healthy_samples"]["mean"] == 500
+    assert report["full"]["pgnn_lstm"]["train_healthy_samples"]["mean"] > 500
+    assert (tmp_path / "reports" / "figures" / "predictor_study" / "test_recording.png").stat().st_size > 0
+    assert "| paper | lstm_data |" in (tmp_path / "reports" / "predictor_comparison.md").read_text()
+
+    said.clear()
+    run_predictor_study(["lstm_data", "pgnn_lstm"], sizes, tmp_path / "reports", progress=said.append)
+    assert len(said) == 8 and all("reused" in line for line in said)
+    assert json.loads((tmp_path / "reports" / "predictor_comparison.json").read_text()) == report
+    trainings = mlflow.search_runs(search_all_experiments=True, filter_string="tags.`aerofdi.kind` = 'study_run'")
+    assert len(trainings) == 8 and set(trainings["tags.aerofdi.variant"]) == {"lstm_data", "pgnn_lstm"}

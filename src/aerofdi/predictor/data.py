@@ -55,6 +55,43 @@ def load_split(data_dir: Path, physics_dir: Path, split: str, scaler: Scaler) ->
     return data
 
 
+def training_subset(frame: pd.DataFrame, samples: int, segments: int) -> pd.DataFrame:
+    """About `samples` healthy rows as `segments` stretches, one per recording, spread over the recordings.
+
+    Each stretch is the middle of its recording's longest fault-free run, so every kept row is healthy;
+    the recordings are taken evenly from those (in id order) whose run is long enough. The choice does
+    not depend on the training seed: seeds then vary the initialisation and window order only.
+    """
+    length = -(-samples // segments)
+    bounds, ids = recording_bounds(frame["recording"].to_numpy())
+    healthy = healthy_mask(frame)
+    stretches = []
+    for (start, end), rec in sorted(zip(bounds, ids), key=lambda item: item[1]):
+        run_start, run_length = _longest_run(healthy[start:end])
+        if run_length >= length:
+            first = int(start) + run_start + (run_length - length) // 2
+            stretches.append((first, first + length))
+    if len(stretches) < segments:
+        raise ValueError(
+            f"train_samples {samples} in {segments} segments: only {len(stretches)} training recordings "
+            f"have {length} fault-free samples in a row"
+        )
+    picks = np.unique(np.linspace(0, len(stretches) - 1, segments).round().astype(int))
+    rows = np.concatenate([np.arange(*stretches[i]) for i in picks])
+    return frame.iloc[rows].reset_index(drop=True)
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    """(start, length) of the longest run of True in `mask`; (0, 0) if there is none."""
+    padded = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(padded))
+    if not len(edges):
+        return 0, 0
+    starts, ends = edges[0::2], edges[1::2]
+    best = int(np.argmax(ends - starts))
+    return int(starts[best]), int(ends[best] - starts[best])
+
+
 @dataclass(frozen=True)
 class SplitArrays:
     """One split as arrays: features (N, 10), readings (N, 6), health, truth (N, 6) or None, bounds (R, 2)."""

@@ -145,6 +145,10 @@ class PredictorParams(Strict):
     seed: int = 0
     steps: int = Field(default=800, ge=1)  # optimiser steps (the paper's "iterations" are 400 full passes)
     val_every: int = Field(default=100, ge=1)  # optimiser steps between validations (and best checkpoints)
+    # Cap on healthy training samples (None: the whole training split), taken as `train_segments`
+    # contiguous stretches from different recordings: the study's small training set (the paper's 5,300).
+    train_samples: int | None = Field(default=None, ge=1)
+    train_segments: int = Field(default=4, ge=1)
     network: NetworkParams = NetworkParams()
     optimiser: OptimiserParams = OptimiserParams()
     window: WindowParams = WindowParams()

@@ -18,9 +18,17 @@ import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.utilities import rank_zero_only
 
+from aerofdi.ingest import healthy_mask
 from aerofdi.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel
-from aerofdi.predictor.data import PredictorDataModule, input_columns, load_split, probe_batch, split_arrays
+from aerofdi.predictor.data import (
+    PredictorDataModule,
+    input_columns,
+    load_split,
+    probe_batch,
+    split_arrays,
+    training_subset,
+)
 from aerofdi.predictor.loss import GainTable, check_priors, gain_table
 from aerofdi.predictor.metrics import inconsistency_metrics, rmse_metrics
 from aerofdi.predictor.model import PredictorModule, save_predictor
@@ -123,6 +131,8 @@ def train_predictor(
         torch.set_num_threads(params.trainer.threads)
     L.seed_everything(params.seed, workers=True, verbose=False)
     frames = {s: load_split(data_dir, physics_dir, s, scaler) for s in ("train", *EVAL_SPLITS)}
+    if params.train_samples:
+        frames["train"] = training_subset(frames["train"], params.train_samples, params.train_segments)
     data = PredictorDataModule(frames["train"], frames["val"], params.window)
     module = build_module(params, setup, table)
     trainer = build_trainer(params, out_dir, loggers, callbacks)
@@ -143,6 +153,7 @@ def train_predictor(
     score = trainer.checkpoint_callback.best_model_score
     return {
         "train_time_s": train_time,
+        "train_healthy_samples": float(healthy_mask(frames["train"]).sum()),
         "steps": float(trainer.global_step),
         "val/rmse_best": float(score) if score is not None else float("nan"),
         **metrics,
