@@ -7,8 +7,12 @@ from pathlib import Path
 import typer
 
 from aerofdi import paths
+from aerofdi.predictor.params import VARIANTS
 
 app = typer.Typer(help="Physics-guided sensor fault diagnosis for aeroengine rigs.", no_args_is_help=True)
+study_app = typer.Typer(help="Comparison studies on the pipeline's data (minutes to an hour; resumable).",
+                        no_args_is_help=True)
+app.add_typer(study_app, name="study")
 
 
 @app.command()
@@ -95,6 +99,27 @@ def profile(
 
     apply_profile(profile_file, params_file)
     typer.echo(f"{params_file}: applied {profile_file}")
+
+
+@study_app.command("predictors")
+def study_predictors(
+    variants: str = typer.Option(",".join(VARIANTS), help="Comma-separated predictor variants."),
+    seeds: int = typer.Option(3, help="Seeds per (size, variant): mean and std are over these."),
+    sizes: str = typer.Option("paper=5300,full", help="name=healthy samples (or `full`) for each training-set size."),
+    curve: str = typer.Option("", help="Extra sizes for the RMSE-vs-size curve, e.g. 20000,60000 (seed 0 only)."),
+    steps: int | None = typer.Option(None, help="Optimiser steps per training (default: params.yaml's)."),
+    fresh: bool = typer.Option(False, help="Retrain everything instead of reusing finished runs."),
+    out_dir: Path = typer.Option(paths.REPORTS, help="Where predictor_comparison.{md,json} go."),
+) -> None:
+    """Train every predictor variant at several training-set sizes and seeds; compare RMSE and consistency."""
+    from aerofdi.studies.predictors import parse_sizes, run_predictor_study
+
+    plan = parse_sizes(sizes, seeds) + parse_sizes(curve, 1, prefix="n")
+    summary = run_predictor_study(
+        [v.strip() for v in variants.split(",") if v.strip()], plan, out_dir, steps=steps, fresh=fresh,
+        progress=typer.echo,
+    )
+    typer.echo(summary)
 
 
 if __name__ == "__main__":
