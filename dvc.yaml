@@ -68,6 +68,8 @@ stages:
       - predictor
     outs:
       - models/predictor
+      - reports/figures/predictor:
+          cache: false
     metrics:
       - reports/metrics/predictor.json:
           cache: false
@@ -117,3 +119,26 @@ stages:
             cache: false
             x: step
             y: val/balanced_accuracy
+  register:
+    cmd: python -m aerofdi.stages.register
+    deps:
+      - models/scaler.json
+      - models/linear_model.yaml
+      - models/predictor
+      - models/cnn/N1
+      - models/cnn/N2
+      - models/cnn/P31
+      - models/cnn/P6
+      - models/cnn/T25
+      - models/cnn/PH
+      - src/aerofdi/diagnoser
+      - src/aerofdi/stages/register.py
+    params:
+      - diagnoser
+      - tracking.registered_model
+      - residuals.window
+      - predictor.predict
+      - contract
+    outs:
+      - models/registered.json:
+          cache: false

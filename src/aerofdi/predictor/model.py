@@ -98,7 +98,12 @@ class PredictorModule(L.LightningModule):
         """Predicted sensors (B, T, 6) from the full hybrid features (B, T, 10)."""
         return self.net(x.index_select(-1, self.columns), dropout=dropout)
 
-    def _terms(self, batch: dict[str, Tensor], with_mono: bool) -> tuple[Tensor, dict[str, Tensor], Tensor]:
+    def mono_due(self, step: int) -> bool:
+        """Whether R_mono is evaluated at this optimiser step (from `mono_start`, every `mono_every`)."""
+        return step >= self.hparams.mono_start and step % self.hparams.mono_every == 0
+
+    def loss_terms(self, batch: dict[str, Tensor], with_mono: bool) -> tuple[Tensor, dict[str, Tensor], Tensor]:
+        """(loss, its terms, prediction) of a batch; a plain PyTorch loop trains with this too (the benchmark)."""
         x, y, healthy, valid = batch["x"], batch["y"], batch["healthy"], batch["valid"]
         y_hat = self(x)
         terms = {"mse": masked_mse(y_hat, y, healthy), "phy": physics_deviation(y_hat, x[..., PHYSICS_SLICE], valid)}
@@ -119,7 +124,7 @@ class PredictorModule(L.LightningModule):
 
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
         step = self.global_step
-        loss, terms, _ = self._terms(batch, step >= self.hparams.mono_start and step % self.hparams.mono_every == 0)
+        loss, terms, _ = self.loss_terms(batch, self.mono_due(step))
         self.log("train/loss", loss, batch_size=len(batch["x"]))
         for name, value in terms.items():
             self.log(f"train/{name}", value, batch_size=len(batch["x"]))
@@ -129,7 +134,7 @@ class PredictorModule(L.LightningModule):
         self._val = torch.zeros(2 * len(SENSORS) + 2, dtype=torch.float64, device=self.device)
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
-        loss, _, y_hat = self._terms(batch, with_mono=True)
+        loss, _, y_hat = self.loss_terms(batch, with_mono=True)
         w = batch["normal"]  # each sensor scored where it is normal, as the metrics do
         sse = (((y_hat - batch["y"]) ** 2) * w).sum(dim=(0, 1))
         n = w.sum(dim=(0, 1))

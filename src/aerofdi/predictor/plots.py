@@ -13,10 +13,19 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.channels import SENSORS, true_column
+from aerofdi.ingest import healthy_mask
 from aerofdi.normalise import Scaler
 from aerofdi.predictor.predict import prediction_column
 
 UNITS = {"N1": "rpm", "N2": "rpm", "P31": "kPa", "P6": "kPa", "T25": "K", "PH": "kPa"}
+
+
+def example_recording(frame: pd.DataFrame) -> pd.DataFrame:
+    """The fully healthy recording with the widest fuel range (else any): the predicted-vs-measured figure's."""
+    healthy = pd.Series(healthy_mask(frame)).groupby(frame["recording"].to_numpy()).all()
+    candidates = frame[frame["recording"].isin(healthy[healthy].index)] if healthy.any() else frame
+    chosen = candidates.groupby("recording")["LM"].std().idxmax()
+    return frame[frame["recording"] == chosen].reset_index(drop=True)
 
 
 def plot_predictions(frame: pd.DataFrame, predictions: Mapping[str, pd.DataFrame], scaler: Scaler,

@@ -17,6 +17,30 @@ from aerofdi.tracking import lightning_metrics_callback
 PREFIX = "pgnn"
 
 
+FIGURES = paths.FIGURES / "predictor"
+
+
+def plot_test_recording(params, scaler: Scaler, path) -> None:
+    """The trained predictor and the physics model on one healthy test recording (the paper's Fig. 10)."""
+    import pandas as pd
+
+    from aerofdi.channels import SENSORS, physics_column
+    from aerofdi.predictor.data import load_split
+    from aerofdi.predictor.model import load_predictor
+    from aerofdi.predictor.plots import example_recording, plot_predictions
+    from aerofdi.predictor.predict import predict_recordings, prediction_column
+    from aerofdi.predictor.train import HPARAMS, WEIGHTS
+
+    frame = example_recording(load_split(paths.PROCESSED, paths.PHYSICS, "test", scaler))
+    module = load_predictor(paths.PREDICTOR / WEIGHTS, paths.PREDICTOR / HPARAMS)
+    p = params.predictor.predict
+    predicted = predict_recordings(module, frame, p.chunk, p.warmup, p.batch_chunks)
+    physics = pd.DataFrame({prediction_column(s): frame[physics_column(s)] for s in SENSORS})
+    name = frame["recording"].iloc[0]
+    plot_predictions(frame, {"physics": physics, params.predictor.variant: predicted}, scaler, path,
+                     f"test recording {name}")
+
+
 def main() -> None:
     params = load_params(paths.PARAMS)
     scaler = Scaler.from_json(paths.SCALER)
@@ -32,6 +56,9 @@ def main() -> None:
         flat = {f"{PREFIX}/{k}": v for k, v in metrics.items()}
         log_metrics(flat)
         mlflow.log_artifacts(str(paths.PREDICTOR), artifact_path="predictor")
+        with atomic_dir(FIGURES) as figures:
+            plot_test_recording(params, scaler, figures / "test_recording.png")
+        mlflow.log_artifacts(str(FIGURES), artifact_path="figures")
     write_json(paths.METRICS / "predictor.json", flat)
     print(
         f"train_predictor: {params.predictor.variant}, test RMSE (normalised) "

@@ -27,7 +27,6 @@ from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
 from aerofdi.channels import SENSORS, physics_column
 from aerofdi.config import load_params
-from aerofdi.ingest import healthy_mask
 from aerofdi.predictor.params import VARIANTS, PredictorParams
 
 STUDY = "predictors"
@@ -106,13 +105,6 @@ def physics_metrics(frames: dict[str, pd.DataFrame], scaler, params: PredictorPa
     return {study_key(k): v for k, v in metrics.items()}
 
 
-def example_recording(frame: pd.DataFrame) -> str:
-    """The fully healthy test recording with the widest fuel range: the predicted-vs-measured figure's."""
-    healthy = pd.Series(healthy_mask(frame)).groupby(frame["recording"].to_numpy()).all()
-    candidates = frame[frame["recording"].isin(healthy[healthy].index)] if healthy.any() else frame
-    return str(candidates.groupby("recording")["LM"].std().idxmax())
-
-
 def data_md5(folders: Sequence[Path]) -> str:
     """One md5 of the study's inputs (processed data, physics predictions, scaler, linear model)."""
     from aerofdi.tracking import input_md5
@@ -145,6 +137,7 @@ def run_predictor_study(
     from aerofdi.physics.model_file import load_linear_model
     from aerofdi.predictor.data import load_split
     from aerofdi.predictor.loss import gain_table
+    from aerofdi.predictor.plots import example_recording
     from aerofdi.tracking import KIND_TAG, connect, git_state
 
     unknown = sorted(set(variants) - set(VARIANTS))
@@ -156,7 +149,7 @@ def run_predictor_study(
     linear_model = load_linear_model(paths.LINEAR_MODEL)
     frames = {s: load_split(paths.PROCESSED, paths.PHYSICS, s, scaler) for s in ("val", "test")}
     test = frames["test"]
-    example = test[test["recording"] == example_recording(test)].reset_index(drop=True)
+    example = example_recording(test)
     shared = Inputs(scaler, linear_model, data_md5([paths.PROCESSED, paths.PHYSICS, paths.SCALER, paths.LINEAR_MODEL]),
                     example)
     reference = physics_metrics(frames, scaler, base, gain_table(linear_model, scaler))
