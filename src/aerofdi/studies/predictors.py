@@ -73,12 +73,12 @@ def summarise(runs: Sequence[dict]) -> dict:
     for (size, variant), seeds in groups.items():
         names = sorted(set().union(*seeds))
         summary.setdefault(size, {})[variant] = {
-            name: _spread([m[name] for m in seeds if name in m]) for name in names
+            name: seed_spread([m[name] for m in seeds if name in m]) for name in names
         }
     return summary
 
 
-def _spread(values: list[float]) -> dict[str, float]:
+def seed_spread(values: list[float]) -> dict[str, float]:
     finite = np.asarray([v for v in values if v == v], dtype=float)
     if not finite.size:
         return {"mean": float("nan"), "std": float("nan"), "n": 0}
@@ -120,6 +120,9 @@ class Inputs:
     linear_model: object
     md5: str
     example: pd.DataFrame  # the test recording of the predicted-vs-measured figure
+    physics_dir: Path = paths.PHYSICS
+    runs_dir: Path = RUNS
+    study: str = STUDY
 
 
 def run_predictor_study(
@@ -161,8 +164,8 @@ def run_predictor_study(
         for size in sizes:
             for variant in variants:
                 for seed in range(size.seeds):
-                    trial = base.model_copy(update={"variant": variant, "seed": seed, "train_samples": size.samples})
-                    runs.append(_trial(trial, size.name, shared, fresh, progress))
+                    setting = base.model_copy(update={"variant": variant, "seed": seed, "train_samples": size.samples})
+                    runs.append(trial(setting, size.name, shared, fresh, progress))
         summary = summarise(runs)
         for size in summary:
             summary[size][REFERENCE] = {k: {"mean": v, "std": 0.0, "n": 1} for k, v in reference.items()}
@@ -172,7 +175,7 @@ def run_predictor_study(
     return table
 
 
-def _trial(params: PredictorParams, size: str, shared: Inputs, fresh: bool, progress) -> dict:
+def trial(params: PredictorParams, size: str, shared: Inputs, fresh: bool, progress) -> dict:
     """One training: reused from its JSON when params and data are unchanged, else trained and saved."""
     import mlflow
 
@@ -183,15 +186,15 @@ def _trial(params: PredictorParams, size: str, shared: Inputs, fresh: bool, prog
 
     name = f"{size}-{params.variant}-s{params.seed}"
     key = hashlib.md5((params.model_dump_json() + shared.md5).encode()).hexdigest()
-    saved = RUNS / f"{name}.json"
+    saved = shared.runs_dir / f"{name}.json"
     if not fresh and saved.exists():
         done = json.loads(saved.read_text())
         if done.get("key") == key:
             progress(f"{name}: done before, reused")
             return done
     progress(f"{name}: training ({params.steps} steps)")
-    RUNS.mkdir(parents=True, exist_ok=True)
-    tags = {KIND_TAG: "study_run", "aerofdi.study": STUDY, "aerofdi.variant": params.variant,
+    shared.runs_dir.mkdir(parents=True, exist_ok=True)
+    tags = {KIND_TAG: "study_run", "aerofdi.study": shared.study, "aerofdi.variant": params.variant,
             "aerofdi.size": size, "aerofdi.seed": str(params.seed)}
     with tempfile.TemporaryDirectory(prefix="aerofdi-study-") as work, mlflow.start_run(
         run_name=name, nested=True, tags=tags
@@ -199,14 +202,14 @@ def _trial(params: PredictorParams, size: str, shared: Inputs, fresh: bool, prog
         items = [(k, "" if v is None else str(v)) for k, v in flatten({"predictor": params.model_dump()}).items()]
         for i in range(0, len(items), 100):  # MLflow caps a batch at 100 params
             mlflow.log_params(dict(items[i:i + 100]))
-        metrics = train_predictor(params, paths.PROCESSED, paths.PHYSICS, shared.scaler, shared.linear_model,
+        metrics = train_predictor(params, paths.PROCESSED, shared.physics_dir, shared.scaler, shared.linear_model,
                                   Path(work), callbacks=[lightning_metrics_callback("pgnn")])
         mlflow.log_metrics({f"pgnn/{k}": v for k, v in metrics.items() if v == v})
         if params.seed == 0:  # the figure's prediction, kept beside the run's JSON
             module = load_predictor(Path(work) / WEIGHTS, Path(work) / HPARAMS)
             p = params.predict
             predicted = predict_recordings(module, shared.example, p.chunk, p.warmup, p.batch_chunks)
-            predicted.to_parquet(RUNS / f"{name}.example.parquet", index=False)
+            predicted.to_parquet(shared.runs_dir / f"{name}.example.parquet", index=False)
     done = {"key": key, "size": size, "variant": params.variant, "seed": params.seed,
             "metrics": {study_key(k): v for k, v in metrics.items()}}
     atomic_write_text(saved, json.dumps(done, indent=1, sort_keys=True) + "\n")
@@ -222,7 +225,7 @@ def write_report(summary: dict, runs: Sequence[dict], out_dir: Path, shared: Inp
     samples = {run["size"]: run["metrics"].get("train_healthy_samples") for run in runs}
     plot_size_curve(summary, samples, out_dir / FIGURES / "rmse_vs_size.png")
     largest = max((s for s in samples if samples[s]), key=lambda s: samples[s], default=None)
-    examples = {v: RUNS / f"{largest}-{v}-s0.example.parquet" for v in summary.get(largest, {})}
+    examples = {v: shared.runs_dir / f"{largest}-{v}-s0.example.parquet" for v in summary.get(largest, {})}
     recording = str(shared.example["recording"].iloc[0])
     plot_predictions(shared.example, {v: pd.read_parquet(f) for v, f in examples.items() if f.exists()},
                      shared.scaler, out_dir / FIGURES / "test_recording.png",
