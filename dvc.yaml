@@ -81,6 +81,7 @@ stages:
       - models/scaler.json
       - models/predictor
       - src/aerofdi/diagnosis/injection.py
+      - src/aerofdi/diagnosis/residuals.py
       - src/aerofdi/diagnosis/windows.py
       - src/aerofdi/predictor/predict.py
       - src/aerofdi/stages/residuals.py
@@ -97,7 +98,12 @@ stages:
       cmd: python -m aerofdi.stages.classify ${item}
       deps:
         - data/residuals
-        - src/aerofdi/diagnosis
+        - src/aerofdi/diagnosis/augment.py  # the modules the CNN's training and scoring read
+        - src/aerofdi/diagnosis/cnn.py
+        - src/aerofdi/diagnosis/metrics.py
+        - src/aerofdi/diagnosis/params.py
+        - src/aerofdi/diagnosis/plots.py
+        - src/aerofdi/diagnosis/windows.py
         - src/aerofdi/stages/classify.py
       params:
         - residuals

@@ -115,6 +115,23 @@ classifier:
     downsample: 1            # block mean over this many samples; 1: the raw window
     compress: true           # robust scaling + asinh first: circuit faults must not set the scale
     max_train: 20000         # cap on training windows (RBF fit grows as n^2), stratified and seeded
+  rf:                        # the random-forest reference diagnoser on handcrafted window features
+    n_estimators: 300
+    max_depth: null          # null: grow until the leaves are pure
+    min_samples_leaf: 1
+    outlier_k: 3.0           # features: share beyond k healthy spreads, isolated outliers beyond k noise sds
+  augment_signs: false       # also train on negated windows (not short/open circuit)
+
+# The registered diagnoser (stage `register`, `aerofdi diagnose`, `mlflow models serve`).
+diagnoser:
+  stride: 40                 # samples between window starts: 1 s, so a fed second completes one window
 
 tracking:
   experiment: aerofdi        # the MLflow experiment every run of the project goes to
+  registered_model: aerofdi-diagnoser   # every `register` adds a version (alias challenger; the first also champion)
+
+# `aerofdi retrain`'s gate (read by no stage): the challenger becomes champion only if, on the frozen
+# holdout recordings, neither the headline (balanced accuracy averaged over sensors) nor any sensor drops more.
+retrain:
+  tolerance: 0.02
+  sensor_tolerance: 0.05

@@ -89,11 +89,16 @@ def test_no_recording_is_in_two_splits(repo):
             seen[rec] = split
 
 
-def test_second_repro_does_nothing(repo):
-    lock = (repo / "dvc.lock").read_text()
+def test_second_repro_does_nothing_and_opens_no_run(repo):
+    import mlflow
+
+    client = mlflow.MlflowClient(f"sqlite:///{repo / 'mlflow.db'}")
+    experiment = client.get_experiment_by_name("aerofdi").experiment_id
+    lock, runs = (repo / "dvc.lock").read_text(), len(client.search_runs([experiment]))
     out = sh(repo, sys.executable, "-m", "dvc", "repro").stdout
     assert "Running stage" not in out
     assert (repo / "dvc.lock").read_text() == lock
+    assert len(client.search_runs([experiment])) == runs
 
 
 def stale_stages(repo: Path) -> set[str]:
@@ -134,13 +139,94 @@ def test_every_stage_is_one_mlflow_run_under_the_execution(repo):
     parents = [r for r in runs if r.data.tags.get("aerofdi.kind") == "execution"]
     stages = [r for r in runs if r.data.tags.get("aerofdi.kind") == "stage"]
     assert len(parents) == 1
-    assert {r.data.tags["aerofdi.stage"] for r in stages} == {"physics", "train_predictor"} | {
+    assert {r.data.tags["aerofdi.stage"] for r in stages} == {"physics", "train_predictor", "register"} | {
         f"cnn_{s}" for s in ("N1", "N2", "P31", "P6", "T25", "PH")
     }
     assert all(r.data.tags["mlflow.parentRunId"] == parents[0].info.run_id for r in stages)
     physics = next(r for r in stages if r.data.tags["aerofdi.stage"] == "physics")
     assert "physics/test/rmse_N1" in physics.data.metrics
     assert physics.data.params["physics.model"] == "virtual"
+
+
+@pytest.fixture()
+def tracking_server(tmp_path):
+    """A slim `mlflow server` on 127.0.0.1 with its own SQLite store, stopped by its PID."""
+    import signal
+    import socket
+    import time
+    import urllib.request
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    env = dict(os.environ, MLFLOW_SERVER_ENABLE_JOB_EXECUTION="false")
+    server = subprocess.Popen(
+        [sys.executable, "-m", "mlflow", "server", "--workers", "1", "--host", "127.0.0.1", "--port", str(port),
+         "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
+         "--artifacts-destination", str(tmp_path / "artifacts")],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )
+    uri = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(120):
+            try:
+                urllib.request.urlopen(f"{uri}/health", timeout=1)
+                break
+            except OSError:
+                time.sleep(0.5)
+        else:
+            raise AssertionError("mlflow server did not start within 60 s")
+        yield uri
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(timeout=30)
+
+
+def test_two_executions_against_a_tracking_server_compare_side_by_side(repo, tracking_server, monkeypatch):
+    import mlflow
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", tracking_server)
+    for seed in (8, 9):  # two experiments that differ in one param: only the classifiers re-run
+        set_params(repo, classifier__seed=seed)
+        out = sh(repo, sys.executable, "-m", "dvc", "repro").stdout
+        assert "Running stage 'classify@N1'" in out and "Running stage 'train_predictor'" not in out
+    client = mlflow.MlflowClient(tracking_server)
+    experiment = client.get_experiment_by_name("aerofdi").experiment_id
+    runs = client.search_runs([experiment])
+    executions = {r.info.run_id: r for r in runs if r.data.tags["aerofdi.kind"] == "execution"}
+    assert len(executions) == 2
+    n1 = {r.data.tags["mlflow.parentRunId"]: r for r in runs if r.data.tags.get("aerofdi.stage") == "cnn_N1"}
+    assert set(n1) == set(executions)
+    first, second = n1.values()
+    assert {first.data.params["classifier.seed"], second.data.params["classifier.seed"]} == {"8", "9"}
+    assert set(first.data.metrics) == set(second.data.metrics)
+    assert "cnn_N1/test/balanced_accuracy" in first.data.metrics
+    differs = [k for k in first.data.metrics if first.data.metrics[k] != second.data.metrics[k]]
+    assert differs, "two seeds gave identical metrics"
+    assert first.data.tags["input_md5.data/residuals"] == second.data.tags["input_md5.data/residuals"]
+
+    shown = json.loads(sh(repo, sys.executable, "-m", "dvc", "metrics", "show", "--json").stdout)
+    assert "cnn_N1/test/balanced_accuracy" in json.dumps(shown)
+    plots = sh(repo, sys.executable, "-m", "dvc", "plots", "show", "--json").stdout
+    assert "cnn_N1_confusion.csv" in plots and "cnn_N1_training.csv" in plots
+    set_params(repo, classifier__seed=7)
+
+
+def test_predictor_and_physics_studies_run_on_the_pipeline_data(repo):
+    sh(repo, "aerofdi", "study", "predictors", "--variants", "lstm_data,pgnn_lstm", "--seeds", "2",
+       "--sizes", "paper=800,full", "--steps", "3")
+    report = json.loads((repo / "reports/predictor_comparison.json").read_text())
+    assert set(report) == {"paper", "full"} and set(report["paper"]) == {"lstm_data", "pgnn_lstm", "physics"}
+    assert report["paper"]["lstm_data"]["test_rmse_true_mean"]["n"] == 2
+    assert report["paper"]["pgnn_lstm"]["train_healthy_samples"]["mean"] == 800
+
+    sh(repo, "aerofdi", "study", "physics", "--points", "1pt=52.5;2pt=48,57", "--variants", "pgnn_lstm",
+       "--steps", "3")
+    physics = json.loads((repo / "reports/physics_comparison.json").read_text())
+    assert physics["2pt"]["points"] == [48.0, 57.0]
+    one, two = (physics[k]["physics"]["test_rmse_true_mean"] for k in ("1pt", "2pt"))
+    assert one > 0 and two > 0 and one != two
+    assert physics["2pt"]["pgnn_lstm"]["test_rmse_true_mean"]["n"] == 1
 
 
 def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):

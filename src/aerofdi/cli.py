@@ -101,6 +101,24 @@ def profile(
     typer.echo(f"{params_file}: applied {profile_file}")
 
 
+@study_app.command("physics")
+def study_physics(
+    points: str = typer.Option("1pt=52.5;3pt=47.5,52.5,57.5;5pt=45,48.75,52.5,56.25,60",
+                               help="name=PLA,PLA,... linearisation point sets of the virtual rig, `;`-separated."),
+    variants: str = typer.Option("pgnn_lstm,pgnn_lstm_paper", help="Predictor variants trained on each."),
+    seeds: int = typer.Option(1, help="Seeds per (point set, variant)."),
+    steps: int | None = typer.Option(None, help="Optimiser steps per training (default: params.yaml's)."),
+    fresh: bool = typer.Option(False, help="Retrain everything instead of reusing finished runs."),
+    out_dir: Path = typer.Option(paths.REPORTS, help="Where physics_comparison.{md,json} go."),
+) -> None:
+    """Linear models at one or several operating points: their error, and the PGNN trained on each."""
+    from aerofdi.studies.physics import parse_point_sets, run_physics_study
+
+    table = run_physics_study(parse_point_sets(points), [v.strip() for v in variants.split(",") if v.strip()],
+                              seeds, out_dir, steps=steps, fresh=fresh, progress=typer.echo)
+    typer.echo(table)
+
+
 @study_app.command("predictors")
 def study_predictors(
     variants: str = typer.Option(",".join(VARIANTS), help="Comma-separated predictor variants."),
@@ -120,6 +138,52 @@ def study_predictors(
         progress=typer.echo,
     )
     typer.echo(summary)
+
+
+@app.command()
+def diagnose(
+    files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat) to diagnose."),
+    model: str = typer.Option("models:/aerofdi-diagnoser@champion", help="A registered model "
+                              "(models:/name@alias, from the project's MLflow store), an MLflow model folder, "
+                              "or a folder in the models/ layout (its settings from --params)."),
+    out: Path = typer.Option(paths.DIAGNOSIS, help="Folder for <recording>_windows.csv and <recording>.png."),
+    params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml: the settings of a models/ folder."),
+    threads: int | None = typer.Option(None, min=1, help="torch CPU threads (default: torch's; 1 on busy cores)."),
+) -> None:
+    """Diagnose recordings: the fault intervals per sensor, a per-window CSV and a figure per recording."""
+    import torch
+
+    from aerofdi.atomic import atomic_write
+    from aerofdi.config import load_params
+    from aerofdi.contract import ContractError
+    from aerofdi.diagnoser.files import DiagnoserFileError, settings_from_params
+    from aerofdi.diagnoser.pyfunc import open_diagnoser
+    from aerofdi.diagnoser.report import format_intervals, plot_diagnosis
+    from aerofdi.recordings import read_recording
+
+    if threads:
+        torch.set_num_threads(threads)
+    try:
+        settings = settings_from_params(load_params(params_file)) if params_file.is_file() else None
+        diagnoser = open_diagnoser(model, settings)
+    except (DiagnoserFileError, ValueError) as error:
+        typer.echo(f"aerofdi diagnose: {error}", err=True)
+        raise typer.Exit(1) from None
+    failed = 0
+    for path in files:
+        try:
+            diagnosis = diagnoser.diagnose(read_recording(path), name=str(path))
+        except ContractError as error:  # a bad file never hides the files after it
+            typer.echo(str(error), err=True)
+            failed += 1
+            continue
+        typer.echo(format_intervals(diagnosis, str(path)) + "\n")
+        with atomic_write(out / f"{path.stem}_windows.csv") as temp:
+            diagnosis.windows.to_csv(temp, index=False)
+        plot_diagnosis(diagnosis, out / f"{path.stem}.png", title=str(path))
+    if failed:
+        typer.echo(f"{failed} of {len(files)} files could not be diagnosed", err=True)
+        raise typer.Exit(1)
 
 
 if __name__ == "__main__":

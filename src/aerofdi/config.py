@@ -9,8 +9,10 @@ import yaml
 from pydantic import Field, model_validator
 
 from aerofdi.channels import FAULT_TYPES, INPUTS, SENSORS
+from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.diagnosis.params import ClassifierParams, ResidualParams
 from aerofdi.predictor.params import PredictorParams
+from aerofdi.retrain.params import RetrainParams
 from aerofdi.schema import Interval, Strict
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "holdout")
@@ -93,6 +95,7 @@ class PhysicsParams(Strict):
 
 class TrackingParams(Strict):
     experiment: str  # the MLflow experiment every run of the project goes to
+    registered_model: str = "aerofdi-diagnoser"  # the registry name the `register` stage versions
 
 
 class Params(Strict):
@@ -104,6 +107,8 @@ class Params(Strict):
     predictor: PredictorParams
     residuals: ResidualParams
     classifier: ClassifierParams
+    diagnoser: DiagnoserParams = DiagnoserParams()
+    retrain: RetrainParams = RetrainParams()
     tracking: TrackingParams
 
 def load_params(path: str | Path = "params.yaml") -> Params:

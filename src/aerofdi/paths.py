@@ -17,10 +17,14 @@ MODELS = Path("models")
 SCALER = MODELS / "scaler.json"
 LINEAR_MODEL = MODELS / "linear_model.yaml"
 PREDICTOR = MODELS / "predictor"
+REGISTERED = MODELS / "registered.json"  # the diagnoser version the `register` stage logged
 REPORTS = Path("reports")
 METRICS = REPORTS / "metrics"
 PLOTS = REPORTS / "plots"  # CSV series that `dvc plots show` renders
 FIGURES = REPORTS / "figures"
+RETRAIN_REPORT = REPORTS / "retrain.json"  # the last decision of `aerofdi retrain`
+RETRAIN_LOCK = Path(".aerofdi/retrain.lock")  # one retrain at a time
+DIAGNOSIS = REPORTS / "diagnosis"  # `aerofdi diagnose` output: per-window CSV and a figure per recording
 
 
 def cnn_dir(sensor: str) -> Path:

@@ -65,6 +65,15 @@ class SVMParams(Strict):
     max_train: int = Field(default=20000, ge=1)  # SVM fit is O(n^2): a seeded, stratified cap
 
 
+class RFParams(Strict):
+    """The random-forest reference diagnoser on handcrafted window features (diagnosis.features)."""
+
+    n_estimators: int = Field(default=300, ge=1)
+    max_depth: int | None = Field(default=None, ge=1)  # None: grow until the leaves are pure
+    min_samples_leaf: int = Field(default=1, ge=1)
+    outlier_k: float = Field(default=3.0, gt=0)  # features' k: share beyond k healthy spreads, outliers k noise sds
+
+
 class ClassifierParams(Strict):
     """One classifier per sensor: the CNN (PGNN-CNN) and the SVM baseline (PGNN-SVM)."""
 
@@ -78,3 +87,13 @@ class ClassifierParams(Strict):
     class_weights: Literal["inverse", "none"] = "inverse"  # Eq. 16's w_i
     trainer: TrainerParams = TrainerParams()
     svm: SVMParams = SVMParams()
+    rf: RFParams = RFParams()
+    # Train on negated copies too, of every class but short/open circuit (which pin one end of the range)
+    augment_signs: bool = False
+
+
+class KalmanParams(Strict):
+    """The Kalman filter bank, the reference detector; its window is `residuals.window`."""
+
+    q_scale: float = Field(default=1e-3, gt=0)  # process noise per sample, in units of each state's spread
+    threshold_quantile: float = Field(default=0.995, gt=0, lt=1)  # over pre-fault training windows

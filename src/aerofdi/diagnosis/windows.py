@@ -233,8 +233,13 @@ def sensor_windows(
     return Windows(np.concatenate(X)[:, None, :].astype(np.float32), y, table, excluded)
 
 
-def stream_windows(frame: pd.DataFrame, sensor: str, window: int, stride: int) -> tuple[np.ndarray, pd.DataFrame]:
-    """Every window on the stride grid, unlabelled and unfiltered (non-finite windows aside): for streaming."""
+def stream_windows(
+    frame: pd.DataFrame, sensor: str, window: int, stride: int, cover_end: bool = False
+) -> tuple[np.ndarray, pd.DataFrame]:
+    """Every window on the stride grid, unlabelled and unfiltered (non-finite windows aside): for streaming.
+
+    `cover_end` adds the window that ends at each recording's last sample, so that every sample is covered.
+    """
     residual = frame[residual_column(sensor)].to_numpy(float)
     X, tables = [], []
     for rows in _recordings(frame):
@@ -242,6 +247,8 @@ def stream_windows(frame: pd.DataFrame, sensor: str, window: int, stride: int) -
         if len(r) < window:
             continue
         starts = np.arange(0, len(r) - window + 1, stride)
+        if cover_end and starts[-1] != len(r) - window:
+            starts = np.r_[starts, len(r) - window]
         bad = np.r_[0, np.cumsum(~np.isfinite(r))]
         starts = starts[bad[starts + window] == bad[starts]]
         X.append(sliding_window_view(r, window)[starts])

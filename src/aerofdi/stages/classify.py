@@ -12,6 +12,7 @@ import pandas as pd
 from aerofdi import paths
 from aerofdi.channels import CLASSES, SENSORS
 from aerofdi.config import SPLITS, load_params
+from aerofdi.diagnosis.augment import augment_signs
 from aerofdi.diagnosis.cnn import predict_cnn, train_cnn
 from aerofdi.diagnosis.metrics import confusion_matrix, main_confusions, metrics_dict
 from aerofdi.diagnosis.plots import plot_confusion
@@ -30,11 +31,11 @@ def main(sensor: str) -> None:
     windows = {s: sensor_windows(frames[s], sensor, params.residuals, spread) for s in SPLITS}
     stage = f"cnn_{sensor}"
     with tracked(stage, ["residuals", "classifier"], [paths.RESIDUALS]):
+        X, y = windows["train"].X, windows["train"].y
+        if params.classifier.augment_signs:
+            X, y = augment_signs(X, y)
         with atomic_dir(paths.cnn_dir(sensor)) as out:
-            net, history = train_cnn(
-                windows["train"].X, windows["train"].y, windows["val"].X, windows["val"].y,
-                params.classifier, out,
-            )
+            net, history = train_cnn(X, y, windows["val"].X, windows["val"].y, params.classifier, out)
         report = {"healthy_spread": spread, "train_time_s": history["train_time_s"],
                   "best_step": history["best_step"], "class_balance": {}}
         metrics = {f"{stage}/train/time_s": history["train_time_s"]}

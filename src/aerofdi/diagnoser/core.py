@@ -1,0 +1,169 @@
+"""The diagnoser: one recording in; per sensor, window classes, fault intervals and the reconstructed signal out.
+
+It chains the trained parts as the pipeline does: the linear model's physics predictions, the PGNN
+predictor on the normalised inputs and physics (in chunks with warm-up, `predictor.predict`), residual =
+normalised reading - prediction (Eq. 15), and each sensor's CNN on residual windows. Windows start every
+`stride` samples from the first, and one more ends at the last sample, so every sample is covered.
+Each sample takes the soft vote of the windows over it (`diagnosis.reconstruction`); where a sensor is
+judged faulty its reconstructed signal is the prediction in physical units, elsewhere the reading.
+
+A recording's structure is checked as the rig-data contract says (columns, types, time base), but never
+its plausibility: an implausible reading is what the diagnoser is there to find. Fault labels are ignored.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from pydantic import Field
+from torch import nn
+
+from aerofdi.channels import CLASSES, INPUTS, NORMAL, SENSORS, fault_column, physics_column
+from aerofdi.config import ContractParams
+from aerofdi.contract import ContractError, Problem, validate_recording
+from aerofdi.diagnosis.cnn import predict_cnn
+from aerofdi.diagnosis.reconstruction import UNDECIDED, fault_intervals, reconstruct, sample_decisions
+from aerofdi.diagnosis.windows import CLASS_INDEX, residual_column, residual_frame, stream_windows
+from aerofdi.normalise import Scaler
+from aerofdi.physics.linear_model import LinearEngineModel
+from aerofdi.physics.predict import predict_recordings as predict_physics
+from aerofdi.predictor.params import PredictParams
+from aerofdi.predictor.predict import predict_recordings, prediction_column, to_physical
+from aerofdi.schema import Strict
+
+PROBABILITIES = [f"p_{c}" for c in CLASSES]
+WINDOW_COLUMNS = ["sensor", "start", "end", "start_time", "end_time", "class", *PROBABILITIES]
+INTERVAL_COLUMNS = ["sensor", "kind", "start", "end", "start_time", "end_time", "confidence", "detected_at"]
+NORMAL_INDEX = CLASS_INDEX[NORMAL]
+READ = ["recording", "time", *INPUTS, *SENSORS]  # what the diagnosis reads of a recording
+SAMPLE_CLASSES = np.asarray([*CLASSES, "undecided"], dtype=object)  # index UNDECIDED (-1): no window covers it
+
+
+class DiagnoserSettings(Strict):
+    """What ties the trained parts together: the classifiers' window, the diagnosis stride, the contract."""
+
+    window: int = Field(ge=8)  # samples per window: the CNNs' input length (`residuals.window`)
+    stride: int = Field(ge=1)  # samples between window starts (`diagnoser.stride`)
+    predict: PredictParams  # the predictor's chunks and warm-up, as the residual stage ran it
+    contract: ContractParams  # time base and columns of a recording
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """A recording's diagnosis; sample positions count data rows from 0, `end` is exclusive."""
+
+    windows: pd.DataFrame  # one row per (sensor, window): WINDOW_COLUMNS
+    samples: pd.DataFrame  # one row per sample: time; per sensor the reading, pred_, residual_, class_,
+    #                        confidence_ and reconstructed_ columns
+    intervals: pd.DataFrame  # one row per fault interval: INTERVAL_COLUMNS
+
+
+def sample_columns(sensor: str) -> list[str]:
+    """The per-sample columns of one sensor in `Diagnosis.samples`."""
+    return [sensor, prediction_column(sensor), residual_column(sensor),
+            f"class_{sensor}", f"confidence_{sensor}", f"reconstructed_{sensor}"]
+
+
+@dataclass(frozen=True)
+class Diagnoser:
+    """The scaler, the linear physics model, the predictor and one CNN per sensor, with their settings."""
+
+    scaler: Scaler
+    linear_model: LinearEngineModel
+    predictor: nn.Module
+    cnns: Mapping[str, nn.Module]
+    settings: DiagnoserSettings
+
+    def check(self, frame: pd.DataFrame, name: str) -> pd.DataFrame:
+        """The recording with float64 channels; a ContractError naming file, column and row if it is malformed."""
+        checked = self.check_structure(frame, name)
+        self.check_length(len(checked), name)
+        return checked
+
+    def check_structure(self, frame: pd.DataFrame, name: str) -> pd.DataFrame:
+        """Columns, types and time base (of a whole recording or a streamed part); the channels it reads."""
+        labels = [fault_column(s) for s in SENSORS if fault_column(s) in frame.columns]
+        checked = validate_recording(frame.drop(columns=labels), name, self.settings.contract,
+                                     check_plausibility=False)
+        return checked.assign(recording=name)[READ]
+
+    def check_length(self, rows: int, name: str) -> None:
+        """A recording shorter than one window cannot be diagnosed."""
+        if rows < self.settings.window:
+            seconds = self.settings.window / self.settings.contract.sample_rate_hz
+            raise ContractError([Problem(name, f"{rows} data rows: diagnosis needs at least "
+                                               f"{self.settings.window} ({seconds:g} s, one window)")])
+
+    def normalised(self, checked: pd.DataFrame, physics: pd.DataFrame) -> pd.DataFrame:
+        """Readings, inputs and physics predictions in the predictor's normalised units."""
+        phys = [physics_column(s) for s in SENSORS]
+        return self.scaler.transform(pd.concat([checked, physics[phys].set_index(checked.index)], axis=1))
+
+    def residuals(self, normalised: pd.DataFrame, predicted: pd.DataFrame) -> pd.DataFrame:
+        """residual_* (normalised reading - prediction), as the classifiers were trained on."""
+        return residual_frame(normalised, predicted, predicted_column=prediction_column)
+
+    def classify(self, residuals: pd.DataFrame, offset: int = 0, cover_end: bool = False) -> pd.DataFrame:
+        """Every window on the stride grid of `residuals` (whose first row is sample `offset`), classified."""
+        w = self.settings.window
+        time = residuals["time"].to_numpy(float)
+        parts = []
+        for sensor in SENSORS:
+            X, table = stream_windows(residuals, sensor, w, self.settings.stride, cover_end)
+            classes, probabilities = predict_cnn(self.cnns[sensor], X)
+            first = table["start"].to_numpy(int)
+            part = pd.DataFrame({"sensor": sensor, "start": first + offset, "end": first + offset + w,
+                                 "start_time": time[first], "end_time": time[first + w - 1],
+                                 "class": np.asarray(CLASSES, dtype=object)[classes]})
+            parts.append(pd.concat([part, pd.DataFrame(probabilities, columns=PROBABILITIES)], axis=1))
+        return pd.concat(parts, ignore_index=True)[WINDOW_COLUMNS]
+
+    def diagnose(self, frame: pd.DataFrame, name: str = "recording") -> Diagnosis:
+        """The whole recording at once."""
+        checked = self.check(frame, name)
+        normalised = self.normalised(checked, predict_physics(self.linear_model, checked))
+        p = self.settings.predict
+        predicted = predict_recordings(self.predictor, normalised, p.chunk, p.warmup, p.batch_chunks)
+        residuals = self.residuals(normalised, predicted)
+        return self.assemble(checked, predicted, residuals, self.classify(residuals, cover_end=True))
+
+    def assemble(self, checked: pd.DataFrame, predicted: pd.DataFrame, residuals: pd.DataFrame,
+                 windows: pd.DataFrame) -> Diagnosis:
+        """Windows to samples: each sample's class and confidence, the reconstruction and the intervals."""
+        name, n = str(checked["recording"].iat[0]), len(checked)
+        time = checked["time"].to_numpy(float)
+        physical = to_physical(predicted, self.scaler)
+        samples, intervals, ordered = {"time": time}, [], []
+        for sensor in SENSORS:
+            mine = windows[windows["sensor"] == sensor].sort_values("start", kind="stable")
+            ordered.append(mine)
+            mine = mine.assign(recording=name)
+            decisions = sample_decisions(mine, mine["class"].map(CLASS_INDEX).to_numpy(), self.settings.window,
+                                         {name: n}, mine[PROBABILITIES].to_numpy())
+            cls, share = decisions[name]
+            reading = checked[sensor].to_numpy(float)
+            prediction = physical[prediction_column(sensor)].to_numpy(float)
+            faulty = (cls != NORMAL_INDEX) & (cls != UNDECIDED)
+            values = [reading, prediction, residuals[residual_column(sensor)].to_numpy(float),
+                      SAMPLE_CLASSES[cls], share, reconstruct(reading, prediction, faulty)]
+            samples |= dict(zip(sample_columns(sensor), values))
+            intervals.append(_timed_intervals(fault_intervals(decisions), mine, time, sensor))
+        return Diagnosis(windows=pd.concat(ordered, ignore_index=True), samples=pd.DataFrame(samples),
+                         intervals=pd.concat(intervals, ignore_index=True)[INTERVAL_COLUMNS])
+
+
+def _timed_intervals(found: pd.DataFrame, windows: pd.DataFrame, time: np.ndarray, sensor: str) -> pd.DataFrame:
+    """Intervals with their times and first detection: the end of the first window of that kind over them.
+
+    That is when a streaming run has the decision. A sample's class is the soft vote, so an interval
+    can lack such a window; its detection time is then NaN.
+    """
+    detected = []
+    for kind, start, end in found[["kind", "start", "end"]].itertuples(index=False):
+        over = windows[(windows["class"] == kind) & (windows["start"] < end) & (windows["end"] > start)]
+        detected.append(over["end_time"].min() if len(over) else np.nan)
+    return found.assign(sensor=sensor, start_time=time[found["start"].to_numpy(int)],
+                        end_time=time[found["end"].to_numpy(int) - 1], detected_at=np.array(detected, float))

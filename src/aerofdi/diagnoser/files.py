@@ -1,0 +1,105 @@
+"""The diagnoser's folder: the models/ layout the pipeline writes, plus `diagnoser.json` with the settings.
+
+    diagnoser.json          {"format": "aerofdi-diagnoser/1", "classes": [...], "sensors": [...], "settings": {...}}
+    scaler.json             normalise.Scaler
+    linear_model.yaml       aerofdi-linear-model/1
+    predictor/              predictor.pt (state_dict) + predictor.json
+    cnn/<sensor>/           cnn.pt (state_dict) + cnn.json
+
+The pipeline's models/ folder has no diagnoser.json: its settings come from params.yaml
+(`settings_from_params`). Weights load with `torch.load(weights_only=True)`, so a folder cannot run
+code; a missing, corrupt or incompatible file is a DiagnoserFileError that names it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+from aerofdi.channels import CLASSES, SENSORS
+from aerofdi.config import Params
+from aerofdi.diagnoser.core import Diagnoser, DiagnoserSettings
+from aerofdi.diagnosis.cnn import HPARAMS_FILE, load_cnn, save_cnn
+from aerofdi.normalise import Scaler
+from aerofdi.physics.model_file import load_linear_model, save_linear_model
+from aerofdi.predictor.model import load_predictor, save_predictor
+from aerofdi.predictor.train import HPARAMS, WEIGHTS
+
+FORMAT = "aerofdi-diagnoser/1"
+SETTINGS_FILE = "diagnoser.json"
+SCALER_FILE = "scaler.json"
+LINEAR_MODEL_FILE = "linear_model.yaml"
+PREDICTOR_DIR = "predictor"
+CNN_DIR = "cnn"
+
+
+class DiagnoserFileError(ValueError):
+    """A diagnoser folder that is incomplete, corrupt or from an incompatible version; names the file."""
+
+
+def settings_from_params(params: Params) -> DiagnoserSettings:
+    """The settings of the pipeline's own models/ folder, read from its params."""
+    return DiagnoserSettings(window=params.residuals.window, stride=params.diagnoser.stride,
+                             predict=params.predictor.predict, contract=params.contract)
+
+
+def save_diagnoser(diagnoser: Diagnoser, folder: Path) -> Path:
+    """Write every part and the versioned settings file into `folder` (created)."""
+    folder = Path(folder)
+    (folder / PREDICTOR_DIR).mkdir(parents=True, exist_ok=True)
+    (folder / SCALER_FILE).write_text(diagnoser.scaler.to_json())
+    save_linear_model(diagnoser.linear_model, folder / LINEAR_MODEL_FILE)
+    save_predictor(diagnoser.predictor, folder / PREDICTOR_DIR / WEIGHTS, folder / PREDICTOR_DIR / HPARAMS)
+    for sensor in SENSORS:
+        save_cnn(diagnoser.cnns[sensor], folder / CNN_DIR / sensor)
+    manifest = {"format": FORMAT, "classes": list(CLASSES), "sensors": list(SENSORS),
+                "settings": diagnoser.settings.model_dump(mode="json")}
+    (folder / SETTINGS_FILE).write_text(json.dumps(manifest, indent=2) + "\n")
+    return folder
+
+
+def load_diagnoser(folder: Path, settings: DiagnoserSettings | None = None) -> Diagnoser:
+    """Load a diagnoser folder; `settings` are needed (and used) only where it has no diagnoser.json."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DiagnoserFileError(f"{folder}: no such model folder")
+    manifest = folder / SETTINGS_FILE
+    if manifest.exists():
+        settings = _guarded(manifest, _read_settings, manifest)
+    elif settings is None:
+        raise DiagnoserFileError(f"{manifest}: no such file, and no params to take the settings from")
+    scaler = _guarded(folder / SCALER_FILE, Scaler.from_json, folder / SCALER_FILE)
+    linear_model = _guarded(folder / LINEAR_MODEL_FILE, load_linear_model, folder / LINEAR_MODEL_FILE)
+    predictor = _guarded(folder / PREDICTOR_DIR, load_predictor, folder / PREDICTOR_DIR / WEIGHTS,
+                         folder / PREDICTOR_DIR / HPARAMS)
+    cnns = {s: _guarded(folder / CNN_DIR / s, load_cnn, folder / CNN_DIR / s) for s in SENSORS}
+    for sensor, net in cnns.items():
+        arch = net.arch
+        if arch["window"] != settings.window or arch["n_classes"] != len(CLASSES):
+            raise DiagnoserFileError(
+                f"{folder / CNN_DIR / sensor / HPARAMS_FILE}: a CNN for windows of {arch['window']} samples and "
+                f"{arch['n_classes']} classes; the diagnoser needs {settings.window} and {len(CLASSES)}")
+    return Diagnoser(scaler, linear_model, predictor, cnns, settings)
+
+
+def _read_settings(path: Path) -> DiagnoserSettings:
+    raw = json.loads(path.read_text())
+    if not isinstance(raw, dict) or raw.get("format") != FORMAT:
+        found = raw.get("format") if isinstance(raw, dict) else None
+        raise ValueError(f"format is {found!r}, expected {FORMAT!r} (saved by an incompatible aerofdi)")
+    if raw.get("classes") != list(CLASSES) or raw.get("sensors") != list(SENSORS):
+        raise ValueError(f"classes {raw.get('classes')} and sensors {raw.get('sensors')} differ from this "
+                         f"aerofdi's {list(CLASSES)} and {list(SENSORS)}")
+    return DiagnoserSettings.model_validate(raw.get("settings"))
+
+
+def _guarded(path: Path, load: Callable, *args):
+    """`load(*args)`, its failure a DiagnoserFileError that names `path` (the loaders' own errors name their file)."""
+    try:
+        return load(*args)
+    except FileNotFoundError:
+        raise DiagnoserFileError(f"{path}: no such file") from None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        message = str(error)
+        raise DiagnoserFileError(message if str(path) in message else f"{path}: {message}") from error

@@ -1,0 +1,63 @@
+"""What `aerofdi diagnose` shows of a Diagnosis: the fault-interval table and one figure per recording."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from aerofdi.atomic import atomic_write
+from aerofdi.channels import FAULT_TYPES, SENSORS, UNITS
+from aerofdi.diagnoser.core import Diagnosis
+from aerofdi.diagnosis.windows import residual_column
+from aerofdi.predictor.predict import prediction_column
+
+COLOURS = dict(zip(FAULT_TYPES, plt.get_cmap("tab10").colors[1:]))
+
+
+def format_intervals(diagnosis: Diagnosis, name: str) -> str:
+    """Per sensor, each fault interval: type, start, end, confidence, time of first detection."""
+    lines = [name, f"  {'sensor':6} {'fault':13} {'start s':>9} {'end s':>9} {'confidence':>10} {'detected s':>10}"]
+    for sensor in SENSORS:
+        mine = diagnosis.intervals[diagnosis.intervals["sensor"] == sensor]
+        if mine.empty:
+            lines.append(f"  {sensor:6} {'no fault':13}")
+        for row in mine.itertuples(index=False):
+            detected = "-" if np.isnan(row.detected_at) else f"{row.detected_at:.2f}"
+            lines.append(f"  {sensor:6} {row.kind:13} {row.start_time:9.2f} {row.end_time:9.2f} "
+                         f"{row.confidence:10.2f} {detected:>10}")
+    return "\n".join(lines)
+
+
+def plot_diagnosis(diagnosis: Diagnosis, path: Path, title: str = "") -> Path:
+    """Per sensor: reading and prediction (left), residual (right), the detected faults shaded on both."""
+    samples, time = diagnosis.samples, diagnosis.samples["time"].to_numpy()
+    fig, axes = plt.subplots(len(SENSORS), 2, figsize=(14, 2.1 * len(SENSORS)), sharex=True, squeeze=False)
+    shown = set()
+    for (left, right), sensor in zip(axes, SENSORS):
+        left.plot(time, samples[sensor], lw=0.6, color="0.35", label="reading")
+        left.plot(time, samples[prediction_column(sensor)], lw=0.8, color="tab:blue", label="PGNN prediction")
+        right.plot(time, samples[residual_column(sensor)], lw=0.6, color="0.35")
+        left.set_ylabel(f"{sensor} [{UNITS[sensor]}]")
+        right.set_ylabel(f"{sensor} residual [z]")
+        for row in diagnosis.intervals[diagnosis.intervals["sensor"] == sensor].itertuples(index=False):
+            for ax in (left, right):
+                ax.axvspan(row.start_time, row.end_time, color=COLOURS[row.kind], alpha=0.3, lw=0)
+            shown.add(row.kind)
+    kinds = [k for k in FAULT_TYPES if k in shown]
+    patches = [plt.Rectangle((0, 0), 1, 1, color=COLOURS[k], alpha=0.3) for k in kinds]
+    fig.suptitle(title)
+    fig.legend([*axes[0][0].get_lines(), *patches], ["reading", "PGNN prediction", *kinds],
+               loc="upper center", bbox_to_anchor=(0.5, 0.975), ncol=2 + len(kinds), frameon=False)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    path = Path(path)
+    with atomic_write(path) as temp:
+        fig.savefig(temp, dpi=110, format="png")
+    plt.close(fig)
+    return path

@@ -1,0 +1,55 @@
+"""Residual frames of every split from any predictor's output (the residual stage's and the studies' rule).
+
+Rig data without fault labels gets faults injected open-loop into its measured sensor signals first
+(`residuals.injection`), with the virtual rig's injector, so the classifiers have labelled windows.
+The injection is seeded per split, so every predictor's residuals carry the same faults.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import numpy as np
+import pandas as pd
+
+from aerofdi.channels import SENSORS, true_column
+from aerofdi.config import SPLITS, Params
+from aerofdi.diagnosis.injection import has_fault_labels, inject_faults
+from aerofdi.diagnosis.windows import residual_frame
+from aerofdi.normalise import Scaler
+
+
+def residual_frames(
+    frames: Mapping[str, pd.DataFrame], predicted: Mapping[str, pd.DataFrame], params: Params,
+    scaler: Scaler, predicted_column: Callable[[str], str],
+) -> tuple[dict[str, pd.DataFrame], list[pd.DataFrame]]:
+    """Residual frame of each split (processed frames, row-aligned predictions) and the injected faults.
+
+    The prediction reads only the inputs and the physics, so it is made before the injection:
+    a sensor fault cannot reach it.
+    """
+    injection = params.residuals.injection
+    inject = injection.mode == "auto" and not any(has_fault_labels(f) for f in frames.values() if len(f))
+    out, events = {}, []
+    for split, frame in frames.items():
+        if inject and len(frame):
+            rng = np.random.default_rng([injection.seed, SPLITS.index(split)])
+            physical, injected = inject_faults(
+                _rescaled(frame, scaler, to_physical=True), SENSORS, params.faults, params.contract,
+                rng, per_recording=injection.per_recording, warmup_s=injection.warmup_s,
+            )
+            frame = _rescaled(physical, scaler, to_physical=False)
+            events.append(injected.assign(split=split))
+        out[split] = residual_frame(frame, predicted[split], predicted_column=predicted_column)
+    return out, events
+
+
+def _rescaled(frame: pd.DataFrame, scaler: Scaler, to_physical: bool) -> pd.DataFrame:
+    """Sensor readings and truth between z-scores and physical units: the injector is relative to the reading."""
+    out = frame.copy()
+    for s in SENSORS:
+        for column in (s, true_column(s)):
+            if column in out:
+                mean, std = scaler.mean[s], scaler.std[s]
+                out[column] = out[column] * std + mean if to_physical else (out[column] - mean) / std
+    return out

@@ -1,0 +1,346 @@
+"""The diagnoser: batch and streaming diagnosis, its folder, the pyfunc model and its registry, `aerofdi diagnose`."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import mlflow
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+import yaml
+from typer.testing import CliRunner
+
+from aerofdi.channels import NORMAL, SENSORS
+from aerofdi.cli import app
+from aerofdi.config import TrackingParams
+from aerofdi.contract import ContractError, validate_recording
+from aerofdi.diagnoser.core import PROBABILITIES, Diagnoser, DiagnoserSettings, Diagnosis
+from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_diagnoser
+from aerofdi.diagnoser.params import DiagnoserParams
+from aerofdi.diagnoser.pyfunc import log_diagnoser
+from aerofdi.diagnoser.streaming import StreamingDiagnoser
+from aerofdi.diagnosis.cnn import LeNet1d
+from aerofdi.diagnosis.windows import CLASS_INDEX
+from aerofdi.predictor.data import FEATURES
+from aerofdi.predictor.model import PredictorModule
+from aerofdi.predictor.params import PredictParams
+from aerofdi.stages import register
+from conftest import ROOT
+from test_predictor import hand_model, one_thread, recording, scaler_of  # noqa: F401 (one_thread: autouse)
+
+WINDOW, STRIDE = 80, 20  # 2 s windows every 0.5 s: small, and the streamed chunks of 1 s are not a multiple
+SAMPLES = 1013  # the last window is off the stride grid and the last predictor chunk is partial
+BIAS_ROWS = slice(400, 600)  # N1 reads 10 standard deviations high here
+MODEL = "aerofdi-diagnoser"
+runner = CliRunner()
+
+
+def mean_threshold_cnn(threshold: float = 3.0) -> LeNet1d:
+    """A hand-set CNN: `bias` where the window's mean residual exceeds `threshold`, else `normal`."""
+    net = LeNet1d(window=WINDOW, scaling="window", hidden=2, dropout=0.0)
+    with torch.no_grad():
+        for p in net.parameters():
+            p.zero_()
+        first, last = net.head[0], net.head[3]
+        first.weight[0, -2] = 1.0  # the window's mean, appended to the flattened features
+        first.bias[0] = -threshold
+        last.weight[CLASS_INDEX["bias"], 0] = 20.0
+        last.bias[CLASS_INDEX[NORMAL]] = 1.0
+    return net.eval()
+
+
+@pytest.fixture(scope="module")
+def rig() -> pd.DataFrame:
+    """One healthy recording of the hand-made linear engine, in the rig-data contract."""
+    return recording(np.random.default_rng(3), "rig", SAMPLES, fault=False)
+
+
+@pytest.fixture(scope="module")
+def faulty(rig) -> pd.DataFrame:
+    frame = rig.copy()
+    frame.loc[frame.index[BIAS_ROWS], "N1"] += 10 * frame["N1"].std()
+    return frame
+
+
+@pytest.fixture(scope="module")
+def diagnoser(rig, params) -> Diagnoser:
+    """The hand-made engine model, an untrained small LSTM and a mean-threshold CNN per sensor."""
+    torch.manual_seed(0)
+    predictor = PredictorModule("lstm", list(range(len(FEATURES))), [8, 4], [0.0, 0.0], 4).eval()
+    settings = DiagnoserSettings(window=WINDOW, stride=STRIDE, contract=params.contract,
+                                 predict=PredictParams(chunk=100, warmup=30, batch_chunks=4))
+    cnns = {s: mean_threshold_cnn() for s in SENSORS}
+    return Diagnoser(scaler_of(rig), hand_model(), predictor, cnns, settings)
+
+
+@pytest.fixture(scope="module")
+def diagnosis(diagnoser, faulty) -> Diagnosis:
+    return diagnoser.diagnose(faulty, "faulty")
+
+
+@pytest.fixture(scope="module")
+def folder(diagnoser, tmp_path_factory) -> Path:
+    return save_diagnoser(diagnoser, tmp_path_factory.mktemp("diagnoser") / "diagnoser")
+
+
+def assert_same_diagnosis(a: Diagnosis, b: Diagnosis) -> None:
+    """Decisions identical; probabilities to float32 rounding (the CNN's products differ with the batch size)."""
+    soft = [c for c in a.samples if c.startswith("confidence_")]
+    pd.testing.assert_frame_equal(a.windows.drop(columns=PROBABILITIES), b.windows.drop(columns=PROBABILITIES))
+    pd.testing.assert_frame_equal(a.samples.drop(columns=soft), b.samples.drop(columns=soft))
+    pd.testing.assert_frame_equal(a.intervals.drop(columns="confidence"), b.intervals.drop(columns="confidence"))
+    np.testing.assert_allclose(a.windows[PROBABILITIES], b.windows[PROBABILITIES], atol=1e-6)
+    np.testing.assert_allclose(a.samples[soft], b.samples[soft], atol=1e-6)
+
+
+# --- batch diagnosis --------------------------------------------------------------------------------
+
+def test_windows_of_every_sensor_cover_every_sample_and_the_last_ends_at_the_recording_end(diagnosis):
+    for sensor in SENSORS:
+        mine = diagnosis.windows[diagnosis.windows["sensor"] == sensor]
+        covered = np.zeros(SAMPLES, int)
+        for start, end in mine[["start", "end"]].itertuples(index=False):
+            covered[start:end] += 1
+        assert covered.min() >= 1
+        assert mine["end"].max() == SAMPLES and (mine["end"] - mine["start"] == WINDOW).all()
+        assert set(mine["start"].iloc[:-1] % STRIDE) == {0}
+        assert (diagnosis.samples[f"class_{sensor}"] != "undecided").all()
+    np.testing.assert_allclose(diagnosis.windows[PROBABILITIES].sum(axis=1), 1.0, rtol=1e-5)
+
+
+def test_reconstruction_replaces_exactly_the_samples_diagnosed_faulty_with_the_prediction(diagnosis, faulty):
+    samples = diagnosis.samples
+    faulty_rows = samples["class_N1"] != NORMAL
+    assert faulty_rows[BIAS_ROWS].mean() > 0.5 and not faulty_rows[:300].any()
+    np.testing.assert_array_equal(samples["reconstructed_N1"][faulty_rows], samples["pred_N1"][faulty_rows])
+    np.testing.assert_array_equal(samples["reconstructed_N1"][~faulty_rows], faulty["N1"][~faulty_rows])
+    for sensor in SENSORS[1:]:  # healthy sensors keep their readings
+        np.testing.assert_array_equal(samples[f"reconstructed_{sensor}"], faulty[sensor])
+
+
+def test_a_fault_interval_has_its_type_confidence_and_first_detection(diagnosis):
+    (interval,) = diagnosis.intervals.itertuples(index=False)
+    assert (interval.sensor, interval.kind) == ("N1", "bias")
+    assert BIAS_ROWS.start - WINDOW < interval.start < BIAS_ROWS.start + WINDOW
+    assert 0.5 < interval.confidence <= 1.0
+    assert interval.detected_at in set(diagnosis.windows["end_time"])
+    assert interval.start_time < interval.detected_at <= interval.start_time + WINDOW / 40
+
+
+def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_are_diagnosed(diagnoser, rig, params):
+    with pytest.raises(ContractError, match="rig.csv: column P6: missing required column"):
+        diagnoser.diagnose(rig.drop(columns="P6"), "rig.csv")
+    backwards = rig.copy()
+    backwards.loc[300, "time"] = backwards.loc[298, "time"]
+    with pytest.raises(ContractError, match="rig.csv: column time, row 300: not strictly increasing"):
+        diagnoser.diagnose(backwards, "rig.csv")
+    with pytest.raises(ContractError, match=f"needs at least {WINDOW}"):
+        diagnoser.diagnose(rig.iloc[:WINDOW - 1], "rig.csv")
+    implausible = rig.copy()
+    implausible.loc[500:700, "N1"] = 20000.0  # far above the plausible 11,800 rpm, no fault label
+    implausible["fault_N1"] = "not a label"  # labels are ignored
+    with pytest.raises(ContractError, match="outside plausible"):
+        validate_recording(implausible.drop(columns="fault_N1"), "rig.csv", params.contract)
+    samples = diagnoser.diagnose(implausible, "rig.csv").samples
+    assert (samples["class_N1"][550:650] == "bias").all()
+
+
+# --- streaming -----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("chunk", [40, 37])
+def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_run(diagnoser, faulty,
+                                                                                      diagnosis, chunk):
+    stream = StreamingDiagnoser(diagnoser, "faulty")
+    fed, emitted = 0, []
+    for first in range(0, SAMPLES, chunk):
+        windows = stream.feed(faulty.iloc[first:first + chunk])
+        before, fed = fed, min(fed + chunk, SAMPLES)
+        assert ((windows["end"] > before) & (windows["end"] <= fed)).all()  # no earlier, no later
+        emitted.append(windows)
+    result = stream.close()
+    assert sum(len(w) for w in emitted) == len(result.windows) - len(SENSORS)  # close adds the end window
+    assert_same_diagnosis(result, diagnosis)
+
+
+def test_a_streamed_chunk_with_a_bad_time_step_is_reported_at_its_row_in_the_recording(diagnoser, rig):
+    stream = StreamingDiagnoser(diagnoser, "live")
+    stream.feed(rig.iloc[:40])
+    late = rig.iloc[40:80].copy()
+    late["time"] += 0.5  # a gap of half a second between the chunks
+    with pytest.raises(ContractError, match="live: column time, row 40: time step 0.525 s"):
+        stream.feed(late)
+
+
+# --- the folder -----------------------------------------------------------------------------------------
+
+def test_folder_round_trip_diagnoses_the_same(folder, diagnosis, faulty):
+    assert json.loads((folder / "diagnoser.json").read_text())["format"] == "aerofdi-diagnoser/1"
+    assert_same_diagnosis(load_diagnoser(folder).diagnose(faulty, "faulty"), diagnosis)
+
+
+@pytest.mark.parametrize("damage, named", [
+    (lambda f: (f / "cnn/N2/cnn.pt").write_bytes(b"not a checkpoint"), "cnn/N2/cnn.pt"),
+    (lambda f: (f / "predictor/predictor.json").write_text("{"), "predictor/predictor.json"),
+    (lambda f: (f / "scaler.json").unlink(), "scaler.json: no such file"),
+    (lambda f: (f / "diagnoser.json").write_text(json.dumps({"format": "aerofdi-diagnoser/0"})),
+     "diagnoser.json: format is 'aerofdi-diagnoser/0'.*incompatible"),
+])
+def test_a_corrupt_or_incompatible_folder_is_a_diagnoser_file_error_naming_the_file(diagnoser, tmp_path,
+                                                                                     damage, named):
+    folder = save_diagnoser(diagnoser, tmp_path / "diagnoser")
+    damage(folder)
+    with pytest.raises(DiagnoserFileError, match=named):
+        load_diagnoser(folder)
+
+
+def test_a_cnn_trained_on_other_windows_is_refused(diagnoser, tmp_path):
+    folder = save_diagnoser(diagnoser, tmp_path / "diagnoser")
+    settings = diagnoser.settings.model_copy(update={"window": 2 * WINDOW})
+    (folder / "diagnoser.json").unlink()  # the models/ layout: settings come from params
+    with pytest.raises(DiagnoserFileError, match=r"cnn/N1/cnn.json: a CNN for windows of 80 samples"):
+        load_diagnoser(folder, settings)
+
+
+def test_params_yaml_diagnoser_settings_are_the_code_defaults(params):
+    assert params.diagnoser == DiagnoserParams()
+    assert params.tracking.registered_model == TrackingParams(experiment="x").registered_model == MODEL
+
+
+# --- the pyfunc model and the registry ---------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    """A temporary SQLite MLflow store (and artifact folder) that the diagnoser is registered in twice."""
+    root = tmp_path_factory.mktemp("mlflow")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{root / 'mlflow.db'}")
+        patch.setenv("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+        patch.chdir(root)  # the default experiment's artifacts go to ./mlruns
+        yield root
+
+
+@pytest.fixture(scope="module")
+def registered(store, diagnoser) -> list[dict]:
+    versions = []
+    for _ in range(2):
+        with mlflow.start_run():
+            versions.append(log_diagnoser(diagnoser, MODEL))
+            client = mlflow.MlflowClient()
+            versions[-1]["aliases_now"] = {a: str(client.get_model_version_by_alias(MODEL, a).version)
+                                           for a in ("champion", "challenger")}
+    return versions
+
+
+def test_every_version_is_challenger_and_only_the_first_is_champion(registered):
+    first, second = registered
+    assert first["aliases"] == ["challenger", "champion"] and second["aliases"] == ["challenger"]
+    assert first["aliases_now"] == {"champion": "1", "challenger": "1"}
+    assert second["aliases_now"] == {"champion": "1", "challenger": "2"}
+
+
+def test_the_registered_pyfunc_model_answers_like_the_diagnoser(registered, diagnoser, faulty):
+    model = mlflow.pyfunc.load_model(f"models:/{MODEL}@champion")
+    expected = diagnoser.diagnose(faulty, "input")
+    pd.testing.assert_frame_equal(model.predict(faulty), expected.windows)
+    pd.testing.assert_frame_equal(model.predict(faulty, params={"output": "samples"}), expected.samples)
+    pd.testing.assert_frame_equal(model.predict(faulty, params={"output": "intervals"}), expected.intervals)
+    longer = pd.concat([faulty, faulty.assign(time=faulty["time"] + SAMPLES / 40)], ignore_index=True)
+    assert model.predict(longer)["end"].max() == 2 * SAMPLES  # any length: not fixed by the input example
+    inputs = {c.name: c for c in model.metadata.get_input_schema().inputs}
+    assert inputs["N1"].type.name == "double" and inputs["N1"].required and not inputs["fault_N1"].required
+    local = Path(mlflow.artifacts.download_artifacts(f"models:/{MODEL}/1"))
+    assert not list(local.rglob("*.pkl"))  # logged from code: no pickle to load
+    assert "torch==" in (local / "requirements.txt").read_text()
+
+
+def test_register_stage_logs_the_models_folder_under_the_execution(registered, folder, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["residuals"]["window"] = WINDOW
+    Path("params.yaml").write_text(yaml.safe_dump(raw))
+    models = Path(shutil.copytree(folder, "models"))
+    (models / "diagnoser.json").unlink()  # the layout the pipeline writes
+    register.main()
+    registered = json.loads((models / "registered.json").read_text())
+    assert registered["name"] == raw["tracking"]["registered_model"] and registered["aliases"] == ["challenger"]
+    run = mlflow.MlflowClient().get_run(registered["run_id"])
+    assert run.data.tags["aerofdi.stage"] == "register" and "mlflow.parentRunId" in run.data.tags
+
+
+# --- aerofdi diagnose ------------------------------------------------------------------------------------
+
+def test_diagnose_prints_intervals_writes_windows_and_a_figure_and_fails_on_a_bad_file(registered, diagnosis,
+                                                                                     faulty, tmp_path):
+    good, bad = tmp_path / "bench-1.csv", tmp_path / "bench-2.csv"
+    faulty.to_csv(good, index=False)
+    faulty.drop(columns="T25").to_csv(bad, index=False)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["diagnose", str(good), "--out", str(out)])  # the champion by default
+    assert result.exit_code == 0, result.output
+    assert "bench-1.csv" in result.output and "no fault" in result.output
+    (line,) = [row for row in result.output.splitlines() if "bias" in row]
+    assert line.split()[0] == "N1"
+    windows = pd.read_csv(out / "bench-1_windows.csv")
+    pd.testing.assert_frame_equal(windows, diagnosis.windows, check_dtype=False)
+    assert (out / "bench-1.png").stat().st_size > 10_000
+    failed = runner.invoke(app, ["diagnose", str(bad), str(good), "--out", str(out)])
+    assert failed.exit_code == 1
+    assert f"{bad}: column T25: missing required column" in failed.output
+    assert "1 of 2 files could not be diagnosed" in failed.output and "Traceback" not in failed.output
+
+
+def test_diagnose_takes_a_local_folder_and_names_a_missing_model(store, folder, faulty, tmp_path):
+    path = tmp_path / "bench.parquet"
+    faulty.to_parquet(path)
+    ok = runner.invoke(app, ["diagnose", str(path), "--model", str(folder), "--out", str(tmp_path)])
+    assert ok.exit_code == 0, ok.output
+    missing = runner.invoke(app, ["diagnose", str(path), "--model", str(tmp_path / "nowhere")])
+    assert missing.exit_code == 1 and "nowhere: no such model folder" in missing.output
+    unknown = runner.invoke(app, ["diagnose", str(path), "--model", "models:/no-such-model@champion"])
+    assert unknown.exit_code == 1 and "models:/no-such-model@champion" in unknown.output
+    assert "Traceback" not in missing.output + unknown.output
+
+
+# --- mlflow models serve ------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_mlflow_models_serve_answers_a_recording_like_the_diagnoser(registered, diagnoser, faulty, store):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    command = [str(Path(sys.executable).parent / "mlflow"), "models", "serve", "-m", f"models:/{MODEL}@champion",
+               "--env-manager", "local", "--host", "127.0.0.1", "--port", str(port)]
+    server = subprocess.Popen(command, cwd=store, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              start_new_session=True)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                urllib.request.urlopen(f"{url}/ping", timeout=2)
+                break
+            except OSError:
+                assert server.poll() is None, server.stderr.read().decode()
+                assert time.monotonic() < deadline, "the server did not start in 120 s"
+                time.sleep(0.5)
+        body = json.dumps({"dataframe_split": faulty.to_dict(orient="split")}).encode()
+        request = urllib.request.Request(f"{url}/invocations", body, {"Content-Type": "application/json"})
+        answer = pd.DataFrame(json.loads(urllib.request.urlopen(request, timeout=60).read())["predictions"])
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(timeout=30)
+    expected = diagnoser.diagnose(faulty, "input").windows
+    pd.testing.assert_frame_equal(answer.drop(columns=PROBABILITIES), expected.drop(columns=PROBABILITIES),
+                                  check_dtype=False)
+    np.testing.assert_allclose(answer[PROBABILITIES], expected[PROBABILITIES], rtol=1e-6)
