@@ -229,6 +229,16 @@ def test_predictor_and_physics_studies_run_on_the_pipeline_data(repo):
     assert physics["2pt"]["pgnn_lstm"]["test_rmse_true_mean"]["n"] == 1
 
 
+def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
+    sh(repo, "aerofdi", "bench", "--no-pipeline", "--hours", "0.02,0.04", "--steps", "6")
+    report = json.loads((repo / "reports/bench.json").read_text())
+    assert report["predictor_training"]["plain_s_per_step"] > 0
+    lengths = report["diagnosis"]["lengths"]
+    assert [row["samples"] for row in lengths.values()] == [2880, 5760]
+    assert set(lengths["0.04h"]["steps_s"]) >= {"physics", "predictor", "cnns"}
+    assert report["diagnosis"]["flops_per_sample_predictor"] > 0
+
+
 def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
     from aerofdi.physics.model_file import save_linear_model
     from aerofdi.physics.virtual import virtual_linear_model

@@ -74,6 +74,8 @@ def validate(
 def bench(
     out: Path = typer.Option(paths.REPORTS / "bench.json", help="Where to write the figures (JSON)."),
     pipeline: bool = typer.Option(True, help="Also run the default `dvc repro` from a clean state (minutes)."),
+    hours: str = typer.Option("0.1667,1,10", help="Recording lengths (hours) the diagnosis is timed on."),
+    steps: int = typer.Option(100, help="Optimiser steps of each predictor-training measurement."),
 ) -> None:
     """Measure what the pipeline costs and how fast its parts run; print a table, write JSON."""
     import json
@@ -83,7 +85,8 @@ def bench(
     from aerofdi.bench import format_table, run_bench
 
     with tempfile.TemporaryDirectory(prefix="aerofdi-bench-") as work:
-        report = run_bench(Path.cwd(), Path(work), with_pipeline=pipeline)
+        report = run_bench(Path.cwd(), Path(work), with_pipeline=pipeline,
+                           hours=[float(h) for h in hours.split(",")], steps=steps)
     typer.echo(format_table(report))
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, json.dumps(report, indent=2) + "\n")

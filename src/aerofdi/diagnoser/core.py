@@ -13,6 +13,7 @@ its plausibility: an implausible reading is what the diagnoser is there to find.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -121,14 +122,18 @@ class Diagnoser:
             parts.append(pd.concat([part, pd.DataFrame(probabilities, columns=PROBABILITIES)], axis=1))
         return pd.concat(parts, ignore_index=True)[WINDOW_COLUMNS]
 
-    def diagnose(self, frame: pd.DataFrame, name: str = "recording") -> Diagnosis:
-        """The whole recording at once."""
-        checked = self.check(frame, name)
-        normalised = self.normalised(checked, predict_physics(self.linear_model, checked))
+    def diagnose(self, frame: pd.DataFrame, name: str = "recording", timings: dict | None = None) -> Diagnosis:
+        """The whole recording at once; `timings`, when given, receives the seconds of each step (the benchmark)."""
+        clock = _Clock(timings)
+        checked = clock("check", self.check, frame, name)
+        physics = clock("physics", predict_physics, self.linear_model, checked)
+        normalised = clock("normalise", self.normalised, checked, physics)
         p = self.settings.predict
-        predicted = predict_recordings(self.predictor, normalised, p.chunk, p.warmup, p.batch_chunks)
-        residuals = self.residuals(normalised, predicted)
-        return self.assemble(checked, predicted, residuals, self.classify(residuals, cover_end=True))
+        predicted = clock("predictor", predict_recordings, self.predictor, normalised, p.chunk, p.warmup,
+                          p.batch_chunks)
+        residuals = clock("residuals", self.residuals, normalised, predicted)
+        windows = clock("cnns", self.classify, residuals, cover_end=True)
+        return clock("assemble", self.assemble, checked, predicted, residuals, windows)
 
     def assemble(self, checked: pd.DataFrame, predicted: pd.DataFrame, residuals: pd.DataFrame,
                  windows: pd.DataFrame) -> Diagnosis:
@@ -153,6 +158,21 @@ class Diagnoser:
             intervals.append(_timed_intervals(fault_intervals(decisions), mine, time, sensor))
         return Diagnosis(windows=pd.concat(ordered, ignore_index=True), samples=pd.DataFrame(samples),
                          intervals=pd.concat(intervals, ignore_index=True)[INTERVAL_COLUMNS])
+
+
+class _Clock:
+    """Calls a step and, when asked to, adds its wall seconds to `timings[step]`."""
+
+    def __init__(self, timings: dict | None):
+        self.timings = timings
+
+    def __call__(self, step: str, function, *args, **kwargs):
+        if self.timings is None:
+            return function(*args, **kwargs)
+        start = time.perf_counter()
+        result = function(*args, **kwargs)
+        self.timings[step] = self.timings.get(step, 0.0) + time.perf_counter() - start
+        return result
 
 
 def _timed_intervals(found: pd.DataFrame, windows: pd.DataFrame, time: np.ndarray, sensor: str) -> pd.DataFrame:

@@ -1,0 +1,111 @@
+"""Diagnosis speed: hours of 40 Hz recording end to end, per step, against the models' arithmetic floor.
+
+The recording is the holdout recordings laid end to end on one time base (real engine data, not a
+synthetic signal) and repeated to the length asked for. Each step of `Diagnoser.diagnose` is timed.
+The floor is the trained models' floating-point operations per sample (LSTM gates, the CNNs' convolutions
+and fully connected layers, counted from their shapes) at the machine's float32 matrix-product rate.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from aerofdi.channels import SAMPLE_RATE_HZ
+
+HOURS = (1 / 6, 1.0, 10.0)
+
+
+def long_recording(holdout: pd.DataFrame, hours: float) -> pd.DataFrame:
+    """The holdout recordings end to end, repeated to `hours`, with one continuous time base."""
+    n = int(round(hours * 3600 * SAMPLE_RATE_HZ))
+    rows = np.resize(np.arange(len(holdout)), n)
+    frame = holdout.iloc[rows].reset_index(drop=True)
+    return frame.assign(time=np.arange(n) / SAMPLE_RATE_HZ, recording="bench")
+
+
+def predictor_flops_per_sample(hparams: dict, chunk: int, warmup: int) -> float:
+    """Multiply-adds x 2 of the predictor per predicted sample, warm-up included."""
+    inputs, total = len(hparams["columns"]), 0.0
+    hidden = list(hparams["hidden"])
+    if hparams["network"] == "lstm":
+        for h in hidden:
+            total += 2 * 4 * h * (inputs + h)  # four gates, input and recurrent products
+            inputs = h
+    else:
+        for h in hidden:
+            total += 2 * inputs * h
+            inputs = h
+    total += 2 * (inputs * hparams["fc"] + hparams["fc"] * 6)
+    return total * (chunk + warmup) / chunk
+
+
+def cnn_flops_per_window(net) -> float:
+    """Multiply-adds x 2 of one CNN on one window, from its layer shapes."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    window = net.arch["window"]
+    counter = FlopCounterMode(display=False)
+    with counter, torch.inference_mode():
+        net.eval()(torch.zeros(1, 1, window))
+    return float(counter.get_total_flops())
+
+
+def matmul_gflops(size: int = 1024, repeats: int = 20) -> float:
+    """The machine's float32 matrix-product rate with torch's current threads (best of `repeats`)."""
+    import torch
+
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        torch.mm(a, b)
+        best = min(best, time.perf_counter() - start)
+    return 2 * size**3 / best / 1e9
+
+
+def diagnosis_speed(root: Path, hours=HOURS) -> dict:
+    """Seconds per step for each length, the real-time factor, and the distance from the FLOP floor."""
+    import torch
+
+    from aerofdi.channels import SENSORS
+    from aerofdi.config import load_params
+    from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
+
+    params = load_params(root / "params.yaml")
+    if params.predictor.trainer.threads:
+        torch.set_num_threads(params.predictor.trainer.threads)
+    diagnoser = load_diagnoser(root / "models", settings_from_params(params))
+    holdout = pd.read_parquet(root / "data/interim/holdout.parquet")
+    s, p = diagnoser.settings, diagnoser.settings.predict
+    per_sample = predictor_flops_per_sample(dict(diagnoser.predictor.hparams), p.chunk, p.warmup)
+    per_sample_cnn = sum(cnn_flops_per_window(diagnoser.cnns[x]) for x in SENSORS) / s.stride
+    gflops = matmul_gflops()
+    diagnoser.diagnose(long_recording(holdout, 0.05), "warm-up")
+    lengths = {}
+    for h in hours:
+        frame = long_recording(holdout, h)
+        timings: dict[str, float] = {}
+        start = time.perf_counter()
+        diagnoser.diagnose(frame, "bench", timings)
+        wall = time.perf_counter() - start
+        lengths[f"{h:g}h"] = {"samples": len(frame), "wall_s": round(wall, 3),
+                              "real_time_factor": round(h * 3600 / wall, 1),
+                              "steps_s": {k: round(v, 3) for k, v in timings.items()}}
+    longest = lengths[f"{max(hours):g}h"]  # the steadiest rates
+    n, per_hour = longest["samples"], 3600 * SAMPLE_RATE_HZ
+    return {
+        "lengths": lengths,
+        "flops_per_sample_predictor": round(per_sample),
+        "flops_per_sample_cnns": round(per_sample_cnn),
+        "matmul_gflops": round(gflops, 1),
+        "hour_floor_s": round(per_hour * (per_sample + per_sample_cnn) / (gflops * 1e9), 3),
+        "achieved_gflops": {
+            "predictor": round(n * per_sample / longest["steps_s"]["predictor"] / 1e9, 1),
+            "cnns": round(n * per_sample_cnn / longest["steps_s"]["cnns"] / 1e9, 1),
+        },
+    }
