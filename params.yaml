@@ -120,6 +120,9 @@ classifier:
     max_depth: null          # null: grow until the leaves are pure
     min_samples_leaf: 1
     outlier_k: 3.0           # features: share beyond k healthy spreads, isolated outliers beyond k noise sds
+  kalman:                    # the Kalman filter bank, the diagnosis study's reference detector (kf_bank)
+    q_scale: 0.001           # process noise per sample, in units of each state's spread; chosen on validation
+    threshold_quantile: 0.995  # of the statistic over training windows that end before any fault
   augment_signs: false       # also train on negated windows (not short/open circuit)
 
 # The registered diagnoser (stage `register`, `aerofdi diagnose`, `mlflow models serve`).

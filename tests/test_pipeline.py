@@ -229,6 +229,16 @@ def test_predictor_and_physics_studies_run_on_the_pipeline_data(repo):
     assert physics["2pt"]["pgnn_lstm"]["test_rmse_true_mean"]["n"] == 1
 
 
+def test_diagnosis_study_scores_the_filter_bank_with_the_same_keys_as_the_cnn(repo):
+    sh(repo, "aerofdi", "study", "diagnosis", "--rows", "pgnn_cnn,pgnn_rf,kf_bank")
+    report = json.loads((repo / "reports/diagnosis_comparison.json").read_text())
+    assert list(report) == ["pgnn_cnn", "pgnn_rf", "kf_bank"]
+    assert set(report["kf_bank"]) == set(report["pgnn_cnn"])
+    holdout = report["kf_bank"]["balanced_accuracy"]["holdout"]
+    assert set(holdout) == {"N1", "N2", "P31", "P6", "T25", "PH", "mean"}
+    assert 0 <= holdout["mean"] <= 1
+
+
 def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
     sh(repo, "aerofdi", "bench", "--no-pipeline", "--hours", "0.02,0.04", "--steps", "6")
     report = json.loads((repo / "reports/bench.json").read_text())

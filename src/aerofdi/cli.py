@@ -143,6 +143,32 @@ def study_predictors(
     typer.echo(summary)
 
 
+@study_app.command("diagnosis")
+def study_diagnosis(
+    rows: str = typer.Option("all", help="Comma-separated rows (pgnn_cnn, pgnn_svm, pgnn_rf, lstm_data_cnn, "
+                                         "physics_cnn, physics_rf, kf_bank), or all."),
+    fresh: bool = typer.Option(False, help="Recompute every row (and retrain lstm_data) instead of reusing the cache."),
+    out_dir: Path = typer.Option(paths.REPORTS, help="Where diagnosis_comparison.{md,json}, the cache and figures go."),
+) -> None:
+    """Every diagnoser (CNN, SVM, random forest on PGNN, data-only LSTM and physics residuals) on the same windows."""
+    import torch
+
+    from aerofdi.config import load_params
+    from aerofdi.studies.diagnosis import ROWS, STUDY, run_diagnosis_study
+    from aerofdi.studies.diagnosis_report import summary_table
+    from aerofdi.studies.diagnosis_sources import project_sources
+
+    torch.set_num_threads(1)  # the small networks gain nothing from more threads, and lose much under load
+    chosen = list(ROWS) if rows == "all" else [r.strip() for r in rows.split(",") if r.strip()]
+    unknown = sorted(set(chosen) - set(ROWS))
+    if unknown:
+        raise typer.BadParameter(f"unknown rows {unknown}: choose from {', '.join(ROWS)}", param_hint="--rows")
+    params = load_params(paths.PARAMS)
+    sources = project_sources(params, out_dir / "studies" / STUDY, fresh)
+    report = run_diagnosis_study(params, sources, out_dir, chosen, fresh=fresh, progress=typer.echo)
+    typer.echo(summary_table(report))
+
+
 @app.command()
 def diagnose(
     files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat) to diagnose."),

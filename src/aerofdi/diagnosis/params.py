@@ -74,6 +74,13 @@ class RFParams(Strict):
     outlier_k: float = Field(default=3.0, gt=0)  # features' k: share beyond k healthy spreads, outliers k noise sds
 
 
+class KalmanParams(Strict):
+    """The Kalman filter bank, the reference detector; its window is `residuals.window`."""
+
+    q_scale: float = Field(default=1e-3, gt=0)  # process noise per sample, in units of each state's spread
+    threshold_quantile: float = Field(default=0.995, gt=0, lt=1)  # over pre-fault training windows
+
+
 class ClassifierParams(Strict):
     """One classifier per sensor: the CNN (PGNN-CNN) and the SVM baseline (PGNN-SVM)."""
 
@@ -88,12 +95,6 @@ class ClassifierParams(Strict):
     trainer: TrainerParams = TrainerParams()
     svm: SVMParams = SVMParams()
     rf: RFParams = RFParams()
+    kalman: KalmanParams = KalmanParams()  # the reference detector of the diagnosis study (kf_bank)
     # Train on negated copies too, of every class but short/open circuit (which pin one end of the range)
     augment_signs: bool = False
-
-
-class KalmanParams(Strict):
-    """The Kalman filter bank, the reference detector; its window is `residuals.window`."""
-
-    q_scale: float = Field(default=1e-3, gt=0)  # process noise per sample, in units of each state's spread
-    threshold_quantile: float = Field(default=0.995, gt=0, lt=1)  # over pre-fault training windows

@@ -56,8 +56,8 @@ def tracked(stage: str, sections: list[str], inputs: list[Path]):
 def log_metrics(metrics: dict[str, float], step: int | None = None) -> None:
     import mlflow
 
-    finite = {k: float(v) for k, v in metrics.items() if v == v}  # NaN (an empty split) is left out
-    mlflow.log_metrics(finite, step=step)
+    # NaN too (a precision with no window called that class): every run of a stage has the same keys.
+    mlflow.log_metrics({k: float(v) for k, v in metrics.items()}, step=step)
 
 
 __all__ = ["atomic_dir", "log_metrics", "run", "tracked", "write_json", "RESTORE_HINT"]

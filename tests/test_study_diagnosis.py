@@ -1,0 +1,284 @@
+"""The diagnosis study: window features, sign augmentation, the random forest, and the study's outputs."""
+
+from __future__ import annotations
+
+import json
+
+import mlflow
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column
+from aerofdi.cli import app
+from aerofdi.diagnosis.augment import augment_signs
+from aerofdi.diagnosis.features import FEATURES, fit_rf, predict_rf, window_features
+from aerofdi.diagnosis.params import RFParams
+from aerofdi.diagnosis.residuals import residual_frames
+from aerofdi.diagnosis.windows import residual_column
+from aerofdi.normalise import CHANNELS, Scaler
+from aerofdi.predictor.predict import prediction_column
+from aerofdi.studies.diagnosis import (
+    ROWS,
+    Source,
+    cut_windows,
+    detector_calls,
+    recording_context,
+    reference_windows,
+    run_diagnosis_study,
+)
+from aerofdi.studies.diagnosis_report import flat_metrics
+
+IDX = {name: i for i, name in enumerate(CLASSES)}
+L = 500
+
+
+def features(X, spread=0.1, noise=0.1, k=3.0) -> dict[str, np.ndarray]:
+    return dict(zip(FEATURES, window_features(np.asarray(X, float), spread, noise, k).T))
+
+
+# --- features ------------------------------------------------------------------------------------
+
+def test_a_constant_bias_window_has_its_level_as_mean_and_no_slope_or_shape():
+    f = features(np.full((1, L), 0.5))
+    assert f["mean"][0] == pytest.approx(0.5)
+    for name in ("std", "slope", "kurtosis", "skewness", "peak_to_peak", "outliers", "end_minus_start",
+                 "dominant_hz", "dominant_share"):
+        assert f[name][0] == pytest.approx(0.0, abs=1e-12), name
+    assert f["share_beyond"][0] == 1.0  # beyond 3 x the 0.1 healthy spread
+    assert features(np.full((1, L), 0.2))["share_beyond"][0] == 0.0
+
+
+def test_a_ramp_has_its_slope_and_its_rise_between_quarters():
+    ramp = 0.01 * np.arange(L)
+    f = features(ramp[None])
+    assert f["slope"][0] == pytest.approx(0.01)
+    assert f["end_minus_start"][0] == pytest.approx(0.01 * 375)  # the quarters' centres are 375 samples apart
+    assert f["min"][0] == 0 and f["max"][0] == pytest.approx(4.99)
+
+
+def test_a_sine_has_its_frequency_as_the_dominant_one():
+    t = np.arange(L) / 40.0
+    f = features(np.stack([np.sin(2 * np.pi * 2.0 * t), 0.5 * np.sin(2 * np.pi * 6.4 * t) + 0.1]))
+    assert f["dominant_hz"] == pytest.approx([2.0, 6.4])
+    assert f["dominant_share"] == pytest.approx([1.0, 1.0])
+    assert f["skewness"] == pytest.approx([0, 0], abs=1e-9)
+    assert f["kurtosis"] == pytest.approx([-1.5, -1.5], abs=1e-3)  # a sine's excess kurtosis
+
+
+def test_isolated_spikes_are_counted_and_a_step_is_not():
+    rng = np.random.default_rng(0)
+    noise = 0.002 * rng.standard_normal(L)
+    spikes = noise.copy()
+    spikes[[50, 120, 121, 300, 420]] += [1.0, -1.0, 0.0, 0.8, 1.2]  # 121 unchanged, 120 alone: 4 spikes
+    step = noise.copy()
+    step[250:] += 1.0
+    f = features(np.stack([noise, spikes, step]), spread=0.01, noise=0.01)
+    assert list(f["outliers"]) == [0, 4, 0]
+    assert f["kurtosis"][1] > 10 > f["kurtosis"][2]
+    assert f["share_beyond"][2] == pytest.approx(0.5, abs=0.01)
+
+
+def test_features_refuse_a_zero_scale():
+    with pytest.raises(ValueError, match="positive"):
+        window_features(np.zeros((1, L)), 0.0, 1.0)
+
+
+# --- augmentation and the random forest ----------------------------------------------------------
+
+def test_sign_augmentation_mirrors_all_but_the_circuit_faults():
+    X = np.arange(len(CLASSES) * 4, dtype=float).reshape(len(CLASSES), 1, 4) + 1
+    y = np.arange(len(CLASSES))
+    Xa, ya = augment_signs(X, y)
+    mirrored = [IDX[c] for c in ("bias", "spike", "drift", "periodic", NORMAL)]
+    assert np.array_equal(Xa[: len(X)], X) and np.array_equal(ya[: len(y)], y)
+    assert sorted(ya[len(y):]) == sorted(mirrored)
+    assert np.array_equal(Xa[len(X):], -X[sorted(mirrored)])
+    assert (ya == IDX["short_circuit"]).sum() == 1 and (ya == IDX["open_circuit"]).sum() == 1
+
+
+def synthetic_windows(n_per_class: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Windows of every class, each fault drawn as its definition says, on white noise of 0.05."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(200) / 40.0
+    X, y = [], []
+    for c in CLASSES:
+        for _ in range(n_per_class):
+            sign = rng.choice([-1, 1])
+            x = 0.05 * rng.standard_normal(len(t))
+            if c == "short_circuit":
+                x += -8
+            elif c == "open_circuit":
+                x += 6
+            elif c == "bias":
+                x += sign * rng.uniform(0.3, 0.6)
+            elif c == "drift":
+                x += sign * np.linspace(0, rng.uniform(0.5, 1.0), len(t))
+            elif c == "spike":
+                x[rng.random(len(t)) < 0.05] += sign * 0.8
+            elif c == "periodic":
+                x += 0.3 * np.sin(2 * np.pi * rng.uniform(1, 8) * t)
+            X.append(x)
+            y.append(IDX[c])
+    return np.asarray(X)[:, None, :], np.asarray(y)
+
+
+def test_random_forest_learns_the_synthetic_faults_and_is_seeded():
+    X, y = synthetic_windows(20, seed=0)
+    Xt, yt = synthetic_windows(10, seed=1)
+    params = RFParams(n_estimators=30)
+    model = fit_rf(X, y, params, seed=3)
+    predicted = predict_rf(model, Xt)
+    assert predicted.dtype == np.int64 and (predicted == yt).mean() > 0.9
+    assert np.array_equal(predict_rf(fit_rf(X, y, params, seed=3), Xt), predicted)
+    assert model[0].spread_ == pytest.approx(0.05, rel=0.2)  # measured on the normal windows only
+
+
+# --- the study -----------------------------------------------------------------------------------
+
+FAULTS = [t for t in CLASSES if t != NORMAL]
+SMALL = ("N1", "N2")
+
+
+def recording(name: str, sensor: str | None, fault: str | None, rng, n: int = 600) -> pd.DataFrame:
+    """One recording: white-noise residuals of SMALL, one fault on `sensor` over samples 200-400."""
+    frame = pd.DataFrame({"recording": name, "time": np.arange(n) / 40.0})
+    for s in SENSORS:
+        labels = np.full(n, NORMAL, dtype=object)
+        if s == sensor:
+            labels[200:400] = fault
+        frame[fault_column(s)] = labels
+    for s in SMALL:
+        r = 0.05 * rng.standard_normal(n)
+        if s == sensor:
+            x, _ = synthetic_windows(1, seed=int(rng.integers(1 << 30)))
+            r[200:400] = x[IDX[fault], 0]
+        frame[residual_column(s)] = r
+    return frame
+
+
+def residual_split(seed: int) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    parts = [recording(f"{seed}-{s}-{f}", s, f, rng) for s in SMALL for f in FAULTS]
+    parts += [recording(f"{seed}-healthy-{i}", None, None, rng) for i in range(2)]
+    return pd.concat(parts, ignore_index=True)
+
+
+@pytest.fixture(scope="module")
+def frames() -> dict[str, pd.DataFrame]:
+    return {split: residual_split(i) for i, split in enumerate(("train", "val", "test", "holdout"))}
+
+
+@pytest.fixture
+def small_params(params):
+    residuals = params.residuals.model_copy(update={"window": 64, "stride": 16, "normal_stride": 32,
+                                                    "drift_probe": 4})
+    classifier = params.classifier.model_copy(update={
+        "max_steps": 6, "val_every": 3, "batch_size": 32, "rf": RFParams(n_estimators=10)})
+    return params.model_copy(update={"residuals": residuals, "classifier": classifier})
+
+
+def test_windows_carry_the_context_of_their_recording(frames, small_params):
+    context = recording_context(frames["train"], "N1")
+    assert context["0-N1-bias"] == "own" and context["0-N2-bias"] == "spillover"
+    assert context["0-healthy-0"] == "healthy"
+    w = reference_windows(frames, "N1", small_params)["test"]
+    assert set(w.table.loc[w.table["label"] != NORMAL, "context"]) == {"own"}
+    assert set(w.table["context"]) == {"own", "spillover", "healthy"}
+
+
+def test_other_residuals_are_cut_at_the_reference_windows_and_labels_must_agree(frames, small_params):
+    like = reference_windows(frames, "N2", small_params)["val"]
+    other = frames["val"].assign(**{residual_column("N2"): frames["val"][residual_column("N2")] * 2})
+    cut = cut_windows(other, "N2", like)
+    assert np.allclose(cut.X, 2 * like.X) and np.array_equal(cut.y, like.y)
+    relabelled = other.assign(**{fault_column("N2"): NORMAL})
+    with pytest.raises(ValueError, match="labels"):
+        cut_windows(relabelled, "N2", like)
+
+
+def test_a_detector_is_right_on_a_fault_window_it_calls_any_fault():
+    y = np.array([IDX["bias"], IDX["bias"], IDX[NORMAL], IDX[NORMAL]])
+    called = np.array([IDX["spike"], IDX[NORMAL], IDX["drift"], IDX[NORMAL]])
+    assert list(detector_calls(y, called)) == [IDX["bias"], IDX[NORMAL], IDX["drift"], IDX[NORMAL]]
+
+
+def test_study_writes_one_shape_for_every_row_resumes_from_its_cache_and_logs(
+        frames, small_params, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    noisier = {s: f.assign(**{residual_column(x): f[residual_column(x)] * 1.5 for x in SMALL})
+               for s, f in frames.items()}
+    sources = {"pgnn": Source(lambda: frames, "a"), "lstm_data": Source(lambda: noisier, "b"),
+               "physics": Source(lambda: noisier, "c")}
+    out = tmp_path / "reports"
+    rows = [r for r in ROWS if r != "kf_bank"]  # the filter bank needs the rig's inputs: test_pipeline runs it
+    report = run_diagnosis_study(small_params, sources, out, rows=rows, sensors=SMALL,
+                                 params_file=tmp_path / "none.yaml", progress=lambda _: None)
+    written = json.loads((out / "diagnosis_comparison.json").read_text())
+    assert written == report and list(written) == rows
+
+    def shape(tree):
+        return {k: shape(v) for k, v in tree.items()} if isinstance(tree, dict) else None
+
+    shapes = [shape(row) for row in written.values()]
+    assert all(s == shapes[0] for s in shapes)
+    row = written["pgnn_rf"]
+    assert set(row["balanced_accuracy"]) == {"val", "test", "holdout"}
+    assert set(row["balanced_accuracy"]["test"]) == {*SMALL, "mean"}
+    assert set(row["recall"]["test"]["N1"]) == set(CLASSES)
+    assert row["balanced_accuracy"]["test"]["mean"] > 0.5  # the random forest separates these faults
+    assert row["false_alarm_rate_healthy"]["test"]["N1"] is not None
+    assert set(row["fit_time_s"]) == set(SMALL)
+
+    md = (out / "diagnosis_comparison.md").read_text()
+    assert "Table 6" in md and "Table 7" in md and all(f"| {name} |" in md for name in rows)
+    figures = out / "figures" / "diagnosis_study"
+    assert {p.name for p in figures.iterdir()} >= {"pgnn_N1_tsne.png", "physics_N2_pca.png"}
+
+    def refuse():
+        raise AssertionError("a cached study loaded its residuals")
+
+    gone = {name: Source(refuse, s.key) for name, s in sources.items()}
+    assert run_diagnosis_study(small_params, gone, out, rows=rows, sensors=SMALL, track=False,
+                               progress=lambda _: None) == report
+    changed = small_params.model_copy(update={"classifier": small_params.classifier.model_copy(
+        update={"rf": RFParams(n_estimators=5)})})
+    with pytest.raises(AssertionError, match="cached"):  # the forest's params changed: its rows recompute
+        run_diagnosis_study(changed, gone, out, rows=["pgnn_cnn", "pgnn_rf"], sensors=SMALL, track=False)
+
+    runs = mlflow.search_runs(search_all_experiments=True, filter_string="tags.`aerofdi.study` = 'diagnosis'")
+    assert set(runs["tags.aerofdi.kind"]) == {"study", "study_run"}
+    child = runs[runs["tags.aerofdi.row"] == "pgnn_cnn"].iloc[0]
+    assert child["metrics.pgnn_cnn/test/balanced_accuracy_N1"] == pytest.approx(
+        written["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"])
+    assert "pgnn_cnn/holdout/recall_normal_N2" in flat_metrics("pgnn_cnn", written["pgnn_cnn"])
+
+
+def test_cli_refuses_an_unknown_row_before_loading_anything():
+    result = CliRunner().invoke(app, ["study", "diagnosis", "--rows", "pgnn_cnn,kf_bnak"])
+    assert result.exit_code == 2 and "kf_bnak" in result.output
+
+
+def test_every_predictors_residuals_carry_the_same_injected_faults(params):
+    nominal = {"N1": 9000, "N2": 12000, "P31": 1500, "P6": 300, "T25": 400, "PH": 300}
+    scaler = Scaler({c: float(nominal.get(c, 1)) for c in CHANNELS}, {c: nominal.get(c, 1) * 0.05 for c in CHANNELS})
+    rng = np.random.default_rng(0)
+    frames = {split: pd.DataFrame({"recording": f"{split}-0", "time": np.arange(4000) / 40.0}
+                                  | {s: 0.01 * rng.standard_normal(4000) for s in SENSORS}
+                                  | {fault_column(s): NORMAL for s in SENSORS}) for split in ("val", "test")}
+
+    def predicted(level: float) -> dict[str, pd.DataFrame]:
+        return {k: f[["recording", "time"]].assign(**{prediction_column(s): level for s in SENSORS})
+                for k, f in frames.items()}
+
+    a, events = residual_frames(frames, predicted(0.0), params, scaler, prediction_column)
+    b, _ = residual_frames(frames, predicted(0.1), params, scaler, prediction_column)
+    assert [e["split"].iloc[0] for e in events] == ["val", "test"] and len(events[0]) == 2
+    for split in frames:
+        labels = [fault_column(s) for s in SENSORS]
+        pd.testing.assert_frame_equal(a[split][labels], b[split][labels])
+        assert (a[split][labels] != NORMAL).to_numpy().any()
+        diff = a[split][residual_column("N1")] - b[split][residual_column("N1")]
+        assert np.allclose(diff, 0.1)
