@@ -215,5 +215,34 @@ def diagnose(
         raise typer.Exit(1)
 
 
+@app.command()
+def retrain(
+    incoming: Path = typer.Option(..., "--incoming", help="Folder of new rig files; those already taken in are skipped."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Say what would happen and change nothing."),
+    commit: bool = typer.Option(False, "--commit", help="Git-commit dvc.lock and the .dvc files; dvc push if a "
+                                "default remote is configured."),
+) -> None:
+    """Take in new rig files, reproduce the pipeline, and promote the new model only if it is not worse.
+
+    Exit status: 0 done or nothing to do; 1 a bad file or a failed step; 75 another retrain is running.
+    """
+    from aerofdi.retrain import RetrainError
+    from aerofdi.retrain.lock import RetrainLocked
+    from aerofdi.retrain.run import preview, retrain as run_retrain
+
+    try:
+        if dry_run:
+            typer.echo("dry run, nothing changes:\n  " + "\n  ".join(preview(incoming, progress=typer.echo)))
+            return
+        summary = run_retrain(incoming, commit=commit, progress=typer.echo)
+    except RetrainLocked as error:
+        typer.echo(f"aerofdi retrain: {error}", err=True)
+        raise typer.Exit(75) from None
+    except RetrainError as error:
+        typer.echo(f"aerofdi retrain: {error}", err=True)
+        raise typer.Exit(1) from None
+    typer.echo(summary.format())
+
+
 if __name__ == "__main__":
     app()

@@ -1,7 +1,8 @@
 """The rig-data contract: what a rig file must hold before any stage trusts it.
 
-One recording per file: `.csv`, `.parquet`, or `.mat` (MATLAB v5/v7, not v7.3), one column per
-channel (in a MAT file: one vector per top-level variable, or the fields of a single struct).
+One recording per file: `.csv`, `.parquet`, `.mat` (MATLAB v5/v7, not v7.3) or `.tdms` (NI TDMS), one
+column per channel (in a MAT file: one vector per top-level variable, or the fields of a single struct;
+in a TDMS file: the channels of its one group, see `aerofdi.recordings`).
 
 Required columns, numeric and finite on every row:
 - `time` in s: strictly increasing and uniform: every step within `contract.rate_tolerance`

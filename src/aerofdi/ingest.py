@@ -11,7 +11,7 @@ from aerofdi.atomic import file_md5
 from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column, true_column
 from aerofdi.config import SPLITS, Params
 from aerofdi.contract import ContractError, Problem, format_report, load_recording
-from aerofdi.recordings import find_recordings, recording_id
+from aerofdi.recordings import RECORDING_SUFFIXES, find_recordings, recording_id
 from aerofdi.splits import split_of
 
 LABELS = [fault_column(s) for s in SENSORS]
@@ -27,7 +27,7 @@ def read_source(source: Path, params: Params) -> tuple[dict[str, pd.DataFrame], 
     """Load and validate every recording below `source`; all problems of all files in one error."""
     files = find_recordings(source)
     if not files:
-        raise IngestError(f"{source}: no rig files (.csv, .parquet, .mat) found")
+        raise IngestError(f"{source}: no rig files ({', '.join(RECORDING_SUFFIXES)}) found")
     problems: dict[str, list[Problem]] = {str(path): [] for path in files}
     parts: dict[str, list[pd.DataFrame]] = {s: [] for s in SPLITS}
     manifest, seen = [], {}

@@ -1,4 +1,8 @@
-"""Rig files on disk: one recording per CSV, Parquet or MAT (v5/v7) file; writes are atomic."""
+"""Rig files on disk: one recording per CSV, Parquet, MAT (v5/v7) or NI TDMS file; writes are atomic.
+
+A TDMS file holds one group of channels, one channel per column; without a `time` channel the time
+comes from the channels' waveform timing (`wf_start_offset`, `wf_increment`), as NI DAQ software writes it.
+"""
 
 from __future__ import annotations
 
@@ -9,11 +13,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import scipy.io
+from nptdms import ChannelObject, TdmsFile, TdmsWriter
 
 from aerofdi.atomic import atomic_write
 from aerofdi.contract import ContractError, Problem
 
-RECORDING_SUFFIXES: tuple[str, ...] = (".csv", ".parquet", ".mat")
+RECORDING_SUFFIXES: tuple[str, ...] = (".csv", ".parquet", ".mat", ".tdms")
+TDMS_GROUP = "recording"  # the group write_recording puts the channels in
 
 # MATLAB cannot load other variable names; savemat even skips some (a leading "_") with a warning.
 _MATLAB_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,62}")
@@ -32,7 +38,11 @@ def read_recording(path: Path) -> pd.DataFrame:
             return pd.read_csv(path)
         if suffix == ".parquet":
             return pd.read_parquet(path, engine="pyarrow")
+        if suffix == ".tdms":
+            return _frame_from_tdms(path, TdmsFile.read(path))
         content = scipy.io.loadmat(path, simplify_cells=True)
+    except ContractError:
+        raise
     # Parsers raise all sorts on a corrupt file (scipy even IndexError): the file is the problem.
     except Exception as err:
         raise ContractError([Problem(str(path), _unreadable(err, suffix))]) from err
@@ -58,6 +68,25 @@ def _frame_from_mat(path: Path, content: dict[str, object]) -> pd.DataFrame:
         variables = only
     if not variables:
         raise ContractError([Problem(str(path), "MAT file holds no variables")])
+    return _frame_from_vectors(path, variables)
+
+
+def _frame_from_tdms(path: Path, tdms: TdmsFile) -> pd.DataFrame:
+    """Columns from the channels of the file's one group; time from the waveform timing if no channel has it."""
+    groups = [group for group in tdms.groups() if group.channels()]
+    if len(groups) != 1:
+        found = ", ".join(group.name for group in groups) or "none"
+        raise ContractError([Problem(str(path), f"TDMS groups with channels: {found}; a recording is one group")])
+    channels = groups[0].channels()
+    variables: dict[str, object] = {channel.name: channel[:] for channel in channels}
+    timed = [channel for channel in channels if "wf_increment" in channel.properties]
+    if "time" not in variables and timed:
+        variables = {"time": timed[0].time_track()} | variables
+    return _frame_from_vectors(path, variables)
+
+
+def _frame_from_vectors(path: Path, variables: dict[str, object]) -> pd.DataFrame:
+    """One column per named vector (numbers or strings), all of one length."""
     columns: dict[str, np.ndarray] = {}
     problems: list[Problem] = []
     for name, value in variables.items():
@@ -70,7 +99,7 @@ def _frame_from_mat(path: Path, content: dict[str, object]) -> pd.DataFrame:
     lengths = {len(vector) for vector in columns.values()}
     if len(lengths) > 1:
         sizes = ", ".join(f"{name} {len(vector)}" for name, vector in columns.items())
-        problems.append(Problem(str(path), f"variables differ in length: {sizes}"))
+        problems.append(Problem(str(path), f"columns differ in length: {sizes}"))
     if problems:
         raise ContractError(problems)
     return pd.DataFrame(columns)
@@ -106,15 +135,18 @@ def write_recording(df: pd.DataFrame, path: Path) -> None:
             df.to_csv(temp, index=False)
         elif suffix == ".parquet":
             df.to_parquet(temp, engine="pyarrow", index=False)
+        elif suffix == ".tdms":
+            with TdmsWriter(temp) as writer:
+                writer.write_segment([ChannelObject(TDMS_GROUP, name, values) for name, values in _vectors(df).items()])
         else:
-            scipy.io.savemat(temp, _mat_variables(df), appendmat=False, oned_as="column")
+            bad = [str(name) for name in df.columns if not _MATLAB_NAME.fullmatch(str(name))]
+            if bad:
+                raise ValueError(f"not valid MATLAB variable names: {bad}")
+            scipy.io.savemat(temp, _vectors(df), appendmat=False, oned_as="column")
 
 
-def _mat_variables(df: pd.DataFrame) -> dict[str, np.ndarray]:
-    """One MATLAB variable per column: numbers as double/int vectors, text as a char matrix."""
-    bad = [str(name) for name in df.columns if not _MATLAB_NAME.fullmatch(str(name))]
-    if bad:
-        raise ValueError(f"not valid MATLAB variable names: {bad}")
+def _vectors(df: pd.DataFrame) -> dict[str, np.ndarray]:
+    """One vector per column: numbers as they are, text as fixed-width strings (a MATLAB char matrix)."""
     return {
         str(name): column.to_numpy(dtype=str if column.dtype.kind in "OSU" else None)
         for name, column in df.items()
