@@ -285,7 +285,8 @@ def run_outcomes(
     outcomes, todo = plan_outcomes(params, sources, rows, sensors, cache_dir, fresh)
     unplotted = set() if figures_dir is None else {
         (ROWS[r].source, s) for r in rows for s in sensors
-        if fresh or not (figures_dir / f"{ROWS[r].source}_{s}_tsne.png").exists()}
+        if not ROWS[r].detector  # the filter bank reads the pgnn frames: the same windows as pgnn's maps
+        and (fresh or not (figures_dir / f"{ROWS[r].source}_{s}_tsne.png").exists())}
     needed = set(todo) | {source for source, _ in unplotted}
     if not needed:
         return outcomes
