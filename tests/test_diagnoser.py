@@ -21,7 +21,7 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
-from aerofdi.channels import NORMAL, SENSORS
+from aerofdi.channels import NORMAL, SENSORS, fault_column
 from aerofdi.cli import app
 from aerofdi.config import TrackingParams
 from aerofdi.contract import ContractError, validate_recording
@@ -344,3 +344,19 @@ def test_mlflow_models_serve_answers_a_recording_like_the_diagnoser(registered, 
     pd.testing.assert_frame_equal(answer.drop(columns=PROBABILITIES), expected.drop(columns=PROBABILITIES),
                                   check_dtype=False)
     np.testing.assert_allclose(answer[PROBABILITIES], expected[PROBABILITIES], rtol=1e-6)
+
+
+def test_detection_delay_is_onset_to_the_first_window_over_the_fault_that_names_its_type():
+    from aerofdi.studies.diagnoser import detection_delays, fault_events
+
+    labels = np.array(["normal"] * 100 + ["bias"] * 50 + ["normal"] * 50 + ["spike"] * 20 + ["normal"] * 30)
+    frame = pd.DataFrame({fault_column("N1"): labels})
+    events = fault_events(frame, "N1")
+    assert events == [("bias", 100, 150), ("spike", 200, 220)]
+    time = np.arange(len(labels)) / 40.0
+    windows = pd.DataFrame({"start": [60, 80, 120, 190], "end": [110, 130, 170, 240],
+                            "class": ["drift", "bias", "bias", "normal"]})
+    windows["end_time"] = time[windows["end"] - 1]
+    delays = detection_delays(windows, events, time)
+    assert delays[0] == ("bias", pytest.approx(time[129] - time[100]))  # the drift call does not count
+    assert delays[1][0] == "spike" and np.isnan(delays[1][1])  # missed

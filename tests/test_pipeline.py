@@ -239,6 +239,15 @@ def test_diagnosis_study_scores_the_filter_bank_with_the_same_keys_as_the_cnn(re
     assert 0 <= holdout["mean"] <= 1
 
 
+def test_diagnoser_study_reports_delays_false_alarms_and_reconstruction(repo):
+    sh(repo, "aerofdi", "study", "diagnoser", "--split", "test")
+    report = json.loads((repo / "reports/diagnoser_evaluation.json").read_text())
+    assert report["recordings"] > 0 and set(report["detection"]) >= {"bias", "drift", "short_circuit"}
+    assert sum(d["faults"] for d in report["detection"].values()) > 0
+    assert "healthy" in report["false_alarms_per_hour"]
+    assert all(r["rmse_raw"] >= 0 for r in report["reconstruction"].values())
+
+
 def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
     sh(repo, "aerofdi", "bench", "--no-pipeline", "--hours", "0.02,0.04", "--steps", "6")
     report = json.loads((repo / "reports/bench.json").read_text())

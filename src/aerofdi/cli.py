@@ -143,6 +143,18 @@ def study_predictors(
     typer.echo(summary)
 
 
+@study_app.command("diagnoser")
+def study_diagnoser(
+    split: str = typer.Option("holdout", help="The labelled split (data/interim) whose recordings are diagnosed."),
+    model: Path = typer.Option(paths.MODELS, help="The models/ folder (or a diagnoser folder) to evaluate."),
+    out_dir: Path = typer.Option(paths.REPORTS, help="Where diagnoser_evaluation.{md,json} go."),
+) -> None:
+    """The diagnoser on whole recordings: detection delay per fault type, false alarms per hour, reconstruction."""
+    from aerofdi.studies.diagnoser import markdown, run_diagnoser_study
+
+    typer.echo(markdown(run_diagnoser_study(split, model, out_dir, progress=typer.echo)))
+
+
 @study_app.command("diagnosis")
 def study_diagnosis(
     rows: str = typer.Option("all", help="Comma-separated rows (pgnn_cnn, pgnn_svm, pgnn_rf, lstm_data_cnn, "

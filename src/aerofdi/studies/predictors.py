@@ -102,7 +102,22 @@ def physics_metrics(frames: dict[str, pd.DataFrame], scaler, params: PredictorPa
         probes = probe_batch(split_arrays(frame), w.length, w.burn_in, m.probe_windows)
         physics: Callable[[torch.Tensor], torch.Tensor] = lambda x: x[..., PHYSICS_SLICE]  # noqa: E731
         metrics |= inconsistency_metrics(physics, probes, table, params.priors, m.levels, m.span, split)
+        metrics |= noise_floor(frame, split)
     return {study_key(k): v for k, v in metrics.items()}
+
+
+def noise_floor(frame: pd.DataFrame, split: str) -> dict[str, float]:
+    """RMSE of the readings against the truth where the sensor is normal: what a perfect predictor scores
+    against the readings (normalised, mean over the sensors as `rmse_norm`)."""
+    from aerofdi.channels import NORMAL, fault_column, true_column
+
+    if not all(true_column(s) in frame for s in SENSORS):
+        return {}
+    floors = []
+    for s in SENSORS:
+        ok = frame[fault_column(s)].to_numpy() == NORMAL
+        floors.append(float(np.sqrt(np.mean((frame[s].to_numpy(float) - frame[true_column(s)].to_numpy(float))[ok] ** 2))))
+    return {f"{split}/noise_floor_norm": float(np.mean(floors))}
 
 
 def data_md5(folders: Sequence[Path]) -> str:
@@ -243,6 +258,10 @@ def write_report(summary: dict, runs: Sequence[dict], out_dir: Path, shared: Inp
         "(n in brackets). Mono: % of probe pairs violating a prior of params.yaml (dropout off).",
         "",
         table,
+        "",
+        "Noise floor (readings against the truth where the sensor is normal, normalised, mean of the sensors): "
+        f"test {summary[next(iter(summary))][REFERENCE].get('test_noise_floor_norm', {}).get('mean', float('nan')):.4f}; "
+        "a perfect predictor scores this against the readings.",
         "",
         "Healthy training samples per size: " + ", ".join(f"{k} {int(v)}" for k, v in samples.items() if v) + ".",
         "",

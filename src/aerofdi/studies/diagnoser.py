@@ -1,0 +1,134 @@
+"""`aerofdi study diagnoser`: the registered diagnoser as an operator meets it, on whole labelled recordings.
+
+The window study scores windows that lie wholly inside or outside a fault; here the trained diagnoser
+runs over whole recordings as `aerofdi diagnose` and its streaming form do (window every
+`diagnoser.stride`, soft vote per sample), and is scored by what an operator sees:
+- detection delay per fault type: fault onset to the end of the first window that overlaps the fault
+  and is called its type (the moment a streaming run has that decision); a fault never called its type
+  is missed;
+- false alarms per hour: fault intervals the diagnoser reports on a sensor of a recording in which
+  that sensor is never faulty, per hour of such recording (healthy recordings and spill-over apart);
+- fault reconstruction (§3.5): RMSE against the noise-free truth on faulty samples, of the raw reading
+  and of the reconstructed signal (the PGNN prediction where the sensor is judged faulty).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from aerofdi import paths
+from aerofdi.atomic import atomic_write_text
+from aerofdi.channels import FAULT_TYPES, NORMAL, SAMPLE_RATE_HZ, SENSORS, fault_column, true_column
+from aerofdi.diagnosis.reconstruction import reconstruction_rmse
+from aerofdi.predictor.predict import prediction_column
+
+STUDY = "diagnoser"
+
+
+def fault_events(frame: pd.DataFrame, sensor: str) -> list[tuple[str, int, int]]:
+    """(type, first row, end row) of each labelled fault run of `sensor` in one recording."""
+    labels = frame[fault_column(sensor)].to_numpy(str)
+    change = np.flatnonzero(labels[1:] != labels[:-1]) + 1
+    starts, ends = np.r_[0, change], np.r_[change, len(labels)]
+    return [(labels[a], int(a), int(b)) for a, b in zip(starts, ends) if labels[a] != NORMAL]
+
+
+def detection_delays(windows: pd.DataFrame, events, time: np.ndarray) -> list[tuple[str, float]]:
+    """(type, delay in s, NaN if missed) of each fault event, from one sensor's classified windows."""
+    out = []
+    for kind, start, end in events:
+        hit = windows[(windows["class"] == kind) & (windows["end"] > start) & (windows["start"] < end)]
+        out.append((kind, float(hit["end_time"].min() - time[start]) if len(hit) else float("nan")))
+    return out
+
+
+def evaluate_recording(diagnoser, frame: pd.DataFrame, name: str) -> dict:
+    """Delays, false alarms and reconstruction of one labelled recording (physical units)."""
+    diagnosis = diagnoser.diagnose(frame, name)
+    time = frame["time"].to_numpy(float)
+    hours = len(frame) / SAMPLE_RATE_HZ / 3600
+    faulty_any = any(fault_events(frame, s) for s in SENSORS)
+    samples = diagnosis.samples
+    result: dict = {"delays": [], "alarms": [], "reconstruction": []}
+    for sensor in SENSORS:
+        events = fault_events(frame, sensor)
+        mine = diagnosis.windows[diagnosis.windows["sensor"] == sensor]
+        result["delays"] += [(sensor, *d) for d in detection_delays(mine, events, time)]
+        if not events:
+            reported = int((diagnosis.intervals["sensor"] == sensor).sum())
+            result["alarms"].append((sensor, "spillover" if faulty_any else "healthy", reported, hours))
+            continue
+        if true_column(sensor) in frame:
+            called = samples[f"class_{sensor}"].to_numpy(str)
+            diagnosed = (called != NORMAL) & (called != "undecided")
+            faulty = frame[fault_column(sensor)].to_numpy(str) != NORMAL
+            _, rmse = reconstruction_rmse(samples[sensor], samples[prediction_column(sensor)],
+                                          frame[true_column(sensor)], diagnosed, faulty)
+            result["reconstruction"].append((sensor, rmse["rmse_raw"], rmse["rmse_reconstructed"]))
+    return result
+
+
+def summarise(results: list[dict]) -> dict:
+    """Delay median and 90th percentile per fault type, misses, false alarms per hour, reconstruction RMSE."""
+    delays = pd.DataFrame([d for r in results for d in r["delays"]], columns=["sensor", "kind", "delay_s"])
+    alarms = pd.DataFrame([a for r in results for a in r["alarms"]], columns=["sensor", "context", "alarms", "hours"])
+    rebuilt = pd.DataFrame([x for r in results for x in r["reconstruction"]], columns=["sensor", "raw", "rebuilt"])
+    by_kind = {}
+    for kind in FAULT_TYPES:
+        d = delays.loc[delays["kind"] == kind, "delay_s"]
+        found = d.dropna()
+        by_kind[kind] = {"faults": int(len(d)), "detected": int(len(found)),
+                         "delay_median_s": float(found.median()) if len(found) else float("nan"),
+                         "delay_p90_s": float(found.quantile(0.9)) if len(found) else float("nan")}
+    per_hour = {}
+    for context, rows in alarms.groupby("context"):
+        per_hour[context] = {s: float(g["alarms"].sum() / g["hours"].sum()) for s, g in rows.groupby("sensor")}
+        per_hour[context]["all"] = float(rows["alarms"].sum() / rows.groupby("sensor")["hours"].sum().sum())
+    # RMSE over faults is a mean of squares: recombine per sensor from the per-fault values
+    reconstruction = {s: {"rmse_raw": float(np.sqrt((g["raw"] ** 2).mean())),
+                          "rmse_reconstructed": float(np.sqrt((g["rebuilt"] ** 2).mean())), "faults": int(len(g))}
+                      for s, g in rebuilt.groupby("sensor")}
+    return {"detection": by_kind, "false_alarms_per_hour": per_hour, "reconstruction": reconstruction}
+
+
+def run_diagnoser_study(split: str = "holdout", model: Path = paths.MODELS, out_dir: Path = paths.REPORTS,
+                        progress: Callable[[str], None] = print) -> dict:
+    """Diagnose every recording of `split` (data/interim) with the pipeline's models; write the report."""
+    from aerofdi.config import load_params
+    from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
+
+    params = load_params(paths.PARAMS)
+    diagnoser = load_diagnoser(Path(model), settings_from_params(params))
+    frame = pd.read_parquet(paths.split_file(paths.INTERIM, split))
+    results = []
+    for name, recording in frame.groupby("recording", sort=True):
+        progress(f"{STUDY}: {name}")
+        results.append(evaluate_recording(diagnoser, recording.reset_index(drop=True), str(name)))
+    summary = {"split": split, "recordings": len(results)} | summarise(results)
+    out_dir = Path(out_dir)
+    atomic_write_text(out_dir / f"{STUDY}_evaluation.json", json.dumps(summary, indent=1) + "\n")
+    atomic_write_text(out_dir / f"{STUDY}_evaluation.md", markdown(summary))
+    return summary
+
+
+def markdown(summary: dict) -> str:
+    lines = [f"# The diagnoser on whole {summary['split']} recordings (`aerofdi study diagnoser`)", "",
+             f"{summary['recordings']} recordings, windows every `diagnoser.stride` samples, as `aerofdi diagnose` "
+             "runs. Delay: fault onset to the end of the first window over the fault called its type.", "",
+             "| fault type | faults | detected | delay median (s) | delay p90 (s) |", "|---|---|---|---|---|"]
+    for kind, d in summary["detection"].items():
+        lines.append(f"| {kind} | {d['faults']} | {d['detected']} | {d['delay_median_s']:.1f} | {d['delay_p90_s']:.1f} |")
+    lines += ["", "False alarms per hour (fault intervals reported on a sensor that is never faulty in the recording):",
+              "", "| recordings | " + " | ".join(SENSORS) + " | all |", "|---" * (len(SENSORS) + 2) + "|"]
+    for context, row in summary["false_alarms_per_hour"].items():
+        lines.append(f"| {context} | " + " | ".join(f"{row.get(s, float('nan')):.1f}" for s in (*SENSORS, "all")) + " |")
+    lines += ["", "Reconstruction on faulty samples, RMSE against the noise-free truth (physical units):", "",
+              "| sensor | faults | raw reading | reconstructed |", "|---|---|---|---|"]
+    for s, r in summary["reconstruction"].items():
+        lines.append(f"| {s} | {r['faults']} | {r['rmse_raw']:.4g} | {r['rmse_reconstructed']:.4g} |")
+    return "\n".join(lines) + "\n"
