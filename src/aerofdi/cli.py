@@ -22,7 +22,7 @@ def simulate(
     duration: float = typer.Option(120.0, help="Length of each recording in seconds."),
     faults: int = typer.Option(1, help="Faults per recording (0 for healthy runs), on different sensors."),
     seed: int = typer.Option(0, help="Seed of throttle profiles, noise and faults."),
-    file_format: str = typer.Option("csv", "--format", help="csv, parquet or mat."),
+    file_format: str = typer.Option("csv", "--format", help="csv, parquet, mat or tdms."),
     params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml with the rig, fault and contract settings."),
 ) -> None:
     """Run the virtual rig and write recordings in the rig-data contract."""
@@ -33,8 +33,8 @@ def simulate(
     from aerofdi.recordings import write_recording
     from aerofdi.rig.scenario import RecordingPlan, place_faults, simulate_scenario
 
-    if file_format not in ("csv", "parquet", "mat"):
-        raise typer.BadParameter("choose csv, parquet or mat", param_hint="--format")
+    if file_format not in ("csv", "parquet", "mat", "tdms"):
+        raise typer.BadParameter("choose csv, parquet, mat or tdms", param_hint="--format")
     params = load_params(params_file)
     rig = params.rig.model_copy(update={"duration_s": duration, "faults_per_recording": max(faults, 1)})
     params = params.model_copy(update={"rig": rig})
@@ -42,7 +42,10 @@ def simulate(
     plans = []
     for i in range(recordings):
         queue = {s: [(str(rng.choice(FAULT_TYPES)), int(rng.choice([-1, 1])))] for s in SENSORS}
-        events = place_faults(params, queue, rng) if faults else []
+        try:
+            events = place_faults(params, queue, rng) if faults else []
+        except ValueError as error:  # too short a recording for its fault slots
+            raise typer.BadParameter(f"{error} (--duration {duration:g}, --faults {faults})") from error
         plans.append(RecordingPlan(f"rig-{seed:03d}-{i:04d}", "", int(rng.integers(2**31)), events))
     out.mkdir(parents=True, exist_ok=True)
     with typer.progressbar(simulate_scenario(plans, params), length=len(plans), label="simulating") as bar:
@@ -53,7 +56,7 @@ def simulate(
 
 @app.command()
 def validate(
-    files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat) or folders of them."),
+    files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat, .tdms) or folders of them."),
     params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml with the contract settings."),
     plausibility: bool = typer.Option(True, help="Also check readings against the plausibility limits."),
 ) -> None:
@@ -183,7 +186,7 @@ def study_diagnosis(
 
 @app.command()
 def diagnose(
-    files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat) to diagnose."),
+    files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat, .tdms) to diagnose."),
     model: str = typer.Option("models:/aerofdi-diagnoser@champion", help="A registered model "
                               "(models:/name@alias, from the project's MLflow store), an MLflow model folder, "
                               "or a folder in the models/ layout (its settings from --params)."),
