@@ -123,8 +123,8 @@ def markdown(summary: dict) -> str:
              "| fault type | faults | detected | delay median (s) | delay p90 (s) |", "|---|---|---|---|---|"]
     for kind, d in summary["detection"].items():
         lines.append(f"| {kind} | {d['faults']} | {d['detected']} | {d['delay_median_s']:.1f} | {d['delay_p90_s']:.1f} |")
-    lines += ["", "False alarms per hour (fault intervals reported on a sensor that is never faulty in the recording):",
-              "", "| recordings | " + " | ".join(SENSORS) + " | all |", "|---" * (len(SENSORS) + 2) + "|"]
+    lines += ["", "False alarms per hour (fault intervals reported on a sensor that is never faulty in the recording; `all`: per sensor-hour):",
+              "", "| recordings | " + " | ".join(SENSORS) + " | all sensors |", "|---" * (len(SENSORS) + 2) + "|"]
     for context, row in summary["false_alarms_per_hour"].items():
         lines.append(f"| {context} | " + " | ".join(f"{row.get(s, float('nan')):.1f}" for s in (*SENSORS, "all")) + " |")
     lines += ["", "Reconstruction on faulty samples, RMSE against the noise-free truth (physical units):", "",
