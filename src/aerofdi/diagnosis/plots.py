@@ -15,6 +15,7 @@ from threadpoolctl import threadpool_limits
 
 from aerofdi.channels import CLASSES
 from aerofdi.diagnosis.metrics import row_normalised
+from aerofdi.figures import save_figure
 
 
 def plot_confusion(cm: np.ndarray, path: str | Path, title: str = "", classes=CLASSES) -> Path:
@@ -34,7 +35,7 @@ def plot_confusion(cm: np.ndarray, path: str | Path, title: str = "", classes=CL
     ax.set_ylabel("true")
     ax.set_title(title)
     fig.colorbar(image, ax=ax, fraction=0.046, label="share of the true class")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _scatter(points: np.ndarray, y: np.ndarray, path: str | Path, title: str, classes) -> Path:
@@ -46,16 +47,8 @@ def _scatter(points: np.ndarray, y: np.ndarray, path: str | Path, title: str, cl
             ax.scatter(points[mine, 0], points[mine, 1], s=6, alpha=0.7, color=colours(i), label=name)
     ax.legend(markerscale=2, fontsize=7)
     ax.set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
-
-def _save(fig, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
 
 
 def _subsample(X: np.ndarray, y: np.ndarray, limit: int, seed: int):

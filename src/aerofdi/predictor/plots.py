@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.channels import SENSORS, true_column
+from aerofdi.figures import save_figure
 from aerofdi.ingest import healthy_mask
 from aerofdi.normalise import Scaler
 from aerofdi.predictor.predict import prediction_column
@@ -48,7 +49,7 @@ def plot_predictions(frame: pd.DataFrame, predictions: Mapping[str, pd.DataFrame
     axes[0].legend(fontsize=7, ncol=4, loc="upper left")
     axes[-1].set_xlabel("time [s]")
     axes[0].set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_size_curve(summary: Mapping, samples: Mapping[str, float], path: str | Path,
@@ -70,13 +71,5 @@ def plot_size_curve(summary: Mapping, samples: Mapping[str, float], path: str | 
     ax.set_ylabel(metric.replace("_", " "))
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
-
-def _save(fig, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

@@ -9,6 +9,7 @@ reused while its params and data are unchanged. All three are made by the residu
 
 from __future__ import annotations
 
+import functools
 import shutil
 from pathlib import Path
 
@@ -69,6 +70,7 @@ def project_sources(params: Params, work_dir: Path, fresh: bool = False) -> dict
     lstm = params.model_copy(update={"predictor": params.predictor.model_copy(update={"variant": "lstm_data"})})
     lstm_key = digest(data, made, md5[paths.LINEAR_MODEL.as_posix()], lstm.predictor.model_dump(mode="json"))
 
+    @functools.cache  # the reference windows and the filter bank read the same frames: once from disk
     def pgnn() -> dict[str, pd.DataFrame]:
         return {s: pd.read_parquet(paths.split_file(paths.RESIDUALS, s)) for s in SPLITS}
 
