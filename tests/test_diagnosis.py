@@ -17,6 +17,7 @@ from aerofdi.diagnosis.cnn import (
     class_weights,
     load_cnn,
     predict_cnn,
+    predict_series,
     save_cnn,
     train_cnn,
     weighted_cross_entropy,
@@ -46,7 +47,7 @@ from aerofdi.diagnosis.windows import (
     healthy_spread,
     residual_column,
     sensor_windows,
-    stream_windows,
+    stream_starts,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,8 +86,8 @@ def test_windows_lie_wholly_inside_one_interval_and_straddlers_are_excluded():
     assert w.X[:, 0, 0].tolist() == expected  # each window starts at its own sample
     assert w.table["time"].tolist() == [s / 40.0 for s in expected]
     assert w.excluded["straddling"] == 2  # starts 35 and 65 cross a boundary
-    X, table = stream_windows(frame, "N1", window=10, stride=5)  # streaming keeps the straddlers
-    assert table["start"].tolist() == list(range(0, 91, 5)) and X[:, 0, 0].tolist() == list(range(0, 91, 5))
+    table = stream_starts(frame, "N1", window=10, stride=5)  # streaming keeps the straddlers
+    assert table["start"].tolist() == list(range(0, 91, 5)) and table["row"].tolist() == list(range(0, 91, 5))
 
 
 def test_normal_windows_use_their_own_stride():
@@ -299,6 +300,35 @@ def test_cnn_training_is_deterministic_for_a_seed(tmp_path):
     b, _ = train_cnn(X, y, X, y, params, tmp_path / "b")
     for key, value in a.state_dict().items():
         assert torch.equal(value, b.state_dict()[key]), key
+
+
+@pytest.mark.parametrize("arch", [{}, {"features": True}, {"scaling": "window"}])
+def test_series_prediction_equals_cutting_the_windows_out(arch):
+    torch.manual_seed(0)
+    net = LeNet1d(window=64, **arch).eval()
+    X, y = tiny_windows()
+    if net.with_features:
+        net.calibrate_features(X, y)
+    rng = np.random.default_rng(3)
+    series = rng.standard_normal(620).astype(np.float32)
+    series[[5, 610]] = np.nan  # outside every window: must change nothing
+    starts = np.r_[np.arange(8, 500, 40), 9, 37, 536]  # grid starts and three off the pool step
+    cut = series[starts[:, None] + np.arange(64)][:, None, :]
+    expected_classes, expected = predict_cnn(net, cut)
+    classes, probabilities = predict_series(net, series, starts, batch_size=5)
+    np.testing.assert_allclose(probabilities, expected, rtol=0, atol=1e-5)
+    assert np.isfinite(probabilities).all() and np.array_equal(classes, expected_classes)
+
+
+def test_cnn_with_features_round_trips_its_feature_scales(tmp_path):
+    X, y = tiny_windows()
+    net = LeNet1d(window=64, features=True)
+    net.calibrate_features(X, y)
+    assert float(net.feature_scales[0]) == pytest.approx(float(X[y == IDX["normal"]].std()), rel=1e-6)
+    save_cnn(net, tmp_path)
+    loaded = load_cnn(tmp_path)
+    assert torch.equal(loaded.feature_mean, net.feature_mean)
+    assert np.array_equal(predict_cnn(loaded, X)[1], predict_cnn(net.eval(), X)[1])
 
 
 def test_cnn_save_load_round_trip_and_corrupt_files_are_named(tmp_path):

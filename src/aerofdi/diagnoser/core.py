@@ -25,9 +25,9 @@ from torch import nn
 from aerofdi.channels import CLASSES, INPUTS, NORMAL, SENSORS, fault_column, physics_column
 from aerofdi.config import ContractParams
 from aerofdi.contract import ContractError, Problem, validate_recording
-from aerofdi.diagnosis.cnn import predict_cnn
+from aerofdi.diagnosis.cnn import predict_series
 from aerofdi.diagnosis.reconstruction import UNDECIDED, fault_intervals, reconstruct, sample_decisions
-from aerofdi.diagnosis.windows import CLASS_INDEX, residual_column, residual_frame, stream_windows
+from aerofdi.diagnosis.windows import CLASS_INDEX, residual_column, residual_frame, stream_starts
 from aerofdi.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel
 from aerofdi.physics.predict import predict_recordings as predict_physics
@@ -113,8 +113,9 @@ class Diagnoser:
         time = residuals["time"].to_numpy(float)
         parts = []
         for sensor in SENSORS:
-            X, table = stream_windows(residuals, sensor, w, self.settings.stride, cover_end)
-            classes, probabilities = predict_cnn(self.cnns[sensor], X)
+            table = stream_starts(residuals, sensor, w, self.settings.stride, cover_end)
+            classes, probabilities = predict_series(self.cnns[sensor], residuals[residual_column(sensor)].to_numpy(),
+                                                    table["row"].to_numpy(np.int64))
             first = table["start"].to_numpy(int)
             part = pd.DataFrame({"sensor": sensor, "start": first + offset, "end": first + offset + w,
                                  "start_time": time[first], "end_time": time[first + w - 1],
@@ -155,7 +156,7 @@ class Diagnoser:
             values = [reading, prediction, residuals[residual_column(sensor)].to_numpy(float),
                       SAMPLE_CLASSES[cls], share, reconstruct(reading, prediction, faulty)]
             samples |= dict(zip(sample_columns(sensor), values))
-            intervals.append(_timed_intervals(fault_intervals(decisions), mine, time, sensor))
+            intervals.append(_timed_intervals(fault_intervals(decisions), mine, time, sensor, self.settings.window))
         return Diagnosis(windows=pd.concat(ordered, ignore_index=True), samples=pd.DataFrame(samples),
                          intervals=pd.concat(intervals, ignore_index=True)[INTERVAL_COLUMNS])
 
@@ -175,15 +176,21 @@ class _Clock:
         return result
 
 
-def _timed_intervals(found: pd.DataFrame, windows: pd.DataFrame, time: np.ndarray, sensor: str) -> pd.DataFrame:
+def _timed_intervals(found: pd.DataFrame, windows: pd.DataFrame, time: np.ndarray, sensor: str,
+                     window: int) -> pd.DataFrame:
     """Intervals with their times and first detection: the end of the first window of that kind over them.
 
     That is when a streaming run has the decision. A sample's class is the soft vote, so an interval
-    can lack such a window; its detection time is then NaN.
+    can lack such a window; its detection time is then NaN. `windows` are sorted by start, and all
+    have the same length, so the first window of a kind over an interval is the first to end.
     """
-    detected = []
-    for kind, start, end in found[["kind", "start", "end"]].itertuples(index=False):
-        over = windows[(windows["class"] == kind) & (windows["start"] < end) & (windows["end"] > start)]
-        detected.append(over["end_time"].min() if len(over) else np.nan)
+    starts, ends = windows["start"].to_numpy(np.int64), windows["end_time"].to_numpy(float)
+    kinds, detected = windows["class"].to_numpy(), np.full(len(found), np.nan)
+    for kind in found["kind"].unique():
+        of_kind, rows = np.flatnonzero(kinds == kind), np.flatnonzero(found["kind"].to_numpy() == kind)
+        first = np.searchsorted(starts[of_kind], found["start"].to_numpy(np.int64)[rows] - window, side="right")
+        past = np.searchsorted(starts[of_kind], found["end"].to_numpy(np.int64)[rows], side="left")
+        over = first < past  # windows with start in (interval start - window, interval end) overlap it
+        detected[rows[over]] = ends[of_kind[first[over]]]
     return found.assign(sensor=sensor, start_time=time[found["start"].to_numpy(int)],
-                        end_time=time[found["end"].to_numpy(int) - 1], detected_at=np.array(detected, float))
+                        end_time=time[found["end"].to_numpy(int) - 1], detected_at=detected)

@@ -25,6 +25,7 @@ from torch.utils.data import DataLoader, TensorDataset
 
 from aerofdi.channels import CLASSES
 from aerofdi.diagnosis.metrics import balanced_accuracy, confusion_matrix
+from aerofdi.diagnosis.features import FEATURES, features_of, healthy_scales
 from aerofdi.diagnosis.params import ClassifierParams
 
 WEIGHTS_FILE = "cnn.pt"
@@ -46,35 +47,65 @@ class LeNet1d(nn.Module):
 
     def __init__(self, window: int = 500, n_classes: int = len(CLASSES), filters=(6, 16),
                  kernel: int = 5, pool: int = 2, hidden: int = 120, dropout: float = 0.5,
-                 scaling: str = "raw"):
+                 scaling: str = "raw", features: bool = False, outlier_k: float = 3.0):
         super().__init__()
         if scaling not in ("raw", "window"):
             raise ValueError(f"unknown scaling {scaling!r}")
         self.arch = {"window": window, "n_classes": n_classes, "filters": list(filters),
                         "kernel": kernel, "pool": pool, "hidden": hidden, "dropout": dropout,
-                        "scaling": scaling}
+                        "scaling": scaling, "features": features, "outlier_k": outlier_k}
         self.scaling = scaling
+        self.with_features = features
         length = window
         for _ in filters:
             length = (length - kernel + 1) // pool
         if length < 1:
             raise ValueError(f"window {window} too short for {len(filters)} conv/pool blocks")
+        self.conv_length = length  # per channel, after the blocks
         layers, channels = [], 1
         for f in filters:
             layers += [nn.Conv1d(channels, f, kernel), nn.ReLU(), nn.MaxPool1d(pool)]
             channels = f
         self.features = nn.Sequential(*layers, nn.Flatten())
-        extra = 2 if scaling == "window" else 0
+        extra = (2 if scaling == "window" else 0) + (len(FEATURES) if features else 0)
+        if features:  # the features' scales, set from the training windows by `calibrate_features`
+            self.register_buffer("feature_scales", torch.ones(2))  # healthy spread and noise
+            self.register_buffer("feature_mean", torch.zeros(len(FEATURES)))
+            self.register_buffer("feature_std", torch.ones(len(FEATURES)))
         self.head = nn.Sequential(nn.Linear(channels * length + extra, hidden), nn.ReLU(),
                                   nn.Dropout(dropout), nn.Linear(hidden, n_classes))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.cat([self.convolved(x), *self.extras(x)], dim=1))
+
+    def convolved(self, x: torch.Tensor) -> torch.Tensor:
+        """The flattened output of the convolution blocks."""
         if self.scaling == "window":
-            mean = x.mean(dim=-1, keepdim=True)
-            std = x.std(dim=-1, keepdim=True)
-            z = self.features((x - mean) / (std + EPS))
-            return self.head(torch.cat([z, mean[:, :, 0], torch.log(std[:, :, 0] + EPS)], dim=1))
-        return self.head(self.features(x))
+            mean, std = x.mean(dim=-1, keepdim=True), x.std(dim=-1, keepdim=True)
+            x = (x - mean) / (std + EPS)
+        return self.features(x)
+
+    def extras(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """What the fully connected layer sees beside the convolutions: level, spread, features."""
+        out = []
+        if self.scaling == "window":
+            std = x.std(dim=-1)
+            out += [x.mean(dim=-1), torch.log(std + EPS)]
+        if self.with_features:
+            spread, noise = self.feature_scales
+            f = features_of(x[:, 0, :], spread, noise, self.arch["outlier_k"])
+            out.append(torch.asinh((f - self.feature_mean) / self.feature_std))  # asinh: circuits' extremes
+        return out
+
+    @torch.no_grad()
+    def calibrate_features(self, X: np.ndarray, y: np.ndarray) -> None:
+        """The features' healthy scales and standardisation, from the training windows."""
+        spread, noise = healthy_scales(X, y)
+        self.feature_scales.copy_(torch.tensor([spread, noise]))
+        f = features_of(torch.as_tensor(np.asarray(X)[:, 0, :], dtype=torch.float32), spread, noise,
+                        self.arch["outlier_k"])
+        self.feature_mean.copy_(f.mean(dim=0))
+        self.feature_std.copy_(f.std(dim=0).clamp_min(EPS))
 
 
 def class_weights(y: np.ndarray, n_classes: int = len(CLASSES), scheme: str = "inverse") -> np.ndarray:
@@ -180,8 +211,10 @@ def train_cnn(
     L.seed_everything(params.seed, workers=True, verbose=False)
     weights = class_weights(y_train, len(CLASSES), params.class_weights)
     net_hparams = {"window": int(X_train.shape[-1]), "n_classes": len(CLASSES),
-                   **params.cnn.model_dump()}
+                   **params.cnn.model_dump(), "outlier_k": params.rf.outlier_k}
     module = CNNClassifier(net_hparams, params.learning_rate, weights.tolist())
+    if module.net.with_features:
+        module.net.calibrate_features(X_train, y_train)
     tracker = _BestAndHistory()
     callbacks: list[L.Callback] = [tracker]
     if params.patience is not None:
@@ -218,6 +251,48 @@ def predict_cnn(net: nn.Module, X: np.ndarray, batch_size: int = 1024) -> tuple[
     probs = [torch.softmax(net(torch.as_tensor(X[i:i + batch_size], dtype=torch.float32)), dim=1)
              for i in range(0, len(X), batch_size)]
     p = torch.cat(probs).numpy() if probs else np.empty((0, len(CLASSES)), np.float32)
+    return p.argmax(axis=1), p
+
+
+@torch.no_grad()
+def predict_series(net: LeNet1d, series: np.ndarray, starts: np.ndarray,
+                   batch_size: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+    """predict_cnn on the windows of `series` that begin at `starts`, without cutting them out first.
+
+    With raw scaling the convolution blocks are shift-equivariant in steps of pool^blocks samples: for
+    windows whose starts agree modulo that step, the blocks run once over the series, and the first
+    fully connected layer, which sees a window's convolved features as one block, is itself a
+    convolution over the result, strided by the windows' spacing. A diagnosis stride of 40 samples thus
+    convolves each sample once instead of window / stride (12.5) times, and no window is copied. Each
+    window still depends on its own samples only, so a non-finite sample outside it changes nothing.
+    Equal to predict_cnn up to float rounding.
+    """
+    starts = np.asarray(starts, np.int64)
+    window = net.arch["window"]
+    x = torch.tensor(np.asarray(series), dtype=torch.float32)
+    if net.scaling != "raw" or not len(starts):  # a standardised window is not a slice of the series
+        return predict_cnn(net, x[torch.from_numpy(starts[:, None] + np.arange(window))][:, None, :].numpy(),
+                           batch_size)
+    net.eval()
+    step = net.arch["pool"] ** len(net.arch["filters"])
+    blocks = net.features[:-1]  # without the final Flatten
+    fc, rest = net.head[0], net.head[1:]
+    convolved_inputs = fc.in_features - (len(FEATURES) if net.with_features else 0)
+    kernel = fc.weight[:, :convolved_inputs].reshape(fc.out_features, -1, net.conv_length)
+    p = np.empty((len(starts), net.arch["n_classes"]), np.float32)
+    for remainder in np.unique(starts % step):
+        mine = np.flatnonzero(starts % step == remainder)
+        first, last = int(starts[mine].min()), int(starts[mine].max())
+        offsets = (starts[mine] - first) // step
+        spacing = int(np.gcd.reduce(np.diff(np.unique(offsets)))) if len(np.unique(offsets)) > 1 else 1
+        convolved = blocks(x[first:last + window][None, None])  # (1, channels, positions)
+        hidden = torch.nn.functional.conv1d(convolved, kernel, fc.bias, stride=spacing)[0]
+        h = hidden[:, torch.from_numpy(offsets // spacing)].T  # (windows, fc outputs)
+        if net.with_features:
+            for b in range(0, len(mine), batch_size):
+                cut = x[torch.from_numpy(starts[mine[b:b + batch_size]])[:, None] + torch.arange(window)]
+                h[b:b + batch_size] += torch.cat(net.extras(cut[:, None, :]), dim=1) @ fc.weight[:, convolved_inputs:].T
+        p[mine] = torch.softmax(rest(h), dim=1).numpy()
     return p.argmax(axis=1), p
 
 

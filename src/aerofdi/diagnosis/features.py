@@ -12,6 +12,7 @@ residuals of P31 the spread is 9x the noise: its spikes stand 1.4 spreads but 13
 from __future__ import annotations
 
 import numpy as np
+import torch
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.pipeline import Pipeline, make_pipeline
@@ -30,15 +31,54 @@ def _flat(X: np.ndarray) -> np.ndarray:
     return np.asarray(X, float).reshape(len(X), -1)
 
 
+def _median_deviation(x: torch.Tensor) -> torch.Tensor:
+    return x[:, 1:-1] - torch.stack([x[:, :-2], x[:, 1:-1], x[:, 2:]]).median(dim=0).values
+
+
 def median_deviation(X: np.ndarray) -> np.ndarray:
     """(n, L - 2): each inner sample minus the median of itself and its two neighbours (0 unless extreme)."""
-    x = _flat(X)
-    return x[:, 1:-1] - np.median(np.stack([x[:, :-2], x[:, 1:-1], x[:, 2:]]), axis=0)
+    return _median_deviation(torch.from_numpy(_flat(X))).numpy()
+
+
+def features_of(x: torch.Tensor, spread: float, noise: float, k: float = 3.0,
+                sample_rate: float = SAMPLE_RATE_HZ) -> torch.Tensor:
+    """(n, len(FEATURES)) features of windows x (n, L), in FEATURES order, in x's dtype.
+
+    One implementation for the forest (float64, through `window_features`) and the CNN's head (float32,
+    inside its forward pass, so a saved CNN needs nothing else). No gradient flows through it.
+    """
+    x = x.detach()
+    length = x.shape[1]
+    mean = x.mean(dim=1)
+    centred = x - mean[:, None]
+    m2 = (centred**2).mean(dim=1)
+    shaped = m2 > (FLAT * (1 + mean.abs())) ** 2
+    safe = torch.where(shaped, m2, torch.ones_like(m2))
+    zero = torch.zeros_like(m2)
+    skewness = torch.where(shaped, (centred**3).mean(dim=1) / safe**1.5, zero)
+    kurtosis = torch.where(shaped, (centred**4).mean(dim=1) / safe**2 - 3.0, zero)
+    t = torch.arange(length, dtype=x.dtype) - (length - 1) / 2
+    slope = centred @ t / (t @ t)  # least squares, residual units per sample
+    power = torch.fft.rfft(centred, dim=1).abs()[:, 1:] ** 2  # DC left out
+    total = power.sum(dim=1)
+    top, peak = power.max(dim=1)
+    has_power = total > 0
+    dominant_hz = torch.where(has_power, (peak + 1).to(x.dtype) * sample_rate / length, zero)
+    dominant_share = torch.where(has_power, top / torch.where(has_power, total, torch.ones_like(total)), zero)
+    quarter = max(1, length // 4)
+    low, high = x.min(dim=1).values, x.max(dim=1).values
+    return torch.stack([
+        mean, m2.sqrt(), low, high, high - low, kurtosis, skewness, slope,
+        (x.abs() > k * spread).to(x.dtype).mean(dim=1),
+        (_median_deviation(x).abs() > k * noise).to(x.dtype).sum(dim=1),
+        dominant_hz, dominant_share,
+        x[:, -quarter:].mean(dim=1) - x[:, :quarter].mean(dim=1),
+    ], dim=1)
 
 
 def window_features(X: np.ndarray, spread: float, noise: float, k: float = 3.0,
                     sample_rate: float = SAMPLE_RATE_HZ) -> np.ndarray:
-    """(n, len(FEATURES)) features of windows (n, L) or (n, 1, L), in FEATURES order.
+    """(n, len(FEATURES)) float64 features of windows (n, L) or (n, 1, L), in FEATURES order.
 
     Args:
         spread: the healthy residual spread: `share_beyond` counts samples with |x| > k x spread.
@@ -46,31 +86,15 @@ def window_features(X: np.ndarray, spread: float, noise: float, k: float = 3.0,
     """
     if spread <= 0 or noise <= 0:
         raise ValueError(f"spread ({spread}) and noise ({noise}) must be positive")
+    return features_of(torch.from_numpy(_flat(X)), spread, noise, k, sample_rate).numpy()
+
+
+def healthy_scales(X: np.ndarray, y: np.ndarray | None = None) -> tuple[float, float]:
+    """The spread and the noise of the normal windows among X (all of X when none is normal)."""
     x = _flat(X)
-    length = x.shape[1]
-    mean = x.mean(axis=1)
-    centred = x - mean[:, None]
-    m2 = (centred**2).mean(axis=1)
-    shaped = m2 > (FLAT * (1 + np.abs(mean))) ** 2
-    safe = np.where(shaped, m2, 1.0)
-    skewness = np.where(shaped, (centred**3).mean(axis=1) / safe**1.5, 0.0)
-    kurtosis = np.where(shaped, (centred**4).mean(axis=1) / safe**2 - 3.0, 0.0)
-    t = np.arange(length) - (length - 1) / 2
-    slope = centred @ t / (t @ t)  # least squares, residual units per sample
-    power = np.abs(np.fft.rfft(centred, axis=1))[:, 1:] ** 2  # DC left out
-    total = power.sum(axis=1)
-    peak = power.argmax(axis=1)
-    has_power = total > 0
-    dominant_hz = np.where(has_power, (peak + 1) * sample_rate / length, 0.0)
-    dominant_share = np.where(has_power, power[np.arange(len(x)), peak] / np.where(has_power, total, 1), 0.0)
-    quarter = max(1, length // 4)
-    return np.column_stack([
-        mean, np.sqrt(m2), x.min(axis=1), x.max(axis=1), np.ptp(x, axis=1), kurtosis, skewness, slope,
-        (np.abs(x) > k * spread).mean(axis=1),
-        (np.abs(median_deviation(x)) > k * noise).sum(axis=1),
-        dominant_hz, dominant_share,
-        x[:, -quarter:].mean(axis=1) - x[:, :quarter].mean(axis=1),
-    ])
+    normal = x if y is None else x[np.asarray(y) == CLASSES.index(NORMAL)]
+    healthy = normal if len(normal) else x  # no normal window: the training windows' own scale
+    return float(healthy.std()), float(median_deviation(healthy).std())
 
 
 class WindowFeatures(TransformerMixin, BaseEstimator):
@@ -81,11 +105,7 @@ class WindowFeatures(TransformerMixin, BaseEstimator):
         self.sample_rate = sample_rate
 
     def fit(self, X, y=None):
-        x = _flat(X)
-        normal = x if y is None else x[np.asarray(y) == CLASSES.index(NORMAL)]
-        healthy = normal if len(normal) else x  # no normal window: the training windows' own scale
-        self.spread_ = float(healthy.std())
-        self.noise_ = float(median_deviation(healthy).std())
+        self.spread_, self.noise_ = healthy_scales(X, y)
         return self
 
     def transform(self, X):

@@ -46,6 +46,9 @@ class CNNParams(Strict):
     # raw: the residual window as it is; window: each window standardised, its mean and log-std fed to
     # the fully connected layer, so that a bias (a level shift) stays visible
     scaling: Literal["raw", "window"] = "raw"
+    # also feed the fully connected layer the random forest's handcrafted features of the window
+    # (diagnosis.features, with classifier.rf.outlier_k), standardised on the training windows
+    features: bool = False
 
 
 class TrainerParams(Strict):

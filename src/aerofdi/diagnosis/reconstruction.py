@@ -37,10 +37,10 @@ def sample_decisions(
     out = {}
     for recording, n in lengths.items():
         mine = np.flatnonzero(table["recording"].to_numpy() == recording)
-        delta = np.zeros((n + 1, n_classes))
-        starts = table["start"].to_numpy()[mine]
-        np.add.at(delta, starts, votes[mine])
-        np.add.at(delta, np.minimum(starts + window, n), -votes[mine])
+        starts = table["start"].to_numpy(np.int64)[mine]
+        ends = np.minimum(starts + window, n)
+        delta = np.column_stack([np.bincount(starts, votes[mine, c], n + 1) - np.bincount(ends, votes[mine, c], n + 1)
+                                 for c in range(n_classes)])
         total = np.cumsum(delta, axis=0)[:n]
         covered = total.sum(axis=1) > 1e-12
         cls = np.where(covered, total.argmax(axis=1), UNDECIDED)

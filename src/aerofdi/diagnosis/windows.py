@@ -233,15 +233,15 @@ def sensor_windows(
     return Windows(np.concatenate(X)[:, None, :].astype(np.float32), y, table, excluded)
 
 
-def stream_windows(
-    frame: pd.DataFrame, sensor: str, window: int, stride: int, cover_end: bool = False
-) -> tuple[np.ndarray, pd.DataFrame]:
+def stream_starts(frame: pd.DataFrame, sensor: str, window: int, stride: int, cover_end: bool = False) -> pd.DataFrame:
     """Every window on the stride grid, unlabelled and unfiltered (non-finite windows aside): for streaming.
 
+    One row per window: recording, start (in its recording), time, row (of its first sample in `frame`).
     `cover_end` adds the window that ends at each recording's last sample, so that every sample is covered.
     """
     residual = frame[residual_column(sensor)].to_numpy(float)
-    X, tables = [], []
+    times = frame["time"].to_numpy(float)
+    tables = []
     for rows in _recordings(frame):
         r = residual[rows]
         if len(r) < window:
@@ -251,12 +251,11 @@ def stream_windows(
             starts = np.r_[starts, len(r) - window]
         bad = np.r_[0, np.cumsum(~np.isfinite(r))]
         starts = starts[bad[starts + window] == bad[starts]]
-        X.append(sliding_window_view(r, window)[starts])
         tables.append(pd.DataFrame({"recording": frame["recording"].iat[rows[0]], "start": starts,
-                                    "time": frame["time"].to_numpy(float)[rows][starts]}))
-    if not X:
-        return np.empty((0, 1, window), np.float32), pd.DataFrame(columns=["recording", "start", "time"])
-    return np.concatenate(X)[:, None, :].astype(np.float32), pd.concat(tables, ignore_index=True)
+                                    "time": times[rows][starts], "row": rows[starts]}))
+    if not tables:
+        return pd.DataFrame(columns=["recording", "start", "time", "row"])
+    return pd.concat(tables, ignore_index=True)
 
 
 def class_counts(y: np.ndarray) -> dict[str, int]:

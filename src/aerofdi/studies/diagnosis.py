@@ -143,9 +143,9 @@ def _predict_kf_bank(fitted, data: SensorData, split: str) -> np.ndarray:
 
 
 _TRAINING = ("seed", "augment_signs")
-METHODS: dict[str, Method] = {
+METHODS: dict[str, Method] = {  # the CNN reads `rf` too: its features head takes rf.outlier_k
     "cnn": Method(_fit_cnn, _predict_cnn, ("cnn", "learning_rate", "max_steps", "batch_size", "val_every",
-                                           "patience", "class_weights", "trainer", *_TRAINING)),
+                                           "patience", "class_weights", "trainer", "rf", *_TRAINING)),
     "svm": Method(_fit_svm, _predict_sklearn, ("svm", *_TRAINING)),
     "rf": Method(_fit_rf, _predict_sklearn, ("rf", *_TRAINING)),
     "kf_bank": Method(_fit_kf_bank, _predict_kf_bank, ("kalman",)),
