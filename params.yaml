@@ -52,7 +52,8 @@ ingest:
 
 physics:
   model: virtual             # "virtual" linearises the rig; else the path of an aerofdi-linear-model YAML
-  operating_pla: [52.5]      # linearisation point(s) of the virtual rig: mid-range by default
+  operating_pla: [47.5, 52.5, 57.5]   # linearisation points of the virtual rig, blended by LM (issue 8's note: 3x
+                                      # less physics error than mid-range alone, and better residuals on validation)
 # The physics-guided predictor (PGNN) and its baselines, one variant at a time.
 predictor:
   variant: pgnn_lstm         # lstm_data | lstm_hybrid | pgnn_dnn | pgnn_lstm | pgnn_lstm_paper
@@ -64,7 +65,8 @@ predictor:
   network: {hidden: [128, 64], dropout: [0.2, 0.1], fc: 50}     # Table 3
   optimiser: {lr: 0.005, decay: 0.2, period: 250}              # x0.2 every 250 steps (the paper: 125 of 400)
   window: {length: 240, stride: 120, burn_in: 40, batch_size: 32, val_batch_size: 256}
-  loss: {w_phy: 0.1, lam: auto, lam_max: 2.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
+  loss: {w_phy: 1.0, lam: auto, lam_max: 2.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
+  #                          w_phy 1.0 against 0.1 on 3-point physics: val RMSE 0.0533 against 0.0555 (issue 8's note)
   mono: {levels: 3, span: 0.5, share: 0.25, every: 4, start: 50, probe_windows: 256}
   priors:                    # checked against the linear model's steady-state gains before training
     - {output: N1, input: LM, sign: 1}
@@ -97,6 +99,7 @@ classifier:
     hidden: 120
     dropout: 0.5
     scaling: raw             # raw residual; "window": standardised window plus its mean and log-std
+    features: true           # the head also sees the forest's handcrafted window features (val BA 0.934 against 0.863)
   learning_rate: 0.001       # Adam
   max_steps: 2000            # optimiser steps (the paper's 2000 iterations)
   batch_size: 64

@@ -109,9 +109,10 @@ CLASSIFY = {f"classify@{s}" for s in ("N1", "N2", "P31", "P6", "T25", "PH")}
 
 
 def test_a_changed_param_makes_stale_only_the_stages_that_read_it(repo):
+    points = yaml.safe_load((repo / "params.yaml").read_text())["physics"]["operating_pla"]
     set_params(repo, physics__operating_pla=[50.0])
     assert stale_stages(repo) == {"physics"}  # DVC re-runs what follows once physics' outputs change
-    set_params(repo, physics__operating_pla=[52.5], classifier__seed=8)
+    set_params(repo, physics__operating_pla=points, classifier__seed=8)
     assert stale_stages(repo) == CLASSIFY
     set_params(repo, classifier__seed=7)
     assert stale_stages(repo) == set()
@@ -256,6 +257,7 @@ def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
     assert [row["samples"] for row in lengths.values()] == [2880, 5760]
     assert set(lengths["0.04h"]["steps_s"]) >= {"physics", "predictor", "cnns"}
     assert report["diagnosis"]["flops_per_sample_predictor"] > 0
+    assert report["diagnosis"]["every_core"]["1h"]["samples"] == 144_000  # the goal's hour, on every core
 
 
 def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):

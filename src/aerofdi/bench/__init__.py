@@ -80,6 +80,9 @@ def format_table(report: dict) -> str:
     if hour:
         for step, seconds in hour["steps_s"].items():
             lines.append(f"{'  1h: ' + step + ' (s)':48s} {seconds:>14.3f}")
+    core = d["every_core"]
+    lines.append(f"{'diagnosis of 1h, ' + str(core['threads']) + ' threads (s / x real time)':48s} "
+                 f"{core['1h']['wall_s']:>7.2f} / {core['1h']['real_time_factor']:>5.0f}")
     lines.append(f"{'  FLOP floor of 1h at the matmul rate (s)':48s} {d['hour_floor_s']:>14.3f}")
     lines.append(f"{'  matmul rate (GFLOP/s)':48s} {d['matmul_gflops']:>14.1f}")
     lines.append(f"{'  achieved: predictor / CNNs (GFLOP/s)':48s} {d['achieved_gflops']['predictor']:>7.1f} / {d['achieved_gflops']['cnns']:>5.1f}")

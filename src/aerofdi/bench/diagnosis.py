@@ -8,6 +8,7 @@ and fully connected layers, counted from their shapes) at the machine's float32 
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -43,16 +44,22 @@ def predictor_flops_per_sample(hparams: dict, chunk: int, warmup: int) -> float:
     return total * (chunk + warmup) / chunk
 
 
-def cnn_flops_per_window(net) -> float:
-    """Multiply-adds x 2 of one CNN on one window, from its layer shapes."""
+def cnn_flops_per_sample(net, stride: int) -> float:
+    """Multiply-adds x 2 of one CNN per sample as `predict_series` runs it, from its layer shapes.
+
+    The convolution blocks run once over the recording (a window's share / its length per sample),
+    the fully connected layers once per window (/ stride).
+    """
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
     window = net.arch["window"]
-    counter = FlopCounterMode(display=False)
-    with counter, torch.inference_mode():
-        net.eval()(torch.zeros(1, 1, window))
-    return float(counter.get_total_flops())
+    x = torch.zeros(1, 1, window)
+    with FlopCounterMode(display=False) as blocks, torch.inference_mode():
+        z = net.eval().features(x)
+    with FlopCounterMode(display=False) as head, torch.inference_mode():
+        net.head(torch.cat([z, *net.extras(x)], dim=1))
+    return blocks.get_total_flops() / window + head.get_total_flops() / stride
 
 
 def matmul_gflops(size: int = 1024, repeats: int = 20) -> float:
@@ -66,6 +73,17 @@ def matmul_gflops(size: int = 1024, repeats: int = 20) -> float:
         torch.mm(a, b)
         best = min(best, time.perf_counter() - start)
     return 2 * size**3 / best / 1e9
+
+
+def _timed_hour(diagnoser, holdout: pd.DataFrame, hours: float = 1.0) -> dict:
+    """One diagnosis of `hours` of recording: wall seconds, real-time factor, seconds per step."""
+    frame = long_recording(holdout, hours)
+    timings: dict[str, float] = {}
+    start = time.perf_counter()
+    diagnoser.diagnose(frame, "bench", timings)
+    wall = time.perf_counter() - start
+    return {"samples": len(frame), "wall_s": round(wall, 3), "real_time_factor": round(hours * 3600 / wall, 1),
+            "steps_s": {k: round(v, 3) for k, v in timings.items()}}
 
 
 def diagnosis_speed(root: Path, hours=HOURS) -> dict:
@@ -83,23 +101,19 @@ def diagnosis_speed(root: Path, hours=HOURS) -> dict:
     holdout = pd.read_parquet(root / "data/interim/holdout.parquet")
     s, p = diagnoser.settings, diagnoser.settings.predict
     per_sample = predictor_flops_per_sample(dict(diagnoser.predictor.hparams), p.chunk, p.warmup)
-    per_sample_cnn = sum(cnn_flops_per_window(diagnoser.cnns[x]) for x in SENSORS) / s.stride
+    per_sample_cnn = sum(cnn_flops_per_sample(diagnoser.cnns[x], s.stride) for x in SENSORS)
     gflops = matmul_gflops()
     diagnoser.diagnose(long_recording(holdout, 0.05), "warm-up")
-    lengths = {}
-    for h in hours:
-        frame = long_recording(holdout, h)
-        timings: dict[str, float] = {}
-        start = time.perf_counter()
-        diagnoser.diagnose(frame, "bench", timings)
-        wall = time.perf_counter() - start
-        lengths[f"{h:g}h"] = {"samples": len(frame), "wall_s": round(wall, 3),
-                              "real_time_factor": round(h * 3600 / wall, 1),
-                              "steps_s": {k: round(v, 3) for k, v in timings.items()}}
+    lengths = {f"{h:g}h": _timed_hour(diagnoser, holdout, h) for h in hours}
+    threads, cores = torch.get_num_threads(), os.cpu_count() or 1
+    torch.set_num_threads(cores)  # the hour again with every core, as `aerofdi diagnose` runs by default
+    every_core = _timed_hour(diagnoser, holdout)
+    torch.set_num_threads(threads)
     longest = lengths[f"{max(hours):g}h"]  # the steadiest rates
     n, per_hour = longest["samples"], 3600 * SAMPLE_RATE_HZ
     return {
         "lengths": lengths,
+        "every_core": {"threads": cores, "1h": every_core},
         "flops_per_sample_predictor": round(per_sample),
         "flops_per_sample_cnns": round(per_sample_cnn),
         "matmul_gflops": round(gflops, 1),

@@ -8,6 +8,11 @@ Input scaling: residuals are already z-scored per sensor, so the default feeds t
 (`raw`), keeping the level that tells a bias. `window` standardises each window and hands its mean and
 log-std to the fully connected layer instead. On the virtual rig's physics-only residuals (2000 steps,
 seed 7) raw had the higher validation balanced accuracy on 5 of the 6 sensors (P31 the exception).
+
+Features head (`cnn.features`): the fully connected layer also sees the random forest's handcrafted
+features of the window (`diagnosis.features`: spread, extremes, kurtosis, isolated outliers against
+the healthy noise, dominant frequency...), standardised on the training windows and asinh-compressed.
+They are computed inside the forward pass, so a saved CNN carries their scales and needs nothing else.
 """
 
 from __future__ import annotations
