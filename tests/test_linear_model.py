@@ -275,6 +275,25 @@ def test_two_points_of_one_system_equal_the_single_point_model(schedule):
     np.testing.assert_allclose(simulate(model, u, DT) - Y0, ref - Y0, atol=1e-9 * np.abs(ref - Y0).max())
 
 
+def test_input_scheduled_batch_equals_a_per_sample_blend_and_recursion():
+    model = scheduled_model()
+    points = discretise(model, DT).points
+    values = np.array([q.u0[0] for q in points])
+    u = np.stack([random_inputs(5003, seed) + [1.0, 0, 0, 0] for seed in (6, 7)])  # LM across all three points
+    x_init = np.stack([points[0].x0 + 0.5, points[1].x0 - 0.3])
+    got = simulate_batch(model, u, DT, x_init)
+    for r in range(2):
+        x, ref = x_init[r].copy(), []
+        for uk in u[r]:
+            i = int(np.clip(np.searchsorted(values, uk[0], side="right") - 1, 0, len(values) - 2))
+            w = float(np.clip((uk[0] - values[i]) / (values[i + 1] - values[i]), 0, 1))
+            q = OperatingPoint(*((1 - w) * getattr(points[i], k) + w * getattr(points[i + 1], k) for k in POINT_KEYS))
+            ref.append(q.y0 + q.C @ (x - q.x0) + q.D @ (uk - q.u0))
+            x = q.x0 + q.A @ (x - q.x0) + q.B @ (uk - q.u0)
+        ref = np.array(ref)
+        np.testing.assert_allclose(got[r], ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+
+
 def test_scheduled_model_at_a_points_value_settles_to_that_points_steady_state():
     model = scheduled_model()
     middle = model.points[1]

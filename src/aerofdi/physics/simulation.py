@@ -150,15 +150,45 @@ def _blender(model: LinearEngineModel):
     return blend
 
 
+def _affine_scan(a: np.ndarray, c: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The states of x[k+1] = a[k] x[k] + c[k] before each step, and the state after the last.
+
+    a (R, T, n, n), c (R, T, n, 1), x (R, n, 1). Time is cut into blocks of about sqrt(T) steps. First,
+    in every block at once (a loop over the block's length, vectorised across blocks), the product of its
+    a's and its response from a zero state; then the blocks' starting states, one block at a time; then
+    every state as product x start + response. About 2 sqrt(T) Python steps instead of T; equal to the
+    step-by-step recursion up to float rounding (products of a stable system's matrices stay bounded).
+    """
+    r, t, n = c.shape[:3]
+    length = max(1, int(np.sqrt(t)))
+    blocks = -(-t // length)
+    pad = blocks * length - t  # identity steps: they leave the state as it is
+    if pad:
+        a = np.concatenate([a, np.broadcast_to(np.eye(n), (r, pad, n, n))], axis=1)
+        c = np.concatenate([c, np.zeros((r, pad, n, 1))], axis=1)
+    a, c = a.reshape(r, blocks, length, n, n), c.reshape(r, blocks, length, n, 1)
+    product, response = np.empty(a.shape), np.empty(c.shape)
+    p, z = np.broadcast_to(np.eye(n), (r, blocks, n, n)), np.zeros((r, blocks, n, 1))
+    for k in range(length):
+        product[:, :, k], response[:, :, k] = p, z
+        p, z = a[:, :, k] @ p, a[:, :, k] @ z + c[:, :, k]
+    starts = np.empty((r, blocks, n, 1))
+    for j in range(blocks):
+        starts[:, j] = x
+        x = p[:, j] @ x + z[:, j]
+    states = product @ starts[:, :, None] + response
+    return states.reshape(r, blocks * length, n, 1)[:, :t], x
+
+
 def _simulate_scheduled(model: LinearEngineModel, u: np.ndarray, x_init: np.ndarray | None) -> np.ndarray:
     """Linear-parameter-varying recursion over the discrete points blended by the scheduling variable s.
 
     x[k+1] = x0(s) + A(s)(x[k] - x0(s)) + B(s)(u[k] - u0(s))
     y[k] = y0(s) + C(s)(x[k] - x0(s)) + D(s)(u[k] - u0(s)),  s = u[k, j] or x[k, i].
 
-    A Python loop over samples, vectorised across the R recordings. Scheduled by an input, the blends are
-    vectorised and only the state update is in the loop: about 4e5 samples/s for one recording, 1.7e6 for
-    32. Scheduled by a state, the blend is in the loop too: about 5e4 samples/s for one, 1e6 for 32.
+    Scheduled by an input, the blends are vectorised and the state update is a blocked scan
+    (`_affine_scan`). Scheduled by a state, the blend depends on the state: a Python loop over samples,
+    vectorised across the R recordings, about 5e4 samples/s for one, 1e6 for 32.
     """
     kind, col = schedule_source(model)
     blend = _blender(model)
@@ -166,21 +196,7 @@ def _simulate_scheduled(model: LinearEngineModel, u: np.ndarray, x_init: np.ndar
     x = x_init.copy() if x_init is not None else _scheduled_equilibrium(model, u[:, 0], blend, kind, col)
     y = np.empty(u.shape[:2] + (len(SENSORS),))
     if kind == "input":
-        x = x[..., None]
-        chunk = max(64, _CHUNK // u.shape[0])
-        for start in range(0, u.shape[1], chunk):
-            x0, y0, u0, mat = blend(u[:, start:start + chunk, col])
-            du = u[:, start:start + chunk] - u0
-            # x[k+1] = A x[k] + c[k], c = x0 + [A B] [-x0; du]
-            c = x0[..., None] + mat[..., :n, :] @ np.concatenate([-x0, du], axis=-1)[..., None]
-            a = mat[..., :n, :n]
-            xs = np.empty(c.shape)
-            for k in range(c.shape[1]):
-                xs[:, k] = x
-                x = a[:, k] @ x + c[:, k]
-            v = np.concatenate([xs[..., 0] - x0, du], axis=-1)[..., None]
-            y[:, start:start + chunk] = y0 + (mat[..., n:, :] @ v)[..., 0]
-        return y
+        return _simulate_input_scheduled(model, u, x[..., None], col)
     v = np.empty((u.shape[0], n + len(INPUTS), 1))
     for k in range(u.shape[1]):
         x0, y0, u0, mat = blend(x[:, col])
@@ -189,6 +205,39 @@ def _simulate_scheduled(model: LinearEngineModel, u: np.ndarray, x_init: np.ndar
         out = (mat @ v)[..., 0]
         y[:, k] = y0 + out[:, n:]
         x = x0 + out[:, :n]
+    return y
+
+
+def _simulate_input_scheduled(model: LinearEngineModel, u: np.ndarray, x: np.ndarray, col: int) -> np.ndarray:
+    """`_simulate_scheduled` when an input schedules: every blend is a weighted sum over the points.
+
+    Each sample's weights on the points (two neighbours, linear in s) are known before the run, so
+    every term is a sum over the points of a matrix product over all samples at once, and only the
+    state update, a time-varying recursion, is left: `_affine_scan`.
+    """
+    n, points = model.n_states, model.points
+    sv = schedule_values(model)
+    A, B, C, D = (np.stack([getattr(q, m) for q in points]) for m in "ABCD")
+    X0, Y0, U0 = (np.stack([getattr(q, m) for q in points]) for m in ("x0", "y0", "u0"))
+    y = np.empty(u.shape[:2] + (len(SENSORS),))
+    chunk = max(1024, 4 * _CHUNK // u.shape[0])
+    for start in range(0, u.shape[1], chunk):
+        uc = u[:, start:start + chunk]
+        sched = uc[..., col]
+        i = np.clip(np.searchsorted(sv, sched, side="right") - 1, 0, len(sv) - 2)
+        frac = np.clip((sched - sv[i]) / (sv[i + 1] - sv[i]), 0.0, 1.0)
+        w = np.zeros(sched.shape + (len(points),))
+        np.put_along_axis(w, i[..., None], (1 - frac)[..., None], axis=-1)
+        np.put_along_axis(w, i[..., None] + 1, frac[..., None], axis=-1)
+        x0, u0 = w @ X0, w @ U0
+        du = uc - u0
+        a = (w @ A.reshape(len(points), -1)).reshape(*sched.shape, n, n)
+        # x[k+1] = a[k] x[k] + c[k], c = x0 + sum_p w_p (B_p du - A_p x0)
+        c = x0 + sum(w[..., p, None] * (du @ B[p].T - x0 @ A[p].T) for p in range(len(points)))
+        xs, x = _affine_scan(a, c[..., None], x)
+        dx = xs[..., 0] - x0
+        y[:, start:start + chunk] = w @ Y0 + sum(
+            w[..., p, None] * (dx @ C[p].T + du @ D[p].T) for p in range(len(points)))
     return y
 
 
