@@ -63,9 +63,12 @@ def format_table(report: dict) -> str:
         lines.append(f"{'dvc repro: total from a clean state (s)':48s} {p['total_wall_s']:>14.1f}")
         lines.append(f"{'dvc repro: nothing changed (s)':48s} {p['noop_repro_s']:>14.2f}")
     s = report["physics_simulation"]
-    lines.append(f"{'physics simulation (samples/s)':48s} {s['ours_samples_per_s']:>14.3g}")
+    lines.append(f"{'physics simulation, one point (samples/s)':48s} {s['ours_samples_per_s']:>14.3g}")
     lines.append(f"{'  control.forced_response (samples/s)':48s} {s['forced_response_samples_per_s']:>14.3g}")
     lines.append(f"{'  speed-up':48s} {s['speedup']:>14.1f}")
+    if "scheduled_samples_per_s" in s:
+        label = f"  scheduled, {s['scheduled_points']} points (samples/s)"
+        lines.append(f"{label:48s} {s['scheduled_samples_per_s']:>14.3g}")
     t = report["predictor_training"]
     lines.append(f"{'predictor training, Lightning (windows/s)':48s} {t['windows_per_s_lightning']:>14.1f}")
     lines.append(f"{'  plain PyTorch loop (windows/s)':48s} {t['windows_per_s_plain']:>14.1f}")
