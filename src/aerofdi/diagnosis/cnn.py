@@ -48,6 +48,8 @@ class LeNet1d(nn.Module):
 
     scaling "window" standardises each window and appends its mean and log-std to the flattened
     features, so the convolutions see the shape and the fully connected layer still sees the level.
+    features=True appends the window's handcrafted features too (`diagnosis.features`, standardised by
+    `calibrate_features` on the training windows).
     """
 
     def __init__(self, window: int = 500, n_classes: int = len(CLASSES), filters=(6, 16),
