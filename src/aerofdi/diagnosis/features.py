@@ -32,7 +32,9 @@ def _flat(X: np.ndarray) -> np.ndarray:
 
 
 def _median_deviation(x: torch.Tensor) -> torch.Tensor:
-    return x[:, 1:-1] - torch.stack([x[:, :-2], x[:, 1:-1], x[:, 2:]]).median(dim=0).values
+    left, mid, right = x[:, :-2], x[:, 1:-1], x[:, 2:]
+    median = torch.maximum(torch.minimum(left, mid), torch.minimum(torch.maximum(left, mid), right))  # of three
+    return mid - median
 
 
 def median_deviation(X: np.ndarray) -> np.ndarray:
