@@ -99,7 +99,7 @@ classifier:
     hidden: 120
     dropout: 0.5
     scaling: raw             # raw residual; "window": standardised window plus its mean and log-std
-    features: true           # the head also sees the forest's handcrafted window features (val BA 0.934 against 0.863)
+    features: true           # the head also sees the forest's window features (val BA 0.912 against 0.874, 1-point physics)
   learning_rate: 0.001       # Adam
   max_steps: 2000            # optimiser steps (the paper's 2000 iterations)
   batch_size: 64

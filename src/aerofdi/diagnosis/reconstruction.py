@@ -39,13 +39,16 @@ def sample_decisions(
         mine = np.flatnonzero(table["recording"].to_numpy() == recording)
         starts = table["start"].to_numpy(np.int64)[mine]
         ends = np.minimum(starts + window, n)
-        delta = np.column_stack([np.bincount(starts, votes[mine, c], n + 1) - np.bincount(ends, votes[mine, c], n + 1)
-                                 for c in range(n_classes)])
-        total = np.cumsum(delta, axis=0)[:n]
+        # the votes change only where a window starts or ends: sum them per stretch between such edges
+        edges = np.unique(np.r_[0, starts, ends, n])
+        first, past = np.searchsorted(edges, starts), np.searchsorted(edges, ends)
+        delta = np.column_stack([np.bincount(first, votes[mine, c], len(edges))
+                                 - np.bincount(past, votes[mine, c], len(edges)) for c in range(n_classes)])
+        total = np.cumsum(delta, axis=0)[:-1]  # stretch i: samples edges[i] .. edges[i + 1] - 1
         covered = total.sum(axis=1) > 1e-12
         cls = np.where(covered, total.argmax(axis=1), UNDECIDED)
-        share = np.divide(total.max(axis=1), total.sum(axis=1), out=np.zeros(n), where=covered)
-        out[recording] = (cls, share)
+        share = np.divide(total.max(axis=1), total.sum(axis=1), out=np.zeros(len(total)), where=covered)
+        out[recording] = (np.repeat(cls, np.diff(edges)), np.repeat(share, np.diff(edges)))
     return out
 
 
