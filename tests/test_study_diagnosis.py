@@ -247,6 +247,12 @@ def test_study_writes_one_shape_for_every_row_resumes_from_its_cache_and_logs(
         update={"rf": RFParams(n_estimators=5)})})
     with pytest.raises(AssertionError, match="cached"):  # the forest's params changed: its rows recompute
         run_diagnosis_study(changed, gone, out, rows=["pgnn_cnn", "pgnn_rf"], sensors=SMALL, track=False)
+    drawn = {p.name: p.stat().st_mtime_ns for p in figures.iterdir()}
+    new_physics = dict(sources, physics=Source(lambda: noisier, "c2"))  # the physics residuals changed
+    run_diagnosis_study(small_params, new_physics, out, rows=["physics_rf"], sensors=SMALL, track=False,
+                        progress=lambda _: None)
+    redrawn = {name for name, mtime in drawn.items() if (figures / name).stat().st_mtime_ns != mtime}
+    assert redrawn == {f"physics_{s}_{kind}.png" for s in SMALL for kind in ("pca", "tsne")}
 
     runs = mlflow.search_runs(search_all_experiments=True, filter_string="tags.`aerofdi.study` = 'diagnosis'")
     assert set(runs["tags.aerofdi.kind"]) == {"study", "study_run"}

@@ -280,13 +280,15 @@ def run_outcomes(
     """{row: {sensor: outcome}}: reused from the cache where the key matches, else computed and cached.
 
     Sources are loaded one at a time, only where something is missing, and released after their rows.
-    Figures of each source's windows go to `figures_dir` where missing.
+    Figures of each source's windows go to `figures_dir` where missing or where its rows recompute.
     """
     outcomes, todo = plan_outcomes(params, sources, rows, sensors, cache_dir, fresh)
-    unplotted = set() if figures_dir is None else {
+    recomputed = {(ROWS[name].source, sensor) for tasks in todo.values() for name, sensor, _, _ in tasks}
+    unplotted = set() if figures_dir is None else {  # maps of changed residuals are drawn again
         (ROWS[r].source, s) for r in rows for s in sensors
         if not ROWS[r].detector  # the filter bank reads the pgnn frames: the same windows as pgnn's maps
-        and (fresh or not (figures_dir / f"{ROWS[r].source}_{s}_tsne.png").exists())}
+        and (fresh or (ROWS[r].source, s) in recomputed
+             or not (figures_dir / f"{ROWS[r].source}_{s}_tsne.png").exists())}
     needed = set(todo) | {source for source, _ in unplotted}
     if not needed:
         return outcomes
