@@ -48,7 +48,7 @@ class CNNParams(Strict):
     scaling: Literal["raw", "window"] = "raw"
     # also feed the fully connected layer the random forest's handcrafted features of the window
     # (diagnosis.features, with classifier.rf.outlier_k), standardised on the training windows
-    features: bool = False
+    features: bool = True
 
 
 class TrainerParams(Strict):

@@ -88,7 +88,7 @@ class WindowParams(Strict):
 class LossParams(Strict):
     """MSE + w_phy * mean (Y_hat - Y_phy)^2 + lam * R_mono; lam "auto" is std(Y)/std(Y_hat) per batch."""
 
-    w_phy: float = Field(default=0.1, ge=0)
+    w_phy: float = Field(default=1.0, ge=0)
     lam: Literal["auto"] | float = "auto"
     # Cap of the auto lambda: an untrained network's outputs barely vary, so std(Y)/std(Y_hat) starts
     # near 200 (see mono.start).
