@@ -9,8 +9,8 @@ chunk (`predictor.predict`: chunks of `chunk` samples, each run from `warmup` sa
 sample, because the recurrent network is causal; so each fed sample is predicted from the same rows as in
 the batch run, and the predictor reruns at most `warmup + chunk` samples per fed chunk. The linear model's
 state depends on the whole past and the simulator does not expose it, so the physics is simulated again
-over the recording so far at each chunk: about 1.6e6 samples/s for the default 3-point model (5e6 for
-one point), some 90 ms per chunk after an hour.
+over the recording so far at each chunk: about 1.9e6 samples/s for the default 3-point model (5e6 for
+one point), some 75 ms of the 0.17 s a 1-s chunk takes after an hour.
 """
 
 from __future__ import annotations
