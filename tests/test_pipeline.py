@@ -246,7 +246,8 @@ def test_diagnoser_study_reports_delays_false_alarms_and_reconstruction(repo):
     assert report["recordings"] > 0 and set(report["detection"]) >= {"bias", "drift", "short_circuit"}
     assert sum(d["faults"] for d in report["detection"].values()) > 0
     assert "healthy" in report["false_alarms_per_hour"]
-    assert all(r["rmse_raw"] >= 0 for r in report["reconstruction"].values())
+    assert report["reconstruction"] and all(  # a faulty reading is off the truth; the rebuilt one is a number
+        r["rmse_raw"] > 0 and np.isfinite(r["rmse_reconstructed"]) for r in report["reconstruction"].values())
 
 
 def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):

@@ -99,18 +99,20 @@ class LeNet1d(nn.Module):
             std = x.std(dim=-1)
             out += [x.mean(dim=-1), torch.log(std + EPS)]
         if self.with_features:
-            spread, noise = self.feature_scales
-            f = features_of(x[:, 0, :], spread, noise, self.arch["outlier_k"])
+            f = self.raw_features(x)
             out.append(torch.asinh((f - self.feature_mean) / self.feature_std))  # asinh: circuits' extremes
         return out
+
+    def raw_features(self, x: torch.Tensor) -> torch.Tensor:
+        """The handcrafted features of windows x (n, 1, L), before standardisation."""
+        spread, noise = self.feature_scales
+        return features_of(x[:, 0, :], spread, noise, self.arch["outlier_k"])
 
     @torch.no_grad()
     def calibrate_features(self, X: np.ndarray, y: np.ndarray) -> None:
         """The features' healthy scales and standardisation, from the training windows."""
-        spread, noise = healthy_scales(X, y)
-        self.feature_scales.copy_(torch.tensor([spread, noise]))
-        f = features_of(torch.as_tensor(np.asarray(X)[:, 0, :], dtype=torch.float32), spread, noise,
-                        self.arch["outlier_k"])
+        self.feature_scales.copy_(torch.tensor(healthy_scales(X, y)))
+        f = self.raw_features(torch.as_tensor(np.asarray(X), dtype=torch.float32))
         self.feature_mean.copy_(f.mean(dim=0))
         self.feature_std.copy_(f.std(dim=0).clamp_min(EPS))
 
@@ -291,7 +293,8 @@ def predict_series(net: LeNet1d, series: np.ndarray, starts: np.ndarray,
         mine = np.flatnonzero(starts % step == remainder)
         first, last = int(starts[mine].min()), int(starts[mine].max())
         offsets = (starts[mine] - first) // step
-        spacing = int(np.gcd.reduce(np.diff(np.unique(offsets)))) if len(np.unique(offsets)) > 1 else 1
+        gaps = np.diff(np.unique(offsets))
+        spacing = int(np.gcd.reduce(gaps)) if len(gaps) else 1
         convolved = blocks(x[first:last + window][None, None])  # (1, channels, positions)
         hidden = torch.nn.functional.conv1d(convolved, kernel, fc.bias, stride=spacing)[0]
         h = hidden[:, torch.from_numpy(offsets // spacing)].T  # (windows, fc outputs)

@@ -50,7 +50,6 @@ def _scatter(points: np.ndarray, y: np.ndarray, path: str | Path, title: str, cl
     return save_figure(fig, path)
 
 
-
 def _subsample(X: np.ndarray, y: np.ndarray, limit: int, seed: int):
     flat = np.asarray(X, float).reshape(len(X), -1)
     if len(flat) > limit:

@@ -130,6 +130,12 @@ def _simulate_recursion(p: OperatingPoint, u: np.ndarray, x_init: np.ndarray | N
     return p.y0 + states @ p.C.T + du @ p.D.T
 
 
+def _segment(values: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each schedule value's segment (the index of its lower point) and fraction along it, clamped at the ends."""
+    i = np.clip(np.searchsorted(values, s, side="right") - 1, 0, len(values) - 2)
+    return i, np.clip((s - values[i]) / (values[i + 1] - values[i]), 0.0, 1.0)
+
+
 def _blender(model: LinearEngineModel):
     """blend(s) -> (x0, y0, u0, [[A, B], [C, D]]) of the points blended at schedule values s (any shape)."""
     sv = schedule_values(model)
@@ -141,8 +147,7 @@ def _blender(model: LinearEngineModel):
     step = np.diff(packed, axis=0)
 
     def blend(s: np.ndarray):
-        i = np.clip(np.searchsorted(sv, s, side="right") - 1, 0, len(sv) - 2)
-        a = np.clip((s - sv[i]) / (sv[i + 1] - sv[i]), 0.0, 1.0)
+        i, a = _segment(sv, s)
         q = packed[i] + a[..., None] * step[i]
         mat = q[..., n + p + m:].reshape(*np.shape(s), n + p, n + m)
         return q[..., :n], q[..., n:n + p], q[..., n + p:n + p + m], mat
@@ -194,9 +199,9 @@ def _simulate_scheduled(model: LinearEngineModel, u: np.ndarray, x_init: np.ndar
     blend = _blender(model)
     n = model.n_states
     x = x_init.copy() if x_init is not None else _scheduled_equilibrium(model, u[:, 0], blend, kind, col)
-    y = np.empty(u.shape[:2] + (len(SENSORS),))
     if kind == "input":
         return _simulate_input_scheduled(model, u, x[..., None], col)
+    y = np.empty(u.shape[:2] + (len(SENSORS),))
     v = np.empty((u.shape[0], n + len(INPUTS), 1))
     for k in range(u.shape[1]):
         x0, y0, u0, mat = blend(x[:, col])
@@ -224,8 +229,7 @@ def _simulate_input_scheduled(model: LinearEngineModel, u: np.ndarray, x: np.nda
     for start in range(0, u.shape[1], chunk):
         uc = u[:, start:start + chunk]
         sched = uc[..., col]
-        i = np.clip(np.searchsorted(sv, sched, side="right") - 1, 0, len(sv) - 2)
-        frac = np.clip((sched - sv[i]) / (sv[i + 1] - sv[i]), 0.0, 1.0)
+        i, frac = _segment(sv, sched)
         w = np.zeros(sched.shape + (len(points),))
         np.put_along_axis(w, i[..., None], (1 - frac)[..., None], axis=-1)
         np.put_along_axis(w, i[..., None] + 1, frac[..., None], axis=-1)

@@ -72,4 +72,3 @@ def plot_size_curve(summary: Mapping, samples: Mapping[str, float], path: str | 
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
-
