@@ -14,8 +14,21 @@ PARAMS = ["--params", str(ROOT / "params.yaml")]
 
 def test_simulate_writes_files_that_validate(tmp_path):
     result = runner.invoke(
-        app, ["simulate", "--out", str(tmp_path), "--recordings", "2", "--duration", "40",
-              "--format", "parquet", "--seed", "4", *PARAMS],
+        app,
+        [
+            "simulate",
+            "--out",
+            str(tmp_path),
+            "--recordings",
+            "2",
+            "--duration",
+            "40",
+            "--format",
+            "parquet",
+            "--seed",
+            "4",
+            *PARAMS,
+        ],
     )
     assert result.exit_code == 0, result.output
     files = sorted(tmp_path.glob("*.parquet"))
@@ -29,8 +42,23 @@ def test_simulate_writes_files_that_validate(tmp_path):
 
 
 def test_validate_reports_every_problem_and_fails(tmp_path):
-    runner.invoke(app, ["simulate", "--out", str(tmp_path), "--recordings", "1", "--duration", "20",
-                        "--faults", "0", "--format", "csv", *PARAMS])
+    runner.invoke(
+        app,
+        [
+            "simulate",
+            "--out",
+            str(tmp_path),
+            "--recordings",
+            "1",
+            "--duration",
+            "20",
+            "--faults",
+            "0",
+            "--format",
+            "csv",
+            *PARAMS,
+        ],
+    )
     path = next(tmp_path.glob("*.csv"))
     frame = pd.read_csv(path).drop(columns=["PH"])
     frame.loc[10, "T25"] = 9999.0

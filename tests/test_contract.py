@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 import scipy.io
 
+from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.channels import SENSORS, fault_column
 from aerofdi.config import ContractParams, load_params
 from aerofdi.contract import (
@@ -19,7 +20,6 @@ from aerofdi.contract import (
     validate_files,
     validate_recording,
 )
-from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.recordings import (
     find_recordings,
     read_recording,
@@ -81,7 +81,7 @@ def test_non_numeric_value_is_named_with_its_row(contract):
 def test_nan_or_inf_is_named_with_its_first_row(contract, bad):
     frame = rig_frame()
     frame.loc[[123, 200, 300], "T25"] = bad
-    problem, message = only_problem(check_recording(frame, FILE, contract))
+    _problem, message = only_problem(check_recording(frame, FILE, contract))
     assert message == f"{FILE}: column T25, row 123: NaN or inf (first of 3 rows)"
 
 
@@ -95,7 +95,7 @@ def test_time_going_back_is_named_at_the_row_it_fails(contract):
 
 
 def test_20_hz_file_breaks_the_rate_with_measured_and_expected_step(contract):
-    problem, message = only_problem(check_recording(rig_frame(rate_hz=20.0), FILE, contract))
+    _problem, message = only_problem(check_recording(rig_frame(rate_hz=20.0), FILE, contract))
     assert message.startswith(f"{FILE}: column time, row 1: time step 0.05 s, expected 0.025 s")
     assert "first of 399 rows" in message
 
@@ -109,7 +109,7 @@ def test_jitter_within_tolerance_is_accepted(contract):
 def test_implausible_reading_without_fault_label_is_a_problem(contract):
     frame = rig_frame()
     frame.loc[100:139, "N1"] = 12000.0  # above the plausible 11800 rpm
-    problem, message = only_problem(check_recording(frame, FILE, contract))
+    _problem, message = only_problem(check_recording(frame, FILE, contract))
     assert message.startswith(f"{FILE}: column N1, row 100: 12000 rpm outside plausible")
     assert "first of 40 rows" in message
 
@@ -141,12 +141,12 @@ def test_unknown_label_is_named_with_its_row_and_value(contract):
     frame = rig_frame()
     frame[fault_column("PH")] = "normal"
     frame.loc[17, fault_column("PH")] = "stuck"
-    problem, message = only_problem(check_recording(frame, FILE, contract))
+    _problem, message = only_problem(check_recording(frame, FILE, contract))
     assert message.startswith(f"{FILE}: column fault_PH, row 17: unknown label 'stuck'")
 
 
 def test_fewer_than_two_rows_is_a_problem(contract):
-    problem, message = only_problem(check_recording(rig_frame(rows=1), FILE, contract))
+    _problem, message = only_problem(check_recording(rig_frame(rows=1), FILE, contract))
     assert message == f"{FILE}: 1 data rows: a recording needs at least 2"
 
 

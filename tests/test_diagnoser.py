@@ -78,8 +78,12 @@ def diagnoser(rig, params) -> Diagnoser:
     """The hand-made engine model, an untrained small LSTM and a mean-threshold CNN per sensor."""
     torch.manual_seed(0)
     predictor = PredictorModule("lstm", list(range(len(FEATURES))), [8, 4], [0.0, 0.0], 4).eval()
-    settings = DiagnoserSettings(window=WINDOW, stride=STRIDE, contract=params.contract,
-                                 predict=PredictParams(chunk=100, warmup=30, batch_chunks=4))
+    settings = DiagnoserSettings(
+        window=WINDOW,
+        stride=STRIDE,
+        contract=params.contract,
+        predict=PredictParams(chunk=100, warmup=30, batch_chunks=4),
+    )
     cnns = {s: mean_threshold_cnn() for s in SENSORS}
     return Diagnoser(scaler_of(rig), hand_model(), predictor, cnns, settings)
 
@@ -97,14 +101,19 @@ def folder(diagnoser, tmp_path_factory) -> Path:
 def assert_same_diagnosis(a: Diagnosis, b: Diagnosis) -> None:
     """Decisions identical; probabilities to float32 rounding (the CNN's products differ with the batch size)."""
     soft = [c for c in a.samples if c.startswith("confidence_")]
-    pd.testing.assert_frame_equal(a.windows.drop(columns=PROBABILITIES), b.windows.drop(columns=PROBABILITIES))
+    pd.testing.assert_frame_equal(
+        a.windows.drop(columns=PROBABILITIES), b.windows.drop(columns=PROBABILITIES)
+    )
     pd.testing.assert_frame_equal(a.samples.drop(columns=soft), b.samples.drop(columns=soft))
-    pd.testing.assert_frame_equal(a.intervals.drop(columns="confidence"), b.intervals.drop(columns="confidence"))
+    pd.testing.assert_frame_equal(
+        a.intervals.drop(columns="confidence"), b.intervals.drop(columns="confidence")
+    )
     np.testing.assert_allclose(a.windows[PROBABILITIES], b.windows[PROBABILITIES], atol=1e-6)
     np.testing.assert_allclose(a.samples[soft], b.samples[soft], atol=1e-6)
 
 
 # --- batch diagnosis --------------------------------------------------------------------------------
+
 
 def test_windows_of_every_sensor_cover_every_sample_and_the_last_ends_at_the_recording_end(diagnosis):
     for sensor in SENSORS:
@@ -138,7 +147,9 @@ def test_a_fault_interval_has_its_type_confidence_and_first_detection(diagnosis)
     assert interval.start_time < interval.detected_at <= interval.start_time + WINDOW / 40
 
 
-def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_are_diagnosed(diagnoser, rig, params):
+def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_are_diagnosed(
+    diagnoser, rig, params
+):
     with pytest.raises(ContractError, match="rig.csv: column P6: missing required column"):
         diagnoser.diagnose(rig.drop(columns="P6"), "rig.csv")
     backwards = rig.copy()
@@ -146,7 +157,7 @@ def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_
     with pytest.raises(ContractError, match="rig.csv: column time, row 300: not strictly increasing"):
         diagnoser.diagnose(backwards, "rig.csv")
     with pytest.raises(ContractError, match=f"needs at least {WINDOW}"):
-        diagnoser.diagnose(rig.iloc[:WINDOW - 1], "rig.csv")
+        diagnoser.diagnose(rig.iloc[: WINDOW - 1], "rig.csv")
     implausible = rig.copy()
     implausible.loc[500:700, "N1"] = 20000.0  # far above the plausible 11,800 rpm, no fault label
     implausible["fault_N1"] = "not a label"  # labels are ignored
@@ -158,13 +169,15 @@ def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_
 
 # --- streaming -----------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("chunk", [40, 37])
-def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_run(diagnoser, faulty,
-                                                                                      diagnosis, chunk):
+def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_run(
+    diagnoser, faulty, diagnosis, chunk
+):
     stream = StreamingDiagnoser(diagnoser, "faulty")
     fed, emitted = 0, []
     for first in range(0, SAMPLES, chunk):
-        windows = stream.feed(faulty.iloc[first:first + chunk])
+        windows = stream.feed(faulty.iloc[first : first + chunk])
         before, fed = fed, min(fed + chunk, SAMPLES)
         assert ((windows["end"] > before) & (windows["end"] <= fed)).all()  # no earlier, no later
         emitted.append(windows)
@@ -184,20 +197,27 @@ def test_a_streamed_chunk_with_a_bad_time_step_is_reported_at_its_row_in_the_rec
 
 # --- the folder -----------------------------------------------------------------------------------------
 
+
 def test_folder_round_trip_diagnoses_the_same(folder, diagnosis, faulty):
     assert json.loads((folder / "diagnoser.json").read_text())["format"] == "aerofdi-diagnoser/1"
     assert_same_diagnosis(load_diagnoser(folder).diagnose(faulty, "faulty"), diagnosis)
 
 
-@pytest.mark.parametrize("damage, named", [
-    (lambda f: (f / "cnn/N2/cnn.pt").write_bytes(b"not a checkpoint"), "cnn/N2/cnn.pt"),
-    (lambda f: (f / "predictor/predictor.json").write_text("{"), "predictor/predictor.json"),
-    (lambda f: (f / "scaler.json").unlink(), "scaler.json: no such file"),
-    (lambda f: (f / "diagnoser.json").write_text(json.dumps({"format": "aerofdi-diagnoser/0"})),
-     "diagnoser.json: format is 'aerofdi-diagnoser/0'.*incompatible"),
-])
-def test_a_corrupt_or_incompatible_folder_is_a_diagnoser_file_error_naming_the_file(diagnoser, tmp_path,
-                                                                                     damage, named):
+@pytest.mark.parametrize(
+    "damage, named",
+    [
+        (lambda f: (f / "cnn/N2/cnn.pt").write_bytes(b"not a checkpoint"), "cnn/N2/cnn.pt"),
+        (lambda f: (f / "predictor/predictor.json").write_text("{"), "predictor/predictor.json"),
+        (lambda f: (f / "scaler.json").unlink(), "scaler.json: no such file"),
+        (
+            lambda f: (f / "diagnoser.json").write_text(json.dumps({"format": "aerofdi-diagnoser/0"})),
+            "diagnoser.json: format is 'aerofdi-diagnoser/0'.*incompatible",
+        ),
+    ],
+)
+def test_a_corrupt_or_incompatible_folder_is_a_diagnoser_file_error_naming_the_file(
+    diagnoser, tmp_path, damage, named
+):
     folder = save_diagnoser(diagnoser, tmp_path / "diagnoser")
     damage(folder)
     with pytest.raises(DiagnoserFileError, match=named):
@@ -219,6 +239,7 @@ def test_params_yaml_diagnoser_settings_are_the_code_defaults(params):
 
 # --- the pyfunc model and the registry ---------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     """A temporary SQLite MLflow store (and artifact folder) that the diagnoser is registered in twice."""
@@ -237,8 +258,10 @@ def registered(store, diagnoser) -> list[dict]:
         with mlflow.start_run():
             versions.append(log_diagnoser(diagnoser, MODEL))
             client = mlflow.MlflowClient()
-            versions[-1]["aliases_now"] = {a: str(client.get_model_version_by_alias(MODEL, a).version)
-                                           for a in ("champion", "challenger")}
+            versions[-1]["aliases_now"] = {
+                a: str(client.get_model_version_by_alias(MODEL, a).version)
+                for a in ("champion", "challenger")
+            }
     return versions
 
 
@@ -273,15 +296,19 @@ def test_register_stage_logs_the_models_folder_under_the_execution(registered, f
     (models / "diagnoser.json").unlink()  # the layout the pipeline writes
     register.main()
     registered = json.loads((models / "registered.json").read_text())
-    assert registered["name"] == raw["tracking"]["registered_model"] and registered["aliases"] == ["challenger"]
+    assert registered["name"] == raw["tracking"]["registered_model"] and registered["aliases"] == [
+        "challenger"
+    ]
     run = mlflow.MlflowClient().get_run(registered["run_id"])
     assert run.data.tags["aerofdi.stage"] == "register" and "mlflow.parentRunId" in run.data.tags
 
 
 # --- aerofdi diagnose ------------------------------------------------------------------------------------
 
-def test_diagnose_prints_intervals_writes_windows_and_a_figure_and_fails_on_a_bad_file(registered, diagnosis,
-                                                                                     faulty, tmp_path):
+
+def test_diagnose_prints_intervals_writes_windows_and_a_figure_and_fails_on_a_bad_file(
+    registered, diagnosis, faulty, tmp_path
+):
     good, bad = tmp_path / "bench-1.csv", tmp_path / "bench-2.csv"
     faulty.to_csv(good, index=False)
     faulty.drop(columns="T25").to_csv(bad, index=False)
@@ -314,15 +341,28 @@ def test_diagnose_takes_a_local_folder_and_names_a_missing_model(store, folder, 
 
 # --- mlflow models serve ------------------------------------------------------------------------------
 
+
 @pytest.mark.slow
 def test_mlflow_models_serve_answers_a_recording_like_the_diagnoser(registered, diagnoser, faulty, store):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    command = [str(Path(sys.executable).parent / "mlflow"), "models", "serve", "-m", f"models:/{MODEL}@champion",
-               "--env-manager", "local", "--host", "127.0.0.1", "--port", str(port)]
-    server = subprocess.Popen(command, cwd=store, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                              start_new_session=True)
+    command = [
+        str(Path(sys.executable).parent / "mlflow"),
+        "models",
+        "serve",
+        "-m",
+        f"models:/{MODEL}@champion",
+        "--env-manager",
+        "local",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+    ]
+    server = subprocess.Popen(
+        command, cwd=store, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
     try:
         url = f"http://127.0.0.1:{port}"
         deadline = time.monotonic() + 120
@@ -341,8 +381,9 @@ def test_mlflow_models_serve_answers_a_recording_like_the_diagnoser(registered, 
         os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
     expected = diagnoser.diagnose(faulty, "input").windows
-    pd.testing.assert_frame_equal(answer.drop(columns=PROBABILITIES), expected.drop(columns=PROBABILITIES),
-                                  check_dtype=False)
+    pd.testing.assert_frame_equal(
+        answer.drop(columns=PROBABILITIES), expected.drop(columns=PROBABILITIES), check_dtype=False
+    )
     np.testing.assert_allclose(answer[PROBABILITIES], expected[PROBABILITIES], rtol=1e-6)
 
 
@@ -354,8 +395,13 @@ def test_detection_delay_is_onset_to_the_first_window_over_the_fault_that_names_
     events = fault_events(frame, "N1")
     assert events == [("bias", 100, 150), ("spike", 200, 220)]
     time = np.arange(len(labels)) / 40.0
-    windows = pd.DataFrame({"start": [60, 80, 120, 190], "end": [110, 130, 170, 240],
-                            "class": ["drift", "bias", "bias", "normal"]})
+    windows = pd.DataFrame(
+        {
+            "start": [60, 80, 120, 190],
+            "end": [110, 130, 170, 240],
+            "class": ["drift", "bias", "bias", "normal"],
+        }
+    )
     windows["end_time"] = time[windows["end"] - 1]
     delays = detection_delays(windows, events, time)
     assert delays[0] == ("bias", pytest.approx(time[129] - time[100]))  # the drift call does not count

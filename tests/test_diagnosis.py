@@ -54,11 +54,17 @@ ROOT = Path(__file__).resolve().parents[1]
 IDX = {name: i for i, name in enumerate(CLASSES)}
 
 
-def residual_frame(labels: dict[str, list[tuple[int, int, str]]], n: int = 100,
-                   recording: str = "rig-0001") -> pd.DataFrame:
+def residual_frame(
+    labels: dict[str, list[tuple[int, int, str]]], n: int = 100, recording: str = "rig-0001"
+) -> pd.DataFrame:
     """One recording: residual_N1 = sample index (so a window's first value is its start), labels by run."""
-    frame = pd.DataFrame({"recording": recording, "time": np.arange(n) / 40.0,
-                          residual_column("N1"): np.arange(n, dtype=float)})
+    frame = pd.DataFrame(
+        {
+            "recording": recording,
+            "time": np.arange(n) / 40.0,
+            residual_column("N1"): np.arange(n, dtype=float),
+        }
+    )
     for sensor in SENSORS:
         column = np.full(n, NORMAL, dtype=object)
         for a, b, kind in labels.get(sensor, []):
@@ -68,6 +74,7 @@ def residual_frame(labels: dict[str, list[tuple[int, int, str]]], n: int = 100,
 
 
 # --- windows -------------------------------------------------------------------------------------
+
 
 def small(**overrides) -> ResidualParams:
     """Window params scaled to the tiny frames (the probe must fit the window)."""
@@ -170,8 +177,15 @@ def unlabeled_rig(recordings: int = 3, seconds: float = 60.0) -> pd.DataFrame:
 
 def test_injected_labels_match_the_injectors_intervals(params):
     frame = unlabeled_rig()
-    out, events = inject_faults(frame, SENSORS, params.faults, params.contract,
-                                np.random.default_rng(3), per_recording=2, warmup_s=5.0)
+    out, events = inject_faults(
+        frame,
+        SENSORS,
+        params.faults,
+        params.contract,
+        np.random.default_rng(3),
+        per_recording=2,
+        warmup_s=5.0,
+    )
     assert len(events) == 6  # one round of the deck: every sensor and every fault type once
     assert events["kind"].nunique() == 6 and events["sensor"].nunique() == 6
     expected = pd.DataFrame(NORMAL, index=out.index, columns=[fault_column(s) for s in SENSORS])
@@ -200,6 +214,7 @@ def test_injection_is_seeded_and_refuses_labelled_recordings(params):
 
 # --- the weighted loss ---------------------------------------------------------------------------
 
+
 def test_class_weights_are_inverse_frequency_and_a_rare_error_costs_more():
     y = np.r_[np.full(90, IDX["normal"]), np.full(10, IDX["bias"])]
     w = class_weights(y)
@@ -217,16 +232,17 @@ def test_class_weights_are_inverse_frequency_and_a_rare_error_costs_more():
     assert rare > common
     assert float(rare / common) == pytest.approx(9.0)
     # Eq. 16: mean over the windows of -w_i ln y_ni
-    both = weighted_cross_entropy(torch.cat([logits_rare_wrong, logits_common_wrong]),
-                                  torch.tensor([IDX["bias"], IDX["normal"]]), weights)
+    both = weighted_cross_entropy(
+        torch.cat([logits_rare_wrong, logits_common_wrong]),
+        torch.tensor([IDX["bias"], IDX["normal"]]),
+        weights,
+    )
     assert float(both) == pytest.approx(float(rare + common) / 2)
 
 
 # --- metrics -------------------------------------------------------------------------------------
 
-CM = np.array([[5, 1, 0],
-               [2, 6, 2],
-               [0, 0, 4]])
+CM = np.array([[5, 1, 0], [2, 6, 2], [0, 0, 4]])
 
 
 def test_per_class_metrics_match_a_hand_computed_confusion_matrix():
@@ -274,6 +290,7 @@ def test_pca_and_tsne_maps_are_written(tmp_path):
 
 
 # --- the classifiers -----------------------------------------------------------------------------
+
 
 def tiny_windows(n_per_class: int = 16, length: int = 64, seed: int = 0):
     """Normal windows around 0 and bias windows around 1."""
@@ -359,6 +376,7 @@ def test_svm_fits_predicts_and_round_trips(tmp_path):
 
 # --- decisions and reconstruction ----------------------------------------------------------------
 
+
 def test_window_decisions_become_sample_intervals():
     table = pd.DataFrame({"recording": "r", "start": [0, 10, 20, 30]})
     predicted = np.array([IDX["normal"], IDX["bias"], IDX["bias"], IDX["normal"]])
@@ -386,6 +404,7 @@ def test_reconstruction_replaces_diagnosed_samples_with_the_prediction():
 
 
 # --- params --------------------------------------------------------------------------------------
+
 
 def test_params_sections_validate_and_misspelt_keys_fail():
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())

@@ -40,7 +40,9 @@ UNIT = Scaler(mean={c: 0.0 for c in (*INPUTS, *SENSORS)}, std={c: 1.0 for c in (
 def engine_like(shift: float = 0.0) -> OperatingPoint:
     """Two spools and two volumes, every sensor but T25 and PH a state: the shape of the rig's model."""
     return OperatingPoint(
-        u0=np.array([1.0, 0.5, -0.3, 0.2]) + shift, y0=np.linspace(-0.5, 0.5, 6), x0=np.zeros(4) + shift,
+        u0=np.array([1.0, 0.5, -0.3, 0.2]) + shift,
+        y0=np.linspace(-0.5, 0.5, 6),
+        x0=np.zeros(4) + shift,
         A=np.array([[-0.8, 0.3, 0, 0], [0, -1.6, 0, 0], [2.6, 5.3, -25, 0], [0.3, 0, 0, -12.5]]),
         B=np.array([[0.8, 0.1, -0.2, 0], [1.0, 0.05, 0, -0.3], [4.0, 0, 1.2, 1.5], [3.0, -1.0, 0.3, 0]]),
         C=np.vstack([np.eye(4), [0.9, 0, 0, 0], [0.5, 0, 0, 0.5]]),
@@ -71,8 +73,9 @@ def simulate_noisy(m: NormalisedModel, v: np.ndarray, rng: np.random.Generator, 
 
 def recording(v: np.ndarray, z: np.ndarray, name: str, faults: dict[str, tuple[int, int, str]] | None = None):
     """A normalised frame of one recording; the residual columns hold the readings (finite, for the windows)."""
-    frame = pd.DataFrame({"recording": name, "time": np.arange(len(v)) * DT}
-                         | dict(zip(INPUTS, v.T)) | dict(zip(SENSORS, z.T)))
+    frame = pd.DataFrame(
+        {"recording": name, "time": np.arange(len(v)) * DT} | dict(zip(INPUTS, v.T)) | dict(zip(SENSORS, z.T))
+    )
     for s in SENSORS:
         labels = np.full(len(v), NORMAL, dtype=object)
         if s in (faults or {}):
@@ -91,8 +94,10 @@ def healthy() -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_normalised_model_reproduces_the_physical_model_in_z_scores():
-    scaler = Scaler(mean=dict(zip((*INPUTS, *SENSORS), np.linspace(-2, 3, 10))),
-                    std=dict(zip((*INPUTS, *SENSORS), np.linspace(0.5, 4, 10))))
+    scaler = Scaler(
+        mean=dict(zip((*INPUTS, *SENSORS), np.linspace(-2, 3, 10))),
+        std=dict(zip((*INPUTS, *SENSORS), np.linspace(0.5, 4, 10))),
+    )
     u = 1.0 + smooth_inputs(np.random.default_rng(0), 400)
     y = simulate(MODEL, u, DT)
     m = normalised_model(MODEL, scaler)
@@ -150,27 +155,33 @@ def test_bias_on_one_sensor_passes_its_threshold_and_isolates_it(healthy, sensor
 def test_thresholds_ignore_windows_after_a_fault_even_when_labelled_normal():
     rng = np.random.default_rng(1)
     n, window = 2000, 100
-    frame = pd.concat([
-        recording(np.zeros((n, 4)), np.zeros((n, 6)), "after-fault", {"N2": (600, 700, "short_circuit")}),
-        recording(np.zeros((n, 4)), np.zeros((n, 6)), "healthy"),
-    ], ignore_index=True)
+    frame = pd.concat(
+        [
+            recording(np.zeros((n, 4)), np.zeros((n, 6)), "after-fault", {"N2": (600, 700, "short_circuit")}),
+            recording(np.zeros((n, 4)), np.zeros((n, 6)), "healthy"),
+        ],
+        ignore_index=True,
+    )
     stats = rng.chisquare(1, (2 * n, 13))
     wound_up = stats.copy()
     wound_up[700:n] += 100.0  # the engine left the envelope after the fault: normal labels, huge statistics
     table = pre_fault_windows(frame, window, 50)
     assert (table.loc[table["recording"] == "after-fault", "start"] + window <= 600).all()
-    np.testing.assert_array_equal(calibrate(stats, frame, window, 50, 0.995),
-                                  calibrate(wound_up, frame, window, 50, 0.995))
+    np.testing.assert_array_equal(
+        calibrate(stats, frame, window, 50, 0.995), calibrate(wound_up, frame, window, 50, 0.995)
+    )
     assert calibrate(wound_up, frame, window, 50, 0.995).max() < 10
 
 
 def test_window_means_average_each_windows_rows_of_its_recording():
-    frame = pd.concat([recording(np.zeros((50, 4)), np.zeros((50, 6)), name) for name in ("a", "b")],
-                      ignore_index=True)
+    frame = pd.concat(
+        [recording(np.zeros((50, 4)), np.zeros((50, 6)), name) for name in ("a", "b")], ignore_index=True
+    )
     stats = np.arange(100.0)[:, None] * [1.0, -1.0]
     table = pd.DataFrame({"recording": ["a", "b", "b"], "start": [0, 0, 40]})
-    np.testing.assert_allclose(window_means(stats, frame, table, 10),
-                               [[4.5, -4.5], [54.5, -54.5], [94.5, -94.5]])
+    np.testing.assert_allclose(
+        window_means(stats, frame, table, 10), [[4.5, -4.5], [54.5, -54.5], [94.5, -94.5]]
+    )
 
 
 def test_detector_metrics_on_a_hand_made_example():
@@ -190,13 +201,18 @@ def test_kf_bank_row_reports_plain_floats_per_split_and_sensor_and_detects_the_f
         z = simulate_noisy(m, v, rng)
         if split != "train":
             z[3000:4500, SENSORS.index("P6")] += 0.3
-        frames[split] = recording(v, z, f"{split}-1", {} if split == "train" else {"P6": (3000, 4500, "bias")})
+        frames[split] = recording(
+            v, z, f"{split}-1", {} if split == "train" else {"P6": (3000, 4500, "bias")}
+        )
     params = ResidualParams(window=200, stride=100, normal_stride=200, drift_probe=20)
     row = kf_bank_row(frames, MODEL, UNIT, params, KalmanParams(q_scale=Q))
     keys = {"detection_rate", "false_alarm_rate", "auc", "balanced_accuracy", "fit_time_s", "predict_time_s"}
     assert set(row) == set(SCORED) and all(set(row[s]) == set(SENSORS) for s in SCORED)
-    assert all(set(m) == keys and all(type(x) is float for x in m.values())
-               for split in row.values() for m in split.values())
+    assert all(
+        set(m) == keys and all(type(x) is float for x in m.values())
+        for split in row.values()
+        for m in split.values()
+    )
     for split in SCORED:
         assert row[split]["P6"]["detection_rate"] == 1.0 and row[split]["P6"]["auc"] > 0.95
     # About 30 normal windows per sensor and split, a threshold at the 0.995 quantile of 90

@@ -113,7 +113,9 @@ def test_hand_written_file_with_integers_and_bare_exponents_loads(tmp_path):
     (tmp_path / "engine.yaml").write_text(HAND_WRITTEN)
     model = load_linear_model(tmp_path / "engine.yaml")
     gain = steady_state_gain(model.points[0], model.dt)
-    np.testing.assert_allclose(gain[:, 0], [200.0, 250.0, 10.0, 1.5, 5.0, 1.0])  # rpm or kPa or K per mm of LM
+    np.testing.assert_allclose(
+        gain[:, 0], [200.0, 250.0, 10.0, 1.5, 5.0, 1.0]
+    )  # rpm or kPa or K per mm of LM
     assert model.states == ("n_lp",) and model.schedule is None
 
 
@@ -279,7 +281,9 @@ def test_input_scheduled_batch_equals_a_per_sample_blend_and_recursion():
     model = scheduled_model()
     points = discretise(model, DT).points
     values = np.array([q.u0[0] for q in points])
-    u = np.stack([random_inputs(5003, seed) + [1.0, 0, 0, 0] for seed in (6, 7)])  # LM across all three points
+    u = np.stack(
+        [random_inputs(5003, seed) + [1.0, 0, 0, 0] for seed in (6, 7)]
+    )  # LM across all three points
     x_init = np.stack([points[0].x0 + 0.5, points[1].x0 - 0.3])
     got = simulate_batch(model, u, DT, x_init)
     for r in range(2):
@@ -287,7 +291,9 @@ def test_input_scheduled_batch_equals_a_per_sample_blend_and_recursion():
         for uk in u[r]:
             i = int(np.clip(np.searchsorted(values, uk[0], side="right") - 1, 0, len(values) - 2))
             w = float(np.clip((uk[0] - values[i]) / (values[i + 1] - values[i]), 0, 1))
-            q = OperatingPoint(*((1 - w) * getattr(points[i], k) + w * getattr(points[i + 1], k) for k in POINT_KEYS))
+            q = OperatingPoint(
+                *((1 - w) * getattr(points[i], k) + w * getattr(points[i + 1], k) for k in POINT_KEYS)
+            )
             ref.append(q.y0 + q.C @ (x - q.x0) + q.D @ (uk - q.u0))
             x = q.x0 + q.A @ (x - q.x0) + q.B @ (uk - q.u0)
         ref = np.array(ref)

@@ -162,10 +162,26 @@ def tracking_server(tmp_path):
         port = probe.getsockname()[1]
     env = dict(os.environ, MLFLOW_SERVER_ENABLE_JOB_EXECUTION="false")
     server = subprocess.Popen(
-        [sys.executable, "-m", "mlflow", "server", "--workers", "1", "--host", "127.0.0.1", "--port", str(port),
-         "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
-         "--artifacts-destination", str(tmp_path / "artifacts")],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        [
+            sys.executable,
+            "-m",
+            "mlflow",
+            "server",
+            "--workers",
+            "1",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--backend-store-uri",
+            f"sqlite:///{tmp_path / 'server.db'}",
+            "--artifacts-destination",
+            str(tmp_path / "artifacts"),
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
     )
     uri = f"http://127.0.0.1:{port}"
     try:
@@ -214,15 +230,37 @@ def test_two_executions_against_a_tracking_server_compare_side_by_side(repo, tra
 
 
 def test_predictor_and_physics_studies_run_on_the_pipeline_data(repo):
-    sh(repo, "aerofdi", "study", "predictors", "--variants", "lstm_data,pgnn_lstm", "--seeds", "2",
-       "--sizes", "paper=800,full", "--steps", "3")
+    sh(
+        repo,
+        "aerofdi",
+        "study",
+        "predictors",
+        "--variants",
+        "lstm_data,pgnn_lstm",
+        "--seeds",
+        "2",
+        "--sizes",
+        "paper=800,full",
+        "--steps",
+        "3",
+    )
     report = json.loads((repo / "reports/predictor_comparison.json").read_text())
     assert set(report) == {"paper", "full"} and set(report["paper"]) == {"lstm_data", "pgnn_lstm", "physics"}
     assert report["paper"]["lstm_data"]["test_rmse_true_mean"]["n"] == 2
     assert report["paper"]["pgnn_lstm"]["train_healthy_samples"]["mean"] == 800
 
-    sh(repo, "aerofdi", "study", "physics", "--points", "1pt=52.5;2pt=48,57", "--variants", "pgnn_lstm",
-       "--steps", "3")
+    sh(
+        repo,
+        "aerofdi",
+        "study",
+        "physics",
+        "--points",
+        "1pt=52.5;2pt=48,57",
+        "--variants",
+        "pgnn_lstm",
+        "--steps",
+        "3",
+    )
     physics = json.loads((repo / "reports/physics_comparison.json").read_text())
     assert physics["2pt"]["points"] == [48.0, 57.0]
     one, two = (physics[k]["physics"]["test_rmse_true_mean"] for k in ("1pt", "2pt"))
@@ -247,7 +285,8 @@ def test_diagnoser_study_reports_delays_false_alarms_and_reconstruction(repo):
     assert sum(d["faults"] for d in report["detection"].values()) > 0
     assert "healthy" in report["false_alarms_per_hour"]
     assert report["reconstruction"] and all(  # a faulty reading is off the truth; the rebuilt one is a number
-        r["rmse_raw"] > 0 and np.isfinite(r["rmse_reconstructed"]) for r in report["reconstruction"].values())
+        r["rmse_raw"] > 0 and np.isfinite(r["rmse_reconstructed"]) for r in report["reconstruction"].values()
+    )
 
 
 def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
@@ -267,8 +306,23 @@ def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
 
     bench = repo / "data/raw/bench_b"
     # Healthy runs without labels, as real rigs mostly record: the residual stage injects faults.
-    sh(repo, "aerofdi", "simulate", "--out", str(bench), "--recordings", "10", "--duration", "60",
-       "--faults", "0", "--format", "csv", "--seed", "11")
+    sh(
+        repo,
+        "aerofdi",
+        "simulate",
+        "--out",
+        str(bench),
+        "--recordings",
+        "10",
+        "--duration",
+        "60",
+        "--faults",
+        "0",
+        "--format",
+        "csv",
+        "--seed",
+        "11",
+    )
     save_linear_model(virtual_linear_model([48.0, 57.0]), repo / "data/raw/bench_b_model.yaml")
     set_params(repo, ingest__source="data/raw/bench_b", physics__model="data/raw/bench_b_model.yaml")
     out = sh(repo, sys.executable, "-m", "dvc", "repro").stdout

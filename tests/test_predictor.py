@@ -15,7 +15,15 @@ import pytest
 import torch
 from lightning.pytorch.loggers.logger import Logger
 
-from aerofdi.channels import INPUTS, NORMAL, SAMPLE_RATE_HZ, SENSORS, fault_column, physics_column, true_column
+from aerofdi.channels import (
+    INPUTS,
+    NORMAL,
+    SAMPLE_RATE_HZ,
+    SENSORS,
+    fault_column,
+    physics_column,
+    true_column,
+)
 from aerofdi.ingest import healthy_mask
 from aerofdi.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel, OperatingPoint
@@ -49,14 +57,16 @@ U0 = np.array([14.0, 446.0, -9.0, -15.0])
 Y0 = np.array([9200.0, 12200.0, 860.0, 230.0, 389.0, 237.0])
 U_SCALE = np.array([2.0, 6.0, 3.0, 5.0])
 # Steady-state gains (physical units): fuel raises everything; a wider nozzle lowers P6 and PH, raises N1.
-GAIN = np.array([
-    [300.0, 4.0, -10.0, -5.0],
-    [400.0, 1.0, 0.0, -20.0],
-    [120.0, 0.5, 0.0, -3.0],
-    [10.0, -0.5, 0.0, 0.0],
-    [5.0, 0.1, 0.0, -0.1],
-    [9.0, -0.1, 0.0, -0.2],
-])
+GAIN = np.array(
+    [
+        [300.0, 4.0, -10.0, -5.0],
+        [400.0, 1.0, 0.0, -20.0],
+        [120.0, 0.5, 0.0, -3.0],
+        [10.0, -0.5, 0.0, 0.0],
+        [5.0, 0.1, 0.0, -0.1],
+        [9.0, -0.1, 0.0, -0.2],
+    ]
+)
 
 
 def hand_model(gain: np.ndarray = GAIN) -> LinearEngineModel:
@@ -102,7 +112,9 @@ def scaler_of(frame: pd.DataFrame) -> Scaler:
     cols = [*INPUTS, *SENSORS]
     healthy = frame[[true_column(s) for s in SENSORS]].rename(columns=lambda c: c[5:])
     values = pd.concat([frame[list(INPUTS)], healthy], axis=1)
-    return Scaler(mean={c: float(values[c].mean()) for c in cols}, std={c: float(values[c].std()) for c in cols})
+    return Scaler(
+        mean={c: float(values[c].mean()) for c in cols}, std={c: float(values[c].std()) for c in cols}
+    )
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -125,7 +137,9 @@ def rig(tmp_path_factory) -> dict:
     for split, frame in splits.items():
         phys = [physics_column(s) for s in SENSORS]
         frame[["recording", "time", *phys]].to_parquet(root / "physics" / f"{split}.parquet", index=False)
-        scaler.transform(frame.drop(columns=phys)).to_parquet(root / "processed" / f"{split}.parquet", index=False)
+        scaler.transform(frame.drop(columns=phys)).to_parquet(
+            root / "processed" / f"{split}.parquet", index=False
+        )
     return {"data": root / "processed", "physics": root / "physics", "scaler": scaler, "model": hand_model()}
 
 
@@ -172,8 +186,13 @@ def test_monotonicity_penalty_is_zero_when_the_priors_hold_and_positive_when_the
 
 
 def test_levels_move_the_physics_inputs_exactly_as_the_linear_model_responds():
-    model, scaler = hand_model(), Scaler(mean=dict.fromkeys([*INPUTS, *SENSORS], 0.0),
-                                         std={**dict(zip(INPUTS, U_SCALE)), **dict(zip(SENSORS, Y0 / 10))})
+    model, scaler = (
+        hand_model(),
+        Scaler(
+            mean=dict.fromkeys([*INPUTS, *SENSORS], 0.0),
+            std={**dict(zip(INPUTS, U_SCALE)), **dict(zip(SENSORS, Y0 / 10))},
+        ),
+    )
     u = U0 + U_SCALE * np.random.default_rng(1).uniform(-1, 1, (200, 4))
     delta = 0.3  # normalised units of LM
     shifted = u + np.array([delta * U_SCALE[0], 0, 0, 0])
@@ -209,8 +228,10 @@ def test_a_scheduled_model_blends_its_gains_and_every_point_must_agree_with_a_pr
     flipped = GAIN.copy()
     flipped[SENSORS.index("P6"), INPUTS.index("D8")] *= -1  # P6 rises with D8 at the second point only
     points = [hand_model(g).points[0] for g in (GAIN, flipped)]
-    points[1] = OperatingPoint(**{k: getattr(points[1], k) for k in ("y0", "x0", "A", "B", "C", "D")},
-                               u0=U0 + np.array([2.0, 0, 0, 0]))
+    points[1] = OperatingPoint(
+        **{k: getattr(points[1], k) for k in ("y0", "x0", "A", "B", "C", "D")},
+        u0=U0 + np.array([2.0, 0, 0, 0]),
+    )
     model = LinearEngineModel(tuple(points), dt=0.0, schedule="LM")
     unit = dict.fromkeys([*INPUTS, *SENSORS], 1.0)
     table = gain_table(model, Scaler(mean=dict.fromkeys(unit, 0.0) | {"LM": U0[0]}, std=unit))
@@ -309,7 +330,9 @@ def test_training_resumes_from_the_last_checkpoint(rig, tmp_path):
     train(rig, tmp_path, tiny(steps=4, trainer={"log_every_n_steps": 1}))
     assert (tmp_path / "checkpoints" / "last.ckpt").exists()
     recorder = StepRecorder()
-    metrics = train(rig, tmp_path, tiny(steps=6, trainer={"log_every_n_steps": 1}), loggers=[recorder], resume=True)
+    metrics = train(
+        rig, tmp_path, tiny(steps=6, trainer={"log_every_n_steps": 1}), loggers=[recorder], resume=True
+    )
     assert metrics["steps"] == 6
     assert min(recorder.steps) >= 4  # continued, not restarted
 
@@ -372,8 +395,9 @@ def test_ddp_on_two_cpu_processes(rig, tmp_path):
     params = tiny(trainer={"strategy": "ddp", "devices": 2, "accelerator": "cpu", "threads": 1})
     (tmp_path / "params.json").write_text(params.model_dump_json())
     (tmp_path / "ddp.py").write_text(textwrap.dedent(DDP_SCRIPT))
-    result = subprocess.run([sys.executable, "ddp.py", str(tmp_path)], cwd=tmp_path, capture_output=True,
-                            text=True, timeout=300)
+    result = subprocess.run(
+        [sys.executable, "ddp.py", str(tmp_path)], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["steps"] == 4 and np.isfinite(metrics["test/rmse_norm"])
@@ -420,7 +444,9 @@ def test_training_subset_keeps_fault_free_stretches_of_different_recordings(rig)
         training_subset(frame, 2000, 2)  # 1000 in a row: no 400-sample recording has them
 
 
-def test_predictor_study_reports_every_variant_and_size_and_resumes_without_retraining(rig, tmp_path, monkeypatch):
+def test_predictor_study_reports_every_variant_and_size_and_resumes_without_retraining(
+    rig, tmp_path, monkeypatch
+):
     import mlflow
     import yaml
 
@@ -436,8 +462,11 @@ def test_predictor_study_reports_every_variant_and_size_and_resumes_without_retr
     (tmp_path / "models" / "scaler.json").write_text(rig["scaler"].to_json())
     save_linear_model(rig["model"], tmp_path / "models" / "linear_model.yaml")
     raw = yaml.safe_load((root / "params.yaml").read_text())
-    raw["predictor"] |= json.loads(tiny(steps=3, val_every=3).model_dump_json(include={
-        "steps", "val_every", "network", "window", "mono", "predict"}))
+    raw["predictor"] |= json.loads(
+        tiny(steps=3, val_every=3).model_dump_json(
+            include={"steps", "val_every", "network", "window", "mono", "predict"}
+        )
+    )
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
@@ -462,5 +491,7 @@ def test_predictor_study_reports_every_variant_and_size_and_resumes_without_retr
     run_predictor_study(["lstm_data", "pgnn_lstm"], sizes, tmp_path / "reports", progress=said.append)
     assert len(said) == 8 and all("reused" in line for line in said)
     assert json.loads((tmp_path / "reports" / "predictor_comparison.json").read_text()) == report
-    trainings = mlflow.search_runs(search_all_experiments=True, filter_string="tags.`aerofdi.kind` = 'study_run'")
+    trainings = mlflow.search_runs(
+        search_all_experiments=True, filter_string="tags.`aerofdi.kind` = 'study_run'"
+    )
     assert len(trainings) == 8 and set(trainings["tags.aerofdi.variant"]) == {"lstm_data", "pgnn_lstm"}

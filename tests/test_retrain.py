@@ -22,8 +22,17 @@ from aerofdi.contract import ContractError
 from aerofdi.recordings import find_recordings, read_recording, write_recording
 from aerofdi.retrain import RetrainError
 from aerofdi.retrain.gate import decide
-from aerofdi.retrain.intake import (BATCHES, MANIFEST, batch_names, check_incoming, next_batch_name,
-                                    plan_intake, remove_leftovers, rig_source, take_in)
+from aerofdi.retrain.intake import (
+    BATCHES,
+    MANIFEST,
+    batch_names,
+    check_incoming,
+    next_batch_name,
+    plan_intake,
+    remove_leftovers,
+    rig_source,
+    take_in,
+)
 from aerofdi.retrain.lock import RetrainLocked, lock_holder, retrain_lock
 from aerofdi.retrain.params import RetrainParams
 from aerofdi.retrain.score import HEADLINE, recording_confusions, sensor_metric, window_truth
@@ -39,6 +48,7 @@ def scores(headline: float, **sensors: float) -> dict[str, float]:
 
 
 # The gate's decision
+
 
 def test_the_first_model_is_promoted():
     assert decide(scores(0.1), None, TOLERANCES).promote
@@ -70,11 +80,14 @@ def test_params_yaml_retrain_section_is_the_code_defaults():
 
 # Scoring windows against labels
 
+
 def test_only_windows_inside_one_label_run_are_scored():
     labels = np.array(["normal"] * 100 + ["bias"] * 60 + ["normal"] * 40, dtype=object)
     truth = window_truth(labels, window=40, stride=20)
-    assert truth.to_dict("list") == {"start": [0, 20, 40, 60, 100, 120, 160],
-                                     "label": ["normal"] * 4 + ["bias"] * 2 + ["normal"]}
+    assert truth.to_dict("list") == {
+        "start": [0, 20, 40, 60, 100, 120, 160],
+        "label": ["normal"] * 4 + ["bias"] * 2 + ["normal"],
+    }
 
 
 def test_a_diagnosis_is_scored_on_the_labelled_windows_of_each_sensor():
@@ -90,20 +103,22 @@ def test_a_diagnosis_is_scored_on_the_labelled_windows_of_each_sensor():
 
 # One retrain at a time
 
+
 def test_a_second_retrain_is_refused_at_once_naming_the_first(tmp_path):
     lock = tmp_path / ".aerofdi/retrain.lock"
     with retrain_lock(lock) as stale:
         assert stale is None
         assert lock_holder(lock)["pid"] == os.getpid()
-        with pytest.raises(RetrainLocked, match=f"PID {os.getpid()} on "):
-            with retrain_lock(lock):
-                pass
+        with pytest.raises(RetrainLocked, match=f"PID {os.getpid()} on "), retrain_lock(lock):
+            pass
     assert lock_holder(lock) is None and lock.read_text() == ""
 
 
 def test_a_lock_left_by_a_killed_retrain_is_taken_over(tmp_path):
     lock = tmp_path / "retrain.lock"
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    )
     left = {"pid": int(dead.stdout), "host": "rig-pc", "started": "2026-01-05T03:00:00+00:00"}
     lock.write_text(json.dumps(left))
     with retrain_lock(lock) as stale:
@@ -114,14 +129,19 @@ def test_a_lock_left_by_a_killed_retrain_is_taken_over(tmp_path):
 def test_a_live_retrain_in_another_process_blocks_this_one(tmp_path):
     lock = tmp_path / "retrain.lock"
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from pathlib import Path; from aerofdi.retrain.lock import retrain_lock\n"
-         f"with retrain_lock(Path({str(lock)!r})):\n    print('held', flush=True); time.sleep(60)"],
-        stdout=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from pathlib import Path; from aerofdi.retrain.lock import retrain_lock\n"
+            f"with retrain_lock(Path({str(lock)!r})):\n    print('held', flush=True); time.sleep(60)",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
-        with pytest.raises(RetrainLocked, match=f"PID {holder.pid} "):
-            with retrain_lock(lock):
-                pass
+        with pytest.raises(RetrainLocked, match=f"PID {holder.pid} "), retrain_lock(lock):
+            pass
     finally:
         holder.kill()
         holder.wait()
@@ -130,6 +150,7 @@ def test_a_live_retrain_in_another_process_blocks_this_one(tmp_path):
 
 
 # Intake
+
 
 @pytest.fixture()
 def dataset(tmp_path, monkeypatch) -> Path:
@@ -176,7 +197,9 @@ def test_new_files_go_into_a_dated_batch_and_known_content_is_skipped(dataset, t
     name = next_batch_name(dataset, date(2026, 12, 14))
     taken = take_in(intake, incoming, dataset, name, progress=lambda line: None)
     assert name == "2026-12-14-1" and f"{BATCHES}/2026-12-14-1/day2/new.csv" in taken
-    assert (dataset / BATCHES / name / "day2/new.csv").read_bytes() == (incoming / "day2/new.csv").read_bytes()
+    assert (dataset / BATCHES / name / "day2/new.csv").read_bytes() == (
+        incoming / "day2/new.csv"
+    ).read_bytes()
     manifest = json.loads((dataset / MANIFEST).read_text())["files"]
     assert set(manifest) == {"rig-0001.csv", "holdout/rig-0002.csv", *taken}
     assert next_batch_name(dataset, date(2026, 12, 14)) == "2026-12-14-2"
@@ -184,7 +207,8 @@ def test_new_files_go_into_a_dated_batch_and_known_content_is_skipped(dataset, t
 
 
 def test_an_intake_that_fails_midway_leaves_no_batch_and_a_killed_ones_leftover_is_removed(
-        dataset, tmp_path, monkeypatch):
+    dataset, tmp_path, monkeypatch
+):
     incoming = tmp_path / "incoming"
     for seed in (7, 8):
         write_recording(rig_frame(seed=seed), incoming / f"r{seed}.csv")
@@ -215,20 +239,28 @@ def test_an_intake_that_fails_midway_leaves_no_batch_and_a_killed_ones_leftover_
 
 # TDMS, the NI data-acquisition format
 
+
 def test_a_tdms_recording_reads_back_as_written_and_validates(tmp_path, params):
     frame = rig_frame(seed=9).assign(**{fault_column("N1"): "normal"})
     write_recording(frame, tmp_path / "rig.tdms")
     back = read_recording(tmp_path / "rig.tdms")
     pd.testing.assert_frame_equal(back, frame, check_dtype=False)
-    assert check_incoming([tmp_path / "rig.tdms"], tmp_path, params.contract) == {str(tmp_path / "rig.tdms"): []}
+    assert check_incoming([tmp_path / "rig.tdms"], tmp_path, params.contract) == {
+        str(tmp_path / "rig.tdms"): []
+    }
 
 
 def test_tdms_time_comes_from_the_waveform_timing_and_two_groups_are_refused(tmp_path):
     frame = rig_frame(rows=50, seed=10)
     timing = {"wf_start_offset": 2.0, "wf_increment": 0.025}
     with TdmsWriter(tmp_path / "daq.tdms") as writer:
-        writer.write_segment([ChannelObject("Engine", c, frame[c].to_numpy(), properties=timing)
-                              for c in frame.columns if c != "time"])
+        writer.write_segment(
+            [
+                ChannelObject("Engine", c, frame[c].to_numpy(), properties=timing)
+                for c in frame.columns
+                if c != "time"
+            ]
+        )
     read = read_recording(tmp_path / "daq.tdms")
     np.testing.assert_allclose(read["time"], 2.0 + 0.025 * np.arange(50))
     with TdmsWriter(tmp_path / "two.tdms") as writer:
@@ -238,6 +270,7 @@ def test_tdms_time_comes_from_the_waveform_timing_and_two_groups_are_refused(tmp
 
 
 # End to end, in one scratch clone of the tiny profile whose rig folder starts with the frozen holdout set
+
 
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory):
@@ -270,22 +303,44 @@ def registry(clone: Path) -> dict:
     versions = client.search_model_versions("name = 'aerofdi-diagnoser'")
     model = client.get_registered_model("aerofdi-diagnoser")
     runs = client.search_runs([client.get_experiment_by_name("aerofdi").experiment_id])
-    return {"versions": {str(v.version): v.tags for v in versions},
-            "aliases": {alias: str(v) for alias, v in model.aliases.items()}, "runs": len(runs),
-            "retrain_runs": [r for r in runs if r.data.tags.get("aerofdi.kind") == "retrain"]}
+    return {
+        "versions": {str(v.version): v.tags for v in versions},
+        "aliases": {alias: str(v) for alias, v in model.aliases.items()},
+        "runs": len(runs),
+        "retrain_runs": [r for r in runs if r.data.tags.get("aerofdi.kind") == "retrain"],
+    }
 
 
 def state(clone: Path) -> dict:
     """Everything a refused or empty retrain must leave as it was."""
     reg = registry(clone)
-    return {"raw": tree_md5(clone / "data/raw"), "models": tree_md5(clone / "models"),
-            "lock": (clone / "dvc.lock").read_text(), "report": (clone / "reports/retrain.json").read_text(),
-            "versions": reg["versions"], "aliases": reg["aliases"], "runs": reg["runs"]}
+    return {
+        "raw": tree_md5(clone / "data/raw"),
+        "models": tree_md5(clone / "models"),
+        "lock": (clone / "dvc.lock").read_text(),
+        "report": (clone / "reports/retrain.json").read_text(),
+        "versions": reg["versions"],
+        "aliases": reg["aliases"],
+        "runs": reg["runs"],
+    }
 
 
 def simulate(clone: Path, out: Path, recordings: int, seed: int) -> Path:
-    sh(clone, "aerofdi", "simulate", "--out", str(out), "--recordings", str(recordings), "--duration", "60",
-       "--faults", "1", "--seed", str(seed))
+    sh(
+        clone,
+        "aerofdi",
+        "simulate",
+        "--out",
+        str(out),
+        "--recordings",
+        str(recordings),
+        "--duration",
+        "60",
+        "--faults",
+        "1",
+        "--seed",
+        str(seed),
+    )
     return out
 
 
@@ -308,7 +363,10 @@ def test_the_first_retrain_takes_in_the_batch_and_promotes_the_first_model(repo)
     assert "first model" in reg["versions"]["1"]["aerofdi.gate.reason"]
     decision = report(clone)
     assert decision["decision"] == "promoted" and decision["champion"] is None and decision["batch"] == batch
-    assert set(decision["scores"]) == {"holdout", "batch"} and decision["recordings"] == {"holdout": 19, "batch": 58}
+    assert set(decision["scores"]) == {"holdout", "batch"} and decision["recordings"] == {
+        "holdout": 19,
+        "batch": 58,
+    }
     (run,) = reg["retrain_runs"]
     assert run.data.tags["aerofdi.gate.decision"] == "promoted"
     assert 0 < run.data.metrics["challenger/holdout/balanced_accuracy"] <= 1
@@ -348,8 +406,13 @@ def test_a_batch_with_a_bad_file_is_refused_whole_and_changes_nothing(repo, tmp_
     before = state(clone)
     result = sh(clone, "aerofdi", "retrain", "--incoming", str(incoming), check=False)
     assert result.returncode == 1
-    assert f"{nan}: column P6, row 57: NaN or inf" in result.stderr and f"{renamed}: column T25" in result.stderr
-    assert "2 of 3 files failed the rig-data contract" in result.stderr and "Nothing was taken in" in result.stderr
+    assert (
+        f"{nan}: column P6, row 57: NaN or inf" in result.stderr and f"{renamed}: column T25" in result.stderr
+    )
+    assert (
+        "2 of 3 files failed the rig-data contract" in result.stderr
+        and "Nothing was taken in" in result.stderr
+    )
     assert state(clone) == before
 
 
@@ -357,9 +420,16 @@ def test_a_batch_with_a_bad_file_is_refused_whole_and_changes_nothing(repo, tmp_
 def test_a_retrain_while_another_runs_is_refused_at_once(repo, tmp_path):
     clone, first, _ = repo
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import time; from aerofdi import paths; from aerofdi.retrain.lock import retrain_lock\n"
-         "with retrain_lock(paths.RETRAIN_LOCK):\n    print('held', flush=True); time.sleep(120)"],
-        cwd=clone, stdout=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-c",
+            "import time; from aerofdi import paths; from aerofdi.retrain.lock import retrain_lock\n"
+            "with retrain_lock(paths.RETRAIN_LOCK):\n    print('held', flush=True); time.sleep(120)",
+        ],
+        cwd=clone,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         before = state(clone)
@@ -391,10 +461,18 @@ def test_a_retrain_killed_midway_is_followed_by_one_that_completes_commits_and_p
 
     clone, _, _ = repo
     incoming = simulate(clone, tmp_path / "week2", 4, seed=33)
-    set_params(clone, retrain__tolerance=1.0, retrain__sensor_tolerance=1.0)  # the tiny models' noise may not block
+    set_params(
+        clone, retrain__tolerance=1.0, retrain__sensor_tolerance=1.0
+    )  # the tiny models' noise may not block
     sh(clone, sys.executable, "-m", "dvc", "remote", "add", "-d", "local", str(tmp_path / "remote"))
-    killed = subprocess.Popen(["aerofdi", "retrain", "--incoming", str(incoming), "--commit"], cwd=clone,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    killed = subprocess.Popen(
+        ["aerofdi", "retrain", "--incoming", str(incoming), "--commit"],
+        cwd=clone,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     for line in killed.stdout:
         if "Running stage 'physics'" in line:  # taken in, the pipeline half way
             os.killpg(killed.pid, signal.SIGKILL)
@@ -422,7 +500,9 @@ def test_a_retrain_killed_midway_is_followed_by_one_that_completes_commits_and_p
     message = sh(clone, "git", "log", "-1", "--format=%B").stdout
     assert message.startswith(f"retrain, batch {batch}: aerofdi-diagnoser v2 promoted to champion")
     committed = sh(clone, "git", "show", "--name-only", "--format=", "HEAD").stdout.split()
-    assert {"dvc.lock", "data/raw/rig.dvc", "reports/retrain.json", "models/registered.json"} <= set(committed)
+    assert {"dvc.lock", "data/raw/rig.dvc", "reports/retrain.json", "models/registered.json"} <= set(
+        committed
+    )
     assert "pushed" in out and any((tmp_path / "remote").rglob("*"))
 
 
@@ -430,8 +510,12 @@ def test_a_retrain_killed_midway_is_followed_by_one_that_completes_commits_and_p
 def test_a_worse_challenger_is_not_promoted(repo, tmp_path):
     clone, _, _ = repo
     defaults = RetrainParams()
-    set_params(clone, classifier__max_steps=1, retrain__tolerance=defaults.tolerance,
-               retrain__sensor_tolerance=defaults.sensor_tolerance)
+    set_params(
+        clone,
+        classifier__max_steps=1,
+        retrain__tolerance=defaults.tolerance,
+        retrain__sensor_tolerance=defaults.sensor_tolerance,
+    )
     empty = tmp_path / "empty"
     empty.mkdir()
     out = sh(clone, "aerofdi", "retrain", "--incoming", str(empty)).stdout

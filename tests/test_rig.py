@@ -58,7 +58,7 @@ def test_throttle_range_spans_plausible_spool_speeds(params):
 
 def test_own_jacobians_agree_with_python_control_linearize():
     x0, u0 = operating_point(52.5)
-    a, b, c, d = jacobians(x0, u0)
+    a, b, _c, _d = jacobians(x0, u0)
     lin = control.linearize(engine.engine_system(), x0, u0)
     np.testing.assert_allclose(a, lin.A, rtol=1e-3, atol=1e-6 * np.abs(a).max())
     np.testing.assert_allclose(b, lin.B, rtol=1e-3, atol=1e-6 * np.abs(b).max())

@@ -40,11 +40,21 @@ def features(X, spread=0.1, noise=0.1, k=3.0) -> dict[str, np.ndarray]:
 
 # --- features ------------------------------------------------------------------------------------
 
+
 def test_a_constant_bias_window_has_its_level_as_mean_and_no_slope_or_shape():
     f = features(np.full((1, L), 0.5))
     assert f["mean"][0] == pytest.approx(0.5)
-    for name in ("std", "slope", "kurtosis", "skewness", "peak_to_peak", "outliers", "end_minus_start",
-                 "dominant_hz", "dominant_share"):
+    for name in (
+        "std",
+        "slope",
+        "kurtosis",
+        "skewness",
+        "peak_to_peak",
+        "outliers",
+        "end_minus_start",
+        "dominant_hz",
+        "dominant_share",
+    ):
         assert f[name][0] == pytest.approx(0.0, abs=1e-12), name
     assert f["share_beyond"][0] == 1.0  # beyond 3 x the 0.1 healthy spread
     assert features(np.full((1, L), 0.2))["share_beyond"][0] == 0.0
@@ -87,14 +97,15 @@ def test_features_refuse_a_zero_scale():
 
 # --- augmentation and the random forest ----------------------------------------------------------
 
+
 def test_sign_augmentation_mirrors_all_but_the_circuit_faults():
     X = np.arange(len(CLASSES) * 4, dtype=float).reshape(len(CLASSES), 1, 4) + 1
     y = np.arange(len(CLASSES))
     Xa, ya = augment_signs(X, y)
     mirrored = [IDX[c] for c in ("bias", "spike", "drift", "periodic", NORMAL)]
     assert np.array_equal(Xa[: len(X)], X) and np.array_equal(ya[: len(y)], y)
-    assert sorted(ya[len(y):]) == sorted(mirrored)
-    assert np.array_equal(Xa[len(X):], -X[sorted(mirrored)])
+    assert sorted(ya[len(y) :]) == sorted(mirrored)
+    assert np.array_equal(Xa[len(X) :], -X[sorted(mirrored)])
     assert (ya == IDX["short_circuit"]).sum() == 1 and (ya == IDX["open_circuit"]).sum() == 1
 
 
@@ -172,10 +183,12 @@ def frames() -> dict[str, pd.DataFrame]:
 
 @pytest.fixture
 def small_params(params):
-    residuals = params.residuals.model_copy(update={"window": 64, "stride": 16, "normal_stride": 32,
-                                                    "drift_probe": 4})
-    classifier = params.classifier.model_copy(update={
-        "max_steps": 6, "val_every": 3, "batch_size": 32, "rf": RFParams(n_estimators=10)})
+    residuals = params.residuals.model_copy(
+        update={"window": 64, "stride": 16, "normal_stride": 32, "drift_probe": 4}
+    )
+    classifier = params.classifier.model_copy(
+        update={"max_steps": 6, "val_every": 3, "batch_size": 32, "rf": RFParams(n_estimators=10)}
+    )
     return params.model_copy(update={"residuals": residuals, "classifier": classifier})
 
 
@@ -205,17 +218,32 @@ def test_a_detector_is_right_on_a_fault_window_it_calls_any_fault():
 
 
 def test_study_writes_one_shape_for_every_row_resumes_from_its_cache_and_logs(
-        frames, small_params, tmp_path, monkeypatch):
+    frames, small_params, tmp_path, monkeypatch
+):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
-    noisier = {s: f.assign(**{residual_column(x): f[residual_column(x)] * 1.5 for x in SMALL})
-               for s, f in frames.items()}
-    sources = {"pgnn": Source(lambda: frames, "a"), "lstm_data": Source(lambda: noisier, "b"),
-               "physics": Source(lambda: noisier, "c")}
+    noisier = {
+        s: f.assign(**{residual_column(x): f[residual_column(x)] * 1.5 for x in SMALL})
+        for s, f in frames.items()
+    }
+    sources = {
+        "pgnn": Source(lambda: frames, "a"),
+        "lstm_data": Source(lambda: noisier, "b"),
+        "physics": Source(lambda: noisier, "c"),
+    }
     out = tmp_path / "reports"
-    rows = [r for r in ROWS if r != "kf_bank"]  # the filter bank needs the rig's inputs: test_pipeline runs it
-    report = run_diagnosis_study(small_params, sources, out, rows=rows, sensors=SMALL,
-                                 params_file=tmp_path / "none.yaml", progress=lambda _: None)
+    rows = [
+        r for r in ROWS if r != "kf_bank"
+    ]  # the filter bank needs the rig's inputs: test_pipeline runs it
+    report = run_diagnosis_study(
+        small_params,
+        sources,
+        out,
+        rows=rows,
+        sensors=SMALL,
+        params_file=tmp_path / "none.yaml",
+        progress=lambda _: None,
+    )
     written = json.loads((out / "diagnosis_comparison.json").read_text())
     assert written == report and list(written) == rows
 
@@ -241,16 +269,28 @@ def test_study_writes_one_shape_for_every_row_resumes_from_its_cache_and_logs(
         raise AssertionError("a cached study loaded its residuals")
 
     gone = {name: Source(refuse, s.key) for name, s in sources.items()}
-    assert run_diagnosis_study(small_params, gone, out, rows=rows, sensors=SMALL, track=False,
-                               progress=lambda _: None) == report
-    changed = small_params.model_copy(update={"classifier": small_params.classifier.model_copy(
-        update={"rf": RFParams(n_estimators=5)})})
+    assert (
+        run_diagnosis_study(
+            small_params, gone, out, rows=rows, sensors=SMALL, track=False, progress=lambda _: None
+        )
+        == report
+    )
+    changed = small_params.model_copy(
+        update={"classifier": small_params.classifier.model_copy(update={"rf": RFParams(n_estimators=5)})}
+    )
     with pytest.raises(AssertionError, match="cached"):  # the forest's params changed: its rows recompute
         run_diagnosis_study(changed, gone, out, rows=["pgnn_cnn", "pgnn_rf"], sensors=SMALL, track=False)
     drawn = {p.name: p.stat().st_mtime_ns for p in figures.iterdir()}
     new_physics = dict(sources, physics=Source(lambda: noisier, "c2"))  # the physics residuals changed
-    run_diagnosis_study(small_params, new_physics, out, rows=["physics_rf"], sensors=SMALL, track=False,
-                        progress=lambda _: None)
+    run_diagnosis_study(
+        small_params,
+        new_physics,
+        out,
+        rows=["physics_rf"],
+        sensors=SMALL,
+        track=False,
+        progress=lambda _: None,
+    )
     redrawn = {name for name, mtime in drawn.items() if (figures / name).stat().st_mtime_ns != mtime}
     assert redrawn == {f"physics_{s}_{kind}.png" for s in SMALL for kind in ("pca", "tsne")}
 
@@ -258,7 +298,8 @@ def test_study_writes_one_shape_for_every_row_resumes_from_its_cache_and_logs(
     assert set(runs["tags.aerofdi.kind"]) == {"study", "study_run"}
     child = runs[runs["tags.aerofdi.row"] == "pgnn_cnn"].iloc[0]
     assert child["metrics.pgnn_cnn/test/balanced_accuracy_N1"] == pytest.approx(
-        written["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"])
+        written["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"]
+    )
     assert "pgnn_cnn/holdout/recall_normal_N2" in flat_metrics("pgnn_cnn", written["pgnn_cnn"])
 
 
@@ -269,15 +310,24 @@ def test_cli_refuses_an_unknown_row_before_loading_anything():
 
 def test_every_predictors_residuals_carry_the_same_injected_faults(params):
     nominal = {"N1": 9000, "N2": 12000, "P31": 1500, "P6": 300, "T25": 400, "PH": 300}
-    scaler = Scaler({c: float(nominal.get(c, 1)) for c in CHANNELS}, {c: nominal.get(c, 1) * 0.05 for c in CHANNELS})
+    scaler = Scaler(
+        {c: float(nominal.get(c, 1)) for c in CHANNELS}, {c: nominal.get(c, 1) * 0.05 for c in CHANNELS}
+    )
     rng = np.random.default_rng(0)
-    frames = {split: pd.DataFrame({"recording": f"{split}-0", "time": np.arange(4000) / 40.0}
-                                  | {s: 0.01 * rng.standard_normal(4000) for s in SENSORS}
-                                  | {fault_column(s): NORMAL for s in SENSORS}) for split in ("val", "test")}
+    frames = {
+        split: pd.DataFrame(
+            {"recording": f"{split}-0", "time": np.arange(4000) / 40.0}
+            | {s: 0.01 * rng.standard_normal(4000) for s in SENSORS}
+            | {fault_column(s): NORMAL for s in SENSORS}
+        )
+        for split in ("val", "test")
+    }
 
     def predicted(level: float) -> dict[str, pd.DataFrame]:
-        return {k: f[["recording", "time"]].assign(**{prediction_column(s): level for s in SENSORS})
-                for k, f in frames.items()}
+        return {
+            k: f[["recording", "time"]].assign(**{prediction_column(s): level for s in SENSORS})
+            for k, f in frames.items()
+        }
 
     a, events = residual_frames(frames, predicted(0.0), params, scaler, prediction_column)
     b, _ = residual_frames(frames, predicted(0.1), params, scaler, prediction_column)

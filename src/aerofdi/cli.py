@@ -10,8 +10,9 @@ from aerofdi import paths
 from aerofdi.predictor.params import VARIANTS
 
 app = typer.Typer(help="Physics-guided sensor fault diagnosis for aeroengine rigs.", no_args_is_help=True)
-study_app = typer.Typer(help="Comparison studies on the pipeline's data (minutes to an hour; resumable).",
-                        no_args_is_help=True)
+study_app = typer.Typer(
+    help="Comparison studies on the pipeline's data (minutes to an hour; resumable).", no_args_is_help=True
+)
 app.add_typer(study_app, name="study")
 
 
@@ -23,7 +24,9 @@ def simulate(
     faults: int = typer.Option(1, help="Faults per recording (0 for healthy runs), on different sensors."),
     seed: int = typer.Option(0, help="Seed of throttle profiles, noise and faults."),
     file_format: str = typer.Option("csv", "--format", help="csv, parquet, mat or tdms."),
-    params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml with the rig, fault and contract settings."),
+    params_file: Path = typer.Option(
+        paths.PARAMS, "--params", help="params.yaml with the rig, fault and contract settings."
+    ),
 ) -> None:
     """Run the virtual rig and write recordings in the rig-data contract."""
     import numpy as np
@@ -56,8 +59,12 @@ def simulate(
 
 @app.command()
 def validate(
-    files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat, .tdms) or folders of them."),
-    params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml with the contract settings."),
+    files: list[Path] = typer.Argument(
+        ..., help="Rig files (.csv, .parquet, .mat, .tdms) or folders of them."
+    ),
+    params_file: Path = typer.Option(
+        paths.PARAMS, "--params", help="params.yaml with the contract settings."
+    ),
     plausibility: bool = typer.Option(True, help="Also check readings against the plausibility limits."),
 ) -> None:
     """Check rig files against the data contract and print every problem found."""
@@ -76,7 +83,9 @@ def validate(
 @app.command()
 def bench(
     out: Path = typer.Option(paths.REPORTS / "bench.json", help="Where to write the figures (JSON)."),
-    pipeline: bool = typer.Option(True, help="Also run the default `dvc repro` from a clean state (minutes)."),
+    pipeline: bool = typer.Option(
+        True, help="Also run the default `dvc repro` from a clean state (minutes)."
+    ),
     hours: str = typer.Option("0.1667,1,10", help="Recording lengths (hours) the diagnosis is timed on."),
     steps: int = typer.Option(100, help="Optimiser steps of each predictor-training measurement."),
 ) -> None:
@@ -88,8 +97,13 @@ def bench(
     from aerofdi.bench import format_table, run_bench
 
     with tempfile.TemporaryDirectory(prefix="aerofdi-bench-") as work:
-        report = run_bench(Path.cwd(), Path(work), with_pipeline=pipeline,
-                           hours=[float(h) for h in hours.split(",")], steps=steps)
+        report = run_bench(
+            Path.cwd(),
+            Path(work),
+            with_pipeline=pipeline,
+            hours=[float(h) for h in hours.split(",")],
+            steps=steps,
+        )
     typer.echo(format_table(report))
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, json.dumps(report, indent=2) + "\n")
@@ -109,8 +123,10 @@ def profile(
 
 @study_app.command("physics")
 def study_physics(
-    points: str = typer.Option("1pt=52.5;3pt=47.5,52.5,57.5;5pt=45,48.75,52.5,56.25,60",
-                               help="name=PLA,PLA,... linearisation point sets of the virtual rig, `;`-separated."),
+    points: str = typer.Option(
+        "1pt=52.5;3pt=47.5,52.5,57.5;5pt=45,48.75,52.5,56.25,60",
+        help="name=PLA,PLA,... linearisation point sets of the virtual rig, `;`-separated.",
+    ),
     variants: str = typer.Option("pgnn_lstm,pgnn_lstm_paper", help="Predictor variants trained on each."),
     seeds: int = typer.Option(1, help="Seeds per (point set, variant)."),
     steps: int | None = typer.Option(None, help="Optimiser steps per training (default: params.yaml's)."),
@@ -120,8 +136,15 @@ def study_physics(
     """Linear models at one or several operating points: their error, and the PGNN trained on each."""
     from aerofdi.studies.physics import parse_point_sets, run_physics_study
 
-    table = run_physics_study(parse_point_sets(points), [v.strip() for v in variants.split(",") if v.strip()],
-                              seeds, out_dir, steps=steps, fresh=fresh, progress=typer.echo)
+    table = run_physics_study(
+        parse_point_sets(points),
+        [v.strip() for v in variants.split(",") if v.strip()],
+        seeds,
+        out_dir,
+        steps=steps,
+        fresh=fresh,
+        progress=typer.echo,
+    )
     typer.echo(table)
 
 
@@ -129,8 +152,12 @@ def study_physics(
 def study_predictors(
     variants: str = typer.Option(",".join(VARIANTS), help="Comma-separated predictor variants."),
     seeds: int = typer.Option(3, help="Seeds per (size, variant): mean and std are over these."),
-    sizes: str = typer.Option("paper=5300,full", help="name=healthy samples (or `full`) for each training-set size."),
-    curve: str = typer.Option("", help="Extra sizes for the RMSE-vs-size curve, e.g. 20000,60000 (seed 0 only)."),
+    sizes: str = typer.Option(
+        "paper=5300,full", help="name=healthy samples (or `full`) for each training-set size."
+    ),
+    curve: str = typer.Option(
+        "", help="Extra sizes for the RMSE-vs-size curve, e.g. 20000,60000 (seed 0 only)."
+    ),
     steps: int | None = typer.Option(None, help="Optimiser steps per training (default: params.yaml's)."),
     fresh: bool = typer.Option(False, help="Retrain everything instead of reusing finished runs."),
     out_dir: Path = typer.Option(paths.REPORTS, help="Where predictor_comparison.{md,json} go."),
@@ -140,7 +167,11 @@ def study_predictors(
 
     plan = parse_sizes(sizes, seeds) + parse_sizes(curve, 1, prefix="n")
     summary = run_predictor_study(
-        [v.strip() for v in variants.split(",") if v.strip()], plan, out_dir, steps=steps, fresh=fresh,
+        [v.strip() for v in variants.split(",") if v.strip()],
+        plan,
+        out_dir,
+        steps=steps,
+        fresh=fresh,
         progress=typer.echo,
     )
     typer.echo(summary)
@@ -148,7 +179,9 @@ def study_predictors(
 
 @study_app.command("diagnoser")
 def study_diagnoser(
-    split: str = typer.Option("holdout", help="The labelled split (data/interim) whose recordings are diagnosed."),
+    split: str = typer.Option(
+        "holdout", help="The labelled split (data/interim) whose recordings are diagnosed."
+    ),
     model: Path = typer.Option(paths.MODELS, help="The models/ folder (or a diagnoser folder) to evaluate."),
     out_dir: Path = typer.Option(paths.REPORTS, help="Where diagnoser_evaluation.{md,json} go."),
 ) -> None:
@@ -160,10 +193,17 @@ def study_diagnoser(
 
 @study_app.command("diagnosis")
 def study_diagnosis(
-    rows: str = typer.Option("all", help="Comma-separated rows (pgnn_cnn, pgnn_svm, pgnn_rf, lstm_data_cnn, "
-                                         "physics_cnn, physics_rf, kf_bank), or all."),
-    fresh: bool = typer.Option(False, help="Recompute every row (and retrain lstm_data) instead of reusing the cache."),
-    out_dir: Path = typer.Option(paths.REPORTS, help="Where diagnosis_comparison.{md,json}, the cache and figures go."),
+    rows: str = typer.Option(
+        "all",
+        help="Comma-separated rows (pgnn_cnn, pgnn_svm, pgnn_rf, lstm_data_cnn, "
+        "physics_cnn, physics_rf, kf_bank), or all.",
+    ),
+    fresh: bool = typer.Option(
+        False, help="Recompute every row (and retrain lstm_data) instead of reusing the cache."
+    ),
+    out_dir: Path = typer.Option(
+        paths.REPORTS, help="Where diagnosis_comparison.{md,json}, the cache and figures go."
+    ),
 ) -> None:
     """Every diagnoser (CNN, SVM, random forest on PGNN, data-only LSTM and physics residuals) on the same windows."""
     import torch
@@ -177,7 +217,9 @@ def study_diagnosis(
     chosen = list(ROWS) if rows == "all" else [r.strip() for r in rows.split(",") if r.strip()]
     unknown = sorted(set(chosen) - set(ROWS))
     if unknown:
-        raise typer.BadParameter(f"unknown rows {unknown}: choose from {', '.join(ROWS)}", param_hint="--rows")
+        raise typer.BadParameter(
+            f"unknown rows {unknown}: choose from {', '.join(ROWS)}", param_hint="--rows"
+        )
     params = load_params(paths.PARAMS)
     sources = project_sources(params, out_dir / "studies" / STUDY, fresh)
     report = run_diagnosis_study(params, sources, out_dir, chosen, fresh=fresh, progress=typer.echo)
@@ -187,12 +229,19 @@ def study_diagnosis(
 @app.command()
 def diagnose(
     files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat, .tdms) to diagnose."),
-    model: str = typer.Option("models:/aerofdi-diagnoser@champion", help="A registered model "
-                              "(models:/name@alias, from the project's MLflow store), an MLflow model folder, "
-                              "or a folder in the models/ layout (its settings from --params)."),
+    model: str = typer.Option(
+        "models:/aerofdi-diagnoser@champion",
+        help="A registered model "
+        "(models:/name@alias, from the project's MLflow store), an MLflow model folder, "
+        "or a folder in the models/ layout (its settings from --params).",
+    ),
     out: Path = typer.Option(paths.DIAGNOSIS, help="Folder for <recording>_windows.csv and <recording>.png."),
-    params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml: the settings of a models/ folder."),
-    threads: int | None = typer.Option(None, min=1, help="torch CPU threads (default: torch's; 1 on busy cores)."),
+    params_file: Path = typer.Option(
+        paths.PARAMS, "--params", help="params.yaml: the settings of a models/ folder."
+    ),
+    threads: int | None = typer.Option(
+        None, min=1, help="torch CPU threads (default: torch's; 1 on busy cores)."
+    ),
 ) -> None:
     """Diagnose recordings: the fault intervals per sensor, a per-window CSV and a figure per recording."""
     import torch
@@ -232,10 +281,15 @@ def diagnose(
 
 @app.command()
 def retrain(
-    incoming: Path = typer.Option(..., "--incoming", help="Folder of new rig files; those already taken in are skipped."),
+    incoming: Path = typer.Option(
+        ..., "--incoming", help="Folder of new rig files; those already taken in are skipped."
+    ),
     dry_run: bool = typer.Option(False, "--dry-run", help="Say what would happen and change nothing."),
-    commit: bool = typer.Option(False, "--commit", help="Git-commit dvc.lock and the .dvc files; dvc push if a "
-                                "default remote is configured."),
+    commit: bool = typer.Option(
+        False,
+        "--commit",
+        help="Git-commit dvc.lock and the .dvc files; dvc push if a default remote is configured.",
+    ),
 ) -> None:
     """Take in new rig files, reproduce the pipeline, and promote the new model only if it is not worse.
 
@@ -243,7 +297,8 @@ def retrain(
     """
     from aerofdi.retrain import RetrainError
     from aerofdi.retrain.lock import RetrainLocked
-    from aerofdi.retrain.run import preview, retrain as run_retrain
+    from aerofdi.retrain.run import preview
+    from aerofdi.retrain.run import retrain as run_retrain
 
     try:
         if dry_run:

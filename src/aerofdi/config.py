@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
 import yaml
 from pydantic import Field, model_validator
 
@@ -17,11 +16,13 @@ from aerofdi.schema import Interval, Strict
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "holdout")
 
+
 class PerSplit(Strict):
     train: int = Field(ge=0)
     val: int = Field(ge=0)
     test: int = Field(ge=0)
     holdout: int = Field(ge=0)
+
 
 class FaultParams(Strict):
     """Amplitudes of the injector: relative deviations of the reading unless said otherwise."""
@@ -33,6 +34,7 @@ class FaultParams(Strict):
     periodic: Interval  # relative amplitude of the sine
     periodic_hz: Interval
     duration_s: Interval
+
 
 class RigParams(Strict):
     """The virtual rig's scenario: how many recordings, how long, which faults, and the seeds."""
@@ -49,11 +51,12 @@ class RigParams(Strict):
     fault_types: list[str] = list(FAULT_TYPES)
 
     @model_validator(mode="after")
-    def _known(self) -> "RigParams":
+    def _known(self) -> RigParams:
         unknown = set(self.sensors) - set(SENSORS) | set(self.fault_types) - set(FAULT_TYPES)
         if unknown:
             raise ValueError(f"unknown sensors or fault types: {sorted(unknown)}")
         return self
+
 
 class ContractParams(Strict):
     """What a rig file must satisfy."""
@@ -64,12 +67,13 @@ class ContractParams(Strict):
     plausible: dict[str, Interval]  # readings outside these need a fault label
 
     @model_validator(mode="after")
-    def _complete(self) -> "ContractParams":
+    def _complete(self) -> ContractParams:
         missing = set(SENSORS) - set(self.sensor_range)
         missing |= (set(SENSORS) | set(INPUTS)) - set(self.plausible)
         if missing:
             raise ValueError(f"contract limits missing for: {sorted(missing)}")
         return self
+
 
 class SplitParams(Strict):
     """Shares of recordings per split, assigned by a hash of the recording id (stable)."""
@@ -80,18 +84,21 @@ class SplitParams(Strict):
     salt: str
 
     @model_validator(mode="after")
-    def _leaves_training(self) -> "SplitParams":
+    def _leaves_training(self) -> SplitParams:
         if self.val + self.test + self.holdout >= 1:
             raise ValueError("val + test + holdout must leave a share for train")
         return self
+
 
 class IngestParams(Strict):
     source: str  # "virtual" or a directory of rig files
     split: SplitParams
 
+
 class PhysicsParams(Strict):
     model: str  # "virtual" or the path of an aerofdi-linear-model YAML
     operating_pla: list[float]  # PLA of the linearisation point(s) when model is "virtual"
+
 
 class TrackingParams(Strict):
     experiment: str  # the MLflow experiment every run of the project goes to
@@ -110,6 +117,7 @@ class Params(Strict):
     diagnoser: DiagnoserParams = DiagnoserParams()
     retrain: RetrainParams = RetrainParams()
     tracking: TrackingParams
+
 
 def load_params(path: str | Path = "params.yaml") -> Params:
     """Read and check `params.yaml` whole: an unknown or misspelt key anywhere is an error."""

@@ -97,9 +97,7 @@ def validate_recording(
     return out
 
 
-def load_recording(
-    path: Path, contract: ContractParams, check_plausibility: bool = True
-) -> pd.DataFrame:
+def load_recording(path: Path, contract: ContractParams, check_plausibility: bool = True) -> pd.DataFrame:
     """Read and validate one rig file; a file that cannot be read is a ContractError too."""
     from aerofdi.recordings import read_recording  # recordings raises our errors, so it imports us
 
@@ -140,9 +138,7 @@ def _checked(
         problems.append(Problem(file, f"{len(df)} data rows: a recording needs at least 2"))
     duplicated = set(df.columns[df.columns.duplicated()])
     problems += [Problem(file, "appears more than once", column=str(name)) for name in duplicated]
-    problems += [
-        Problem(file, "missing required column", column=name) for name in REQUIRED if name not in df
-    ]
+    problems += [Problem(file, "missing required column", column=name) for name in REQUIRED if name not in df]
     present = [name for name in df.columns if name not in duplicated]
 
     numbers: dict[str, np.ndarray] = {}
@@ -231,14 +227,13 @@ def _implausible(
         outside,
         file,
         name,
-        lambda row: f"{values[row]:g} {UNITS[name]} outside plausible "
-        f"[{limits.min:g}, {limits.max:g}]{unexplained}",
+        lambda row: (
+            f"{values[row]:g} {UNITS[name]} outside plausible [{limits.min:g}, {limits.max:g}]{unexplained}"
+        ),
     )
 
 
-def _first_bad(
-    mask: np.ndarray, file: str, column: str, describe: Callable[[int], str]
-) -> list[Problem]:
+def _first_bad(mask: np.ndarray, file: str, column: str, describe: Callable[[int], str]) -> list[Problem]:
     """A problem at the first True row of `mask`, saying how many rows share it; none if no row."""
     count = int(np.count_nonzero(mask))
     if count == 0:

@@ -53,9 +53,7 @@ def read_source(source: Path, params: Params) -> tuple[dict[str, pd.DataFrame], 
 
 
 def _manifest_entry(path: Path, rec_id: str, split: str, frame: pd.DataFrame) -> dict:
-    faults = {
-        s: sorted(set(frame[fault_column(s)].unique()) - {NORMAL}) for s in SENSORS
-    }
+    faults = {s: sorted(set(frame[fault_column(s)].unique()) - {NORMAL}) for s in SENSORS}
     return {
         "recording": rec_id,
         "split": split,

@@ -34,7 +34,7 @@ class Scaler:
         return json.dumps({"mean": self.mean, "std": self.std}, indent=2) + "\n"
 
     @classmethod
-    def from_json(cls, path: Path) -> "Scaler":
+    def from_json(cls, path: Path) -> Scaler:
         raw = json.loads(Path(path).read_text())
         missing = set(CHANNELS) - set(raw.get("mean", {})) | set(CHANNELS) - set(raw.get("std", {}))
         if missing:

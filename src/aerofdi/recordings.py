@@ -76,7 +76,9 @@ def _frame_from_tdms(path: Path, tdms: TdmsFile) -> pd.DataFrame:
     groups = [group for group in tdms.groups() if group.channels()]
     if len(groups) != 1:
         found = ", ".join(group.name for group in groups) or "none"
-        raise ContractError([Problem(str(path), f"TDMS groups with channels: {found}; a recording is one group")])
+        raise ContractError(
+            [Problem(str(path), f"TDMS groups with channels: {found}; a recording is one group")]
+        )
     channels = groups[0].channels()
     variables: dict[str, object] = {channel.name: channel[:] for channel in channels}
     timed = [channel for channel in channels if "wf_increment" in channel.properties]
@@ -137,7 +139,9 @@ def write_recording(df: pd.DataFrame, path: Path) -> None:
             df.to_parquet(temp, engine="pyarrow", index=False)
         elif suffix == ".tdms":
             with TdmsWriter(temp) as writer:
-                writer.write_segment([ChannelObject(TDMS_GROUP, name, values) for name, values in _vectors(df).items()])
+                writer.write_segment(
+                    [ChannelObject(TDMS_GROUP, name, values) for name, values in _vectors(df).items()]
+                )
         else:
             bad = [str(name) for name in df.columns if not _MATLAB_NAME.fullmatch(str(name))]
             if bad:

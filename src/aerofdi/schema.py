@@ -8,6 +8,7 @@ from pydantic import BaseModel, ConfigDict, model_validator
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+
 class Interval(Strict):
     """A closed interval [min, max]."""
 
@@ -15,7 +16,7 @@ class Interval(Strict):
     max: float
 
     @model_validator(mode="after")
-    def _ordered(self) -> "Interval":
+    def _ordered(self) -> Interval:
         if not self.min < self.max:
             raise ValueError(f"min ({self.min}) must be below max ({self.max})")
         return self

@@ -165,7 +165,9 @@ def lightning_metrics_callback(prefix: str):
         def on_validation_end(self, trainer, module):
             if trainer.sanity_checking or not trainer.is_global_zero:
                 return
-            values = {f"{prefix}/{k}": float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
+            values = {
+                f"{prefix}/{k}": float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1
+            }
             mlflow.log_metrics(values, step=trainer.global_step)
 
     return _Log()

@@ -54,12 +54,17 @@ def run_bench(root: Path, work: Path, with_pipeline: bool = True, hours=HOURS, s
 
 def format_table(report: dict) -> str:
     m = report["machine"]
-    lines = [f"machine: {m['cpu']}, {m['cores']} cores, torch {m['torch']} with {m['torch_threads']} threads", ""]
+    lines = [
+        f"machine: {m['cpu']}, {m['cores']} cores, torch {m['torch']} with {m['torch_threads']} threads",
+        "",
+    ]
     lines.append(f"{'figure':48s} {'value':>14s}")
     if "pipeline" in report:
         p = report["pipeline"]
         for stage, s in p["stages"].items():
-            lines.append(f"{'dvc repro: ' + stage + ' (s / peak MiB)':48s} {s['wall_s']:>7.1f} / {s['peak_mib']:>5.0f}")
+            lines.append(
+                f"{'dvc repro: ' + stage + ' (s / peak MiB)':48s} {s['wall_s']:>7.1f} / {s['peak_mib']:>5.0f}"
+            )
         lines.append(f"{'dvc repro: total from a clean state (s)':48s} {p['total_wall_s']:>14.1f}")
         lines.append(f"{'dvc repro: nothing changed (s)':48s} {p['noop_repro_s']:>14.2f}")
     s = report["physics_simulation"]
@@ -78,15 +83,21 @@ def format_table(report: dict) -> str:
     lines.append(f"{'  R_mono on every window (x)':48s} {t['mono_every_window_cost_ratio']:>14.2f}")
     d = report["diagnosis"]
     for length, row in d["lengths"].items():
-        lines.append(f"{'diagnosis of ' + length + ' (s / x real time)':48s} {row['wall_s']:>7.2f} / {row['real_time_factor']:>5.0f}")
+        lines.append(
+            f"{'diagnosis of ' + length + ' (s / x real time)':48s} {row['wall_s']:>7.2f} / {row['real_time_factor']:>5.0f}"
+        )
     hour = d["lengths"].get("1h")
     if hour:
         for step, seconds in hour["steps_s"].items():
             lines.append(f"{'  1h: ' + step + ' (s)':48s} {seconds:>14.3f}")
     core = d["every_core"]
-    lines.append(f"{'diagnosis of 1h, ' + str(core['threads']) + ' threads (s / x real time)':48s} "
-                 f"{core['1h']['wall_s']:>7.2f} / {core['1h']['real_time_factor']:>5.0f}")
+    lines.append(
+        f"{'diagnosis of 1h, ' + str(core['threads']) + ' threads (s / x real time)':48s} "
+        f"{core['1h']['wall_s']:>7.2f} / {core['1h']['real_time_factor']:>5.0f}"
+    )
     lines.append(f"{'  FLOP floor of 1h at the matmul rate (s)':48s} {d['hour_floor_s']:>14.3f}")
     lines.append(f"{'  matmul rate (GFLOP/s)':48s} {d['matmul_gflops']:>14.1f}")
-    lines.append(f"{'  achieved: predictor / CNNs (GFLOP/s)':48s} {d['achieved_gflops']['predictor']:>7.1f} / {d['achieved_gflops']['cnns']:>5.1f}")
+    lines.append(
+        f"{'  achieved: predictor / CNNs (GFLOP/s)':48s} {d['achieved_gflops']['predictor']:>7.1f} / {d['achieved_gflops']['cnns']:>5.1f}"
+    )
     return "\n".join(lines)

@@ -22,7 +22,7 @@ HOURS = (1 / 6, 1.0, 10.0)
 
 def long_recording(holdout: pd.DataFrame, hours: float) -> pd.DataFrame:
     """The holdout recordings end to end, repeated to `hours`, with one continuous time base."""
-    n = int(round(hours * 3600 * SAMPLE_RATE_HZ))
+    n = round(hours * 3600 * SAMPLE_RATE_HZ)
     rows = np.resize(np.arange(len(holdout)), n)
     frame = holdout.iloc[rows].reset_index(drop=True)
     return frame.assign(time=np.arange(n) / SAMPLE_RATE_HZ, recording="bench")
@@ -82,8 +82,12 @@ def _timed_hour(diagnoser, holdout: pd.DataFrame, hours: float = 1.0) -> dict:
     start = time.perf_counter()
     diagnoser.diagnose(frame, "bench", timings)
     wall = time.perf_counter() - start
-    return {"samples": len(frame), "wall_s": round(wall, 3), "real_time_factor": round(hours * 3600 / wall, 1),
-            "steps_s": {k: round(v, 3) for k, v in timings.items()}}
+    return {
+        "samples": len(frame),
+        "wall_s": round(wall, 3),
+        "real_time_factor": round(hours * 3600 / wall, 1),
+        "steps_s": {k: round(v, 3) for k, v in timings.items()},
+    }
 
 
 def diagnosis_speed(root: Path, hours=HOURS) -> dict:

@@ -21,7 +21,10 @@ def physics_simulation(model, n_samples: int = 1_000_000, seed: int = 0) -> dict
 
     rng = np.random.default_rng(seed)
     point = model.points[0]
-    u = point.u0 + 0.01 * np.abs(point.u0 + 1) * np.cumsum(rng.standard_normal((n_samples, len(INPUTS))), 0) / 300
+    u = (
+        point.u0
+        + 0.01 * np.abs(point.u0 + 1) * np.cumsum(rng.standard_normal((n_samples, len(INPUTS))), 0) / 300
+    )
     discrete = discretise(model, DT)
     single = LinearEngineModel((discrete.points[0],), dt=DT)  # forced_response runs one LTI system
     t_ours, ours = _timed(simulate, single, u)
@@ -33,8 +36,10 @@ def physics_simulation(model, n_samples: int = 1_000_000, seed: int = 0) -> dict
     scheduled = {}
     if len(discrete.points) > 1:  # the pipeline's model: its points blended by the schedule
         t_scheduled, _ = _timed(simulate, discrete, u)
-        scheduled = {"scheduled_points": len(discrete.points),
-                     "scheduled_samples_per_s": round(n_samples / t_scheduled)}
+        scheduled = {
+            "scheduled_points": len(discrete.points),
+            "scheduled_samples_per_s": round(n_samples / t_scheduled),
+        }
     return scheduled | {
         "samples": n_samples,
         "ours_samples_per_s": round(n_samples / t_ours),

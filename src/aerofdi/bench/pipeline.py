@@ -58,5 +58,3 @@ def stage_order(clone: Path) -> list[str]:
     import yaml
 
     return list(yaml.safe_load((clone / "dvc.yaml").read_text())["stages"])
-
-

@@ -30,7 +30,9 @@ def predictor_training(root: Path, steps: int = 100, repeats: int = 2) -> dict:
         torch.set_num_threads(params.trainer.threads)
     scaler = Scaler.from_json(root / "models/scaler.json")
     table = gain_table(load_linear_model(root / "models/linear_model.yaml"), scaler)
-    data = PredictorDataModule.from_dirs(root / "data/processed", root / "data/physics", scaler, params.window)
+    data = PredictorDataModule.from_dirs(
+        root / "data/processed", root / "data/physics", scaler, params.window
+    )
     data.setup()
 
     def module(**mono):
@@ -40,8 +42,15 @@ def predictor_training(root: Path, steps: int = 100, repeats: int = 2) -> dict:
 
     def lightning(net) -> float:
         trainer = L.Trainer(
-            accelerator="cpu", devices=1, max_steps=steps, limit_val_batches=0, logger=False,
-            enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False, deterministic=True,
+            accelerator="cpu",
+            devices=1,
+            max_steps=steps,
+            limit_val_batches=0,
+            logger=False,
+            enable_checkpointing=False,
+            enable_progress_bar=False,
+            enable_model_summary=False,
+            deterministic=True,
         )
         start = time.perf_counter()
         trainer.fit(net, train_dataloaders=data.train_dataloader())

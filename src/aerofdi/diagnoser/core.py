@@ -40,7 +40,9 @@ WINDOW_COLUMNS = ["sensor", "start", "end", "start_time", "end_time", "class", *
 INTERVAL_COLUMNS = ["sensor", "kind", "start", "end", "start_time", "end_time", "confidence", "detected_at"]
 NORMAL_INDEX = CLASS_INDEX[NORMAL]
 READ = ["recording", "time", *INPUTS, *SENSORS]  # what the diagnosis reads of a recording
-SAMPLE_CLASSES = np.asarray([*CLASSES, "undecided"], dtype=object)  # index UNDECIDED (-1): no window covers it
+SAMPLE_CLASSES = np.asarray(
+    [*CLASSES, "undecided"], dtype=object
+)  # index UNDECIDED (-1): no window covers it
 
 
 class DiagnoserSettings(Strict):
@@ -64,8 +66,14 @@ class Diagnosis:
 
 def sample_columns(sensor: str) -> list[str]:
     """The per-sample columns of one sensor in `Diagnosis.samples`."""
-    return [sensor, prediction_column(sensor), residual_column(sensor),
-            f"class_{sensor}", f"confidence_{sensor}", f"reconstructed_{sensor}"]
+    return [
+        sensor,
+        prediction_column(sensor),
+        residual_column(sensor),
+        f"class_{sensor}",
+        f"confidence_{sensor}",
+        f"reconstructed_{sensor}",
+    ]
 
 
 @dataclass(frozen=True)
@@ -87,16 +95,24 @@ class Diagnoser:
     def check_structure(self, frame: pd.DataFrame, name: str) -> pd.DataFrame:
         """Columns, types and time base (of a whole recording or a streamed part); the channels it reads."""
         labels = [fault_column(s) for s in SENSORS if fault_column(s) in frame.columns]
-        checked = validate_recording(frame.drop(columns=labels), name, self.settings.contract,
-                                     check_plausibility=False)
+        checked = validate_recording(
+            frame.drop(columns=labels), name, self.settings.contract, check_plausibility=False
+        )
         return checked.assign(recording=name)[READ]
 
     def check_length(self, rows: int, name: str) -> None:
         """A recording shorter than one window cannot be diagnosed."""
         if rows < self.settings.window:
             seconds = self.settings.window / self.settings.contract.sample_rate_hz
-            raise ContractError([Problem(name, f"{rows} data rows: diagnosis needs at least "
-                                               f"{self.settings.window} ({seconds:g} s, one window)")])
+            raise ContractError(
+                [
+                    Problem(
+                        name,
+                        f"{rows} data rows: diagnosis needs at least "
+                        f"{self.settings.window} ({seconds:g} s, one window)",
+                    )
+                ]
+            )
 
     def normalised(self, checked: pd.DataFrame, physics: pd.DataFrame) -> pd.DataFrame:
         """Readings, inputs and physics predictions in the predictor's normalised units."""
@@ -114,30 +130,44 @@ class Diagnoser:
         parts = []
         for sensor in SENSORS:
             table = stream_starts(residuals, sensor, w, self.settings.stride, cover_end)
-            classes, probabilities = predict_series(self.cnns[sensor], residuals[residual_column(sensor)].to_numpy(),
-                                                    table["row"].to_numpy(np.int64))
+            classes, probabilities = predict_series(
+                self.cnns[sensor],
+                residuals[residual_column(sensor)].to_numpy(),
+                table["row"].to_numpy(np.int64),
+            )
             first = table["start"].to_numpy(int)
-            part = pd.DataFrame({"sensor": sensor, "start": first + offset, "end": first + offset + w,
-                                 "start_time": time[first], "end_time": time[first + w - 1],
-                                 "class": np.asarray(CLASSES, dtype=object)[classes]})
+            part = pd.DataFrame(
+                {
+                    "sensor": sensor,
+                    "start": first + offset,
+                    "end": first + offset + w,
+                    "start_time": time[first],
+                    "end_time": time[first + w - 1],
+                    "class": np.asarray(CLASSES, dtype=object)[classes],
+                }
+            )
             parts.append(pd.concat([part, pd.DataFrame(probabilities, columns=PROBABILITIES)], axis=1))
         return pd.concat(parts, ignore_index=True)[WINDOW_COLUMNS]
 
-    def diagnose(self, frame: pd.DataFrame, name: str = "recording", timings: dict | None = None) -> Diagnosis:
+    def diagnose(
+        self, frame: pd.DataFrame, name: str = "recording", timings: dict | None = None
+    ) -> Diagnosis:
         """The whole recording at once; `timings`, when given, receives the seconds of each step (the benchmark)."""
         clock = _Clock(timings)
         checked = clock("check", self.check, frame, name)
         physics = clock("physics", predict_physics, self.linear_model, checked)
         normalised = clock("normalise", self.normalised, checked, physics)
         p = self.settings.predict
-        predicted = clock("predictor", predict_recordings, self.predictor, normalised, p.chunk, p.warmup,
-                          p.batch_chunks)
+        predicted = clock(
+            "predictor", predict_recordings, self.predictor, normalised, p.chunk, p.warmup, p.batch_chunks
+        )
         residuals = clock("residuals", self.residuals, normalised, predicted)
         windows = clock("cnns", self.classify, residuals, cover_end=True)
         return clock("assemble", self.assemble, checked, predicted, residuals, windows)
 
-    def assemble(self, checked: pd.DataFrame, predicted: pd.DataFrame, residuals: pd.DataFrame,
-                 windows: pd.DataFrame) -> Diagnosis:
+    def assemble(
+        self, checked: pd.DataFrame, predicted: pd.DataFrame, residuals: pd.DataFrame, windows: pd.DataFrame
+    ) -> Diagnosis:
         """Windows to samples: each sample's class and confidence, the reconstruction and the intervals."""
         name, n = str(checked["recording"].iat[0]), len(checked)
         time = checked["time"].to_numpy(float)
@@ -147,18 +177,34 @@ class Diagnoser:
             mine = windows[windows["sensor"] == sensor].sort_values("start", kind="stable")
             ordered.append(mine)
             mine = mine.assign(recording=name)
-            decisions = sample_decisions(mine, mine["class"].map(CLASS_INDEX).to_numpy(), self.settings.window,
-                                         {name: n}, mine[PROBABILITIES].to_numpy())
+            decisions = sample_decisions(
+                mine,
+                mine["class"].map(CLASS_INDEX).to_numpy(),
+                self.settings.window,
+                {name: n},
+                mine[PROBABILITIES].to_numpy(),
+            )
             cls, share = decisions[name]
             reading = checked[sensor].to_numpy(float)
             prediction = physical[prediction_column(sensor)].to_numpy(float)
             faulty = (cls != NORMAL_INDEX) & (cls != UNDECIDED)
-            values = [reading, prediction, residuals[residual_column(sensor)].to_numpy(float),
-                      SAMPLE_CLASSES[cls], share, reconstruct(reading, prediction, faulty)]
+            values = [
+                reading,
+                prediction,
+                residuals[residual_column(sensor)].to_numpy(float),
+                SAMPLE_CLASSES[cls],
+                share,
+                reconstruct(reading, prediction, faulty),
+            ]
             samples |= dict(zip(sample_columns(sensor), values))
-            intervals.append(_timed_intervals(fault_intervals(decisions), mine, time, sensor, self.settings.window))
-        return Diagnosis(windows=pd.concat(ordered, ignore_index=True), samples=pd.DataFrame(samples),
-                         intervals=pd.concat(intervals, ignore_index=True)[INTERVAL_COLUMNS])
+            intervals.append(
+                _timed_intervals(fault_intervals(decisions), mine, time, sensor, self.settings.window)
+            )
+        return Diagnosis(
+            windows=pd.concat(ordered, ignore_index=True),
+            samples=pd.DataFrame(samples),
+            intervals=pd.concat(intervals, ignore_index=True)[INTERVAL_COLUMNS],
+        )
 
 
 class _Clock:
@@ -176,8 +222,9 @@ class _Clock:
         return result
 
 
-def _timed_intervals(found: pd.DataFrame, windows: pd.DataFrame, time: np.ndarray, sensor: str,
-                     window: int) -> pd.DataFrame:
+def _timed_intervals(
+    found: pd.DataFrame, windows: pd.DataFrame, time: np.ndarray, sensor: str, window: int
+) -> pd.DataFrame:
     """Intervals with their times and first detection: the end of the first window of that kind over them.
 
     That is when a streaming run has the decision. A sample's class is the soft vote, so an interval
@@ -188,9 +235,15 @@ def _timed_intervals(found: pd.DataFrame, windows: pd.DataFrame, time: np.ndarra
     kinds, detected = windows["class"].to_numpy(), np.full(len(found), np.nan)
     for kind in found["kind"].unique():
         of_kind, rows = np.flatnonzero(kinds == kind), np.flatnonzero(found["kind"].to_numpy() == kind)
-        first = np.searchsorted(starts[of_kind], found["start"].to_numpy(np.int64)[rows] - window, side="right")
+        first = np.searchsorted(
+            starts[of_kind], found["start"].to_numpy(np.int64)[rows] - window, side="right"
+        )
         past = np.searchsorted(starts[of_kind], found["end"].to_numpy(np.int64)[rows], side="left")
         over = first < past  # windows with start in (interval start - window, interval end) overlap it
         detected[rows[over]] = ends[of_kind[first[over]]]
-    return found.assign(sensor=sensor, start_time=time[found["start"].to_numpy(int)],
-                        end_time=time[found["end"].to_numpy(int) - 1], detected_at=detected)
+    return found.assign(
+        sensor=sensor,
+        start_time=time[found["start"].to_numpy(int)],
+        end_time=time[found["end"].to_numpy(int) - 1],
+        detected_at=detected,
+    )

@@ -40,8 +40,12 @@ class DiagnoserFileError(ValueError):
 
 def settings_from_params(params: Params) -> DiagnoserSettings:
     """The settings of the pipeline's own models/ folder, read from its params."""
-    return DiagnoserSettings(window=params.residuals.window, stride=params.diagnoser.stride,
-                             predict=params.predictor.predict, contract=params.contract)
+    return DiagnoserSettings(
+        window=params.residuals.window,
+        stride=params.diagnoser.stride,
+        predict=params.predictor.predict,
+        contract=params.contract,
+    )
 
 
 def save_diagnoser(diagnoser: Diagnoser, folder: Path) -> Path:
@@ -53,8 +57,12 @@ def save_diagnoser(diagnoser: Diagnoser, folder: Path) -> Path:
     save_predictor(diagnoser.predictor, folder / PREDICTOR_DIR / WEIGHTS, folder / PREDICTOR_DIR / HPARAMS)
     for sensor in SENSORS:
         save_cnn(diagnoser.cnns[sensor], folder / CNN_DIR / sensor)
-    manifest = {"format": FORMAT, "classes": list(CLASSES), "sensors": list(SENSORS),
-                "settings": diagnoser.settings.model_dump(mode="json")}
+    manifest = {
+        "format": FORMAT,
+        "classes": list(CLASSES),
+        "sensors": list(SENSORS),
+        "settings": diagnoser.settings.model_dump(mode="json"),
+    }
     (folder / SETTINGS_FILE).write_text(json.dumps(manifest, indent=2) + "\n")
     return folder
 
@@ -71,15 +79,20 @@ def load_diagnoser(folder: Path, settings: DiagnoserSettings | None = None) -> D
         raise DiagnoserFileError(f"{manifest}: no such file, and no params to take the settings from")
     scaler = _guarded(folder / SCALER_FILE, Scaler.from_json, folder / SCALER_FILE)
     linear_model = _guarded(folder / LINEAR_MODEL_FILE, load_linear_model, folder / LINEAR_MODEL_FILE)
-    predictor = _guarded(folder / PREDICTOR_DIR, load_predictor, folder / PREDICTOR_DIR / WEIGHTS,
-                         folder / PREDICTOR_DIR / HPARAMS)
+    predictor = _guarded(
+        folder / PREDICTOR_DIR,
+        load_predictor,
+        folder / PREDICTOR_DIR / WEIGHTS,
+        folder / PREDICTOR_DIR / HPARAMS,
+    )
     cnns = {s: _guarded(folder / CNN_DIR / s, load_cnn, folder / CNN_DIR / s) for s in SENSORS}
     for sensor, net in cnns.items():
         arch = net.arch
         if arch["window"] != settings.window or arch["n_classes"] != len(CLASSES):
             raise DiagnoserFileError(
                 f"{folder / CNN_DIR / sensor / HPARAMS_FILE}: a CNN for windows of {arch['window']} samples and "
-                f"{arch['n_classes']} classes; the diagnoser needs {settings.window} and {len(CLASSES)}")
+                f"{arch['n_classes']} classes; the diagnoser needs {settings.window} and {len(CLASSES)}"
+            )
     return Diagnoser(scaler, linear_model, predictor, cnns, settings)
 
 
@@ -89,8 +102,10 @@ def _read_settings(path: Path) -> DiagnoserSettings:
         found = raw.get("format") if isinstance(raw, dict) else None
         raise ValueError(f"format is {found!r}, expected {FORMAT!r} (saved by an incompatible aerofdi)")
     if raw.get("classes") != list(CLASSES) or raw.get("sensors") != list(SENSORS):
-        raise ValueError(f"classes {raw.get('classes')} and sensors {raw.get('sensors')} differ from this "
-                         f"aerofdi's {list(CLASSES)} and {list(SENSORS)}")
+        raise ValueError(
+            f"classes {raw.get('classes')} and sensors {raw.get('sensors')} differ from this "
+            f"aerofdi's {list(CLASSES)} and {list(SENSORS)}"
+        )
     return DiagnoserSettings.model_validate(raw.get("settings"))
 
 

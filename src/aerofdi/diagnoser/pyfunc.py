@@ -38,8 +38,18 @@ MODEL_CODE = Path(__file__).with_name("model_code.py")
 OUTPUTS = ("windows", "samples", "intervals")
 CHALLENGER, CHAMPION = "challenger", "champion"
 # Distributions the diagnoser imports at run time (aerofdi itself travels as code).
-RUNTIME = ("torch", "lightning", "mlflow", "numpy", "pandas", "scipy", "pyarrow", "pydantic", "PyYAML",
-           "control")
+RUNTIME = (
+    "torch",
+    "lightning",
+    "mlflow",
+    "numpy",
+    "pandas",
+    "scipy",
+    "pyarrow",
+    "pydantic",
+    "PyYAML",
+    "control",
+)
 
 
 class DiagnoserModel(mlflow.pyfunc.PythonModel):
@@ -59,8 +69,14 @@ def signature() -> ModelSignature:
     """The rig-data contract as the input schema; the `windows` table as the output schema."""
     optional = [ColSpec("double", "PLA", required=False)]
     optional += [ColSpec("string", fault_column(s), required=False) for s in SENSORS]
-    outputs = [ColSpec("string", "sensor"), ColSpec("long", "start"), ColSpec("long", "end"),
-               ColSpec("double", "start_time"), ColSpec("double", "end_time"), ColSpec("string", "class")]
+    outputs = [
+        ColSpec("string", "sensor"),
+        ColSpec("long", "start"),
+        ColSpec("long", "end"),
+        ColSpec("double", "start_time"),
+        ColSpec("double", "end_time"),
+        ColSpec("string", "class"),
+    ]
     return ModelSignature(
         inputs=Schema([ColSpec("double", name) for name in REQUIRED] + optional),
         outputs=Schema(outputs + [ColSpec("float", p) for p in PROBABILITIES]),
@@ -92,9 +108,13 @@ def log_diagnoser(diagnoser: Diagnoser, registered_model: str) -> dict:
     with tempfile.TemporaryDirectory(prefix="aerofdi-diagnoser-") as work:
         folder = save_diagnoser(diagnoser, Path(work) / ARTIFACT)
         info = mlflow.pyfunc.log_model(
-            name="diagnoser", python_model=str(MODEL_CODE), artifacts={ARTIFACT: str(folder)},
-            code_paths=[str(Path(aerofdi.__file__).parent)], pip_requirements=pip_requirements(),
-            signature=signature(), input_example=input_example(diagnoser),
+            name="diagnoser",
+            python_model=str(MODEL_CODE),
+            artifacts={ARTIFACT: str(folder)},
+            code_paths=[str(Path(aerofdi.__file__).parent)],
+            pip_requirements=pip_requirements(),
+            signature=signature(),
+            input_example=input_example(diagnoser),
             registered_model_name=registered_model,
         )
     version_ = str(info.registered_model_version)
@@ -102,8 +122,14 @@ def log_diagnoser(diagnoser: Diagnoser, registered_model: str) -> dict:
     aliases = [CHALLENGER] + ([CHAMPION] if version_ == "1" else [])
     for alias in aliases:
         client.set_registered_model_alias(registered_model, alias, version_)
-    return {"name": registered_model, "version": version_, "aliases": aliases, "run_id": info.run_id,
-            "model_uri": f"models:/{registered_model}/{version_}", "logged_model_uri": info.model_uri}
+    return {
+        "name": registered_model,
+        "version": version_,
+        "aliases": aliases,
+        "run_id": info.run_id,
+        "model_uri": f"models:/{registered_model}/{version_}",
+        "logged_model_uri": info.model_uri,
+    }
 
 
 def open_diagnoser(model: str, settings: DiagnoserSettings | None = None) -> Diagnoser:

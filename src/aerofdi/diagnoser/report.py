@@ -21,15 +21,20 @@ COLOURS = dict(zip(FAULT_TYPES, plt.get_cmap("tab10").colors[1:]))
 
 def format_intervals(diagnosis: Diagnosis, name: str) -> str:
     """Per sensor, each fault interval: type, start, end, confidence, time of first detection."""
-    lines = [name, f"  {'sensor':6} {'fault':13} {'start s':>9} {'end s':>9} {'confidence':>10} {'detected s':>10}"]
+    lines = [
+        name,
+        f"  {'sensor':6} {'fault':13} {'start s':>9} {'end s':>9} {'confidence':>10} {'detected s':>10}",
+    ]
     for sensor in SENSORS:
         mine = diagnosis.intervals[diagnosis.intervals["sensor"] == sensor]
         if mine.empty:
             lines.append(f"  {sensor:6} {'no fault':13}")
         for row in mine.itertuples(index=False):
             detected = "-" if np.isnan(row.detected_at) else f"{row.detected_at:.2f}"
-            lines.append(f"  {sensor:6} {row.kind:13} {row.start_time:9.2f} {row.end_time:9.2f} "
-                         f"{row.confidence:10.2f} {detected:>10}")
+            lines.append(
+                f"  {sensor:6} {row.kind:13} {row.start_time:9.2f} {row.end_time:9.2f} "
+                f"{row.confidence:10.2f} {detected:>10}"
+            )
     return "\n".join(lines)
 
 
@@ -51,8 +56,14 @@ def plot_diagnosis(diagnosis: Diagnosis, path: Path, title: str = "") -> Path:
     kinds = [k for k in FAULT_TYPES if k in shown]
     patches = [plt.Rectangle((0, 0), 1, 1, color=COLOURS[k], alpha=0.3) for k in kinds]
     fig.suptitle(title)
-    fig.legend([*axes[0][0].get_lines(), *patches], ["reading", "PGNN prediction", *kinds],
-               loc="upper center", bbox_to_anchor=(0.5, 0.975), ncol=2 + len(kinds), frameon=False)
+    fig.legend(
+        [*axes[0][0].get_lines(), *patches],
+        ["reading", "PGNN prediction", *kinds],
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.975),
+        ncol=2 + len(kinds),
+        frameon=False,
+    )
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
     fig.tight_layout(rect=(0, 0, 1, 0.95))

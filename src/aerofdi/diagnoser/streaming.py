@@ -59,7 +59,7 @@ class StreamingDiagnoser:
         normalised = self.diagnoser.normalised(self._checked.iloc[first:], physics)
         predicted = self._predict(normalised, first, done)
         self._predicted.append(predicted)
-        self._residuals.append(self.diagnoser.residuals(normalised.iloc[done - first:], predicted))
+        self._residuals.append(self.diagnoser.residuals(normalised.iloc[done - first :], predicted))
         if len(self._checked) - settings.window < self._next_start:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
         windows = self.diagnoser.classify(self._residuals_from(self._next_start), offset=self._next_start)
@@ -74,9 +74,12 @@ class StreamingDiagnoser:
         end = n - self.diagnoser.settings.window
         if end % self.diagnoser.settings.stride:  # off the grid: the batch run's last window
             self._windows.append(self.diagnoser.classify(self._residuals_from(end), offset=end))
-        return self.diagnoser.assemble(self._checked, pd.concat(self._predicted, ignore_index=True),
-                                       pd.concat(self._residuals, ignore_index=True),
-                                       pd.concat(self._windows, ignore_index=True))
+        return self.diagnoser.assemble(
+            self._checked,
+            pd.concat(self._predicted, ignore_index=True),
+            pd.concat(self._residuals, ignore_index=True),
+            pd.concat(self._windows, ignore_index=True),
+        )
 
     def _check(self, chunk: pd.DataFrame) -> pd.DataFrame | None:
         """New rows checked together with the last checked row (the time step across chunks); a problem's
@@ -90,10 +93,14 @@ class StreamingDiagnoser:
             checked = self.diagnoser.check_structure(pd.concat([before, raw], ignore_index=True), self.name)
         except ContractError as error:  # the bad rows are dropped: corrected rows may follow
             self._pending, shift = [], len(self._checked) - len(before)
-            raise ContractError([Problem(p.file, p.reason, p.column, None if p.row is None else p.row + shift)
-                                 for p in error.problems]) from None
+            raise ContractError(
+                [
+                    Problem(p.file, p.reason, p.column, None if p.row is None else p.row + shift)
+                    for p in error.problems
+                ]
+            ) from None
         self._pending, self._last_row = [], raw.iloc[-1:]
-        return checked.iloc[len(before):].reset_index(drop=True)
+        return checked.iloc[len(before) :].reset_index(drop=True)
 
     def _predict(self, normalised: pd.DataFrame, first: int, done: int) -> pd.DataFrame:
         """Predictions of rows [done, n) from the normalised rows [first, n), as the batch run makes them."""
@@ -104,10 +111,12 @@ class StreamingDiagnoser:
             rows = window_rows(keep - p.warmup, p.warmup + min(p.chunk, n - keep), 0, n) - first
             # The chunk's rows as one recording without a warm-up of its own: its first `warmup` rows are it.
             y = predict_features(self.diagnoser.predictor, x[rows], np.array([[0, len(rows)]]), len(rows), 0)
-            parts.append(y[p.warmup + max(done - keep, 0):])
+            parts.append(y[p.warmup + max(done - keep, 0) :])
         y = np.concatenate(parts)
-        return pd.DataFrame({"recording": self.name, "time": normalised["time"].to_numpy()[done - first:]}
-                            | {c: y[:, j] for j, c in enumerate(PREDICTIONS)})
+        return pd.DataFrame(
+            {"recording": self.name, "time": normalised["time"].to_numpy()[done - first :]}
+            | {c: y[:, j] for j, c in enumerate(PREDICTIONS)}
+        )
 
     def _residuals_from(self, start: int) -> pd.DataFrame:
         """The residuals of samples [start, n), from the last parts only."""
@@ -117,4 +126,4 @@ class StreamingDiagnoser:
                 break
             parts.append(part)
             first -= len(part)
-        return pd.concat(parts[::-1], ignore_index=True).iloc[start - first:].reset_index(drop=True)
+        return pd.concat(parts[::-1], ignore_index=True).iloc[start - first :].reset_index(drop=True)

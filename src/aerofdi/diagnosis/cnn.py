@@ -29,8 +29,8 @@ from torch import nn
 from torch.utils.data import DataLoader, TensorDataset
 
 from aerofdi.channels import CLASSES
-from aerofdi.diagnosis.metrics import balanced_accuracy, confusion_matrix
 from aerofdi.diagnosis.features import FEATURES, features_of, healthy_scales
+from aerofdi.diagnosis.metrics import balanced_accuracy, confusion_matrix
 from aerofdi.diagnosis.params import ClassifierParams
 
 WEIGHTS_FILE = "cnn.pt"
@@ -52,15 +52,34 @@ class LeNet1d(nn.Module):
     `calibrate_features` on the training windows).
     """
 
-    def __init__(self, window: int = 500, n_classes: int = len(CLASSES), filters=(6, 16),
-                 kernel: int = 5, pool: int = 2, hidden: int = 120, dropout: float = 0.5,
-                 scaling: str = "raw", features: bool = False, outlier_k: float = 3.0):
+    def __init__(
+        self,
+        window: int = 500,
+        n_classes: int = len(CLASSES),
+        filters=(6, 16),
+        kernel: int = 5,
+        pool: int = 2,
+        hidden: int = 120,
+        dropout: float = 0.5,
+        scaling: str = "raw",
+        features: bool = False,
+        outlier_k: float = 3.0,
+    ):
         super().__init__()
         if scaling not in ("raw", "window"):
             raise ValueError(f"unknown scaling {scaling!r}")
-        self.arch = {"window": window, "n_classes": n_classes, "filters": list(filters),
-                        "kernel": kernel, "pool": pool, "hidden": hidden, "dropout": dropout,
-                        "scaling": scaling, "features": features, "outlier_k": outlier_k}
+        self.arch = {
+            "window": window,
+            "n_classes": n_classes,
+            "filters": list(filters),
+            "kernel": kernel,
+            "pool": pool,
+            "hidden": hidden,
+            "dropout": dropout,
+            "scaling": scaling,
+            "features": features,
+            "outlier_k": outlier_k,
+        }
         self.scaling = scaling
         self.with_features = features
         length = window
@@ -79,8 +98,12 @@ class LeNet1d(nn.Module):
             self.register_buffer("feature_scales", torch.ones(2))  # healthy spread and noise
             self.register_buffer("feature_mean", torch.zeros(len(FEATURES)))
             self.register_buffer("feature_std", torch.ones(len(FEATURES)))
-        self.head = nn.Sequential(nn.Linear(channels * length + extra, hidden), nn.ReLU(),
-                                  nn.Dropout(dropout), nn.Linear(hidden, n_classes))
+        self.head = nn.Sequential(
+            nn.Linear(channels * length + extra, hidden),
+            nn.ReLU(),
+            nn.Dropout(dropout),
+            nn.Linear(hidden, n_classes),
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.head(torch.cat([self.convolved(x), *self.extras(x)], dim=1))
@@ -191,9 +214,14 @@ class _BestAndHistory(L.Callback):
     def on_validation_end(self, trainer, module):
         m = trainer.callback_metrics
         score = float(m["val/balanced_accuracy"])
-        self.checks.append({"step": trainer.global_step,
-                            "train/loss": float(np.mean(self._losses)) if self._losses else None,
-                            "val/loss": float(m["val/loss"]), "val/balanced_accuracy": score})
+        self.checks.append(
+            {
+                "step": trainer.global_step,
+                "train/loss": float(np.mean(self._losses)) if self._losses else None,
+                "val/loss": float(m["val/loss"]),
+                "val/balanced_accuracy": score,
+            }
+        )
         self._losses = []
         if score > self.best_score:
             self.best_score, self.best_step = score, trainer.global_step
@@ -204,13 +232,20 @@ def _loader(X: np.ndarray, y: np.ndarray, batch_size: int, seed: int | None) -> 
     data = TensorDataset(torch.as_tensor(X, dtype=torch.float32), torch.as_tensor(y, dtype=torch.long))
     if seed is None:
         return DataLoader(data, batch_size=batch_size, shuffle=False)
-    return DataLoader(data, batch_size=batch_size, shuffle=True,
-                      generator=torch.Generator().manual_seed(seed))
+    return DataLoader(
+        data, batch_size=batch_size, shuffle=True, generator=torch.Generator().manual_seed(seed)
+    )
 
 
 def train_cnn(
-    X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray, y_val: np.ndarray,
-    params: ClassifierParams, out_dir: str | Path, loggers=None, fast_dev_run: bool = False,
+    X_train: np.ndarray,
+    y_train: np.ndarray,
+    X_val: np.ndarray,
+    y_val: np.ndarray,
+    params: ClassifierParams,
+    out_dir: str | Path,
+    loggers=None,
+    fast_dev_run: bool = False,
 ) -> tuple[LeNet1d, dict]:
     """Train one sensor's CNN; saves the best weights and the history to `out_dir`; returns both."""
     out_dir = Path(out_dir)
@@ -219,35 +254,53 @@ def train_cnn(
         torch.set_num_threads(params.trainer.threads)
     L.seed_everything(params.seed, workers=True, verbose=False)
     weights = class_weights(y_train, len(CLASSES), params.class_weights)
-    net_hparams = {"window": int(X_train.shape[-1]), "n_classes": len(CLASSES),
-                   **params.cnn.model_dump(), "outlier_k": params.rf.outlier_k}
+    net_hparams = {
+        "window": int(X_train.shape[-1]),
+        "n_classes": len(CLASSES),
+        **params.cnn.model_dump(),
+        "outlier_k": params.rf.outlier_k,
+    }
     module = CNNClassifier(net_hparams, params.learning_rate, weights.tolist())
     if module.net.with_features:
         module.net.calibrate_features(X_train, y_train)
     tracker = _BestAndHistory()
     callbacks: list[L.Callback] = [tracker]
     if params.patience is not None:
-        callbacks.append(L.pytorch.callbacks.EarlyStopping(
-            "val/balanced_accuracy", mode="max", patience=params.patience))
+        callbacks.append(
+            L.pytorch.callbacks.EarlyStopping("val/balanced_accuracy", mode="max", patience=params.patience)
+        )
     trainer = L.Trainer(
-        max_steps=params.max_steps, val_check_interval=params.val_every,
-        check_val_every_n_epoch=None, accelerator=params.trainer.accelerator,
-        devices=params.trainer.devices, deterministic=params.trainer.deterministic,
-        logger=loggers if loggers else False, callbacks=callbacks, enable_checkpointing=False,
-        enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
-        fast_dev_run=fast_dev_run, default_root_dir=out_dir,
+        max_steps=params.max_steps,
+        val_check_interval=params.val_every,
+        check_val_every_n_epoch=None,
+        accelerator=params.trainer.accelerator,
+        devices=params.trainer.devices,
+        deterministic=params.trainer.deterministic,
+        logger=loggers if loggers else False,
+        callbacks=callbacks,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        fast_dev_run=fast_dev_run,
+        default_root_dir=out_dir,
     )
     started = time.perf_counter()
-    trainer.fit(module, _loader(X_train, y_train, params.batch_size, params.seed),
-                _loader(X_val, y_val, 1024, None))
+    trainer.fit(
+        module, _loader(X_train, y_train, params.batch_size, params.seed), _loader(X_val, y_val, 1024, None)
+    )
     elapsed = time.perf_counter() - started
     net = module.net.cpu().eval()
     if tracker.best_state is not None:
         net.load_state_dict(tracker.best_state)
-    history = {"checks": tracker.checks, "best_step": tracker.best_step,
-               "val/balanced_accuracy_best": tracker.best_score if tracker.checks else None,
-               "steps": trainer.global_step, "train_time_s": elapsed,
-               "class_weights": dict(zip(CLASSES, weights.tolist()))}
+    history = {
+        "checks": tracker.checks,
+        "best_step": tracker.best_step,
+        "val/balanced_accuracy_best": tracker.best_score if tracker.checks else None,
+        "steps": trainer.global_step,
+        "train_time_s": elapsed,
+        "class_weights": dict(zip(CLASSES, weights.tolist())),
+    }
     save_cnn(net, out_dir)
     (out_dir / "history.json").write_text(json.dumps(history, indent=2) + "\n")
     return net, history
@@ -257,15 +310,18 @@ def train_cnn(
 def predict_cnn(net: nn.Module, X: np.ndarray, batch_size: int = 1024) -> tuple[np.ndarray, np.ndarray]:
     """Predicted class index and the softmax probabilities (n, n_classes) of each window."""
     net.eval()
-    probs = [torch.softmax(net(torch.as_tensor(X[i:i + batch_size], dtype=torch.float32)), dim=1)
-             for i in range(0, len(X), batch_size)]
+    probs = [
+        torch.softmax(net(torch.as_tensor(X[i : i + batch_size], dtype=torch.float32)), dim=1)
+        for i in range(0, len(X), batch_size)
+    ]
     p = torch.cat(probs).numpy() if probs else np.empty((0, len(CLASSES)), np.float32)
     return p.argmax(axis=1), p
 
 
 @torch.no_grad()
-def predict_series(net: LeNet1d, series: np.ndarray, starts: np.ndarray,
-                   batch_size: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+def predict_series(
+    net: LeNet1d, series: np.ndarray, starts: np.ndarray, batch_size: int = 4096
+) -> tuple[np.ndarray, np.ndarray]:
     """predict_cnn on the windows of `series` that begin at `starts`, without cutting them out first.
 
     With raw scaling the convolution blocks are shift-equivariant in steps of pool^blocks samples: for
@@ -280,8 +336,9 @@ def predict_series(net: LeNet1d, series: np.ndarray, starts: np.ndarray,
     window = net.arch["window"]
     x = torch.tensor(np.asarray(series), dtype=torch.float32)
     if net.scaling != "raw" or not len(starts):  # a standardised window is not a slice of the series
-        return predict_cnn(net, x[torch.from_numpy(starts[:, None] + np.arange(window))][:, None, :].numpy(),
-                           batch_size)
+        return predict_cnn(
+            net, x[torch.from_numpy(starts[:, None] + np.arange(window))][:, None, :].numpy(), batch_size
+        )
     net.eval()
     step = net.arch["pool"] ** len(net.arch["filters"])
     blocks = net.features[:-1]  # without the final Flatten
@@ -295,13 +352,15 @@ def predict_series(net: LeNet1d, series: np.ndarray, starts: np.ndarray,
         offsets = (starts[mine] - first) // step
         gaps = np.diff(np.unique(offsets))
         spacing = int(np.gcd.reduce(gaps)) if len(gaps) else 1
-        convolved = blocks(x[first:last + window][None, None])  # (1, channels, positions)
+        convolved = blocks(x[first : last + window][None, None])  # (1, channels, positions)
         hidden = torch.nn.functional.conv1d(convolved, kernel, fc.bias, stride=spacing)[0]
         h = hidden[:, torch.from_numpy(offsets // spacing)].T  # (windows, fc outputs)
         if net.with_features:
             for b in range(0, len(mine), batch_size):
-                cut = x[torch.from_numpy(starts[mine[b:b + batch_size]])[:, None] + torch.arange(window)]
-                h[b:b + batch_size] += torch.cat(net.extras(cut[:, None, :]), dim=1) @ fc.weight[:, convolved_inputs:].T
+                cut = x[torch.from_numpy(starts[mine[b : b + batch_size]])[:, None] + torch.arange(window)]
+                h[b : b + batch_size] += (
+                    torch.cat(net.extras(cut[:, None, :]), dim=1) @ fc.weight[:, convolved_inputs:].T
+                )
         p[mine] = torch.softmax(rest(h), dim=1).numpy()
     return p.argmax(axis=1), p
 
@@ -311,8 +370,7 @@ def save_cnn(net: LeNet1d, directory: str | Path) -> None:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     torch.save(net.state_dict(), directory / WEIGHTS_FILE)
-    (directory / HPARAMS_FILE).write_text(
-        json.dumps({"format": FORMAT, "arch": net.arch}, indent=2) + "\n")
+    (directory / HPARAMS_FILE).write_text(json.dumps({"format": FORMAT, "arch": net.arch}, indent=2) + "\n")
 
 
 def load_cnn(directory: str | Path) -> LeNet1d:

@@ -21,8 +21,19 @@ from aerofdi.channels import CLASSES, NORMAL, SAMPLE_RATE_HZ
 from aerofdi.diagnosis.params import RFParams
 
 FEATURES: tuple[str, ...] = (
-    "mean", "std", "min", "max", "peak_to_peak", "kurtosis", "skewness", "slope", "share_beyond",
-    "outliers", "dominant_hz", "dominant_share", "end_minus_start",
+    "mean",
+    "std",
+    "min",
+    "max",
+    "peak_to_peak",
+    "kurtosis",
+    "skewness",
+    "slope",
+    "share_beyond",
+    "outliers",
+    "dominant_hz",
+    "dominant_share",
+    "end_minus_start",
 )
 FLAT = 1e-9  # a window whose std is below this (relative to its level) has no shape: kurtosis, skewness 0
 
@@ -33,7 +44,9 @@ def _flat(X: np.ndarray) -> np.ndarray:
 
 def _median_deviation(x: torch.Tensor) -> torch.Tensor:
     left, mid, right = x[:, :-2], x[:, 1:-1], x[:, 2:]
-    median = torch.maximum(torch.minimum(left, mid), torch.minimum(torch.maximum(left, mid), right))  # of three
+    median = torch.maximum(
+        torch.minimum(left, mid), torch.minimum(torch.maximum(left, mid), right)
+    )  # of three
     return mid - median
 
 
@@ -42,8 +55,9 @@ def median_deviation(X: np.ndarray) -> np.ndarray:
     return _median_deviation(torch.from_numpy(_flat(X))).numpy()
 
 
-def features_of(x: torch.Tensor, spread: float, noise: float, k: float = 3.0,
-                sample_rate: float = SAMPLE_RATE_HZ) -> torch.Tensor:
+def features_of(
+    x: torch.Tensor, spread: float, noise: float, k: float = 3.0, sample_rate: float = SAMPLE_RATE_HZ
+) -> torch.Tensor:
     """(n, len(FEATURES)) features of windows x (n, L), in FEATURES order, in x's dtype.
 
     One implementation for the forest (float64, through `window_features`) and the CNN's head (float32,
@@ -69,17 +83,29 @@ def features_of(x: torch.Tensor, spread: float, noise: float, k: float = 3.0,
     dominant_share = torch.where(has_power, top / torch.where(has_power, total, torch.ones_like(total)), zero)
     quarter = max(1, length // 4)
     low, high = x.min(dim=1).values, x.max(dim=1).values
-    return torch.stack([
-        mean, m2.sqrt(), low, high, high - low, kurtosis, skewness, slope,
-        (x.abs() > k * spread).to(x.dtype).mean(dim=1),
-        (_median_deviation(x).abs() > k * noise).to(x.dtype).sum(dim=1),
-        dominant_hz, dominant_share,
-        x[:, -quarter:].mean(dim=1) - x[:, :quarter].mean(dim=1),
-    ], dim=1)
+    return torch.stack(
+        [
+            mean,
+            m2.sqrt(),
+            low,
+            high,
+            high - low,
+            kurtosis,
+            skewness,
+            slope,
+            (x.abs() > k * spread).to(x.dtype).mean(dim=1),
+            (_median_deviation(x).abs() > k * noise).to(x.dtype).sum(dim=1),
+            dominant_hz,
+            dominant_share,
+            x[:, -quarter:].mean(dim=1) - x[:, :quarter].mean(dim=1),
+        ],
+        dim=1,
+    )
 
 
-def window_features(X: np.ndarray, spread: float, noise: float, k: float = 3.0,
-                    sample_rate: float = SAMPLE_RATE_HZ) -> np.ndarray:
+def window_features(
+    X: np.ndarray, spread: float, noise: float, k: float = 3.0, sample_rate: float = SAMPLE_RATE_HZ
+) -> np.ndarray:
     """(n, len(FEATURES)) float64 features of windows (n, L) or (n, 1, L), in FEATURES order.
 
     Args:
@@ -117,8 +143,12 @@ class WindowFeatures(TransformerMixin, BaseEstimator):
 def fit_rf(X: np.ndarray, y: np.ndarray, params: RFParams, seed: int = 0) -> Pipeline:
     """Features + a random forest with balanced class weights, on one core, seeded."""
     forest = RandomForestClassifier(
-        n_estimators=params.n_estimators, max_depth=params.max_depth,
-        min_samples_leaf=params.min_samples_leaf, class_weight="balanced", n_jobs=1, random_state=seed,
+        n_estimators=params.n_estimators,
+        max_depth=params.max_depth,
+        min_samples_leaf=params.min_samples_leaf,
+        class_weight="balanced",
+        n_jobs=1,
+        random_state=seed,
     )
     return make_pipeline(WindowFeatures(params.outlier_k), forest).fit(np.asarray(X), np.asarray(y))
 

@@ -30,8 +30,10 @@ def has_fault_labels(frame: pd.DataFrame) -> bool:
 def _deck(sensors: list[str], kinds: list[str], rng: np.random.Generator) -> list[tuple[str, str]]:
     """Every (sensor, kind) pair once, in rounds (i, i + r mod K): a round has distinct sensors and kinds."""
     s_perm, k_perm, rounds = (rng.permutation(n) for n in (len(sensors), len(kinds), len(kinds)))
-    order = sorted(itertools.product(range(len(sensors)), range(len(kinds))),
-                   key=lambda ij: (rounds[(ij[1] - ij[0]) % len(kinds)], ij[0]))
+    order = sorted(
+        itertools.product(range(len(sensors)), range(len(kinds))),
+        key=lambda ij: (rounds[(ij[1] - ij[0]) % len(kinds)], ij[0]),
+    )
     return [(sensors[s_perm[i]], kinds[k_perm[j]]) for i, j in order]
 
 
@@ -44,8 +46,14 @@ def _slots(time: np.ndarray, per_recording: int, warmup_s: float) -> list[tuple[
 
 
 def inject_faults(
-    frame: pd.DataFrame, sensors, fault_params: FaultParams, contract: ContractParams,
-    rng: np.random.Generator, per_recording: int = 2, kinds=FAULT_TYPES, warmup_s: float = 0.0,
+    frame: pd.DataFrame,
+    sensors,
+    fault_params: FaultParams,
+    contract: ContractParams,
+    rng: np.random.Generator,
+    per_recording: int = 2,
+    kinds=FAULT_TYPES,
+    warmup_s: float = 0.0,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Inject faults into unlabeled recordings (physical units); returns the faulty frame and the events.
 
@@ -79,8 +87,7 @@ def inject_faults(
             onset = float(rng.uniform(lo, hi - duration))
             sign = int(rng.choice([-1, 1]))
             mine.append(draw_fault(sensor, kind, onset, duration, sign, fault_params, rng))
-        readings[idx], labels[idx] = inject(readings[idx], time, mine, contract,
-                                            fault_params.spike_rate)
+        readings[idx], labels[idx] = inject(readings[idx], time, mine, contract, fault_params.spike_rate)
         rows += [{"recording": recording, **e.to_dict()} for e in mine]
     out[list(SENSORS)] = readings
     out[[fault_column(s) for s in SENSORS]] = labels

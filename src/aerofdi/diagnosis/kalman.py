@@ -73,8 +73,9 @@ class NormalisedModel:
     z0: np.ndarray
 
 
-def normalised_model(model: LinearEngineModel, scaler: Scaler,
-                     dt: float = 1 / SAMPLE_RATE_HZ) -> NormalisedModel:
+def normalised_model(
+    model: LinearEngineModel, scaler: Scaler, dt: float = 1 / SAMPLE_RATE_HZ
+) -> NormalisedModel:
     """The model's middle operating point, discretised and in normalised units with scaled states."""
     points = discretise(model, dt).points
     middle = 0
@@ -141,7 +142,9 @@ def run_bank(bank: KalmanBank, v: np.ndarray, z: np.ndarray) -> np.ndarray:
     e = z - dv @ m.D.T - m.z0
     closed = np.einsum("ij,fjk->fik", m.A, np.eye(n) - bank.gains @ m.C)
     big = scipy.linalg.block_diag(*closed).T
-    drive = (np.einsum("ij,fjs,rts->rtfi", m.A, bank.gains, e) + (dv @ m.B.T)[:, :, None]).reshape(n_rec, t, -1)
+    drive = (np.einsum("ij,fjs,rts->rtfi", m.A, bank.gains, e) + (dv @ m.B.T)[:, :, None]).reshape(
+        n_rec, t, -1
+    )
     x = np.tile(solve_steady(np.eye(n) - m.A, m.B @ dv[:, 0].T).T, N_FILTERS)
     prior = np.empty_like(drive)
     for k in range(t):
@@ -170,7 +173,7 @@ def bank_statistics(bank: KalmanBank, frame: pd.DataFrame) -> np.ndarray:
         by_length.setdefault(len(rows), []).append(rows)
     for group in by_length.values():
         for i in range(0, len(group), _BATCH):
-            rows = np.stack(group[i:i + _BATCH])
+            rows = np.stack(group[i : i + _BATCH])
             out[rows] = run_bank(bank, v[rows], z[rows])
     return out
 
@@ -187,9 +190,12 @@ def pre_fault_mask(frame: pd.DataFrame) -> np.ndarray:
 def measurement_noise(frame: pd.DataFrame, model: LinearEngineModel, scaler: Scaler) -> np.ndarray:
     """R per sensor (normalised units): half the variance of the differenced pre-fault physics residual."""
     physical = frame[["recording", "time"]].assign(
-        **{c: frame[c].to_numpy(float) * scaler.std[c] + scaler.mean[c] for c in INPUTS})
+        **{c: frame[c].to_numpy(float) * scaler.std[c] + scaler.mean[c] for c in INPUTS}
+    )
     predicted = scaler.transform(predict_recordings(model, physical))
-    residual = frame[list(SENSORS)].to_numpy(float) - predicted[[physics_column(s) for s in SENSORS]].to_numpy()
+    residual = (
+        frame[list(SENSORS)].to_numpy(float) - predicted[[physics_column(s) for s in SENSORS]].to_numpy()
+    )
     keep = pre_fault_mask(frame)
     same = frame["recording"].to_numpy()
     pairs = keep[1:] & keep[:-1] & (same[1:] == same[:-1])
@@ -224,7 +230,9 @@ def pre_fault_windows(frame: pd.DataFrame, window: int, stride: int) -> pd.DataF
     return pd.concat(parts, ignore_index=True)
 
 
-def calibrate(stats: np.ndarray, frame: pd.DataFrame, window: int, stride: int, quantile: float) -> np.ndarray:
+def calibrate(
+    stats: np.ndarray, frame: pd.DataFrame, window: int, stride: int, quantile: float
+) -> np.ndarray:
     """Threshold of each statistic: its `quantile` over the pre-fault windows of a training frame."""
     table = pre_fault_windows(frame, window, stride)
     if table.empty:
@@ -243,16 +251,25 @@ class FittedBank:
     thresholds: np.ndarray  # (13,) per statistic column
 
 
-def fit_bank(train: pd.DataFrame, model: LinearEngineModel, scaler: Scaler, window: int, stride: int,
-             params: KalmanParams) -> FittedBank:
+def fit_bank(
+    train: pd.DataFrame,
+    model: LinearEngineModel,
+    scaler: Scaler,
+    window: int,
+    stride: int,
+    params: KalmanParams,
+) -> FittedBank:
     """Noise from the training split's pre-fault samples, the bank, and its thresholds."""
-    bank = build_bank(normalised_model(model, scaler), measurement_noise(train, model, scaler), params.q_scale)
+    bank = build_bank(
+        normalised_model(model, scaler), measurement_noise(train, model, scaler), params.q_scale
+    )
     stats = bank_statistics(bank, train)
     return FittedBank(bank, calibrate(stats, train, window, stride, params.threshold_quantile))
 
 
-def score_windows(fitted: FittedBank, stats: np.ndarray, frame: pd.DataFrame, table: pd.DataFrame,
-                  sensor: str, window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def score_windows(
+    fitted: FittedBank, stats: np.ndarray, frame: pd.DataFrame, table: pd.DataFrame, sensor: str, window: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per window of `sensor`: flagged (score > 1), score and the isolated sensor's name.
 
     score = min(left-out statistic / its threshold, isolation margin), the margin being how much more
@@ -269,29 +286,39 @@ def score_windows(fitted: FittedBank, stats: np.ndarray, frame: pd.DataFrame, ta
     return score > 1, score, np.array(SENSORS)[np.argmin(ratios, axis=1)]
 
 
-def detector_metrics(y_true_classes: np.ndarray, detected: np.ndarray, scores: np.ndarray) -> dict[str, float]:
+def detector_metrics(
+    y_true_classes: np.ndarray, detected: np.ndarray, scores: np.ndarray
+) -> dict[str, float]:
     """Two-class view of fault windows: detection rate, false-alarm rate, ROC AUC and their balanced accuracy."""
     fault = np.asarray(y_true_classes) != CLASSES.index(NORMAL)
     detected = np.asarray(detected, bool)
     rate = float(detected[fault].mean()) if fault.any() else float("nan")
     false_alarm = float(detected[~fault].mean()) if (~fault).any() else float("nan")
     auc = float(roc_auc_score(fault, scores)) if 0 < fault.sum() < len(fault) else float("nan")
-    return {"detection_rate": rate, "false_alarm_rate": false_alarm, "auc": auc,
-            "balanced_accuracy": (rate + 1 - false_alarm) / 2}
+    return {
+        "detection_rate": rate,
+        "false_alarm_rate": false_alarm,
+        "auc": auc,
+        "balanced_accuracy": (rate + 1 - false_alarm) / 2,
+    }
 
 
 def join_inputs(residuals: pd.DataFrame, processed: pd.DataFrame) -> pd.DataFrame:
     """A residual frame (data/residuals) with its split's normalised inputs: what `kf_bank_row` reads."""
     aligned = len(residuals) == len(processed) and np.array_equal(
-        residuals["recording"].to_numpy(str), processed["recording"].to_numpy(str))
+        residuals["recording"].to_numpy(str), processed["recording"].to_numpy(str)
+    )
     if not aligned or not np.allclose(residuals["time"].to_numpy(), processed["time"].to_numpy()):
         raise ValueError("residual and processed frames are not row-aligned")
     return residuals.assign(**{c: processed[c].to_numpy() for c in INPUTS})
 
 
 def kf_bank_row(
-    frames_by_split: Mapping[str, pd.DataFrame], linear_model: LinearEngineModel, scaler: Scaler,
-    residual_params: ResidualParams, kalman_params: KalmanParams,
+    frames_by_split: Mapping[str, pd.DataFrame],
+    linear_model: LinearEngineModel,
+    scaler: Scaler,
+    residual_params: ResidualParams,
+    kalman_params: KalmanParams,
 ) -> dict[str, dict[str, dict[str, float]]]:
     """The bank scored on the classifiers' windows: {split: {sensor: metrics}} for val, test and holdout.
 
@@ -309,8 +336,13 @@ def kf_bank_row(
         windows = {s: sensor_windows(frame, s, rp, spreads[s]) for s in SENSORS}
         start = time.perf_counter()
         stats = bank_statistics(fitted.bank, frame)
-        scored = {s: score_windows(fitted, stats, frame, w.table, s, rp.window)[:2] for s, w in windows.items()}
+        scored = {
+            s: score_windows(fitted, stats, frame, w.table, s, rp.window)[:2] for s, w in windows.items()
+        }
         predict_time = time.perf_counter() - start
-        result[split] = {s: detector_metrics(windows[s].y, *scored[s])
-                         | {"fit_time_s": fit_time, "predict_time_s": predict_time} for s in SENSORS}
+        result[split] = {
+            s: detector_metrics(windows[s].y, *scored[s])
+            | {"fit_time_s": fit_time, "predict_time_s": predict_time}
+            for s in SENSORS
+        }
     return result

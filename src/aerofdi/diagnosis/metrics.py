@@ -36,14 +36,17 @@ def per_class(cm: np.ndarray, classes=CLASSES) -> pd.DataFrame:
     fn = cm.sum(axis=1) - tp
     fp = cm.sum(axis=0) - tp
     tn = cm.sum() - tp - fn - fp
-    return pd.DataFrame({
-        "precision": _ratio(tp, tp + fp),
-        "recall": _ratio(tp, tp + fn),
-        "f1": _ratio(2 * tp, 2 * tp + fp + fn),
-        "accuracy": _ratio(tp + tn, cm.sum() * np.ones_like(tp)),
-        "specificity": _ratio(tn, tn + fp),
-        "support": (tp + fn).astype(int),
-    }, index=list(classes))
+    return pd.DataFrame(
+        {
+            "precision": _ratio(tp, tp + fp),
+            "recall": _ratio(tp, tp + fn),
+            "f1": _ratio(2 * tp, 2 * tp + fp + fn),
+            "accuracy": _ratio(tp + tn, cm.sum() * np.ones_like(tp)),
+            "specificity": _ratio(tn, tn + fp),
+            "support": (tp + fn).astype(int),
+        },
+        index=list(classes),
+    )
 
 
 def total_accuracy(cm: np.ndarray) -> float:
@@ -65,8 +68,10 @@ def macro_averages(cm: np.ndarray) -> dict[str, float]:
     """Unweighted means of precision, recall, F1 and specificity over the classes in the truth."""
     table = per_class(cm, range(len(cm)))
     present = table["support"] > 0
-    return {f"macro_{m}": float(np.nanmean(table.loc[present, m])) if present.any() else float("nan")
-            for m in ("precision", "recall", "f1", "specificity")}
+    return {
+        f"macro_{m}": float(np.nanmean(table.loc[present, m])) if present.any() else float("nan")
+        for m in ("precision", "recall", "f1", "specificity")
+    }
 
 
 def row_normalised(cm: np.ndarray) -> np.ndarray:
@@ -87,8 +92,10 @@ def main_confusions(cm: np.ndarray, top: int = 3, classes=CLASSES) -> list[tuple
 
 def metrics_dict(cm: np.ndarray, prefix: str) -> dict[str, float]:
     """Flat, stable metric names for MLflow/DVC: `{prefix}/total_accuracy`, `{prefix}/recall_bias`, ..."""
-    out = {f"{prefix}/total_accuracy": total_accuracy(cm),
-           f"{prefix}/balanced_accuracy": balanced_accuracy(cm)}
+    out = {
+        f"{prefix}/total_accuracy": total_accuracy(cm),
+        f"{prefix}/balanced_accuracy": balanced_accuracy(cm),
+    }
     out |= {f"{prefix}/{k}": v for k, v in macro_averages(cm).items()}
     table = per_class(cm)
     for name, row in table.iterrows():

@@ -25,7 +25,9 @@ class ResidualParams(Strict):
     stride: int = Field(default=50, ge=1)  # between fault windows
     normal_stride: int = Field(default=250, ge=1)  # between normal windows: healthy data is plentiful
     drift_k: float = Field(default=1.0, ge=0)  # a drift is labelled once its deviation > k x healthy spread
-    drift_probe: int = Field(default=20, ge=1)  # samples at a window's start averaged to measure that deviation
+    drift_probe: int = Field(
+        default=20, ge=1
+    )  # samples at a window's start averaged to measure that deviation
     injection: InjectionParams = InjectionParams()
 
     @model_validator(mode="after")
@@ -64,7 +66,9 @@ class SVMParams(Strict):
     C: float = Field(default=10.0, gt=0)
     gamma: float | Literal["scale", "auto"] = "scale"
     downsample: int = Field(default=1, ge=1)  # block mean over this many samples; 1 keeps the raw window
-    compress: bool = True  # robust scaling + asinh before standardising, so circuit faults do not set the scale
+    compress: bool = (
+        True  # robust scaling + asinh before standardising, so circuit faults do not set the scale
+    )
     max_train: int = Field(default=20000, ge=1)  # SVM fit is O(n^2): a seeded, stratified cap
 
 
@@ -74,7 +78,9 @@ class RFParams(Strict):
     n_estimators: int = Field(default=300, ge=1)
     max_depth: int | None = Field(default=None, ge=1)  # None: grow until the leaves are pure
     min_samples_leaf: int = Field(default=1, ge=1)
-    outlier_k: float = Field(default=3.0, gt=0)  # features' k: share beyond k healthy spreads, outliers k noise sds
+    outlier_k: float = Field(
+        default=3.0, gt=0
+    )  # features' k: share beyond k healthy spreads, outliers k noise sds
 
 
 class KalmanParams(Strict):
@@ -92,7 +98,9 @@ class ClassifierParams(Strict):
     max_steps: int = Field(default=2000, ge=1)  # optimiser steps (the paper's 2000 iterations)
     batch_size: int = Field(default=64, ge=1)
     val_every: int = Field(default=100, ge=1)  # steps between validation checks
-    patience: int | None = Field(default=None, ge=1)  # validation checks without improvement; None: no early stop
+    patience: int | None = Field(
+        default=None, ge=1
+    )  # validation checks without improvement; None: no early stop
     seed: int = 7
     class_weights: Literal["inverse", "none"] = "inverse"  # Eq. 16's w_i
     trainer: TrainerParams = TrainerParams()

@@ -27,8 +27,15 @@ def plot_confusion(cm: np.ndarray, path: str | Path, title: str = "", classes=CL
     for i in range(len(cm)):
         for j in range(len(cm)):
             if cm[i, j]:
-                ax.text(j, i, f"{cm[i, j]}\n{shares[i, j]:.0%}", ha="center", va="center",
-                        fontsize=7, color="white" if shares[i, j] > 0.5 else "black")
+                ax.text(
+                    j,
+                    i,
+                    f"{cm[i, j]}\n{shares[i, j]:.0%}",
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="white" if shares[i, j] > 0.5 else "black",
+                )
     ax.set_xticks(range(len(classes)), classes, rotation=45, ha="right")
     ax.set_yticks(range(len(classes)), classes)
     ax.set_xlabel("predicted")
@@ -58,15 +65,30 @@ def _subsample(X: np.ndarray, y: np.ndarray, limit: int, seed: int):
     return flat, np.asarray(y)
 
 
-def plot_pca(X: np.ndarray, y: np.ndarray, path: str | Path, title: str = "PCA",
-             classes=CLASSES, max_points: int = 5000, seed: int = 0) -> Path:
+def plot_pca(
+    X: np.ndarray,
+    y: np.ndarray,
+    path: str | Path,
+    title: str = "PCA",
+    classes=CLASSES,
+    max_points: int = 5000,
+    seed: int = 0,
+) -> Path:
     """First two principal components of the windows, coloured by class."""
     flat, y = _subsample(X, y, max_points, seed)
     return _scatter(PCA(n_components=2, random_state=seed).fit_transform(flat), y, path, title, classes)
 
 
-def plot_tsne(X: np.ndarray, y: np.ndarray, path: str | Path, title: str = "t-SNE",
-              classes=CLASSES, max_points: int = 2000, seed: int = 0, threads: int = 1) -> Path:
+def plot_tsne(
+    X: np.ndarray,
+    y: np.ndarray,
+    path: str | Path,
+    title: str = "t-SNE",
+    classes=CLASSES,
+    max_points: int = 2000,
+    seed: int = 0,
+    threads: int = 1,
+) -> Path:
     """2-D t-SNE of at most `max_points` windows (seeded subsample), coloured by class.
 
     OpenMP threads are capped (`threads`): on a loaded 2-core machine the Barnes-Hut threads spin, and
@@ -75,6 +97,7 @@ def plot_tsne(X: np.ndarray, y: np.ndarray, path: str | Path, title: str = "t-SN
     flat, y = _subsample(X, y, max_points, seed)
     perplexity = min(30.0, max(2.0, (len(flat) - 1) / 3))
     with threadpool_limits(threads, user_api="openmp"):
-        points = TSNE(n_components=2, perplexity=perplexity, init="pca",
-                      random_state=seed).fit_transform(flat)
+        points = TSNE(n_components=2, perplexity=perplexity, init="pca", random_state=seed).fit_transform(
+            flat
+        )
     return _scatter(points, y, path, title, classes)

@@ -22,7 +22,10 @@ UNDECIDED = -1
 
 
 def sample_decisions(
-    table: pd.DataFrame, predicted: np.ndarray, window: int, lengths: Mapping[str, int],
+    table: pd.DataFrame,
+    predicted: np.ndarray,
+    window: int,
+    lengths: Mapping[str, int],
     probabilities: np.ndarray | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per recording: the class index (UNDECIDED where uncovered) and confidence of each sample.
@@ -32,8 +35,7 @@ def sample_decisions(
         lengths: samples per recording.
     """
     n_classes = len(CLASSES)
-    votes = (probabilities if probabilities is not None
-             else np.eye(n_classes)[np.asarray(predicted, int)])
+    votes = probabilities if probabilities is not None else np.eye(n_classes)[np.asarray(predicted, int)]
     out = {}
     for recording, n in lengths.items():
         mine = np.flatnonzero(table["recording"].to_numpy() == recording)
@@ -42,8 +44,12 @@ def sample_decisions(
         # the votes change only where a window starts or ends: sum them per stretch between such edges
         edges = np.unique(np.r_[0, starts, ends, n])
         first, past = np.searchsorted(edges, starts), np.searchsorted(edges, ends)
-        delta = np.column_stack([np.bincount(first, votes[mine, c], len(edges))
-                                 - np.bincount(past, votes[mine, c], len(edges)) for c in range(n_classes)])
+        delta = np.column_stack(
+            [
+                np.bincount(first, votes[mine, c], len(edges)) - np.bincount(past, votes[mine, c], len(edges))
+                for c in range(n_classes)
+            ]
+        )
         total = np.cumsum(delta, axis=0)[:-1]  # stretch i: samples edges[i] .. edges[i + 1] - 1
         covered = total.sum(axis=1) > 1e-12
         cls = np.where(covered, total.argmax(axis=1), UNDECIDED)
@@ -60,8 +66,15 @@ def fault_intervals(decisions: Mapping[str, tuple[np.ndarray, np.ndarray]]) -> p
         edges = np.flatnonzero(np.diff(np.r_[-2, cls, -2]))
         for a, b in itertools.pairwise(edges):
             if cls[a] not in (normal, UNDECIDED):
-                rows.append({"recording": recording, "kind": CLASSES[cls[a]], "start": int(a),
-                             "end": int(b), "confidence": float(share[a:b].mean())})
+                rows.append(
+                    {
+                        "recording": recording,
+                        "kind": CLASSES[cls[a]],
+                        "start": int(a),
+                        "end": int(b),
+                        "confidence": float(share[a:b].mean()),
+                    }
+                )
     return pd.DataFrame(rows, columns=["recording", "kind", "start", "end", "confidence"])
 
 
@@ -75,7 +88,10 @@ def _rmse(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def reconstruction_rmse(
-    measured: np.ndarray, predicted: np.ndarray, truth: np.ndarray, diagnosed: np.ndarray,
+    measured: np.ndarray,
+    predicted: np.ndarray,
+    truth: np.ndarray,
+    diagnosed: np.ndarray,
     faulty: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """Reconstructed signal, and RMSE vs the truth on the faulty samples (default: the diagnosed ones).
@@ -86,5 +102,8 @@ def reconstruction_rmse(
     measured, predicted, truth = (np.asarray(a, float) for a in (measured, predicted, truth))
     signal = reconstruct(measured, predicted, diagnosed)
     on = np.asarray(diagnosed if faulty is None else faulty, bool)
-    return signal, {"rmse_reconstructed": _rmse(signal[on], truth[on]),
-                    "rmse_raw": _rmse(measured[on], truth[on]), "samples": int(on.sum())}
+    return signal, {
+        "rmse_reconstructed": _rmse(signal[on], truth[on]),
+        "rmse_raw": _rmse(measured[on], truth[on]),
+        "samples": int(on.sum()),
+    }

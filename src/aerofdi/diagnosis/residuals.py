@@ -20,8 +20,11 @@ from aerofdi.normalise import Scaler
 
 
 def residual_frames(
-    frames: Mapping[str, pd.DataFrame], predicted: Mapping[str, pd.DataFrame], params: Params,
-    scaler: Scaler, predicted_column: Callable[[str], str],
+    frames: Mapping[str, pd.DataFrame],
+    predicted: Mapping[str, pd.DataFrame],
+    params: Params,
+    scaler: Scaler,
+    predicted_column: Callable[[str], str],
 ) -> tuple[dict[str, pd.DataFrame], list[pd.DataFrame]]:
     """Residual frame of each split (processed frames, row-aligned predictions) and the injected faults.
 
@@ -35,8 +38,13 @@ def residual_frames(
         if inject and len(frame):
             rng = np.random.default_rng([injection.seed, SPLITS.index(split)])
             physical, injected = inject_faults(
-                _rescaled(frame, scaler, to_physical=True), SENSORS, params.faults, params.contract,
-                rng, per_recording=injection.per_recording, warmup_s=injection.warmup_s,
+                _rescaled(frame, scaler, to_physical=True),
+                SENSORS,
+                params.faults,
+                params.contract,
+                rng,
+                per_recording=injection.per_recording,
+                warmup_s=injection.warmup_s,
             )
             frame = _rescaled(physical, scaler, to_physical=False)
             events.append(injected.assign(split=split))

@@ -54,8 +54,7 @@ def fit_svm(X: np.ndarray, y: np.ndarray, params: SVMParams, seed: int = 0) -> P
     steps = [FunctionTransformer(svm_features, kw_args={"downsample": params.downsample})]
     if params.compress:
         steps += [RobustScaler(), FunctionTransformer(np.arcsinh)]
-    steps += [StandardScaler(), SVC(kernel="rbf", C=params.C, gamma=params.gamma,
-                                    class_weight="balanced")]
+    steps += [StandardScaler(), SVC(kernel="rbf", C=params.C, gamma=params.gamma, class_weight="balanced")]
     model = make_pipeline(*steps)
     return model.fit(np.asarray(X)[idx], np.asarray(y)[idx])
 

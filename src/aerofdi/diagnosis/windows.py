@@ -52,12 +52,16 @@ class Windows:
 
 
 def residual_frame(
-    measured: pd.DataFrame, predicted: pd.DataFrame, sensors=SENSORS,
+    measured: pd.DataFrame,
+    predicted: pd.DataFrame,
+    sensors=SENSORS,
     predicted_column: Callable[[str], str] = physics_column,
 ) -> pd.DataFrame:
     """Residual frame (row-aligned inputs, same normalised units): residual_*, labels, readings and truth."""
-    if len(measured) != len(predicted) or not (
-        measured["recording"].to_numpy() == predicted["recording"].to_numpy()).all():
+    if (
+        len(measured) != len(predicted)
+        or not (measured["recording"].to_numpy() == predicted["recording"].to_numpy()).all()
+    ):
         raise ValueError("measured and predicted frames are not row-aligned by recording")
     out = measured[["recording", "time"]].copy()
     for s in sensors:
@@ -114,13 +118,16 @@ def drift_deviation(
     before = np.zeros(len(labels))
     for start in np.unique(onset[drift]):
         if start > 0:
-            before[onset == start] = residual[max(0, start - probe):start].mean()
+            before[onset == start] = residual[max(0, start - probe) : start].mean()
     out[drift] = np.abs(ahead - before)[drift]
     return out
 
 
 def drift_measurable(
-    residual: np.ndarray, labels: np.ndarray, spread: float, params: ResidualParams,
+    residual: np.ndarray,
+    labels: np.ndarray,
+    spread: float,
+    params: ResidualParams,
     deviation: np.ndarray | None = None,
 ) -> np.ndarray:
     """The drift rule per sample: a drift window starting there counts if its deviation > k x spread."""
@@ -129,8 +136,12 @@ def drift_measurable(
 
 
 def label_windows(
-    labels: np.ndarray, window: int, stride: int, normal_stride: int,
-    measurable: np.ndarray | None = None, finite: np.ndarray | None = None,
+    labels: np.ndarray,
+    window: int,
+    stride: int,
+    normal_stride: int,
+    measurable: np.ndarray | None = None,
+    finite: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
     """Window starts and labels of one recording's label sequence, by the module's rule.
 
@@ -181,11 +192,12 @@ def healthy_spread(frame: pd.DataFrame, sensor: str, params: ResidualParams) -> 
     parts = []
     for rows in _recordings(frame):
         r = residual[rows]
-        starts, names, _ = label_windows(labels[rows], params.window, params.normal_stride,
-                                         params.normal_stride, finite=np.isfinite(r))
+        starts, names, _ = label_windows(
+            labels[rows], params.window, params.normal_stride, params.normal_stride, finite=np.isfinite(r)
+        )
         covered = np.zeros(len(rows), bool)
         for s in starts[names == NORMAL]:
-            covered[s:s + params.window] = True
+            covered[s : s + params.window] = True
         parts.append(r[covered])
     samples = np.concatenate(parts) if parts else np.empty(0)
     if samples.size < 2:
@@ -213,27 +225,43 @@ def sensor_windows(
     X, rows_out, excluded = [], [], {"straddling": 0, "drift_unmeasurable": 0, "nonfinite": 0}
     for rows in _recordings(frame):
         r, lab = residual[rows], labels[rows]
-        measurable = None if spread is None else drift_measurable(
-            r, lab, spread, params, None if deviation is None else deviation[rows])
-        starts, names, dropped = label_windows(lab, params.window, params.stride,
-                                               params.normal_stride, measurable, np.isfinite(r))
+        measurable = (
+            None
+            if spread is None
+            else drift_measurable(r, lab, spread, params, None if deviation is None else deviation[rows])
+        )
+        starts, names, dropped = label_windows(
+            lab, params.window, params.stride, params.normal_stride, measurable, np.isfinite(r)
+        )
         for key, count in dropped.items():
             excluded[key] += count
         if len(starts):
             X.append(sliding_window_view(r, params.window)[starts])
-            rows_out.append(pd.DataFrame({
-                "recording": recordings[rows[0]], "start": starts, "time": times[rows][starts],
-                "label": names,
-            }))
+            rows_out.append(
+                pd.DataFrame(
+                    {
+                        "recording": recordings[rows[0]],
+                        "start": starts,
+                        "time": times[rows][starts],
+                        "label": names,
+                    }
+                )
+            )
     if not X:
-        return Windows(np.empty((0, 1, params.window), np.float32), np.empty(0, np.int64),
-                       pd.DataFrame(columns=["recording", "start", "time", "label"]), excluded)
+        return Windows(
+            np.empty((0, 1, params.window), np.float32),
+            np.empty(0, np.int64),
+            pd.DataFrame(columns=["recording", "start", "time", "label"]),
+            excluded,
+        )
     table = pd.concat(rows_out, ignore_index=True)
     y = table["label"].map(CLASS_INDEX).to_numpy(np.int64)
     return Windows(np.concatenate(X)[:, None, :].astype(np.float32), y, table, excluded)
 
 
-def stream_starts(frame: pd.DataFrame, sensor: str, window: int, stride: int, cover_end: bool = False) -> pd.DataFrame:
+def stream_starts(
+    frame: pd.DataFrame, sensor: str, window: int, stride: int, cover_end: bool = False
+) -> pd.DataFrame:
     """Every window on the stride grid, unlabelled and unfiltered (non-finite windows aside): for streaming.
 
     One row per window: recording, start (in its recording), time, row (of its first sample in `frame`).
@@ -251,8 +279,16 @@ def stream_starts(frame: pd.DataFrame, sensor: str, window: int, stride: int, co
             starts = np.r_[starts, len(r) - window]
         bad = np.r_[0, np.cumsum(~np.isfinite(r))]
         starts = starts[bad[starts + window] == bad[starts]]
-        tables.append(pd.DataFrame({"recording": frame["recording"].iat[rows[0]], "start": starts,
-                                    "time": times[rows][starts], "row": rows[starts]}))
+        tables.append(
+            pd.DataFrame(
+                {
+                    "recording": frame["recording"].iat[rows[0]],
+                    "start": starts,
+                    "time": times[rows][starts],
+                    "row": rows[starts],
+                }
+            )
+        )
     if not tables:
         return pd.DataFrame(columns=["recording", "start", "time", "row"])
     return pd.concat(tables, ignore_index=True)
@@ -268,6 +304,13 @@ def class_balance(windows: Mapping[tuple[str, str], Windows]) -> pd.DataFrame:
     """Class balance per (sensor, split): window counts per class plus the excluded counts."""
     rows = []
     for (sensor, split), w in windows.items():
-        rows.append({"sensor": sensor, "split": split, **class_counts(w.y), "total": len(w.y),
-                     **{f"excluded_{k}": v for k, v in w.excluded.items()}})
+        rows.append(
+            {
+                "sensor": sensor,
+                "split": split,
+                **class_counts(w.y),
+                "total": len(w.y),
+                **{f"excluded_{k}": v for k, v in w.excluded.items()},
+            }
+        )
     return pd.DataFrame(rows)

@@ -1,5 +1,4 @@
-"""Fast simulation of a linear engine model over measured inputs (ZOH): modal IIR filters in C.
-"""
+"""Fast simulation of a linear engine model over measured inputs (ZOH): modal IIR filters in C."""
 
 from __future__ import annotations
 
@@ -141,16 +140,16 @@ def _blender(model: LinearEngineModel):
     sv = schedule_values(model)
     n, m, p = model.n_states, len(INPUTS), len(SENSORS)
     # One packed row per point, so a blend is one multiply-add.
-    packed = np.stack([
-        np.concatenate([q.x0, q.y0, q.u0, np.block([[q.A, q.B], [q.C, q.D]]).ravel()]) for q in model.points
-    ])
+    packed = np.stack(
+        [np.concatenate([q.x0, q.y0, q.u0, np.block([[q.A, q.B], [q.C, q.D]]).ravel()]) for q in model.points]
+    )
     step = np.diff(packed, axis=0)
 
     def blend(s: np.ndarray):
         i, a = _segment(sv, s)
         q = packed[i] + a[..., None] * step[i]
-        mat = q[..., n + p + m:].reshape(*np.shape(s), n + p, n + m)
-        return q[..., :n], q[..., n:n + p], q[..., n + p:n + p + m], mat
+        mat = q[..., n + p + m :].reshape(*np.shape(s), n + p, n + m)
+        return q[..., :n], q[..., n : n + p], q[..., n + p : n + p + m], mat
 
     return blend
 
@@ -227,7 +226,7 @@ def _simulate_input_scheduled(model: LinearEngineModel, u: np.ndarray, x: np.nda
     y = np.empty(u.shape[:2] + (len(SENSORS),))
     chunk = max(1024, 4 * _CHUNK // u.shape[0])
     for start in range(0, u.shape[1], chunk):
-        uc = u[:, start:start + chunk]
+        uc = u[:, start : start + chunk]
         sched = uc[..., col]
         i, frac = _segment(sv, sched)
         w = np.zeros(sched.shape + (len(points),))
@@ -240,8 +239,9 @@ def _simulate_input_scheduled(model: LinearEngineModel, u: np.ndarray, x: np.nda
         c = x0 + sum(w[..., p, None] * (du @ B[p].T - x0 @ A[p].T) for p in range(len(points)))
         xs, x = _affine_scan(a, c[..., None], x)
         dx = xs[..., 0] - x0
-        y[:, start:start + chunk] = w @ Y0 + sum(
-            w[..., p, None] * (dx @ C[p].T + du @ D[p].T) for p in range(len(points)))
+        y[:, start : start + chunk] = w @ Y0 + sum(
+            w[..., p, None] * (dx @ C[p].T + du @ D[p].T) for p in range(len(points))
+        )
     return y
 
 
@@ -260,7 +260,7 @@ def _scheduled_equilibrium(model: LinearEngineModel, u_first: np.ndarray, blend,
     sv = schedule_values(model)
     result = []
     for u_r in u_first:
-        gap = lambda s: at(np.array([s]), u_r[None])[0, col] - s  # noqa: E731
+        gap = lambda s: at(np.array([s]), u_r[None])[0, col] - s  # noqa: E731, B023
         if gap(sv[0]) <= 0:
             s = sv[0]
         elif gap(sv[-1]) >= 0:

@@ -48,7 +48,9 @@ def load_split(data_dir: Path, physics_dir: Path, split: str, scaler: Scaler) ->
         physics["recording"].to_numpy(dtype=str), data["recording"].to_numpy(dtype=str)
     )
     if not aligned or not np.allclose(physics["time"].to_numpy(), data["time"].to_numpy()):
-        raise ValueError(f"{physics_dir}/{split}: physics predictions are not row-aligned with {data_dir}/{split}")
+        raise ValueError(
+            f"{physics_dir}/{split}: physics predictions are not row-aligned with {data_dir}/{split}"
+        )
     physics = scaler.transform(physics)
     for s in SENSORS:
         data[physics_column(s)] = physics[physics_column(s)].to_numpy()
@@ -66,7 +68,7 @@ def training_subset(frame: pd.DataFrame, samples: int, segments: int) -> pd.Data
     bounds, ids = recording_bounds(frame["recording"].to_numpy())
     healthy = healthy_mask(frame)
     stretches = []
-    for (start, end), rec in sorted(zip(bounds, ids), key=lambda item: item[1]):
+    for (start, end), _rec in sorted(zip(bounds, ids), key=lambda item: item[1]):
         run_start, run_length = _longest_run(healthy[start:end])
         if run_length >= length:
             first = int(start) + run_start + (run_length - length) // 2
@@ -218,7 +220,7 @@ class PredictorDataModule(L.LightningDataModule):
     @classmethod
     def from_dirs(
         cls, data_dir: Path, physics_dir: Path, scaler: Scaler, window: WindowParams
-    ) -> "PredictorDataModule":
+    ) -> PredictorDataModule:
         return cls(*(load_split(data_dir, physics_dir, s, scaler) for s in ("train", "val")), window)
 
     def setup(self, stage: str | None = None) -> None:

@@ -51,10 +51,14 @@ class GainTable:
     schedule: tuple[float, ...] = ()  # its normalised value at each point
 
     def to_dict(self) -> dict:
-        return {"gains": self.gains.tolist(), "schedule_input": self.schedule_input, "schedule": list(self.schedule)}
+        return {
+            "gains": self.gains.tolist(),
+            "schedule_input": self.schedule_input,
+            "schedule": list(self.schedule),
+        }
 
     @classmethod
-    def from_dict(cls, raw: dict) -> "GainTable":
+    def from_dict(cls, raw: dict) -> GainTable:
         return cls(np.asarray(raw["gains"], dtype=float), raw["schedule_input"], tuple(raw["schedule"]))
 
 
@@ -63,7 +67,9 @@ def gain_table(model: LinearEngineModel, scaler: Scaler, dt: float = 1.0 / SAMPL
     discrete = discretise(model, dt) if model.dt == 0 else model
     std_in = np.array([scaler.std[c] for c in INPUTS])
     std_out = np.array([scaler.std[s] for s in SENSORS])
-    gains = np.stack([steady_state_gain(p, discrete.dt) * std_in[None] / std_out[:, None] for p in discrete.points])
+    gains = np.stack(
+        [steady_state_gain(p, discrete.dt) * std_in[None] / std_out[:, None] for p in discrete.points]
+    )
     if len(gains) == 1 or model.schedule not in INPUTS:
         # One point, or scheduled by a state: the points' mean gain stands for all (an approximation).
         return GainTable(gains.mean(axis=0, keepdims=True))
@@ -96,7 +102,9 @@ def check_priors(priors: Sequence, table: GainTable, force: bool = False, tol: f
         o, i, sign = _fields(prior)
         for p, g in enumerate(table.gains[:, SENSORS.index(o), INPUTS.index(i)]):
             if sign * g < -tol:
-                bad.append(f"'{_name(prior)}' contradicts the physics model (gain {g:+.4g} at operating point {p})")
+                bad.append(
+                    f"'{_name(prior)}' contradicts the physics model (gain {g:+.4g} at operating point {p})"
+                )
     if bad and not force:
         raise PriorError("; ".join(bad) + ". Remove the prior or set predictor.force_priors: true.")
     for line in bad:

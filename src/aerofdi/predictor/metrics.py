@@ -19,7 +19,9 @@ def _rmse(error: np.ndarray) -> float:
     return float(np.sqrt(np.mean(error**2))) if error.size else float("nan")
 
 
-def rmse_metrics(frame: pd.DataFrame, predictions: pd.DataFrame, scaler: Scaler, split: str) -> dict[str, float]:
+def rmse_metrics(
+    frame: pd.DataFrame, predictions: pd.DataFrame, scaler: Scaler, split: str
+) -> dict[str, float]:
     """RMSE per sensor against the readings (where that sensor is normal) and the truth columns when present.
 
     `rmse_N1` is in the sensor's physical unit, `rmse_norm_N1` in normalised units; `rmse_norm` and
@@ -66,4 +68,3 @@ def inconsistency_metrics(
     x = probes["x"]
     result = inconsistency(f, x, window_gains(table, x), priors, level_offsets(levels, span), probes["valid"])
     return {f"{split}/{k}": v for k, v in result.items()}
-

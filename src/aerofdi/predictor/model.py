@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -34,7 +35,13 @@ class PredictorNet(nn.Module):
     """
 
     def __init__(
-        self, kind: str, n_in: int, hidden: list[int], dropout: list[float], fc: int, n_out: int = len(SENSORS)
+        self,
+        kind: str,
+        n_in: int,
+        hidden: list[int],
+        dropout: list[float],
+        fc: int,
+        n_out: int = len(SENSORS),
     ):
         super().__init__()
         if kind not in ("lstm", "mlp"):
@@ -42,7 +49,7 @@ class PredictorNet(nn.Module):
         self.recurrent = kind == "lstm"
         sizes = [n_in, *hidden]
         layer = (lambda a, b: nn.LSTM(a, b, batch_first=True)) if self.recurrent else nn.Linear
-        self.layers = nn.ModuleList(layer(a, b) for a, b in zip(sizes, sizes[1:]))
+        self.layers = nn.ModuleList(layer(a, b) for a, b in itertools.pairwise(sizes))
         self.rates = list(dropout)
         self.fc = nn.Linear(hidden[-1], fc)
         self.out = nn.Linear(fc, n_out)
@@ -102,11 +109,16 @@ class PredictorModule(L.LightningModule):
         """Whether R_mono is evaluated at this optimiser step (from `mono_start`, every `mono_every`)."""
         return step >= self.hparams.mono_start and step % self.hparams.mono_every == 0
 
-    def loss_terms(self, batch: dict[str, Tensor], with_mono: bool) -> tuple[Tensor, dict[str, Tensor], Tensor]:
+    def loss_terms(
+        self, batch: dict[str, Tensor], with_mono: bool
+    ) -> tuple[Tensor, dict[str, Tensor], Tensor]:
         """(loss, its terms, prediction) of a batch; a plain PyTorch loop trains with this too (the benchmark)."""
         x, y, healthy, valid = batch["x"], batch["y"], batch["healthy"], batch["valid"]
         y_hat = self(x)
-        terms = {"mse": masked_mse(y_hat, y, healthy), "phy": physics_deviation(y_hat, x[..., PHYSICS_SLICE], valid)}
+        terms = {
+            "mse": masked_mse(y_hat, y, healthy),
+            "phy": physics_deviation(y_hat, x[..., PHYSICS_SLICE], valid),
+        }
         loss = terms["mse"] + self.hparams.w_phy * terms["phy"]
         if with_mono and self.priors:
             k = min(len(x), self.hparams.mono_windows)
@@ -143,7 +155,7 @@ class PredictorModule(L.LightningModule):
     def on_validation_epoch_end(self) -> None:
         total = self.trainer.strategy.reduce(self._val, reduce_op="sum")
         p = len(SENSORS)
-        rmse = (total[:p] / total[p:2 * p].clamp_min(1)).sqrt().mean()
+        rmse = (total[:p] / total[p : 2 * p].clamp_min(1)).sqrt().mean()
         self.best_rmse = min(self.best_rmse, float(rmse))
         # Already summed over ranks: identical everywhere, so the sync is a no-op that keeps Lightning quiet.
         self.log("val/rmse", rmse.float(), sync_dist=True)
@@ -195,5 +207,7 @@ def load_predictor(weights: Path, hparams: Path) -> PredictorModule:
     try:
         module.load_state_dict(state)
     except (RuntimeError, TypeError, AttributeError) as err:
-        raise PredictorFileError(f"{weights}: does not fit the network described by {hparams}: {err}") from err
+        raise PredictorFileError(
+            f"{weights}: does not fit the network described by {hparams}: {err}"
+        ) from err
     return module.eval()

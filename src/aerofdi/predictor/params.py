@@ -22,9 +22,11 @@ class Prior(Strict):
     sign: Literal[1, -1]
 
     @model_validator(mode="after")
-    def _known(self) -> "Prior":
+    def _known(self) -> Prior:
         if self.output not in SENSORS or self.input not in INPUTS:
-            raise ValueError(f"prior {self.output}/{self.input}: output one of {SENSORS}, input one of {INPUTS}")
+            raise ValueError(
+                f"prior {self.output}/{self.input}: output one of {SENSORS}, input one of {INPUTS}"
+            )
         return self
 
 
@@ -51,7 +53,7 @@ class NetworkParams(Strict):
     fc: int = Field(default=50, ge=1)
 
     @model_validator(mode="after")
-    def _paired(self) -> "NetworkParams":
+    def _paired(self) -> NetworkParams:
         if len(self.dropout) != len(self.hidden) or not all(0 <= p < 1 for p in self.dropout):
             raise ValueError("network.dropout needs one rate in [0, 1) per hidden layer")
         if min(self.hidden) < 1:
@@ -77,7 +79,7 @@ class WindowParams(Strict):
     val_batch_size: int = Field(default=256, ge=1)
 
     @model_validator(mode="after")
-    def _scored(self) -> "WindowParams":
+    def _scored(self) -> WindowParams:
         if self.burn_in >= self.length:
             raise ValueError("window.burn_in must be shorter than window.length")
         if self.stride > self.length - self.burn_in:
@@ -95,7 +97,7 @@ class LossParams(Strict):
     lam_max: float = Field(default=2.0, gt=0)
 
     @model_validator(mode="after")
-    def _lam(self) -> "LossParams":
+    def _lam(self) -> LossParams:
         if self.lam != "auto" and self.lam < 0:
             raise ValueError("loss.lam must be 'auto' or a number >= 0")
         return self
@@ -160,7 +162,7 @@ class PredictorParams(Strict):
     predict: PredictParams = PredictParams()
 
     @model_validator(mode="after")
-    def _distinct(self) -> "PredictorParams":
+    def _distinct(self) -> PredictorParams:
         keys = [(p.output, p.input) for p in self.priors]
         if len(set(keys)) != len(keys):
             raise ValueError("priors: one prior per (output, input) pair")

@@ -29,8 +29,13 @@ def example_recording(frame: pd.DataFrame) -> pd.DataFrame:
     return frame[frame["recording"] == chosen].reset_index(drop=True)
 
 
-def plot_predictions(frame: pd.DataFrame, predictions: Mapping[str, pd.DataFrame], scaler: Scaler,
-                     path: str | Path, title: str = "") -> Path:
+def plot_predictions(
+    frame: pd.DataFrame,
+    predictions: Mapping[str, pd.DataFrame],
+    scaler: Scaler,
+    path: str | Path,
+    title: str = "",
+) -> Path:
     """One panel per sensor: reading, noise-free truth (when known) and each named prediction, physical units.
 
     `frame` is one recording in normalised units (predictor.data.load_split); each prediction frame has
@@ -39,7 +44,7 @@ def plot_predictions(frame: pd.DataFrame, predictions: Mapping[str, pd.DataFrame
     time = frame["time"].to_numpy()
     fig, axes = plt.subplots(len(SENSORS), 1, figsize=(10, 12), sharex=True)
     for ax, s in zip(axes, SENSORS):
-        physical = lambda v: np.asarray(v, dtype=float) * scaler.std[s] + scaler.mean[s]  # noqa: E731
+        physical = lambda v: np.asarray(v, dtype=float) * scaler.std[s] + scaler.mean[s]  # noqa: E731, B023
         ax.plot(time, physical(frame[s]), color="0.6", lw=0.8, label="measured")
         if true_column(s) in frame and frame[true_column(s)].notna().all():
             ax.plot(time, physical(frame[true_column(s)]), color="k", lw=0.8, ls=":", label="truth")
@@ -52,20 +57,31 @@ def plot_predictions(frame: pd.DataFrame, predictions: Mapping[str, pd.DataFrame
     return save_figure(fig, path)
 
 
-def plot_size_curve(summary: Mapping, samples: Mapping[str, float], path: str | Path,
-                    metric: str = "test_rmse_true_mean") -> Path:
+def plot_size_curve(
+    summary: Mapping, samples: Mapping[str, float], path: str | Path, metric: str = "test_rmse_true_mean"
+) -> Path:
     """`metric` (mean ± std over seeds) against healthy training samples, one line per variant."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
     sizes = sorted((n, size) for size, n in samples.items() if n)
     variants = sorted({v for size in summary.values() for v in size})
     for variant in variants:
-        points = [(n, summary[size][variant][metric]) for n, size in sizes
-                  if variant in summary.get(size, {}) and metric in summary[size][variant]]
+        points = [
+            (n, summary[size][variant][metric])
+            for n, size in sizes
+            if variant in summary.get(size, {}) and metric in summary[size][variant]
+        ]
         if not points:
             continue
         n, values = zip(*points)
-        ax.errorbar(n, [v["mean"] for v in values], yerr=[v["std"] for v in values], marker="o", capsize=3,
-                    label=variant, ls="--" if variant == "physics" else "-")
+        ax.errorbar(
+            n,
+            [v["mean"] for v in values],
+            yerr=[v["std"] for v in values],
+            marker="o",
+            capsize=3,
+            label=variant,
+            ls="--" if variant == "physics" else "-",
+        )
     ax.set_xscale("log")
     ax.set_xlabel("healthy training samples")
     ax.set_ylabel(metric.replace("_", " "))

@@ -38,8 +38,9 @@ def chunk_rows(bounds: np.ndarray, chunk: int, warmup: int) -> tuple[np.ndarray,
     return np.array(rows, dtype=np.int64).reshape(-1, warmup + chunk), kept[:, 0], kept[:, 1]
 
 
-def predict_features(net, x: np.ndarray, bounds: np.ndarray, chunk: int = 2000, warmup: int = 200,
-                     batch_chunks: int = 64) -> np.ndarray:
+def predict_features(
+    net, x: np.ndarray, bounds: np.ndarray, chunk: int = 2000, warmup: int = 200, batch_chunks: int = 64
+) -> np.ndarray:
     """net's outputs (N, 6) for features x (N, 10) of the recordings in `bounds`, in eval mode, no grad."""
     rows, keeps, ends = chunk_rows(bounds, chunk, warmup)
     out = np.empty((len(x), len(SENSORS)), dtype=np.float32)
@@ -49,22 +50,25 @@ def predict_features(net, x: np.ndarray, bounds: np.ndarray, chunk: int = 2000, 
     try:
         with torch.inference_mode():
             for b in range(0, len(rows), batch_chunks):
-                y = net(features[torch.from_numpy(rows[b:b + batch_chunks])]).numpy()
-                for j, (keep, end) in enumerate(zip(keeps[b:b + batch_chunks], ends[b:b + batch_chunks])):
-                    out[keep:end] = y[j, warmup:warmup + end - keep]
+                y = net(features[torch.from_numpy(rows[b : b + batch_chunks])]).numpy()
+                for j, (keep, end) in enumerate(zip(keeps[b : b + batch_chunks], ends[b : b + batch_chunks])):
+                    out[keep:end] = y[j, warmup : warmup + end - keep]
     finally:
         net.train(was_training)
     return out
 
 
-def predict_recordings(net, frame: pd.DataFrame, chunk: int = 2000, warmup: int = 200,
-                       batch_chunks: int = 64) -> pd.DataFrame:
+def predict_recordings(
+    net, frame: pd.DataFrame, chunk: int = 2000, warmup: int = 200, batch_chunks: int = 64
+) -> pd.DataFrame:
     """`recording`, `time` and pred_N1 ... (normalised units) for every row of `frame`, in its order.
 
     `frame` holds normalised inputs and phys_* columns (predictor.data.load_split).
     """
     bounds, _ = recording_bounds(frame["recording"].to_numpy())
-    y = predict_features(net, frame[list(FEATURES)].to_numpy(dtype=np.float32), bounds, chunk, warmup, batch_chunks)
+    y = predict_features(
+        net, frame[list(FEATURES)].to_numpy(dtype=np.float32), bounds, chunk, warmup, batch_chunks
+    )
     return pd.DataFrame(
         {"recording": frame["recording"].to_numpy(), "time": frame["time"].to_numpy()}
         | {c: y[:, j] for j, c in enumerate(PREDICTIONS)}

@@ -66,7 +66,9 @@ def build_module(params: PredictorParams, setup: Setup, table: GainTable) -> Pre
     )
 
 
-def build_trainer(params: PredictorParams, out_dir: Path, loggers=None, callbacks=(), **overrides) -> L.Trainer:
+def build_trainer(
+    params: PredictorParams, out_dir: Path, loggers=None, callbacks=(), **overrides
+) -> L.Trainer:
     """A Trainer from params.trainer, validating every `val_every` steps and keeping best.ckpt and last.ckpt."""
     t = params.trainer
     checkpoint = ModelCheckpoint(
@@ -123,7 +125,10 @@ def train_predictor(
     if setup.mono:
         check_priors(setup.priors, table, force=setup.force_priors)
         if params.mono.start >= params.steps:
-            warnings.warn(f"mono.start ({params.mono.start}) >= steps ({params.steps}): R_mono is never evaluated")
+            warnings.warn(
+                f"mono.start ({params.mono.start}) >= steps ({params.steps}): R_mono is never evaluated",
+                stacklevel=2,
+            )
     last = out_dir / CHECKPOINTS / "last.ckpt"
     if not resume and rank_zero_only.rank == 0:  # a DDP child starts this function again: leave it to rank 0
         shutil.rmtree(out_dir / CHECKPOINTS, ignore_errors=True)
@@ -138,7 +143,9 @@ def train_predictor(
     trainer = build_trainer(params, out_dir, loggers, callbacks)
     started = time.perf_counter()
     with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", ".*does not have many workers.*")  # in-memory data: workers cost more
+        warnings.filterwarnings(
+            "ignore", ".*does not have many workers.*"
+        )  # in-memory data: workers cost more
         warnings.filterwarnings("ignore", ".*exists and is not empty.*")  # ours: emptied unless resuming
         trainer.fit(module, data, ckpt_path=str(last) if resume and last.exists() else None)
     train_time = time.perf_counter() - started

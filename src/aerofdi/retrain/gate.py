@@ -27,7 +27,9 @@ from aerofdi.retrain.params import RetrainParams
 from aerofdi.retrain.score import HEADLINE, score, sensor_metric
 
 GATE = "aerofdi.gate"
-DECISION, REASON, AGAINST, BATCH, RUN = (f"{GATE}.{k}" for k in ("decision", "reason", "champion", "batch", "run_id"))
+DECISION, REASON, AGAINST, BATCH, RUN = (
+    f"{GATE}.{k}" for k in ("decision", "reason", "champion", "batch", "run_id")
+)
 PROMOTED, REJECTED = "promoted", "rejected"
 NO_CHAMPION = "none"
 DECIDING = "holdout"  # the scored set whose metrics decide
@@ -44,8 +46,9 @@ class Decision:
         return PROMOTED if self.promote else REJECTED
 
 
-def decide(challenger: Mapping[str, float], champion: Mapping[str, float] | None,
-           params: RetrainParams) -> Decision:
+def decide(
+    challenger: Mapping[str, float], champion: Mapping[str, float] | None, params: RetrainParams
+) -> Decision:
     """Promote unless the headline drops more than `tolerance` or a sensor more than `sensor_tolerance`.
 
     A drop is champion - challenger; a metric the champion lacks (no windows) is not compared, one the
@@ -62,8 +65,11 @@ def decide(challenger: Mapping[str, float], champion: Mapping[str, float] | None
             failures.append(f"{label} {before:.3f} -> {after:.3f} drops more than {tolerance:g}")
     if failures:
         return Decision(False, f"{DECIDING}: " + "; ".join(failures))
-    return Decision(True, f"{DECIDING}: headline {champion[HEADLINE]:.3f} -> {challenger[HEADLINE]:.3f} within "
-                          f"{params.tolerance:g}, no sensor drops more than {params.sensor_tolerance:g}")
+    return Decision(
+        True,
+        f"{DECIDING}: headline {champion[HEADLINE]:.3f} -> {challenger[HEADLINE]:.3f} within "
+        f"{params.tolerance:g}, no sensor drops more than {params.sensor_tolerance:g}",
+    )
 
 
 def decided(client, name: str, version: str) -> str | None:
@@ -91,8 +97,14 @@ def compared_version(client, name: str, version: str) -> str | None:
     return None if against in (NO_CHAMPION, version) else against
 
 
-def run_gate(name: str, challenger: str, champion: str | None, sets: Mapping[str, Recordings],
-             params: RetrainParams, progress: Callable[[str], None] = print) -> dict:
+def run_gate(
+    name: str,
+    challenger: str,
+    champion: str | None,
+    sets: Mapping[str, Recordings],
+    params: RetrainParams,
+    progress: Callable[[str], None] = print,
+) -> dict:
     """Score both versions on every set, then decide on the holdout; the gate's part of the report."""
     import torch
 
@@ -106,16 +118,25 @@ def run_gate(name: str, challenger: str, champion: str | None, sets: Mapping[str
         progress(f"gate: loading the {role}, {name} version {version}")
         diagnoser = open_diagnoser(f"models:/{name}/{version}")
         for set_name, recordings in sets.items():
+
             def step(done: int, n=len(recordings), set_name=set_name) -> None:
                 if done == n or done % 10 == 0:
-                    progress(f"gate: {role} v{version} on the {set_name}: {done}/{n} recordings")
+                    progress(f"gate: {role} v{version} on the {set_name}: {done}/{n} recordings")  # noqa: B023 (called inside the loop)
+
             scores[set_name][role] = score(diagnoser, recordings, step)
     decision = decide(scores[DECIDING]["challenger"], scores[DECIDING].get("champion"), params)
-    return {"model": name, "challenger": challenger, "champion": champion, "scores": scores,
-            "recordings": {set_name: len(r) for set_name, r in sets.items()},
-            "decision": decision.outcome, "reason": decision.reason,
-            "tolerance": params.tolerance, "sensor_tolerance": params.sensor_tolerance,
-            "decided_at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    return {
+        "model": name,
+        "challenger": challenger,
+        "champion": champion,
+        "scores": scores,
+        "recordings": {set_name: len(r) for set_name, r in sets.items()},
+        "decision": decision.outcome,
+        "reason": decision.reason,
+        "tolerance": params.tolerance,
+        "sensor_tolerance": params.sensor_tolerance,
+        "decided_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
 
 
 def record(report: dict, client, experiment: str) -> str:
@@ -129,19 +150,35 @@ def record(report: dict, client, experiment: str) -> str:
     write_json(paths.RETRAIN_REPORT, report)
     name, version, batch = report["model"], report["challenger"], report.get("batch") or ""
     _, experiment_id = connect(experiment)
-    tags = {KIND_TAG: "retrain", DECISION: report["decision"], "aerofdi.model_version": version,
-            AGAINST: report["champion"] or NO_CHAMPION, BATCH: batch} | git_state()
-    with mlflow.start_run(experiment_id=experiment_id, run_name=f"retrain · {batch or 'no new batch'}",
-                          tags=tags) as run:
-        mlflow.log_params({"retrain.tolerance": report["tolerance"],
-                           "retrain.sensor_tolerance": report["sensor_tolerance"]})
-        log_metrics({f"{role}/{set_name}/{key}": value
-                     for set_name, roles in report["scores"].items()
-                     for role, values in roles.items() for key, value in values.items()})
+    tags = {
+        KIND_TAG: "retrain",
+        DECISION: report["decision"],
+        "aerofdi.model_version": version,
+        AGAINST: report["champion"] or NO_CHAMPION,
+        BATCH: batch,
+    } | git_state()
+    with mlflow.start_run(
+        experiment_id=experiment_id, run_name=f"retrain · {batch or 'no new batch'}", tags=tags
+    ) as run:
+        mlflow.log_params(
+            {"retrain.tolerance": report["tolerance"], "retrain.sensor_tolerance": report["sensor_tolerance"]}
+        )
+        log_metrics(
+            {
+                f"{role}/{set_name}/{key}": value
+                for set_name, roles in report["scores"].items()
+                for role, values in roles.items()
+                for key, value in values.items()
+            }
+        )
         mlflow.log_dict(report, "retrain.json")
     if report["decision"] == PROMOTED:
         client.set_registered_model_alias(name, CHAMPION, version)
-    for key, value in ((REASON, report["reason"]), (BATCH, batch), (RUN, run.info.run_id),
-                       (DECISION, report["decision"])):
+    for key, value in (
+        (REASON, report["reason"]),
+        (BATCH, batch),
+        (RUN, run.info.run_id),
+        (DECISION, report["decision"]),
+    ):
         client.set_model_version_tag(name, version, key, value)
     return run.info.run_id

@@ -50,12 +50,15 @@ def rig_source(source: str) -> Path:
             "ingest.source is 'virtual': the virtual rig makes its own recordings and takes in none. "
             "To retrain on rig data, set ingest.source in params.yaml to a folder under data/raw "
             "(for example data/raw/rig) holding the rig's recordings, with the frozen holdout set in its "
-            "holdout/ subfolder, and run `aerofdi retrain --incoming DIR` again.")
+            "holdout/ subfolder, and run `aerofdi retrain --incoming DIR` again."
+        )
     folder = Path(source)
     raw = paths.RAW.resolve()
     if raw not in folder.resolve().parents:
-        raise RetrainError(f"ingest.source {source} is not a folder under {paths.RAW}: the pipeline depends on "
-                           f"{paths.RAW}, so DVC would not see files taken into it. Move it under {paths.RAW}/.")
+        raise RetrainError(
+            f"ingest.source {source} is not a folder under {paths.RAW}: the pipeline depends on "
+            f"{paths.RAW}, so DVC would not see files taken into it. Move it under {paths.RAW}/."
+        )
     if not folder.is_dir():
         raise RetrainError(f"ingest.source {source}: no such folder")
     return folder
@@ -102,7 +105,11 @@ def plan_intake(files: list[Path], source: Path) -> Intake:
 def batch_names(source: Path) -> list[str]:
     """The batches taken in, oldest first (hidden leftovers of a killed intake aside)."""
     folder = source / BATCHES
-    names = [p.name for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")] if folder.is_dir() else []
+    names = (
+        [p.name for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")]
+        if folder.is_dir()
+        else []
+    )
     return sorted(names, key=_batch_key)
 
 
@@ -114,8 +121,11 @@ def _batch_key(name: str) -> tuple[str, int]:
 def next_batch_name(source: Path, day: date) -> str:
     """`<day>-<n>`, n counting the day's batches from 1."""
     prefix = f"{day.isoformat()}-"
-    taken = [int(name[len(prefix):]) for name in batch_names(source)
-             if name.startswith(prefix) and name[len(prefix):].isdigit()]
+    taken = [
+        int(name[len(prefix) :])
+        for name in batch_names(source)
+        if name.startswith(prefix) and name[len(prefix) :].isdigit()
+    ]
     return f"{prefix}{max(taken, default=0) + 1}"
 
 
@@ -130,8 +140,9 @@ def remove_leftovers(source: Path, progress: Callable[[str], None] = print) -> N
         shutil.rmtree(leftover) if leftover.is_dir() else leftover.unlink()
 
 
-def take_in(intake: Intake, incoming: Path, source: Path, batch: str,
-            progress: Callable[[str], None] = print) -> list[str]:
+def take_in(
+    intake: Intake, incoming: Path, source: Path, batch: str, progress: Callable[[str], None] = print
+) -> list[str]:
     """Copy the new files into the batch folder, whole or not at all; then record them in intake.json.
 
     Returns the recordings' paths below the source.
@@ -152,8 +163,10 @@ def take_in(intake: Intake, incoming: Path, source: Path, batch: str,
                 progress(f"intake: {i}/{len(intake.new)} files copied")
     _fsync_dir(batches)  # the rename itself survives a power cut
     hashes = intake.hashes | dict(zip(names, (md5 for _, md5 in intake.new)))
-    atomic_write_text(source / MANIFEST, json.dumps({"format": FORMAT, "files": dict(sorted(hashes.items()))},
-                                                    indent=1) + "\n")
+    atomic_write_text(
+        source / MANIFEST,
+        json.dumps({"format": FORMAT, "files": dict(sorted(hashes.items()))}, indent=1) + "\n",
+    )
     return names
 
 

@@ -55,8 +55,11 @@ def retrain_lock(path: Path) -> Iterator[dict | None]:
         except BlockingIOError:
             raise RetrainLocked(path, _read(fd)) from None
         stale = _read(fd)
-        me = {"pid": os.getpid(), "host": socket.gethostname(),
-              "started": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+        me = {
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        }
         os.ftruncate(fd, 0)
         os.pwrite(fd, (json.dumps(me) + "\n").encode(), 0)
         os.fsync(fd)

@@ -25,8 +25,16 @@ from aerofdi.contract import format_report, load_recording
 from aerofdi.recordings import RECORDING_SUFFIXES, find_recordings, recording_id
 from aerofdi.retrain import RetrainError, vcs
 from aerofdi.retrain.gate import DECIDING, PROMOTED, Recordings, compared_version, decided, record, run_gate
-from aerofdi.retrain.intake import (BATCHES, batch_names, check_incoming, next_batch_name, plan_intake,
-                                    remove_leftovers, rig_source, take_in)
+from aerofdi.retrain.intake import (
+    BATCHES,
+    batch_names,
+    check_incoming,
+    next_batch_name,
+    plan_intake,
+    remove_leftovers,
+    rig_source,
+    take_in,
+)
 from aerofdi.retrain.lock import describe, lock_holder, retrain_lock
 from aerofdi.retrain.score import HEADLINE, sensor_metric
 
@@ -54,16 +62,22 @@ class Summary:
 
     def format(self) -> str:
         new = f"{len(self.taken_in)} taken in as batch {self.batch}" if self.taken_in else "none new"
-        lines = ["retrain summary",
-                 f"  files:    {self.files} in {self.incoming}: {new}, {self.files - len(self.taken_in)} "
-                 "already in the dataset",
-                 f"  stages:   {', '.join(self.stages) if self.stages else 'none (the pipeline was up to date)'}"]
+        lines = [
+            "retrain summary",
+            f"  files:    {self.files} in {self.incoming}: {new}, {self.files - len(self.taken_in)} "
+            "already in the dataset",
+            f"  stages:   {', '.join(self.stages) if self.stages else 'none (the pipeline was up to date)'}",
+        ]
         if self.gate is None:
-            lines.append(f"  decision: version {self.version} was {self.already} by an earlier retrain: nothing to decide")
+            lines.append(
+                f"  decision: version {self.version} was {self.already} by an earlier retrain: nothing to decide"
+            )
         else:
             lines += _score_table(self.gate)
-            lines.append(f"  decision: {self.gate['model']} version {self.version} {self.gate['decision']}: "
-                         f"{self.gate['reason']}")
+            lines.append(
+                f"  decision: {self.gate['model']} version {self.version} {self.gate['decision']}: "
+                f"{self.gate['reason']}"
+            )
         if self.commit:
             lines.append(f"  commit:   {self.commit}" + (" (data and models pushed)" if self.pushed else ""))
         return "\n".join(lines)
@@ -86,12 +100,18 @@ def _incoming(incoming: Path, progress: Progress) -> list[Path]:
     if not incoming.is_dir():
         raise RetrainError(f"{incoming}: no such folder")
     files = find_recordings(incoming)
-    other = sorted(p.relative_to(incoming).as_posix() for p in incoming.rglob("*")
-                   if p.is_file() and p.suffix.lower() not in RECORDING_SUFFIXES
-                   and not any(part.startswith(".") for part in p.relative_to(incoming).parts))
+    other = sorted(
+        p.relative_to(incoming).as_posix()
+        for p in incoming.rglob("*")
+        if p.is_file()
+        and p.suffix.lower() not in RECORDING_SUFFIXES
+        and not any(part.startswith(".") for part in p.relative_to(incoming).parts)
+    )
     if other:
-        progress(f"validate: not rig files ({', '.join(RECORDING_SUFFIXES)}), left alone: {', '.join(other[:5])}"
-                 + (f" and {len(other) - 5} more" if len(other) > 5 else ""))
+        progress(
+            f"validate: not rig files ({', '.join(RECORDING_SUFFIXES)}), left alone: {', '.join(other[:5])}"
+            + (f" and {len(other) - 5} more" if len(other) > 5 else "")
+        )
     return files
 
 
@@ -99,8 +119,10 @@ def _validate(files: list[Path], incoming: Path, params: Params, progress: Progr
     progress(f"validate: {len(files)} rig files in {incoming}")
     problems = check_incoming(files, incoming, params.contract)
     if any(problems.values()):
-        raise InvalidBatch(f"{format_report(problems)}\nNothing was taken in and nothing changed: "
-                           "fix or remove the files above, then run the retrain again.")
+        raise InvalidBatch(
+            f"{format_report(problems)}\nNothing was taken in and nothing changed: "
+            "fix or remove the files above, then run the retrain again."
+        )
 
 
 def retrain(incoming: Path, commit: bool = False, progress: Progress = print) -> Summary:
@@ -122,11 +144,19 @@ def retrain(incoming: Path, commit: bool = False, progress: Progress = print) ->
         vcs.track(source)
         progress("pipeline: dvc repro")
         summary.stages = vcs.repro(progress)
-        progress(f"pipeline: ran {len(summary.stages)} stages" if summary.stages else "pipeline: up to date, no stage ran")
+        progress(
+            f"pipeline: ran {len(summary.stages)} stages"
+            if summary.stages
+            else "pipeline: up to date, no stage ran"
+        )
         _gate(summary, params, source, progress)
         if commit:
             summary.commit = vcs.commit(vcs.pipeline_records(source), commit_message(summary))
-            progress(f"commit: {summary.commit}" if summary.commit else "commit: nothing changed, nothing committed")
+            progress(
+                f"commit: {summary.commit}"
+                if summary.commit
+                else "commit: nothing changed, nothing committed"
+            )
             summary.pushed = bool(summary.commit) and vcs.push_if_remote(progress)
     return summary
 
@@ -143,8 +173,10 @@ def _take_in(summary: Summary, source: Path, params: Params, progress: Progress)
         summary.batch = (batch_names(source) or [None])[-1]
         return
     summary.batch = next_batch_name(source, date.today())
-    progress(f"intake: {len(intake.new)} new files into {source / BATCHES / summary.batch}, "
-             f"{len(intake.known)} already in the dataset")
+    progress(
+        f"intake: {len(intake.new)} new files into {source / BATCHES / summary.batch}, "
+        f"{len(intake.known)} already in the dataset"
+    )
     summary.taken_in = take_in(intake, summary.incoming, source, summary.batch, progress)
 
 
@@ -157,8 +189,10 @@ def _gate(summary: Summary, params: Params, source: Path, progress: Progress) ->
     try:
         _decide(summary, params, source, progress)
     except (MlflowException, DiagnoserFileError) as error:
-        raise RetrainError(f"gate: {error}\nThe pipeline is up to date; run the retrain again to gate "
-                           f"version {summary.version}.") from error
+        raise RetrainError(
+            f"gate: {error}\nThe pipeline is up to date; run the retrain again to gate "
+            f"version {summary.version}."
+        ) from error
 
 
 def _decide(summary: Summary, params: Params, source: Path, progress: Progress) -> None:
@@ -176,13 +210,19 @@ def _decide(summary: Summary, params: Params, source: Path, progress: Progress) 
         return
     sets = {DECIDING: holdout_recordings()}
     if not sets[DECIDING]:
-        raise RetrainError(f"no holdout recordings to gate on: put a frozen set in {source}/holdout/ "
-                           "(or set ingest.split.holdout) and run the retrain again")
+        raise RetrainError(
+            f"no holdout recordings to gate on: put a frozen set in {source}/holdout/ "
+            "(or set ingest.split.holdout) and run the retrain again"
+        )
     if summary.batch:
         sets["batch"] = batch_recordings(source, summary.batch, params)
     champion = compared_version(client, name, summary.version)
     report = run_gate(name, summary.version, champion, sets, params.retrain, progress)
-    summary.gate = report | {"batch": summary.batch, "taken_in": summary.taken_in, "stages_run": summary.stages}
+    summary.gate = report | {
+        "batch": summary.batch,
+        "taken_in": summary.taken_in,
+        "stages_run": summary.stages,
+    }
     record(summary.gate, client, params.tracking.experiment)
 
 
@@ -194,8 +234,10 @@ def holdout_recordings() -> Recordings:
 
 def batch_recordings(source: Path, batch: str, params: Params) -> Recordings:
     """A batch's recordings as ingestion reads them, named by their recording id."""
-    return [(recording_id(path, source), load_recording(path, params.contract))
-            for path in find_recordings(source / BATCHES / batch)]
+    return [
+        (recording_id(path, source), load_recording(path, params.contract))
+        for path in find_recordings(source / BATCHES / batch)
+    ]
 
 
 def commit_message(summary: Summary) -> str:
@@ -220,32 +262,46 @@ def preview(incoming: Path, progress: Progress = print) -> list[str]:
     source = rig_source(params.ingest.source)
     holder = lock_holder(paths.RETRAIN_LOCK)
     if holder is not None:
-        return [f"a retrain is running ({describe(holder)}): a retrain now would exit at once without changes"]
+        return [
+            f"a retrain is running ({describe(holder)}): a retrain now would exit at once without changes"
+        ]
     files = _incoming(incoming, progress)
     _validate(files, incoming, params, progress)
     intake = plan_intake(files, source)
     stale = vcs.stale_stages()
     lines = []
     if not vcs.dvc_file(source).exists():
-        lines.append(f"would start tracking {source} with DVC ({vcs.dvc_file(source)}): once, that alone makes "
-                     "ingest and physics stale, as both depend on data/raw")
+        lines.append(
+            f"would start tracking {source} with DVC ({vcs.dvc_file(source)}): once, that alone makes "
+            "ingest and physics stale, as both depend on data/raw"
+        )
         stale = sorted({*stale, "ingest", "physics"})
     if intake.new:
-        lines.append(f"would take in {len(intake.new)} of {len(files)} files as "
-                     f"{source / BATCHES / next_batch_name(source, date.today())}: "
-                     + ", ".join(p.relative_to(incoming).as_posix() for p, _ in intake.new))
-        lines.append("would run dvc repro: ingest, physics and every stage after them (new data)"
-                     + (f"; stale already: {', '.join(stale)}" if stale else ""))
+        lines.append(
+            f"would take in {len(intake.new)} of {len(files)} files as "
+            f"{source / BATCHES / next_batch_name(source, date.today())}: "
+            + ", ".join(p.relative_to(incoming).as_posix() for p, _ in intake.new)
+        )
+        lines.append(
+            "would run dvc repro: ingest, physics and every stage after them (new data)"
+            + (f"; stale already: {', '.join(stale)}" if stale else "")
+        )
     else:
         lines.append(f"nothing new: the {len(files)} files are in the dataset already")
-        lines.append(f"would run dvc repro: {', '.join(stale)}" if stale else "the pipeline is up to date: no stage would run")
+        lines.append(
+            f"would run dvc repro: {', '.join(stale)}"
+            if stale
+            else "the pipeline is up to date: no stage would run"
+        )
     lines.append(_gate_preview(params, fresh=bool(intake.new or stale)))
     return lines
 
 
 def _gate_preview(params: Params, fresh: bool) -> str:
-    rule = (f"promoting it only if the {DECIDING} headline drops at most {params.retrain.tolerance:g} "
-            f"and no sensor more than {params.retrain.sensor_tolerance:g}")
+    rule = (
+        f"promoting it only if the {DECIDING} headline drops at most {params.retrain.tolerance:g} "
+        f"and no sensor more than {params.retrain.sensor_tolerance:g}"
+    )
     if fresh or not paths.REGISTERED.is_file():
         return f"would gate the new version against the champion, {rule}"
     from mlflow import MlflowClient

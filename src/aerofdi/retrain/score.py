@@ -32,19 +32,25 @@ def window_truth(labels: np.ndarray, window: int, stride: int) -> pd.DataFrame:
     return pd.DataFrame({"start": starts, "label": names})
 
 
-def recording_confusions(windows: pd.DataFrame, frame: pd.DataFrame, window: int, stride: int) -> dict[str, np.ndarray]:
+def recording_confusions(
+    windows: pd.DataFrame, frame: pd.DataFrame, window: int, stride: int
+) -> dict[str, np.ndarray]:
     """Per sensor, the confusion matrix of a diagnosis' windows against the recording's labels."""
     out = {}
     for sensor in SENSORS:
         truth = window_truth(frame[fault_column(sensor)].to_numpy(), window, stride)
         pairs = windows[windows["sensor"] == sensor].merge(truth, on="start")
-        out[sensor] = confusion_matrix(pairs["label"].map(CLASS_INDEX), pairs["class"].map(CLASS_INDEX),
-                                       len(CLASSES))
+        out[sensor] = confusion_matrix(
+            pairs["label"].map(CLASS_INDEX), pairs["class"].map(CLASS_INDEX), len(CLASSES)
+        )
     return out
 
 
-def score(diagnoser, recordings: Iterable[tuple[str, pd.DataFrame]],
-          progress: Callable[[int], None] = lambda done: None) -> dict[str, float]:
+def score(
+    diagnoser,
+    recordings: Iterable[tuple[str, pd.DataFrame]],
+    progress: Callable[[int], None] = lambda done: None,
+) -> dict[str, float]:
     """The headline and each sensor's balanced accuracy over all windows of all recordings."""
     settings = diagnoser.settings
     total = {s: np.zeros((len(CLASSES), len(CLASSES)), np.int64) for s in SENSORS}

@@ -24,7 +24,9 @@ def _env() -> dict[str, str]:
 def _run(args: list[str], what: str) -> str:
     result = subprocess.run(args, capture_output=True, text=True, env=_env())
     if result.returncode != 0:
-        raise RetrainError(f"{what} failed (exit {result.returncode}):\n{result.stdout}{result.stderr}".rstrip())
+        raise RetrainError(
+            f"{what} failed (exit {result.returncode}):\n{result.stdout}{result.stderr}".rstrip()
+        )
     return result.stdout
 
 
@@ -38,15 +40,23 @@ def git(*args: str) -> str:
 
 def repro(progress: Callable[[str], None] = print) -> list[str]:
     """`dvc repro` with its output passed on line by line as it comes; the stages it ran."""
-    process = subprocess.Popen([sys.executable, "-m", "dvc", "repro"], stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT, text=True, bufsize=1, env=_env())
+    process = subprocess.Popen(
+        [sys.executable, "-m", "dvc", "repro"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        bufsize=1,
+        env=_env(),
+    )
     ran = []
     for line in process.stdout:
         progress(line.rstrip("\n"))
         ran += RUNNING.findall(line)
     if process.wait() != 0:
-        raise RetrainError(f"dvc repro failed (exit {process.returncode}); its output is above. The files taken in "
-                           "stay taken in: fix the cause and run `aerofdi retrain` again to finish.")
+        raise RetrainError(
+            f"dvc repro failed (exit {process.returncode}); its output is above. The files taken in "
+            "stay taken in: fix the cause and run `aerofdi retrain` again to finish."
+        )
     return ran
 
 
@@ -67,8 +77,12 @@ def track(folder: Path) -> None:
 
 def push_if_remote(progress: Callable[[str], None] = print) -> bool:
     """`dvc push` to the default remote, if one is configured."""
-    if subprocess.run([sys.executable, "-m", "dvc", "remote", "default"], capture_output=True,
-                      env=_env()).returncode != 0:
+    if (
+        subprocess.run(
+            [sys.executable, "-m", "dvc", "remote", "default"], capture_output=True, env=_env()
+        ).returncode
+        != 0
+    ):
         progress("push: no default DVC remote configured, nothing pushed")
         return False
     progress("push: dvc push")
@@ -82,10 +96,18 @@ def pipeline_records(source: Path) -> list[Path]:
     from dvc.repo import Repo
 
     with Repo(".") as repo:
-        uncached = [Path(out.fs_path).relative_to(Path.cwd().resolve()) for out in repo.index.outs
-                    if not out.use_cache]
-    found = [Path("dvc.lock"), dvc_file(source), source.parent / ".gitignore",
-             *uncached, paths.RETRAIN_REPORT]
+        uncached = [
+            Path(out.fs_path).relative_to(Path.cwd().resolve())
+            for out in repo.index.outs
+            if not out.use_cache
+        ]
+    found = [
+        Path("dvc.lock"),
+        dvc_file(source),
+        source.parent / ".gitignore",
+        *uncached,
+        paths.RETRAIN_REPORT,
+    ]
     return [p for p in found if p.exists()]
 
 

@@ -75,14 +75,12 @@ def derivatives(x, u):
     p_fan = n1s**3 * (1.0 + 0.006 * a1)
     dn1 = (p_lpt - p_fan) / (INERTIA_LP * n1s)
     dn2 = (p_hpt - p_hpc) / (INERTIA_HP * n2s)
-    return np.stack(
-        [dn1 * N1_DESIGN, dn2 * N2_DESIGN, (p31_ss - x[2]) / TAU_P31, (p6_ss - x[3]) / TAU_P6]
-    )
+    return np.stack([dn1 * N1_DESIGN, dn2 * N2_DESIGN, (p31_ss - x[2]) / TAU_P31, (p6_ss - x[3]) / TAU_P6])
 
 
 def outputs(x, u):
     """True sensor quantities (N1, N2, P31, P6, T25, PH) for states x and inputs u."""
-    n1, _, _, _, a1, _, prf, _, _ = _gas_path(x, u)
+    _n1, _, _, _, _a1, _, prf, _, _ = _gas_path(x, u)
     t25 = hpc_inlet_temperature(prf)
     p_bypass = 0.95 * P2 * prf  # fan outlet less duct loss
     ph = 0.6 * p_bypass + 0.4 * x[3]  # the mixer balances bypass and core pressures

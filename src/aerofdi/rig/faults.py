@@ -43,12 +43,21 @@ class FaultEvent:
 
 
 def draw_fault(
-    sensor: str, kind: str, onset_s: float, duration_s: float, sign: int, faults: FaultParams,
+    sensor: str,
+    kind: str,
+    onset_s: float,
+    duration_s: float,
+    sign: int,
+    faults: FaultParams,
     rng: np.random.Generator,
 ) -> FaultEvent:
     """A randomised realisation of one fault type with amplitudes from the params."""
-    amplitude = {"bias": faults.bias, "drift": faults.drift, "spike": faults.spike,
-                 "periodic": faults.periodic}.get(kind)
+    amplitude = {
+        "bias": faults.bias,
+        "drift": faults.drift,
+        "spike": faults.spike,
+        "periodic": faults.periodic,
+    }.get(kind)
     return FaultEvent(
         sensor=sensor,
         kind=kind,
@@ -70,7 +79,7 @@ class Overlay:
     labels: np.ndarray  # (T, 6) of str
 
     @classmethod
-    def healthy(cls, n: int) -> "Overlay":
+    def healthy(cls, n: int) -> Overlay:
         return cls(
             relative=np.zeros((n, len(SENSORS))),
             pinned=np.full((n, len(SENSORS)), np.nan),
@@ -116,7 +125,10 @@ def apply_overlay(reading: np.ndarray, relative: np.ndarray, pinned: np.ndarray)
 
 
 def inject(
-    sensors: np.ndarray, time: np.ndarray, events: list[FaultEvent], contract: ContractParams,
+    sensors: np.ndarray,
+    time: np.ndarray,
+    events: list[FaultEvent],
+    contract: ContractParams,
     spike_rate: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Open-loop injection into recorded sensor signals (T, 6); returns the faulty signals and labels."""

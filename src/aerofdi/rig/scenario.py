@@ -64,8 +64,9 @@ def place_faults(params: Params, queue: dict[str, list], rng: np.random.Generato
         if duration <= 0:
             raise ValueError("recordings are too short for faults_per_recording fault slots")
         onset = rig.warmup_s + i * slot + rng.uniform(0, slot - GAP_S - duration)
-        events.append(draw_fault(str(sensor), kind, round(onset, 3), round(duration, 3), sign,
-                                 params.faults, rng))
+        events.append(
+            draw_fault(str(sensor), kind, round(onset, 3), round(duration, 3), sign, params.faults, rng)
+        )
     return events
 
 
@@ -106,7 +107,7 @@ def simulate_scenario(
 ) -> Iterator[tuple[RecordingPlan, pd.DataFrame]]:
     """Simulate the planned recordings in batches; yields each plan with its contract-shaped frame."""
     dt = 1.0 / SAMPLE_RATE_HZ
-    n_t = int(round(params.rig.duration_s * SAMPLE_RATE_HZ))
+    n_t = round(params.rig.duration_s * SAMPLE_RATE_HZ)
     time = np.arange(n_t) * dt
     lo = np.array([params.contract.sensor_range[s].min for s in SENSORS])
     hi = np.array([params.contract.sensor_range[s].max for s in SENSORS])
@@ -114,9 +115,7 @@ def simulate_scenario(
         batch = plans[start : start + BATCH]
         rngs = [np.random.default_rng(p.seed) for p in batch]
         pla = np.stack([pla_profile(n_t, dt, params.rig.pla, r) for r in rngs])
-        overlays = [
-            fault_overlay(p.faults, time, params.contract, params.faults.spike_rate) for p in batch
-        ]
+        overlays = [fault_overlay(p.faults, time, params.contract, params.faults.spike_rate) for p in batch]
         noise_rng = np.random.default_rng([p.seed for p in batch])
         columns = simulate_batch(pla, overlays, dt, lo, hi, noise_rng)
         yield from zip(batch, recordings_frames(pla, overlays, dt, columns))

@@ -60,4 +60,4 @@ def log_metrics(metrics: dict[str, float], step: int | None = None) -> None:
     mlflow.log_metrics({k: float(v) for k, v in metrics.items()}, step=step)
 
 
-__all__ = ["atomic_dir", "log_metrics", "run", "tracked", "write_json", "RESTORE_HINT"]
+__all__ = ["RESTORE_HINT", "atomic_dir", "log_metrics", "run", "tracked", "write_json"]

@@ -36,8 +36,12 @@ def main(sensor: str) -> None:
             X, y = augment_signs(X, y)
         with atomic_dir(paths.cnn_dir(sensor)) as out:
             net, history = train_cnn(X, y, windows["val"].X, windows["val"].y, params.classifier, out)
-        report = {"healthy_spread": spread, "train_time_s": history["train_time_s"],
-                  "best_step": history["best_step"], "class_balance": {}}
+        report = {
+            "healthy_spread": spread,
+            "train_time_s": history["train_time_s"],
+            "best_step": history["best_step"],
+            "class_balance": {},
+        }
         metrics = {f"{stage}/train/time_s": history["train_time_s"]}
         for check in history["checks"]:  # training curves, the optimiser step as the step
             curve = {f"{stage}/{k}": v for k, v in check.items() if k != "step" and v is not None}

@@ -21,7 +21,9 @@ def main() -> None:
     with tracked("register", ["diagnoser", "tracking"], models):
         registered = log_diagnoser(diagnoser, params.tracking.registered_model)
     write_json(paths.REGISTERED, registered)
-    print(f"register: {registered['name']} version {registered['version']} ({', '.join(registered['aliases'])})")
+    print(
+        f"register: {registered['name']} version {registered['version']} ({', '.join(registered['aliases'])})"
+    )
 
 
 if __name__ == "__main__":

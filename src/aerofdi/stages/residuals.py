@@ -29,7 +29,9 @@ def main() -> None:
     module = load_predictor(paths.PREDICTOR / WEIGHTS, paths.PREDICTOR / HPARAMS)
     frames = {s: load_split(paths.PROCESSED, paths.PHYSICS, s, scaler) for s in SPLITS}
     p = params.predictor.predict
-    predicted = {s: predict_recordings(module, f, p.chunk, p.warmup, p.batch_chunks) for s, f in frames.items()}
+    predicted = {
+        s: predict_recordings(module, f, p.chunk, p.warmup, p.batch_chunks) for s, f in frames.items()
+    }
     residuals, events = residual_frames(frames, predicted, params, scaler, prediction_column)
     with atomic_dir(paths.RESIDUALS) as out:
         for split, frame in residuals.items():
@@ -38,7 +40,9 @@ def main() -> None:
             (out / "injected_faults.json").write_text(
                 json.dumps(pd.concat(events).to_dict(orient="records"), indent=1) + "\n"
             )
-    print(f"residuals: {sum(len(f) for f in frames.values())} samples" + (", faults injected" if events else ""))
+    print(
+        f"residuals: {sum(len(f) for f in frames.values())} samples" + (", faults injected" if events else "")
+    )
 
 
 if __name__ == "__main__":

@@ -19,8 +19,12 @@ def main() -> None:
 
         plans = write_scenario(params, out, progress=_progress)
         scenario = [
-            {"recording": p.recording_id, "split": p.split, "seed": p.seed,
-             "faults": [f.to_dict() for f in p.faults]}
+            {
+                "recording": p.recording_id,
+                "split": p.split,
+                "seed": p.seed,
+                "faults": [f.to_dict() for f in p.faults],
+            }
             for p in plans
         ]
         (out / "scenario.json").write_text(json.dumps(scenario, indent=1) + "\n")

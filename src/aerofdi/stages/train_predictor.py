@@ -37,8 +37,13 @@ def plot_test_recording(params, scaler: Scaler, path) -> None:
     predicted = predict_recordings(module, frame, p.chunk, p.warmup, p.batch_chunks)
     physics = pd.DataFrame({prediction_column(s): frame[physics_column(s)] for s in SENSORS})
     name = frame["recording"].iloc[0]
-    plot_predictions(frame, {"physics": physics, params.predictor.variant: predicted}, scaler, path,
-                     f"test recording {name}")
+    plot_predictions(
+        frame,
+        {"physics": physics, params.predictor.variant: predicted},
+        scaler,
+        path,
+        f"test recording {name}",
+    )
 
 
 def main() -> None:
@@ -50,7 +55,12 @@ def main() -> None:
         mlflow.set_tag("aerofdi.variant", params.predictor.variant)
         with atomic_dir(paths.PREDICTOR) as out:
             metrics = train_predictor(
-                params.predictor, paths.PROCESSED, paths.PHYSICS, scaler, linear_model, out,
+                params.predictor,
+                paths.PROCESSED,
+                paths.PHYSICS,
+                scaler,
+                linear_model,
+                out,
                 callbacks=[lightning_metrics_callback(PREFIX)],
             )
         flat = {f"{PREFIX}/{k}": v for k, v in metrics.items()}

@@ -67,8 +67,13 @@ def evaluate_recording(diagnoser, frame: pd.DataFrame, name: str) -> dict:
             called = samples[f"class_{sensor}"].to_numpy(str)
             diagnosed = (called != NORMAL) & (called != "undecided")
             faulty = frame[fault_column(sensor)].to_numpy(str) != NORMAL
-            _, rmse = reconstruction_rmse(samples[sensor], samples[prediction_column(sensor)],
-                                          frame[true_column(sensor)], diagnosed, faulty)
+            _, rmse = reconstruction_rmse(
+                samples[sensor],
+                samples[prediction_column(sensor)],
+                frame[true_column(sensor)],
+                diagnosed,
+                faulty,
+            )
             result["reconstruction"].append((sensor, rmse["rmse_raw"], rmse["rmse_reconstructed"]))
     return result
 
@@ -76,28 +81,46 @@ def evaluate_recording(diagnoser, frame: pd.DataFrame, name: str) -> dict:
 def summarise(results: list[dict]) -> dict:
     """Delay median and 90th percentile per fault type, misses, false alarms per hour, reconstruction RMSE."""
     delays = pd.DataFrame([d for r in results for d in r["delays"]], columns=["sensor", "kind", "delay_s"])
-    alarms = pd.DataFrame([a for r in results for a in r["alarms"]], columns=["sensor", "context", "alarms", "hours"])
-    rebuilt = pd.DataFrame([x for r in results for x in r["reconstruction"]], columns=["sensor", "raw", "rebuilt"])
+    alarms = pd.DataFrame(
+        [a for r in results for a in r["alarms"]], columns=["sensor", "context", "alarms", "hours"]
+    )
+    rebuilt = pd.DataFrame(
+        [x for r in results for x in r["reconstruction"]], columns=["sensor", "raw", "rebuilt"]
+    )
     by_kind = {}
     for kind in FAULT_TYPES:
         d = delays.loc[delays["kind"] == kind, "delay_s"]
         found = d.dropna()
-        by_kind[kind] = {"faults": int(len(d)), "detected": int(len(found)),
-                         "delay_median_s": float(found.median()) if len(found) else float("nan"),
-                         "delay_p90_s": float(found.quantile(0.9)) if len(found) else float("nan")}
+        by_kind[kind] = {
+            "faults": len(d),
+            "detected": len(found),
+            "delay_median_s": float(found.median()) if len(found) else float("nan"),
+            "delay_p90_s": float(found.quantile(0.9)) if len(found) else float("nan"),
+        }
     per_hour = {}
     for context, rows in alarms.groupby("context"):
-        per_hour[context] = {s: float(g["alarms"].sum() / g["hours"].sum()) for s, g in rows.groupby("sensor")}
+        per_hour[context] = {
+            s: float(g["alarms"].sum() / g["hours"].sum()) for s, g in rows.groupby("sensor")
+        }
         per_hour[context]["all"] = float(rows["alarms"].sum() / rows.groupby("sensor")["hours"].sum().sum())
     # RMSE over faults is a mean of squares: recombine per sensor from the per-fault values
-    reconstruction = {s: {"rmse_raw": float(np.sqrt((g["raw"] ** 2).mean())),
-                          "rmse_reconstructed": float(np.sqrt((g["rebuilt"] ** 2).mean())), "faults": int(len(g))}
-                      for s, g in rebuilt.groupby("sensor")}
+    reconstruction = {
+        s: {
+            "rmse_raw": float(np.sqrt((g["raw"] ** 2).mean())),
+            "rmse_reconstructed": float(np.sqrt((g["rebuilt"] ** 2).mean())),
+            "faults": len(g),
+        }
+        for s, g in rebuilt.groupby("sensor")
+    }
     return {"detection": by_kind, "false_alarms_per_hour": per_hour, "reconstruction": reconstruction}
 
 
-def run_diagnoser_study(split: str = "holdout", model: Path = paths.MODELS, out_dir: Path = paths.REPORTS,
-                        progress: Callable[[str], None] = print) -> dict:
+def run_diagnoser_study(
+    split: str = "holdout",
+    model: Path = paths.MODELS,
+    out_dir: Path = paths.REPORTS,
+    progress: Callable[[str], None] = print,
+) -> dict:
     """Diagnose every recording of `split` (data/interim) with the pipeline's models; write the report."""
     from aerofdi.config import load_params
     from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
@@ -117,18 +140,39 @@ def run_diagnoser_study(split: str = "holdout", model: Path = paths.MODELS, out_
 
 
 def markdown(summary: dict) -> str:
-    lines = [f"# The diagnoser on whole {summary['split']} recordings (`aerofdi study diagnoser`)", "",
-             f"{summary['recordings']} recordings, windows every `diagnoser.stride` samples, as `aerofdi diagnose` "
-             "runs. Delay: fault onset to the end of the first window over the fault called its type.", "",
-             "| fault type | faults | detected | delay median (s) | delay p90 (s) |", "|---|---|---|---|---|"]
+    lines = [
+        f"# The diagnoser on whole {summary['split']} recordings (`aerofdi study diagnoser`)",
+        "",
+        f"{summary['recordings']} recordings, windows every `diagnoser.stride` samples, as `aerofdi diagnose` "
+        "runs. Delay: fault onset to the end of the first window over the fault called its type.",
+        "",
+        "| fault type | faults | detected | delay median (s) | delay p90 (s) |",
+        "|---|---|---|---|---|",
+    ]
     for kind, d in summary["detection"].items():
-        lines.append(f"| {kind} | {d['faults']} | {d['detected']} | {d['delay_median_s']:.1f} | {d['delay_p90_s']:.1f} |")
-    lines += ["", "False alarms per hour (fault intervals reported on a sensor that is never faulty in the recording; `all`: per sensor-hour):",
-              "", "| recordings | " + " | ".join(SENSORS) + " | all sensors |", "|---" * (len(SENSORS) + 2) + "|"]
+        lines.append(
+            f"| {kind} | {d['faults']} | {d['detected']} | {d['delay_median_s']:.1f} | {d['delay_p90_s']:.1f} |"
+        )
+    lines += [
+        "",
+        "False alarms per hour (fault intervals reported on a sensor that is never faulty in the recording; `all`: per sensor-hour):",
+        "",
+        "| recordings | " + " | ".join(SENSORS) + " | all sensors |",
+        "|---" * (len(SENSORS) + 2) + "|",
+    ]
     for context, row in summary["false_alarms_per_hour"].items():
-        lines.append(f"| {context} | " + " | ".join(f"{row.get(s, float('nan')):.1f}" for s in (*SENSORS, "all")) + " |")
-    lines += ["", "Reconstruction on faulty samples, RMSE against the noise-free truth (physical units):", "",
-              "| sensor | faults | raw reading | reconstructed |", "|---|---|---|---|"]
+        lines.append(
+            f"| {context} | "
+            + " | ".join(f"{row.get(s, float('nan')):.1f}" for s in (*SENSORS, "all"))
+            + " |"
+        )
+    lines += [
+        "",
+        "Reconstruction on faulty samples, RMSE against the noise-free truth (physical units):",
+        "",
+        "| sensor | faults | raw reading | reconstructed |",
+        "|---|---|---|---|",
+    ]
     for s, r in summary["reconstruction"].items():
         lines.append(f"| {s} | {r['faults']} | {r['rmse_raw']:.4g} | {r['rmse_reconstructed']:.4g} |")
     return "\n".join(lines) + "\n"

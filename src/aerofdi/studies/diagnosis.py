@@ -39,7 +39,10 @@ STUDY = "diagnosis"
 FORMAT = "aerofdi-diagnosis-study-1"  # of the cached outcomes: a change of their meaning recomputes
 SCORED = ("val", "test", "holdout")
 REFERENCE = "pgnn"  # the source whose windows every row is scored on
-CONTEXTS = ("healthy", "spillover")  # a normal window's recording: no fault at all / a fault on another sensor
+CONTEXTS = (
+    "healthy",
+    "spillover",
+)  # a normal window's recording: no fault at all / a fault on another sensor
 NORMAL_INDEX = CLASSES.index(NORMAL)
 ANY_FAULT = next(i for i, c in enumerate(CLASSES) if c != NORMAL)  # a detector's call: some fault
 
@@ -128,8 +131,14 @@ def _fit_kf_bank(data: SensorData, params: ClassifierParams):
     from aerofdi.physics.model_file import load_linear_model
 
     window = data.windows["train"].X.shape[-1]
-    return fit_bank(data.frames["train"], load_linear_model(paths.LINEAR_MODEL), Scaler.from_json(paths.SCALER),
-                    window, max(1, window // 2), params.kalman)
+    return fit_bank(
+        data.frames["train"],
+        load_linear_model(paths.LINEAR_MODEL),
+        Scaler.from_json(paths.SCALER),
+        window,
+        max(1, window // 2),
+        params.kalman,
+    )
 
 
 def _predict_kf_bank(fitted, data: SensorData, split: str) -> np.ndarray:
@@ -137,15 +146,30 @@ def _predict_kf_bank(fitted, data: SensorData, split: str) -> np.ndarray:
     from aerofdi.diagnosis.kalman import bank_statistics, score_windows
 
     frame, windows = data.frames[split], data.windows[split]
-    flagged, _, _ = score_windows(fitted, bank_statistics(fitted.bank, frame), frame, windows.table, data.sensor,
-                                  windows.X.shape[-1])
+    flagged, _, _ = score_windows(
+        fitted, bank_statistics(fitted.bank, frame), frame, windows.table, data.sensor, windows.X.shape[-1]
+    )
     return np.where(flagged, ANY_FAULT, NORMAL_INDEX)
 
 
 _TRAINING = ("seed", "augment_signs")
 METHODS: dict[str, Method] = {  # the CNN reads `rf` too: its features head takes rf.outlier_k
-    "cnn": Method(_fit_cnn, _predict_cnn, ("cnn", "learning_rate", "max_steps", "batch_size", "val_every",
-                                           "patience", "class_weights", "trainer", "rf", *_TRAINING)),
+    "cnn": Method(
+        _fit_cnn,
+        _predict_cnn,
+        (
+            "cnn",
+            "learning_rate",
+            "max_steps",
+            "batch_size",
+            "val_every",
+            "patience",
+            "class_weights",
+            "trainer",
+            "rf",
+            *_TRAINING,
+        ),
+    ),
     "svm": Method(_fit_svm, _predict_sklearn, ("svm", *_TRAINING)),
     "rf": Method(_fit_rf, _predict_sklearn, ("rf", *_TRAINING)),
     "kf_bank": Method(_fit_kf_bank, _predict_kf_bank, ("kalman",)),
@@ -179,7 +203,9 @@ def cut_windows(frame: pd.DataFrame, sensor: str, like: Windows) -> Windows:
     at = like.table["recording"].map(first).to_numpy(np.int64) + like.table["start"].to_numpy(np.int64)
     labels = frame[fault_column(sensor)].to_numpy()[at] if len(at) else np.empty(0, object)
     if not np.array_equal(labels.astype(str), like.table["label"].to_numpy(str)):
-        raise ValueError(f"{sensor}: the residual frames disagree on the fault labels: not the same recordings")
+        raise ValueError(
+            f"{sensor}: the residual frames disagree on the fault labels: not the same recordings"
+        )
     X = frame[residual_column(sensor)].to_numpy(np.float32)[at[:, None] + np.arange(length)]
     if not np.isfinite(X).all():
         raise ValueError(f"{sensor}: a non-finite residual inside a scored window")
@@ -197,9 +223,11 @@ def score_split(windows: Windows, predicted: np.ndarray) -> dict:
     normal = windows.y == NORMAL_INDEX
     context = windows.table["context"].to_numpy(str)
     alarms = normal & (np.asarray(predicted) != NORMAL_INDEX)
-    return {"confusion": confusion_matrix(windows.y, predicted, len(CLASSES)).tolist(),
-            "normal_windows": {c: int((normal & (context == c)).sum()) for c in CONTEXTS},
-            "false_alarms": {c: int((alarms & (context == c)).sum()) for c in CONTEXTS}}
+    return {
+        "confusion": confusion_matrix(windows.y, predicted, len(CLASSES)).tolist(),
+        "normal_windows": {c: int((normal & (context == c)).sum()) for c in CONTEXTS},
+        "false_alarms": {c: int((alarms & (context == c)).sum()) for c in CONTEXTS},
+    }
 
 
 def evaluate(row: Row, data: SensorData, params: ClassifierParams) -> dict:
@@ -233,19 +261,31 @@ def outcome_key(row: Row, params: Params, sources: Mapping[str, Source]) -> str:
     """What a (row, sensor) outcome depends on: the row, the method's params, the windows and the data."""
     classifier = params.classifier.model_dump(mode="json")
     used = {k: classifier[k] for k in METHODS[row.method].params}
-    return digest(FORMAT, asdict(row), used, params.residuals.model_dump(mode="json"),
-                   sources[REFERENCE].key, sources[row.source].key)
+    return digest(
+        FORMAT,
+        asdict(row),
+        used,
+        params.residuals.model_dump(mode="json"),
+        sources[REFERENCE].key,
+        sources[row.source].key,
+    )
 
 
 Task = tuple[str, str, Path, str]  # row, sensor, cache file, key
 
 
 def plan_outcomes(
-    params: Params, sources: Mapping[str, Source], rows: Sequence[str], sensors: Sequence[str],
-    cache_dir: Path, fresh: bool = False,
+    params: Params,
+    sources: Mapping[str, Source],
+    rows: Sequence[str],
+    sensors: Sequence[str],
+    cache_dir: Path,
+    fresh: bool = False,
 ) -> tuple[dict[str, dict[str, dict]], dict[str, list[Task]]]:
     """The cached outcomes whose key still matches, and what is left to compute, by source."""
-    unknown = sorted(set(rows) - set(ROWS)) + sorted({ROWS[r].source for r in rows if r in ROWS} - set(sources))
+    unknown = sorted(set(rows) - set(ROWS)) + sorted(
+        {ROWS[r].source for r in rows if r in ROWS} - set(sources)
+    )
     if unknown:
         raise ValueError(f"unknown rows or sources {unknown}: rows are {', '.join(ROWS)}")
     outcomes: dict[str, dict[str, dict]] = {r: {} for r in rows}
@@ -268,13 +308,19 @@ def plot_windows(windows: Windows, source: str, sensor: str, figures_dir: Path) 
 
     title = f"{sensor}, {source} residual windows (test)"
     plot_pca(windows.X, windows.y, figures_dir / f"{source}_{sensor}_pca.png", f"PCA: {title}")
-    plot_tsne(windows.X, windows.y, figures_dir / f"{source}_{sensor}_tsne.png", f"t-SNE: {title}",
-              max_points=1500)
+    plot_tsne(
+        windows.X, windows.y, figures_dir / f"{source}_{sensor}_tsne.png", f"t-SNE: {title}", max_points=1500
+    )
 
 
 def run_outcomes(
-    params: Params, sources: Mapping[str, Source], rows: Sequence[str], sensors: Sequence[str],
-    cache_dir: Path, fresh: bool = False, figures_dir: Path | None = None,
+    params: Params,
+    sources: Mapping[str, Source],
+    rows: Sequence[str],
+    sensors: Sequence[str],
+    cache_dir: Path,
+    fresh: bool = False,
+    figures_dir: Path | None = None,
     progress: Callable[[str], None] = print,
 ) -> dict[str, dict[str, dict]]:
     """{row: {sensor: outcome}}: reused from the cache where the key matches, else computed and cached.
@@ -284,11 +330,21 @@ def run_outcomes(
     """
     outcomes, todo = plan_outcomes(params, sources, rows, sensors, cache_dir, fresh)
     recomputed = {(ROWS[name].source, sensor) for tasks in todo.values() for name, sensor, _, _ in tasks}
-    unplotted = set() if figures_dir is None else {  # maps of changed residuals are drawn again
-        (ROWS[r].source, s) for r in rows for s in sensors
-        if not ROWS[r].detector  # the filter bank reads the pgnn frames: the same windows as pgnn's maps
-        and (fresh or (ROWS[r].source, s) in recomputed
-             or not (figures_dir / f"{ROWS[r].source}_{s}_tsne.png").exists())}
+    unplotted = (
+        set()
+        if figures_dir is None
+        else {  # maps of changed residuals are drawn again
+            (ROWS[r].source, s)
+            for r in rows
+            for s in sensors
+            if not ROWS[r].detector  # the filter bank reads the pgnn frames: the same windows as pgnn's maps
+            and (
+                fresh
+                or (ROWS[r].source, s) in recomputed
+                or not (figures_dir / f"{ROWS[r].source}_{s}_tsne.png").exists()
+            )
+        }
+    )
     needed = set(todo) | {source for source, _ in unplotted}
     if not needed:
         return outcomes
@@ -298,15 +354,20 @@ def run_outcomes(
     for source in [s for s in sources if s in needed]:
         progress(f"{STUDY}: {source} residuals")
         frames = reference_frames if source == REFERENCE else sources[source].load()
-        data = {s: SensorData(s, {split: cut_windows(frames[split], s, w) for split, w in reference[s].items()},
-                              frames) for s in sensors}
+        data = {
+            s: SensorData(
+                s, {split: cut_windows(frames[split], s, w) for split, w in reference[s].items()}, frames
+            )
+            for s in sensors
+        }
         for s in sensors:
             if (source, s) in unplotted:
                 plot_windows(data[s].windows["test"], source, s, figures_dir)
         for name, sensor, path, key in todo.get(source, []):
             progress(f"{STUDY}: {name} {sensor}")
-            outcome = {"key": key, "row": name, "sensor": sensor} | evaluate(ROWS[name], data[sensor],
-                                                                           params.classifier)
+            outcome = {"key": key, "row": name, "sensor": sensor} | evaluate(
+                ROWS[name], data[sensor], params.classifier
+            )
             atomic_write_text(path, json.dumps(outcome, indent=1) + "\n")
             outcomes[name][sensor] = outcome
         del data, frames
@@ -314,9 +375,15 @@ def run_outcomes(
 
 
 def run_diagnosis_study(
-    params: Params, sources: Mapping[str, Source], out_dir: Path = paths.REPORTS,
-    rows: Sequence[str] = tuple(ROWS), sensors: Sequence[str] = SENSORS, fresh: bool = False,
-    track: bool = True, params_file: Path = paths.PARAMS, progress: Callable[[str], None] = print,
+    params: Params,
+    sources: Mapping[str, Source],
+    out_dir: Path = paths.REPORTS,
+    rows: Sequence[str] = tuple(ROWS),
+    sensors: Sequence[str] = SENSORS,
+    fresh: bool = False,
+    track: bool = True,
+    params_file: Path = paths.PARAMS,
+    progress: Callable[[str], None] = print,
 ) -> dict:
     """Compute what the cache lacks; write diagnosis_comparison.{json,md}, the figures; log to MLflow."""
     from aerofdi.atomic import file_md5
@@ -325,15 +392,21 @@ def run_diagnosis_study(
 
     out_dir = Path(out_dir)
     figures = out_dir / "figures" / f"{STUDY}_study"
-    outcomes = run_outcomes(params, sources, rows, sensors, out_dir / "studies" / STUDY, fresh, figures, progress)
+    outcomes = run_outcomes(
+        params, sources, rows, sensors, out_dir / "studies" / STUDY, fresh, figures, progress
+    )
     report = {name: row_report(outcomes[name], sensors) for name in rows}
     state = git_state()
     params_md5 = file_md5(params_file) if Path(params_file).exists() else "none"
-    provenance = (f"Run by `aerofdi study diagnosis` at commit {state['git.commit'][:10]}"
-                  f"{' (dirty)' if state['git.dirty'] == 'true' else ''}, {params_file} md5 {params_md5}; "
-                  f"reference windows: source {REFERENCE}, data md5 {sources[REFERENCE].key[:10]}.")
+    provenance = (
+        f"Run by `aerofdi study diagnosis` at commit {state['git.commit'][:10]}"
+        f"{' (dirty)' if state['git.dirty'] == 'true' else ''}, {params_file} md5 {params_md5}; "
+        f"reference windows: source {REFERENCE}, data md5 {sources[REFERENCE].key[:10]}."
+    )
     atomic_write_text(out_dir / f"{STUDY}_comparison.json", json.dumps(report, indent=1) + "\n")
-    atomic_write_text(out_dir / f"{STUDY}_comparison.md", comparison_markdown(report, outcomes, sensors, provenance))
+    atomic_write_text(
+        out_dir / f"{STUDY}_comparison.md", comparison_markdown(report, outcomes, sensors, provenance)
+    )
     if track:
         log_study(report, params, out_dir, figures, {"aerofdi.params_md5": params_md5})
     return report

@@ -16,8 +16,13 @@ from aerofdi.channels import CLASSES
 from aerofdi.diagnosis.metrics import balanced_accuracy, main_confusions, per_class, total_accuracy
 from aerofdi.studies.diagnosis import NORMAL_INDEX, SCORED
 
-SPLIT_METRICS = ("balanced_accuracy", "total_accuracy", "false_alarm_rate", "false_alarm_rate_healthy",
-                 "false_alarm_rate_spillover")
+SPLIT_METRICS = (
+    "balanced_accuracy",
+    "total_accuracy",
+    "false_alarm_rate",
+    "false_alarm_rate_healthy",
+    "false_alarm_rate_spillover",
+)
 TABLE6 = ("precision", "recall", "f1", "accuracy", "specificity")
 HEADLINE_SPLITS = ("test", "holdout")
 
@@ -59,8 +64,12 @@ def row_report(outcomes: Mapping[str, Mapping], sensors: Sequence[str]) -> dict:
             out[m][split] = {s: per_sensor[s][m] for s in sensors}
             out[m][split]["mean"] = _mean(out[m][split].values())
         out["recall"][split] = {
-            s: {c: _value(r) for c, r in per_class(outcomes[s]["splits"][split]["confusion"])["recall"].items()}
-            for s in sensors}
+            s: {
+                c: _value(r)
+                for c, r in per_class(outcomes[s]["splits"][split]["confusion"])["recall"].items()
+            }
+            for s in sensors
+        }
     ordered = {m: out[m] for m in ("balanced_accuracy", "total_accuracy", "recall", *SPLIT_METRICS[2:])}
     return ordered | {t: {s: outcomes[s][t] for s in sensors} for t in ("fit_time_s", "predict_time_s")}
 
@@ -84,7 +93,11 @@ def _cell(v: float | None, digits: int = 3) -> str:
 
 
 def _table(head: Sequence[str], lines: Sequence[Sequence[str]]) -> list[str]:
-    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head), *("| " + " | ".join(r) + " |" for r in lines)]
+    return [
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *("| " + " | ".join(r) + " |" for r in lines),
+    ]
 
 
 def per_class_tables(outcomes: Mapping[str, Mapping], sensors: Sequence[str]) -> list[str]:
@@ -106,7 +119,9 @@ def totals_tables(report: Mapping[str, Mapping], sensors: Sequence[str]) -> list
     lines = []
     for m in ("balanced_accuracy", "total_accuracy"):
         for split in HEADLINE_SPLITS:
-            body = [[name, *(_cell(row[m][split][s]) for s in [*sensors, "mean"])] for name, row in report.items()]
+            body = [
+                [name, *(_cell(row[m][split][s]) for s in [*sensors, "mean"])] for name, row in report.items()
+            ]
             lines += [f"### {m.replace('_', ' ')}, {split}", "", *_table(["row", *sensors, "mean"], body), ""]
     return lines
 
@@ -116,42 +131,76 @@ def alarm_table(report: Mapping[str, Mapping]) -> list[str]:
     body = []
     for name, row in report.items():
         cells = [_cell(row[m][split]["mean"]) for split in HEADLINE_SPLITS for m in SPLIT_METRICS[2:]]
-        body.append([name, *cells, _cell(sum(row["fit_time_s"].values()), 1),
-                     _cell(sum(row["predict_time_s"].values()), 2)])
-    head = ["row", *(f"{split} {m.removeprefix('false_alarm_rate').strip('_') or 'all'}"
-                     for split in HEADLINE_SPLITS for m in SPLIT_METRICS[2:]), "fit s", "predict s"]
+        body.append(
+            [
+                name,
+                *cells,
+                _cell(sum(row["fit_time_s"].values()), 1),
+                _cell(sum(row["predict_time_s"].values()), 2),
+            ]
+        )
+    head = [
+        "row",
+        *(
+            f"{split} {m.removeprefix('false_alarm_rate').strip('_') or 'all'}"
+            for split in HEADLINE_SPLITS
+            for m in SPLIT_METRICS[2:]
+        ),
+        "fit s",
+        "predict s",
+    ]
     return _table(head, body)
 
 
 def confusion_lines(outcomes: Mapping[str, Mapping[str, Mapping]], sensors: Sequence[str]) -> list[str]:
     """The three largest confusions of every row and sensor on test and holdout."""
+
     def cells(cm) -> str:
         return ", ".join(f"{t}→{p} ({n})" for t, p, n in main_confusions(np.asarray(cm))) or "none"
 
-    body = [[name, s, *(cells(rows[s]["splits"][split]["confusion"]) for split in HEADLINE_SPLITS)]
-            for name, rows in outcomes.items() for s in sensors]
+    body = [
+        [name, s, *(cells(rows[s]["splits"][split]["confusion"]) for split in HEADLINE_SPLITS)]
+        for name, rows in outcomes.items()
+        for s in sensors
+    ]
     return _table(["row", "sensor", *HEADLINE_SPLITS], body)
 
 
 def comparison_markdown(report: Mapping, outcomes: Mapping, sensors: Sequence[str], provenance: str) -> str:
     """diagnosis_comparison.md: Table 6 of pgnn_cnn, Table 7 of every row, false alarms, main confusions."""
-    about = ("Every row is scored on the same windows (the pipeline's windows of the PGNN residuals, cut at the "
-             "same places from each residual). False alarms: normal windows called faulty; `healthy` counts those "
-             "in recordings without any fault, `spillover` those in recordings with a fault on another sensor "
-             "(the closed loop carries it). Fit and predict seconds are summed over the sensors; predict covers "
-             "the val, test and holdout windows.")
+    about = (
+        "Every row is scored on the same windows (the pipeline's windows of the PGNN residuals, cut at the "
+        "same places from each residual). False alarms: normal windows called faulty; `healthy` counts those "
+        "in recordings without any fault, `spillover` those in recordings with a fault on another sensor "
+        "(the closed loop carries it). Fit and predict seconds are summed over the sensors; predict covers "
+        "the val, test and holdout windows."
+    )
     lines = ["# Diagnosis comparison (`aerofdi study diagnosis`)", "", provenance, "", about, ""]
     if "pgnn_cnn" in outcomes:
-        lines += ["## Per-class figures of pgnn_cnn (the analogue of Table 6)", "",
-                  *per_class_tables(outcomes["pgnn_cnn"], sensors)]
-    lines += ["## Totals of every row (the analogue of Table 7)", "", *totals_tables(report, sensors),
-              "## False-alarm rates (mean over sensors) and cost", "", *alarm_table(report), "",
-              "## Main confusions (true→predicted, windows)", "", *confusion_lines(outcomes, sensors), ""]
+        lines += [
+            "## Per-class figures of pgnn_cnn (the analogue of Table 6)",
+            "",
+            *per_class_tables(outcomes["pgnn_cnn"], sensors),
+        ]
+    lines += [
+        "## Totals of every row (the analogue of Table 7)",
+        "",
+        *totals_tables(report, sensors),
+        "## False-alarm rates (mean over sensors) and cost",
+        "",
+        *alarm_table(report),
+        "",
+        "## Main confusions (true→predicted, windows)",
+        "",
+        *confusion_lines(outcomes, sensors),
+        "",
+    ]
     return "\n".join(lines)
 
 
 def summary_table(report: Mapping[str, Mapping]) -> str:
     """The CLI's closing table: mean balanced accuracy, normal recall and fit time of every row."""
+
     def normal_recall(row, split) -> float | None:
         return _mean(row["recall"][split][s]["normal"] for s in row["recall"][split])
 
@@ -159,11 +208,15 @@ def summary_table(report: Mapping[str, Mapping]) -> str:
     lines = [head] + [
         f"{name:<16}{_cell(row['balanced_accuracy']['test']['mean']):>9}"
         f"{_cell(row['balanced_accuracy']['holdout']['mean']):>12}{_cell(normal_recall(row, 'holdout')):>16}"
-        f"{sum(row['fit_time_s'].values()):>8.0f}" for name, row in report.items()]
+        f"{sum(row['fit_time_s'].values()):>8.0f}"
+        for name, row in report.items()
+    ]
     return "\n".join(lines)
 
 
-def log_study(report: Mapping[str, Mapping], params, out_dir: Path, figures: Path, tags: Mapping[str, str]) -> None:
+def log_study(
+    report: Mapping[str, Mapping], params, out_dir: Path, figures: Path, tags: Mapping[str, str]
+) -> None:
     """One MLflow study run (the params, the report, the figures) with a child run per row and its metrics."""
     import mlflow
 
@@ -172,11 +225,13 @@ def log_study(report: Mapping[str, Mapping], params, out_dir: Path, figures: Pat
 
     _, experiment_id = connect(params.tracking.experiment)
     tags = {KIND_TAG: "study", "aerofdi.study": STUDY, **tags} | git_state()
-    logged = flatten({"classifier": params.classifier.model_dump(), "residuals": params.residuals.model_dump()})
+    logged = flatten(
+        {"classifier": params.classifier.model_dump(), "residuals": params.residuals.model_dump()}
+    )
     items = [(k, "" if v is None else str(v)) for k, v in logged.items()]
     with mlflow.start_run(experiment_id=experiment_id, run_name=f"study {STUDY}", tags=tags):
         for i in range(0, len(items), 100):  # MLflow caps a batch at 100 params
-            mlflow.log_params(dict(items[i:i + 100]))
+            mlflow.log_params(dict(items[i : i + 100]))
         for name in (f"{STUDY}_comparison.json", f"{STUDY}_comparison.md"):
             mlflow.log_artifact(str(out_dir / name))
         if figures.is_dir():

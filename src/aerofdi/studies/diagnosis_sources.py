@@ -50,12 +50,20 @@ def predictor_residuals(params: Params, model_dir: Path, fresh: bool = False) ->
     frames, scaler = _inputs()
     if fresh or not (model_dir / WEIGHTS).exists():
         with atomic_dir(model_dir) as out:
-            train_predictor(params.predictor, paths.PROCESSED, paths.PHYSICS, scaler,
-                            load_linear_model(paths.LINEAR_MODEL), out)
+            train_predictor(
+                params.predictor,
+                paths.PROCESSED,
+                paths.PHYSICS,
+                scaler,
+                load_linear_model(paths.LINEAR_MODEL),
+                out,
+            )
             shutil.rmtree(out / CHECKPOINTS, ignore_errors=True)  # only for resuming a training
     module = load_predictor(model_dir / WEIGHTS, model_dir / HPARAMS)
     p = params.predictor.predict
-    predicted = {s: predict_recordings(module, f, p.chunk, p.warmup, p.batch_chunks) for s, f in frames.items()}
+    predicted = {
+        s: predict_recordings(module, f, p.chunk, p.warmup, p.batch_chunks) for s, f in frames.items()
+    }
     return residual_frames(frames, predicted, params, scaler, prediction_column)[0]
 
 
@@ -64,10 +72,17 @@ def project_sources(params: Params, work_dir: Path, fresh: bool = False) -> dict
     from aerofdi.tracking import input_md5
 
     md5 = input_md5(paths.RESIDUALS, paths.PROCESSED, paths.PHYSICS, paths.SCALER, paths.LINEAR_MODEL)
-    made = (params.residuals.injection.model_dump(mode="json"), params.faults.model_dump(mode="json"),
-            params.contract.model_dump(mode="json"))
-    data = digest(md5[paths.PROCESSED.as_posix()], md5[paths.PHYSICS.as_posix()], md5[paths.SCALER.as_posix()])
-    lstm = params.model_copy(update={"predictor": params.predictor.model_copy(update={"variant": "lstm_data"})})
+    made = (
+        params.residuals.injection.model_dump(mode="json"),
+        params.faults.model_dump(mode="json"),
+        params.contract.model_dump(mode="json"),
+    )
+    data = digest(
+        md5[paths.PROCESSED.as_posix()], md5[paths.PHYSICS.as_posix()], md5[paths.SCALER.as_posix()]
+    )
+    lstm = params.model_copy(
+        update={"predictor": params.predictor.model_copy(update={"variant": "lstm_data"})}
+    )
     lstm_key = digest(data, made, md5[paths.LINEAR_MODEL.as_posix()], lstm.predictor.model_dump(mode="json"))
 
     @functools.cache  # the reference windows and the filter bank read the same frames: once from disk
@@ -78,12 +93,18 @@ def project_sources(params: Params, work_dir: Path, fresh: bool = False) -> dict
         """The readings with their inputs: what the filter bank runs on (it makes its own predictions)."""
         from aerofdi.diagnosis.kalman import join_inputs
 
-        return {s: join_inputs(r, pd.read_parquet(paths.split_file(paths.PROCESSED, s))) for s, r in pgnn().items()}
+        return {
+            s: join_inputs(r, pd.read_parquet(paths.split_file(paths.PROCESSED, s)))
+            for s, r in pgnn().items()
+        }
 
     return {
         "pgnn": Source(pgnn, md5[paths.RESIDUALS.as_posix()]),
-        "lstm_data": Source(lambda: predictor_residuals(lstm, work_dir / f"lstm_data-{lstm_key[:12]}", fresh),
-                            lstm_key),
+        "lstm_data": Source(
+            lambda: predictor_residuals(lstm, work_dir / f"lstm_data-{lstm_key[:12]}", fresh), lstm_key
+        ),
         "physics": Source(lambda: physics_residuals(params), digest(data, made)),
-        "kalman": Source(kalman, digest(md5[paths.RESIDUALS.as_posix()], data, md5[paths.LINEAR_MODEL.as_posix()])),
+        "kalman": Source(
+            kalman, digest(md5[paths.RESIDUALS.as_posix()], data, md5[paths.LINEAR_MODEL.as_posix()])
+        ),
     }

@@ -20,7 +20,7 @@ import pandas as pd
 from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
 from aerofdi.config import SPLITS, load_params
-from aerofdi.studies.predictors import Inputs, seed_spread, data_md5, physics_metrics, trial
+from aerofdi.studies.predictors import Inputs, data_md5, physics_metrics, seed_spread, trial
 
 STUDY = "physics"
 RUNS = paths.REPORTS / "studies" / STUDY / "runs"
@@ -63,8 +63,11 @@ def run_physics_study(
     scaler = Scaler.from_json(paths.SCALER)
     _, experiment_id = connect(params.tracking.experiment)
     summary: dict = {}
-    with mlflow.start_run(experiment_id=experiment_id, run_name=f"study {STUDY}",
-                          tags={KIND_TAG: "study", "aerofdi.study": STUDY} | git_state()):
+    with mlflow.start_run(
+        experiment_id=experiment_id,
+        run_name=f"study {STUDY}",
+        tags={KIND_TAG: "study", "aerofdi.study": STUDY} | git_state(),
+    ):
         for name, points in point_sets.items():
             progress(f"{name}: linearising the virtual rig at PLA {', '.join(f'{p:g}' for p in points)}")
             model = virtual_linear_model(list(points))
@@ -74,16 +77,37 @@ def run_physics_study(
                 save_linear_model(model, model_file)
                 for split in SPLITS:
                     interim = pd.read_parquet(paths.split_file(paths.INTERIM, split))
-                    predict_recordings(model, interim).to_parquet(paths.split_file(physics_dir, split), index=False)
+                    predict_recordings(model, interim).to_parquet(
+                        paths.split_file(physics_dir, split), index=False
+                    )
                 frames = {s: load_split(paths.PROCESSED, physics_dir, s, scaler) for s in ("val", "test")}
-                shared = Inputs(scaler, model, data_md5([paths.PROCESSED, physics_dir, paths.SCALER, model_file]),
-                                example_recording(frames["test"]), physics_dir, RUNS, STUDY)
-                row = {"points": list(points),
-                       "physics": physics_metrics(frames, scaler, base, gain_table(model, scaler))}
+                shared = Inputs(
+                    scaler,
+                    model,
+                    data_md5([paths.PROCESSED, physics_dir, paths.SCALER, model_file]),
+                    example_recording(frames["test"]),
+                    physics_dir,
+                    RUNS,
+                    STUDY,
+                )
+                row = {
+                    "points": list(points),
+                    "physics": physics_metrics(frames, scaler, base, gain_table(model, scaler)),
+                }
                 for variant in variants:
-                    done = [trial(base.model_copy(update={"variant": variant, "seed": seed}), name, shared, fresh,
-                                  progress)["metrics"] for seed in range(seeds)]
-                    row[variant] = {k: seed_spread([d[k] for d in done if k in d]) for k in sorted(set().union(*done))}
+                    done = [
+                        trial(
+                            base.model_copy(update={"variant": variant, "seed": seed}),
+                            name,
+                            shared,
+                            fresh,
+                            progress,
+                        )["metrics"]
+                        for seed in range(seeds)
+                    ]
+                    row[variant] = {
+                        k: seed_spread([d[k] for d in done if k in d]) for k in sorted(set().union(*done))
+                    }
             summary[name] = row
         table = write_report(summary, Path(out_dir), base.steps)
         mlflow.log_artifact(str(Path(out_dir) / "physics_comparison.md"))
@@ -92,18 +116,29 @@ def run_physics_study(
 
 def write_report(summary: dict, out_dir: Path, steps: int) -> str:
     """physics_comparison.{json,md}; returns the table."""
-    atomic_write_text(out_dir / "physics_comparison.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    atomic_write_text(
+        out_dir / "physics_comparison.json", json.dumps(summary, indent=1, sort_keys=True) + "\n"
+    )
     variants = sorted({v for row in summary.values() for v in row} - {"points", "physics"})
-    head = "| physics model | PLA points | physics test RMSE truth | " + " | ".join(
-        f"{v} test RMSE truth | {v} mono %" for v in variants) + " |"
+    head = (
+        "| physics model | PLA points | physics test RMSE truth | "
+        + " | ".join(f"{v} test RMSE truth | {v} mono %" for v in variants)
+        + " |"
+    )
     lines = [head, "|" + "---|" * (3 + 2 * len(variants))]
     for name, row in summary.items():
-        cells = [name, ", ".join(f"{p:g}" for p in row["points"]), f"{row['physics']['test_rmse_true_mean']:.4f}"]
+        cells = [
+            name,
+            ", ".join(f"{p:g}" for p in row["points"]),
+            f"{row['physics']['test_rmse_true_mean']:.4f}",
+        ]
         for v in variants:
             r = row.get(v, {})
             rmse, mono = r.get("test_rmse_true_mean"), r.get("test_mono_violation_pct")
-            cells += [f"{rmse['mean']:.4f} ± {rmse['std']:.4f} ({rmse['n']})" if rmse else "–",
-                      f"{mono['mean']:.3f}" if mono else "–"]
+            cells += [
+                f"{rmse['mean']:.4f} ± {rmse['std']:.4f} ({rmse['n']})" if rmse else "–",
+                f"{mono['mean']:.3f}" if mono else "–",
+            ]
         lines.append("| " + " | ".join(cells) + " |")
     table = "\n".join(lines)
     text = [

@@ -82,11 +82,16 @@ def seed_spread(values: list[float]) -> dict[str, float]:
     finite = np.asarray([v for v in values if v == v], dtype=float)
     if not finite.size:
         return {"mean": float("nan"), "std": float("nan"), "n": 0}
-    return {"mean": float(finite.mean()), "std": float(finite.std(ddof=1)) if finite.size > 1 else 0.0,
-            "n": int(finite.size)}
+    return {
+        "mean": float(finite.mean()),
+        "std": float(finite.std(ddof=1)) if finite.size > 1 else 0.0,
+        "n": int(finite.size),
+    }
 
 
-def physics_metrics(frames: dict[str, pd.DataFrame], scaler, params: PredictorParams, table) -> dict[str, float]:
+def physics_metrics(
+    frames: dict[str, pd.DataFrame], scaler, params: PredictorParams, table
+) -> dict[str, float]:
     """The linear model alone, scored as the predictors are (its phys_* columns as the prediction)."""
     import torch
 
@@ -116,7 +121,11 @@ def noise_floor(frame: pd.DataFrame, split: str) -> dict[str, float]:
     floors = []
     for s in SENSORS:
         ok = frame[fault_column(s)].to_numpy() == NORMAL
-        floors.append(float(np.sqrt(np.mean((frame[s].to_numpy(float) - frame[true_column(s)].to_numpy(float))[ok] ** 2))))
+        floors.append(
+            float(
+                np.sqrt(np.mean((frame[s].to_numpy(float) - frame[true_column(s)].to_numpy(float))[ok] ** 2))
+            )
+        )
     return {f"{split}/noise_floor_norm": float(np.mean(floors))}
 
 
@@ -168,8 +177,12 @@ def run_predictor_study(
     frames = {s: load_split(paths.PROCESSED, paths.PHYSICS, s, scaler) for s in ("val", "test")}
     test = frames["test"]
     example = example_recording(test)
-    shared = Inputs(scaler, linear_model, data_md5([paths.PROCESSED, paths.PHYSICS, paths.SCALER, paths.LINEAR_MODEL]),
-                    example)
+    shared = Inputs(
+        scaler,
+        linear_model,
+        data_md5([paths.PROCESSED, paths.PHYSICS, paths.SCALER, paths.LINEAR_MODEL]),
+        example,
+    )
     reference = physics_metrics(frames, scaler, base, gain_table(linear_model, scaler))
 
     _, experiment_id = connect(params.tracking.experiment)
@@ -179,7 +192,9 @@ def run_predictor_study(
         for size in sizes:
             for variant in variants:
                 for seed in range(size.seeds):
-                    setting = base.model_copy(update={"variant": variant, "seed": seed, "train_samples": size.samples})
+                    setting = base.model_copy(
+                        update={"variant": variant, "seed": seed, "train_samples": size.samples}
+                    )
                     runs.append(trial(setting, size.name, shared, fresh, progress))
         summary = summarise(runs)
         for size in summary:
@@ -209,30 +224,54 @@ def trial(params: PredictorParams, size: str, shared: Inputs, fresh: bool, progr
             return done
     progress(f"{name}: training ({params.steps} steps)")
     shared.runs_dir.mkdir(parents=True, exist_ok=True)
-    tags = {KIND_TAG: "study_run", "aerofdi.study": shared.study, "aerofdi.variant": params.variant,
-            "aerofdi.size": size, "aerofdi.seed": str(params.seed)}
-    with tempfile.TemporaryDirectory(prefix="aerofdi-study-") as work, mlflow.start_run(
-        run_name=name, nested=True, tags=tags
+    tags = {
+        KIND_TAG: "study_run",
+        "aerofdi.study": shared.study,
+        "aerofdi.variant": params.variant,
+        "aerofdi.size": size,
+        "aerofdi.seed": str(params.seed),
+    }
+    with (
+        tempfile.TemporaryDirectory(prefix="aerofdi-study-") as work,
+        mlflow.start_run(run_name=name, nested=True, tags=tags),
     ):
-        items = [(k, "" if v is None else str(v)) for k, v in flatten({"predictor": params.model_dump()}).items()]
+        items = [
+            (k, "" if v is None else str(v)) for k, v in flatten({"predictor": params.model_dump()}).items()
+        ]
         for i in range(0, len(items), 100):  # MLflow caps a batch at 100 params
-            mlflow.log_params(dict(items[i:i + 100]))
-        metrics = train_predictor(params, paths.PROCESSED, shared.physics_dir, shared.scaler, shared.linear_model,
-                                  Path(work), callbacks=[lightning_metrics_callback("pgnn")])
+            mlflow.log_params(dict(items[i : i + 100]))
+        metrics = train_predictor(
+            params,
+            paths.PROCESSED,
+            shared.physics_dir,
+            shared.scaler,
+            shared.linear_model,
+            Path(work),
+            callbacks=[lightning_metrics_callback("pgnn")],
+        )
         mlflow.log_metrics({f"pgnn/{k}": v for k, v in metrics.items() if v == v})
         if params.seed == 0:  # the figure's prediction, kept beside the run's JSON
             module = load_predictor(Path(work) / WEIGHTS, Path(work) / HPARAMS)
             p = params.predict
             predicted = predict_recordings(module, shared.example, p.chunk, p.warmup, p.batch_chunks)
             predicted.to_parquet(shared.runs_dir / f"{name}.example.parquet", index=False)
-    done = {"key": key, "size": size, "variant": params.variant, "seed": params.seed,
-            "metrics": {study_key(k): v for k, v in metrics.items()}}
+    done = {
+        "key": key,
+        "size": size,
+        "variant": params.variant,
+        "seed": params.seed,
+        "metrics": {study_key(k): v for k, v in metrics.items()},
+    }
     atomic_write_text(saved, json.dumps(done, indent=1, sort_keys=True) + "\n")
-    progress(f"{name}: test RMSE against the truth (normalised) {done['metrics'].get('test_rmse_true_mean', float('nan')):.4f}")
+    progress(
+        f"{name}: test RMSE against the truth (normalised) {done['metrics'].get('test_rmse_true_mean', float('nan')):.4f}"
+    )
     return done
 
 
-def write_report(summary: dict, runs: Sequence[dict], out_dir: Path, shared: Inputs, params: PredictorParams) -> str:
+def write_report(
+    summary: dict, runs: Sequence[dict], out_dir: Path, shared: Inputs, params: PredictorParams
+) -> str:
     """predictor_comparison.{json,md} and the figures; returns the report's main table."""
     from aerofdi.predictor.plots import plot_predictions, plot_size_curve
     from aerofdi.tracking import git_state
@@ -242,10 +281,16 @@ def write_report(summary: dict, runs: Sequence[dict], out_dir: Path, shared: Inp
     largest = max((s for s in samples if samples[s]), key=lambda s: samples[s], default=None)
     examples = {v: shared.runs_dir / f"{largest}-{v}-s0.example.parquet" for v in summary.get(largest, {})}
     recording = str(shared.example["recording"].iloc[0])
-    plot_predictions(shared.example, {v: pd.read_parquet(f) for v, f in examples.items() if f.exists()},
-                     shared.scaler, out_dir / FIGURES / "test_recording.png",
-                     f"test recording {recording}, size {largest}, seed 0")
-    atomic_write_text(out_dir / "predictor_comparison.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    plot_predictions(
+        shared.example,
+        {v: pd.read_parquet(f) for v, f in examples.items() if f.exists()},
+        shared.scaler,
+        out_dir / FIGURES / "test_recording.png",
+        f"test recording {recording}, size {largest}, seed 0",
+    )
+    atomic_write_text(
+        out_dir / "predictor_comparison.json", json.dumps(summary, indent=1, sort_keys=True) + "\n"
+    )
     table = _table(summary)
     state = git_state()
     lines = [
@@ -263,7 +308,9 @@ def write_report(summary: dict, runs: Sequence[dict], out_dir: Path, shared: Inp
         f"test {summary[next(iter(summary))][REFERENCE].get('test_noise_floor_norm', {}).get('mean', float('nan')):.4f}; "
         "a perfect predictor scores this against the readings.",
         "",
-        "Healthy training samples per size: " + ", ".join(f"{k} {int(v)}" for k, v in samples.items() if v) + ".",
+        "Healthy training samples per size: "
+        + ", ".join(f"{k} {int(v)}" for k, v in samples.items() if v)
+        + ".",
         "",
         f"Figures: `{FIGURES}/rmse_vs_size.png` (test RMSE against the truth by training-set size), "
         f"`{FIGURES}/test_recording.png` (recording {recording}, seed 0 of each variant at size {largest}; "
@@ -281,12 +328,16 @@ def _table(summary: dict) -> str:
             return "–"
         return f"{v['mean']:.{digits}f} ± {v['std']:.{digits}f} ({v['n']})"
 
-    head = ("| size | variant | test RMSE truth | test RMSE readings | val RMSE truth | test mono % "
-            "| train s |\n|---|---|---|---|---|---|---|")
+    head = (
+        "| size | variant | test RMSE truth | test RMSE readings | val RMSE truth | test mono % "
+        "| train s |\n|---|---|---|---|---|---|---|"
+    )
     rows = [head]
     for size, variants in summary.items():
         for variant, row in variants.items():
-            rows.append(f"| {size} | {variant} | {cell(row, 'test_rmse_true_mean')} | {cell(row, 'test_rmse_mean')} "
-                        f"| {cell(row, 'val_rmse_true_mean')} | {cell(row, 'test_mono_violation_pct', 3)} "
-                        f"| {cell(row, 'train_time_s', 0)} |")
+            rows.append(
+                f"| {size} | {variant} | {cell(row, 'test_rmse_true_mean')} | {cell(row, 'test_rmse_mean')} "
+                f"| {cell(row, 'val_rmse_true_mean')} | {cell(row, 'test_mono_violation_pct', 3)} "
+                f"| {cell(row, 'train_time_s', 0)} |"
+            )
     return "\n".join(rows)
