@@ -16,10 +16,10 @@ stages:
     cmd: python -m aerofdi.stages.ingest
     deps:
       - data/raw
-      - src/aerofdi/contract.py
-      - src/aerofdi/ingest.py
-      - src/aerofdi/recordings.py
-      - src/aerofdi/splits.py
+      - src/aerofdi/data/contract.py
+      - src/aerofdi/data/ingest.py
+      - src/aerofdi/data/recordings.py
+      - src/aerofdi/data/splits.py
       - src/aerofdi/stages/ingest.py
     params:
       - contract
@@ -33,7 +33,7 @@ stages:
     cmd: python -m aerofdi.stages.normalise
     deps:
       - data/interim
-      - src/aerofdi/normalise.py
+      - src/aerofdi/data/normalise.py
       - src/aerofdi/stages/normalise.py
     outs:
       - data/processed
@@ -80,9 +80,9 @@ stages:
       - data/physics
       - models/scaler.json
       - models/predictor
-      - src/aerofdi/diagnosis/injection.py
-      - src/aerofdi/diagnosis/residuals.py
-      - src/aerofdi/diagnosis/windows.py
+      - src/aerofdi/classifier/injection.py
+      - src/aerofdi/classifier/residuals.py
+      - src/aerofdi/classifier/windows.py
       - src/aerofdi/predictor/predict.py
       - src/aerofdi/stages/residuals.py
     params:
@@ -98,12 +98,12 @@ stages:
       cmd: python -m aerofdi.stages.classify ${item}
       deps:
         - data/residuals
-        - src/aerofdi/diagnosis/augment.py  # the modules the CNN's training and scoring read
-        - src/aerofdi/diagnosis/cnn.py
-        - src/aerofdi/diagnosis/metrics.py
-        - src/aerofdi/diagnosis/params.py
-        - src/aerofdi/diagnosis/plots.py
-        - src/aerofdi/diagnosis/windows.py
+        - src/aerofdi/classifier/augment.py  # the modules the CNN's training and scoring read
+        - src/aerofdi/classifier/cnn.py
+        - src/aerofdi/classifier/metrics.py
+        - src/aerofdi/classifier/params.py
+        - src/aerofdi/classifier/plots.py
+        - src/aerofdi/classifier/windows.py
         - src/aerofdi/stages/classify.py
       params:
         - residuals

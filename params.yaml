@@ -90,7 +90,7 @@ residuals:
     warmup_s: 20             # no fault before this
     seed: 41
 
-# One classifier per sensor: the CNN (PGNN-CNN) and the SVM baseline (PGNN-SVM).
+# One classifier per sensor: the CNN (PGNN-CNN).
 classifier:
   cnn:                       # LeNet-style 1-D CNN, Table 4 as we read it
     filters: [6, 16]
@@ -100,6 +100,7 @@ classifier:
     dropout: 0.5
     scaling: raw             # raw residual; "window": standardised window plus its mean and log-std
     features: true           # the head also sees the forest's window features (val BA 0.912 against 0.874, 1-point physics)
+  outlier_k: 3.0             # window features (CNN head, forest): share beyond k healthy spreads, isolated outliers beyond k noise sds
   learning_rate: 0.001       # Adam
   max_steps: 2000            # optimiser steps (the paper's 2000 iterations)
   batch_size: 64
@@ -112,20 +113,6 @@ classifier:
     devices: 1
     deterministic: true
     threads: 1               # torch CPU threads: the small CNN gains nothing from more, and loses much under load
-  svm:
-    C: 10.0
-    gamma: scale
-    downsample: 1            # block mean over this many samples; 1: the raw window
-    compress: true           # robust scaling + asinh first: circuit faults must not set the scale
-    max_train: 20000         # cap on training windows (RBF fit grows as n^2), stratified and seeded
-  rf:                        # the random-forest reference diagnoser on handcrafted window features
-    n_estimators: 300
-    max_depth: null          # null: grow until the leaves are pure
-    min_samples_leaf: 1
-    outlier_k: 3.0           # features: share beyond k healthy spreads, isolated outliers beyond k noise sds
-  kalman:                    # the Kalman filter bank, the diagnosis study's reference detector (kf_bank)
-    q_scale: 0.001           # process noise per sample, in units of each state's spread; chosen on validation
-    threshold_quantile: 0.995  # of the statistic over training windows that end before any fault
   augment_signs: false       # also train on negated windows (not short/open circuit)
 
 # The registered diagnoser (stage `register`, `aerofdi diagnose`, `mlflow models serve`).
@@ -141,3 +128,19 @@ tracking:
 retrain:
   tolerance: 0.02
   sensor_tolerance: 0.05
+
+# Read by `aerofdi study` only (no pipeline stage depends on it): the diagnosis study's references.
+studies:
+  svm:
+    C: 10.0
+    gamma: scale
+    downsample: 1            # block mean over this many samples; 1: the raw window
+    compress: true           # robust scaling + asinh first: circuit faults must not set the scale
+    max_train: 20000         # cap on training windows (RBF fit grows as n^2), stratified and seeded
+  rf:                        # the random-forest reference diagnoser on handcrafted window features
+    n_estimators: 300
+    max_depth: null          # null: grow until the leaves are pure
+    min_samples_leaf: 1
+  kalman:                    # the Kalman filter bank, the diagnosis study's reference detector (kf_bank)
+    q_scale: 0.001           # process noise per sample, in units of each state's spread; chosen on validation
+    threshold_quantile: 0.995  # of the statistic over training windows that end before any fault

@@ -12,18 +12,18 @@ import scipy.io
 from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.channels import SENSORS, fault_column
 from aerofdi.config import ContractParams, load_params
-from aerofdi.contract import (
+from aerofdi.data.contract import (
     ContractError,
     check_recording,
     format_report,
-    load_recording,
-    validate_files,
     validate_recording,
 )
-from aerofdi.recordings import (
+from aerofdi.data.recordings import (
     find_recordings,
+    load_recording,
     read_recording,
     recording_id,
+    validate_files,
     write_recording,
 )
 

@@ -22,16 +22,16 @@ import yaml
 from typer.testing import CliRunner
 
 from aerofdi.channels import NORMAL, SENSORS, fault_column
+from aerofdi.classifier.cnn import LeNet1d
+from aerofdi.classifier.windows import CLASS_INDEX
 from aerofdi.cli import app
 from aerofdi.config import TrackingParams
-from aerofdi.contract import ContractError, validate_recording
+from aerofdi.data.contract import ContractError, validate_recording
 from aerofdi.diagnoser.core import PROBABILITIES, Diagnoser, DiagnoserSettings, Diagnosis
 from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_diagnoser
 from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.diagnoser.pyfunc import log_diagnoser
 from aerofdi.diagnoser.streaming import StreamingDiagnoser
-from aerofdi.diagnosis.cnn import LeNet1d
-from aerofdi.diagnosis.windows import CLASS_INDEX
 from aerofdi.predictor.data import FEATURES
 from aerofdi.predictor.model import PredictorModule
 from aerofdi.predictor.params import PredictParams

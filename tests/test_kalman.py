@@ -9,25 +9,22 @@ import pandas as pd
 import pytest
 
 from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column
-from aerofdi.diagnosis.kalman import (
-    SCORED,
+from aerofdi.classifier.kalman import (
     FittedBank,
     NormalisedModel,
     bank_statistics,
     build_bank,
     calibrate,
-    detector_metrics,
     fit_bank,
-    kf_bank_row,
     normalised_model,
     pre_fault_windows,
     run_bank,
     score_windows,
     window_means,
 )
-from aerofdi.diagnosis.params import KalmanParams, ResidualParams
-from aerofdi.diagnosis.windows import CLASS_INDEX, residual_column
-from aerofdi.normalise import Scaler
+from aerofdi.classifier.params import KalmanParams
+from aerofdi.classifier.windows import residual_column
+from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel, OperatingPoint, solve_steady
 from aerofdi.physics.simulation import simulate
 
@@ -182,38 +179,3 @@ def test_window_means_average_each_windows_rows_of_its_recording():
     np.testing.assert_allclose(
         window_means(stats, frame, table, 10), [[4.5, -4.5], [54.5, -54.5], [94.5, -94.5]]
     )
-
-
-def test_detector_metrics_on_a_hand_made_example():
-    y = [CLASS_INDEX[c] for c in (NORMAL, NORMAL, NORMAL, "bias", "drift")]
-    m = detector_metrics(np.array(y), np.array([0, 1, 0, 1, 0], bool), np.array([0.1, 0.8, 0.2, 0.9, 0.3]))
-    assert m["detection_rate"] == 0.5 and m["false_alarm_rate"] == pytest.approx(1 / 3)
-    assert m["auc"] == pytest.approx(5 / 6)  # 5 of the 6 (fault, normal) pairs ranked right
-    assert m["balanced_accuracy"] == pytest.approx((0.5 + 2 / 3) / 2)
-
-
-def test_kf_bank_row_reports_plain_floats_per_split_and_sensor_and_detects_the_fault():
-    rng = np.random.default_rng(5)
-    m = normalised_model(MODEL, UNIT)
-    frames = {}
-    for split in ("train", *SCORED):
-        v = smooth_inputs(rng, 18_000 if split == "train" else 6000)
-        z = simulate_noisy(m, v, rng)
-        if split != "train":
-            z[3000:4500, SENSORS.index("P6")] += 0.3
-        frames[split] = recording(
-            v, z, f"{split}-1", {} if split == "train" else {"P6": (3000, 4500, "bias")}
-        )
-    params = ResidualParams(window=200, stride=100, normal_stride=200, drift_probe=20)
-    row = kf_bank_row(frames, MODEL, UNIT, params, KalmanParams(q_scale=Q))
-    keys = {"detection_rate", "false_alarm_rate", "auc", "balanced_accuracy", "fit_time_s", "predict_time_s"}
-    assert set(row) == set(SCORED) and all(set(row[s]) == set(SENSORS) for s in SCORED)
-    assert all(
-        set(m) == keys and all(type(x) is float for x in m.values())
-        for split in row.values()
-        for m in split.values()
-    )
-    for split in SCORED:
-        assert row[split]["P6"]["detection_rate"] == 1.0 and row[split]["P6"]["auc"] > 0.95
-    # About 30 normal windows per sensor and split, a threshold at the 0.995 quantile of 90
-    assert np.mean([m["false_alarm_rate"] for split in row.values() for m in split.values()]) < 0.05

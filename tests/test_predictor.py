@@ -21,11 +21,11 @@ from aerofdi.channels import (
     SAMPLE_RATE_HZ,
     SENSORS,
     fault_column,
+    healthy_mask,
     physics_column,
     true_column,
 )
-from aerofdi.ingest import healthy_mask
-from aerofdi.normalise import Scaler
+from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel, OperatingPoint
 from aerofdi.physics.simulation import simulate
 from aerofdi.predictor.data import (
@@ -369,7 +369,7 @@ def test_a_corrupt_or_mismatched_model_file_is_a_clear_error(rig, tmp_path):
 DDP_SCRIPT = """
 import json, sys
 from pathlib import Path
-from aerofdi.normalise import Scaler
+from aerofdi.data.normalise import Scaler
 from aerofdi.physics.model_file import load_linear_model
 from aerofdi.predictor.params import PredictorParams
 from aerofdi.predictor.train import train_predictor

@@ -18,8 +18,8 @@ import yaml
 from nptdms import ChannelObject, TdmsWriter
 
 from aerofdi.channels import SENSORS, fault_column
-from aerofdi.contract import ContractError
-from aerofdi.recordings import find_recordings, read_recording, write_recording
+from aerofdi.data.contract import ContractError
+from aerofdi.data.recordings import find_recordings, read_recording, write_recording
 from aerofdi.retrain import RetrainError
 from aerofdi.retrain.gate import decide
 from aerofdi.retrain.intake import (

@@ -11,13 +11,13 @@ import pytest
 from typer.testing import CliRunner
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column
+from aerofdi.classifier.augment import augment_signs
+from aerofdi.classifier.features import FEATURES, fit_rf, window_features
+from aerofdi.classifier.params import RFParams
+from aerofdi.classifier.residuals import residual_frames
+from aerofdi.classifier.windows import residual_column
 from aerofdi.cli import app
-from aerofdi.diagnosis.augment import augment_signs
-from aerofdi.diagnosis.features import FEATURES, fit_rf, predict_rf, window_features
-from aerofdi.diagnosis.params import RFParams
-from aerofdi.diagnosis.residuals import residual_frames
-from aerofdi.diagnosis.windows import residual_column
-from aerofdi.normalise import CHANNELS, Scaler
+from aerofdi.data.normalise import CHANNELS, Scaler
 from aerofdi.predictor.predict import prediction_column
 from aerofdi.studies.diagnosis import (
     ROWS,
@@ -139,10 +139,10 @@ def test_random_forest_learns_the_synthetic_faults_and_is_seeded():
     X, y = synthetic_windows(20, seed=0)
     Xt, yt = synthetic_windows(10, seed=1)
     params = RFParams(n_estimators=30)
-    model = fit_rf(X, y, params, seed=3)
-    predicted = predict_rf(model, Xt)
+    model = fit_rf(X, y, params, outlier_k=3.0, seed=3)
+    predicted = model.predict(Xt)
     assert predicted.dtype == np.int64 and (predicted == yt).mean() > 0.9
-    assert np.array_equal(predict_rf(fit_rf(X, y, params, seed=3), Xt), predicted)
+    assert np.array_equal(fit_rf(X, y, params, outlier_k=3.0, seed=3).predict(Xt), predicted)
     assert model[0].spread_ == pytest.approx(0.05, rel=0.2)  # measured on the normal windows only
 
 
@@ -186,10 +186,9 @@ def small_params(params):
     residuals = params.residuals.model_copy(
         update={"window": 64, "stride": 16, "normal_stride": 32, "drift_probe": 4}
     )
-    classifier = params.classifier.model_copy(
-        update={"max_steps": 6, "val_every": 3, "batch_size": 32, "rf": RFParams(n_estimators=10)}
-    )
-    return params.model_copy(update={"residuals": residuals, "classifier": classifier})
+    classifier = params.classifier.model_copy(update={"max_steps": 6, "val_every": 3, "batch_size": 32})
+    studies = params.studies.model_copy(update={"rf": RFParams(n_estimators=10)})
+    return params.model_copy(update={"residuals": residuals, "classifier": classifier, "studies": studies})
 
 
 def test_windows_carry_the_context_of_their_recording(frames, small_params):
@@ -276,7 +275,7 @@ def test_study_writes_one_shape_for_every_row_resumes_from_its_cache_and_logs(
         == report
     )
     changed = small_params.model_copy(
-        update={"classifier": small_params.classifier.model_copy(update={"rf": RFParams(n_estimators=5)})}
+        update={"studies": small_params.studies.model_copy(update={"rf": RFParams(n_estimators=5)})}
     )
     with pytest.raises(AssertionError, match="cached"):  # the forest's params changed: its rows recompute
         run_diagnosis_study(changed, gone, out, rows=["pgnn_cnn", "pgnn_rf"], sensors=SMALL, track=False)

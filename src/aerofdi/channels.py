@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import numpy as np
+import pandas as pd
+
 # Actuator inputs, in the order the physics model and the predictor take them.
 INPUTS: tuple[str, ...] = ("LM", "D8", "A1", "A2")
 # Sensors, in the order the physics model, the predictor and the classifiers emit them.
@@ -50,3 +53,8 @@ def true_column(sensor: str) -> str:
 def physics_column(sensor: str) -> str:
     """Name of the linear physics model's prediction of `sensor`."""
     return f"phys_{sensor}"
+
+
+def healthy_mask(frame: pd.DataFrame) -> np.ndarray:
+    """Samples where every sensor is labelled normal."""
+    return np.logical_and.reduce([frame[fault_column(s)].to_numpy() == NORMAL for s in SENSORS])

@@ -33,7 +33,7 @@ def simulate(
 
     from aerofdi.channels import FAULT_TYPES, SENSORS
     from aerofdi.config import load_params
-    from aerofdi.recordings import write_recording
+    from aerofdi.data.recordings import write_recording
     from aerofdi.rig.scenario import RecordingPlan, place_faults, simulate_scenario
 
     if file_format not in ("csv", "parquet", "mat", "tdms"):
@@ -69,8 +69,8 @@ def validate(
 ) -> None:
     """Check rig files against the data contract and print every problem found."""
     from aerofdi.config import load_params
-    from aerofdi.contract import format_report, validate_files
-    from aerofdi.recordings import find_recordings
+    from aerofdi.data.contract import format_report
+    from aerofdi.data.recordings import find_recordings, validate_files
 
     contract = load_params(params_file).contract
     targets = [p for f in files for p in (find_recordings(f) if f.is_dir() else [f])]
@@ -248,11 +248,11 @@ def diagnose(
 
     from aerofdi.atomic import atomic_write
     from aerofdi.config import load_params
-    from aerofdi.contract import ContractError
+    from aerofdi.data.contract import ContractError
+    from aerofdi.data.recordings import read_recording
     from aerofdi.diagnoser.files import DiagnoserFileError, settings_from_params
     from aerofdi.diagnoser.pyfunc import open_diagnoser
     from aerofdi.diagnoser.report import format_intervals, plot_diagnosis
-    from aerofdi.recordings import read_recording
 
     if threads:
         torch.set_num_threads(threads)

@@ -8,11 +8,12 @@ import yaml
 from pydantic import Field, model_validator
 
 from aerofdi.channels import FAULT_TYPES, INPUTS, SENSORS
+from aerofdi.classifier.params import ClassifierParams, ResidualParams
 from aerofdi.diagnoser.params import DiagnoserParams
-from aerofdi.diagnosis.params import ClassifierParams, ResidualParams
 from aerofdi.predictor.params import PredictorParams
 from aerofdi.retrain.params import RetrainParams
 from aerofdi.schema import Interval, Strict
+from aerofdi.studies.params import StudiesParams
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "holdout")
 
@@ -116,6 +117,7 @@ class Params(Strict):
     classifier: ClassifierParams
     diagnoser: DiagnoserParams = DiagnoserParams()
     retrain: RetrainParams = RetrainParams()
+    studies: StudiesParams = StudiesParams()
     tracking: TrackingParams
 
 

@@ -84,7 +84,8 @@ def format_table(report: dict) -> str:
     d = report["diagnosis"]
     for length, row in d["lengths"].items():
         lines.append(
-            f"{'diagnosis of ' + length + ' (s / x real time)':48s} {row['wall_s']:>7.2f} / {row['real_time_factor']:>5.0f}"
+            f"{'diagnosis of ' + length + ' (s / x real time)':48s} "
+            f"{row['wall_s']:>7.2f} / {row['real_time_factor']:>5.0f}"
         )
     hour = d["lengths"].get("1h")
     if hour:
@@ -98,6 +99,7 @@ def format_table(report: dict) -> str:
     lines.append(f"{'  FLOP floor of 1h at the matmul rate (s)':48s} {d['hour_floor_s']:>14.3f}")
     lines.append(f"{'  matmul rate (GFLOP/s)':48s} {d['matmul_gflops']:>14.1f}")
     lines.append(
-        f"{'  achieved: predictor / CNNs (GFLOP/s)':48s} {d['achieved_gflops']['predictor']:>7.1f} / {d['achieved_gflops']['cnns']:>5.1f}"
+        f"{'  achieved: predictor / CNNs (GFLOP/s)':48s} "
+        f"{d['achieved_gflops']['predictor']:>7.1f} / {d['achieved_gflops']['cnns']:>5.1f}"
     )
     return "\n".join(lines)

@@ -18,7 +18,7 @@ def predictor_training(root: Path, steps: int = 100, repeats: int = 2) -> dict:
     import torch
 
     from aerofdi.config import load_params
-    from aerofdi.normalise import Scaler
+    from aerofdi.data.normalise import Scaler
     from aerofdi.physics.model_file import load_linear_model
     from aerofdi.predictor.data import PredictorDataModule
     from aerofdi.predictor.loss import gain_table

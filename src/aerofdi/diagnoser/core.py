@@ -23,12 +23,12 @@ from pydantic import Field
 from torch import nn
 
 from aerofdi.channels import CLASSES, INPUTS, NORMAL, SENSORS, fault_column, physics_column
+from aerofdi.classifier.cnn import predict_series
+from aerofdi.classifier.reconstruction import UNDECIDED, fault_intervals, reconstruct, sample_decisions
+from aerofdi.classifier.windows import CLASS_INDEX, residual_column, residual_frame, stream_starts
 from aerofdi.config import ContractParams
-from aerofdi.contract import ContractError, Problem, validate_recording
-from aerofdi.diagnosis.cnn import predict_series
-from aerofdi.diagnosis.reconstruction import UNDECIDED, fault_intervals, reconstruct, sample_decisions
-from aerofdi.diagnosis.windows import CLASS_INDEX, residual_column, residual_frame, stream_starts
-from aerofdi.normalise import Scaler
+from aerofdi.data.contract import ContractError, Problem, validate_recording
+from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel
 from aerofdi.physics.predict import predict_recordings as predict_physics
 from aerofdi.predictor.params import PredictParams

@@ -18,10 +18,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from aerofdi.channels import CLASSES, SENSORS
+from aerofdi.classifier.cnn import HPARAMS_FILE, load_cnn, save_cnn
 from aerofdi.config import Params
+from aerofdi.data.normalise import Scaler
 from aerofdi.diagnoser.core import Diagnoser, DiagnoserSettings
-from aerofdi.diagnosis.cnn import HPARAMS_FILE, load_cnn, save_cnn
-from aerofdi.normalise import Scaler
 from aerofdi.physics.model_file import load_linear_model, save_linear_model
 from aerofdi.predictor.model import load_predictor, save_predictor
 from aerofdi.predictor.train import HPARAMS, WEIGHTS

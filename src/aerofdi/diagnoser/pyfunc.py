@@ -29,7 +29,7 @@ from mlflow.types.schema import ColSpec, ParamSchema, ParamSpec, Schema
 
 import aerofdi
 from aerofdi.channels import SENSORS, fault_column
-from aerofdi.contract import REQUIRED
+from aerofdi.data.contract import REQUIRED
 from aerofdi.diagnoser.core import PROBABILITIES, Diagnoser, DiagnoserSettings
 from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_diagnoser
 

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.channels import SAMPLE_RATE_HZ
-from aerofdi.contract import ContractError, Problem
+from aerofdi.data.contract import ContractError, Problem
 from aerofdi.diagnoser.core import WINDOW_COLUMNS, Diagnoser, Diagnosis
 from aerofdi.physics.linear_model import discretise
 from aerofdi.physics.predict import predict_recordings as predict_physics

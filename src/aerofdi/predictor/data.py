@@ -24,9 +24,8 @@ import pandas as pd
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column, physics_column, true_column
-from aerofdi.ingest import healthy_mask
-from aerofdi.normalise import Scaler
+from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column, healthy_mask, physics_column, true_column
+from aerofdi.data.normalise import Scaler
 from aerofdi.paths import split_file
 from aerofdi.predictor.params import WindowParams
 

@@ -19,7 +19,7 @@ import torch
 from torch import Tensor
 
 from aerofdi.channels import INPUTS, SAMPLE_RATE_HZ, SENSORS
-from aerofdi.normalise import Scaler
+from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel, discretise, steady_state_gain
 from aerofdi.predictor.data import INPUT_OFFSET, PHYSICS_SLICE
 

@@ -12,10 +12,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from aerofdi.channels import SENSORS, true_column
+from aerofdi.channels import SENSORS, healthy_mask, true_column
+from aerofdi.data.normalise import Scaler
 from aerofdi.figures import save_figure
-from aerofdi.ingest import healthy_mask
-from aerofdi.normalise import Scaler
 from aerofdi.predictor.predict import prediction_column
 
 UNITS = {"N1": "rpm", "N2": "rpm", "P31": "kPa", "P6": "kPa", "T25": "K", "PH": "kPa"}

@@ -15,7 +15,7 @@ import pandas as pd
 import torch
 
 from aerofdi.channels import SENSORS
-from aerofdi.normalise import Scaler
+from aerofdi.data.normalise import Scaler
 from aerofdi.predictor.data import FEATURES, recording_bounds, window_rows
 
 

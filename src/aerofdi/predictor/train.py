@@ -18,8 +18,8 @@ import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.utilities import rank_zero_only
 
-from aerofdi.ingest import healthy_mask
-from aerofdi.normalise import Scaler
+from aerofdi.channels import healthy_mask
+from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel
 from aerofdi.predictor.data import (
     PredictorDataModule,

@@ -25,8 +25,8 @@ from pathlib import Path
 from aerofdi import paths
 from aerofdi.atomic import atomic_dir, atomic_write_text, file_md5
 from aerofdi.config import ContractParams
-from aerofdi.contract import Problem, validate_files
-from aerofdi.recordings import find_recordings, recording_id
+from aerofdi.data.contract import Problem
+from aerofdi.data.recordings import find_recordings, recording_id, validate_files
 from aerofdi.retrain import RetrainError
 
 MANIFEST = "intake.json"

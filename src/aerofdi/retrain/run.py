@@ -21,8 +21,8 @@ import pandas as pd
 from aerofdi import paths
 from aerofdi.channels import SENSORS
 from aerofdi.config import Params, load_params
-from aerofdi.contract import format_report, load_recording
-from aerofdi.recordings import RECORDING_SUFFIXES, find_recordings, recording_id
+from aerofdi.data.contract import format_report
+from aerofdi.data.recordings import RECORDING_SUFFIXES, find_recordings, load_recording, recording_id
 from aerofdi.retrain import RetrainError, vcs
 from aerofdi.retrain.gate import DECIDING, PROMOTED, Recordings, compared_version, decided, record, run_gate
 from aerofdi.retrain.intake import (

@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.channels import CLASSES, SENSORS, fault_column
-from aerofdi.diagnosis.metrics import balanced_accuracy, confusion_matrix
-from aerofdi.diagnosis.windows import CLASS_INDEX, label_windows
+from aerofdi.classifier.metrics import balanced_accuracy, confusion_matrix
+from aerofdi.classifier.windows import CLASS_INDEX, label_windows
 
 HEADLINE = "balanced_accuracy"  # mean over sensors of each sensor's balanced accuracy
 

@@ -18,10 +18,10 @@ import pandas as pd
 
 from aerofdi.channels import SAMPLE_RATE_HZ, SENSORS
 from aerofdi.config import Params
+from aerofdi.data.splits import HOLDOUT_FOLDER, split_of
 from aerofdi.rig.faults import FaultEvent, draw_fault, fault_overlay
 from aerofdi.rig.simulate import recordings_frames, simulate_batch
 from aerofdi.rig.throttle import pla_profile
-from aerofdi.splits import HOLDOUT_FOLDER, split_of
 
 SIGNED = {"bias", "drift", "spike", "periodic"}
 BATCH = 64  # recordings simulated together
@@ -123,7 +123,7 @@ def simulate_scenario(
 
 def write_scenario(params: Params, out_dir: Path, progress=None) -> list[RecordingPlan]:
     """Simulate the scenario and write one Parquet rig file per recording under out_dir."""
-    from aerofdi.recordings import write_recording
+    from aerofdi.data.recordings import write_recording
 
     plans = plan_scenario(params)
     for i, (plan, frame) in enumerate(simulate_scenario(plans, params)):

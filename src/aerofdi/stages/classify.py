@@ -11,12 +11,12 @@ import pandas as pd
 
 from aerofdi import paths
 from aerofdi.channels import CLASSES, SENSORS
+from aerofdi.classifier.augment import augment_signs
+from aerofdi.classifier.cnn import predict_cnn, train_cnn
+from aerofdi.classifier.metrics import confusion_matrix, main_confusions, metrics_dict
+from aerofdi.classifier.plots import plot_confusion
+from aerofdi.classifier.windows import class_counts, healthy_spread, sensor_windows
 from aerofdi.config import SPLITS, load_params
-from aerofdi.diagnosis.augment import augment_signs
-from aerofdi.diagnosis.cnn import predict_cnn, train_cnn
-from aerofdi.diagnosis.metrics import confusion_matrix, main_confusions, metrics_dict
-from aerofdi.diagnosis.plots import plot_confusion
-from aerofdi.diagnosis.windows import class_counts, healthy_spread, sensor_windows
 from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json
 
 SCORED = ("val", "test", "holdout")

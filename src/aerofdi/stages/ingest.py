@@ -7,8 +7,8 @@ from pathlib import Path
 
 from aerofdi import paths
 from aerofdi.config import SPLITS, load_params
-from aerofdi.contract import ContractError
-from aerofdi.ingest import IngestError, read_source, split_summary
+from aerofdi.data.contract import ContractError
+from aerofdi.data.ingest import IngestError, read_source, split_summary
 from aerofdi.stages import atomic_dir, run, write_json
 
 

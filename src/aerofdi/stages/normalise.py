@@ -6,9 +6,9 @@ import pandas as pd
 
 from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
+from aerofdi.channels import healthy_mask
 from aerofdi.config import SPLITS
-from aerofdi.ingest import healthy_mask
-from aerofdi.normalise import fit_scaler
+from aerofdi.data.normalise import fit_scaler
 from aerofdi.stages import atomic_dir, run
 
 

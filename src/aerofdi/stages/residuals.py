@@ -1,6 +1,6 @@
 """Stage `residuals`: r = y − ŷ per sensor (Eq. 15) for every recording of every split, from the predictor.
 
-Rig data without fault labels gets faults injected open-loop first (see aerofdi.diagnosis.residuals).
+Rig data without fault labels gets faults injected open-loop first (see aerofdi.classifier.residuals).
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import pandas as pd
 import torch
 
 from aerofdi import paths
+from aerofdi.classifier.residuals import residual_frames
 from aerofdi.config import SPLITS, load_params
-from aerofdi.diagnosis.residuals import residual_frames
-from aerofdi.normalise import Scaler
+from aerofdi.data.normalise import Scaler
 from aerofdi.predictor.data import load_split
 from aerofdi.predictor.model import PredictorFileError, load_predictor
 from aerofdi.predictor.predict import predict_recordings, prediction_column

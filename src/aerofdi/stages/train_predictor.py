@@ -6,7 +6,7 @@ import mlflow
 
 from aerofdi import paths
 from aerofdi.config import load_params
-from aerofdi.normalise import Scaler
+from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearModelError
 from aerofdi.physics.model_file import load_linear_model
 from aerofdi.predictor.loss import PriorError

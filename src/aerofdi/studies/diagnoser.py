@@ -24,7 +24,7 @@ import pandas as pd
 from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
 from aerofdi.channels import FAULT_TYPES, NORMAL, SAMPLE_RATE_HZ, SENSORS, fault_column, true_column
-from aerofdi.diagnosis.reconstruction import reconstruction_rmse
+from aerofdi.classifier.reconstruction import reconstruction_rmse
 from aerofdi.predictor.predict import prediction_column
 
 STUDY = "diagnoser"
@@ -155,7 +155,8 @@ def markdown(summary: dict) -> str:
         )
     lines += [
         "",
-        "False alarms per hour (fault intervals reported on a sensor that is never faulty in the recording; `all`: per sensor-hour):",
+        "False alarms per hour (fault intervals reported on a sensor that is never faulty in the "
+        "recording; `all`: per sensor-hour):",
         "",
         "| recordings | " + " | ".join(SENSORS) + " | all sensors |",
         "|---" * (len(SENSORS) + 2) + "|",

@@ -29,11 +29,10 @@ import pandas as pd
 from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column
+from aerofdi.classifier.augment import augment_signs, sign_symmetric
+from aerofdi.classifier.metrics import confusion_matrix
+from aerofdi.classifier.windows import Windows, healthy_spread, residual_column, sensor_windows
 from aerofdi.config import Params
-from aerofdi.diagnosis.augment import augment_signs, sign_symmetric
-from aerofdi.diagnosis.metrics import confusion_matrix
-from aerofdi.diagnosis.params import ClassifierParams
-from aerofdi.diagnosis.windows import Windows, healthy_spread, residual_column, sensor_windows
 
 STUDY = "diagnosis"
 FORMAT = "aerofdi-diagnosis-study-1"  # of the cached outcomes: a change of their meaning recomputes
@@ -80,9 +79,8 @@ class SensorData:
 class Method:
     """fit(data, params) -> model; predict(model, data, split) -> class index per window of the split."""
 
-    fit: Callable[[SensorData, ClassifierParams], object]
+    fit: Callable[[SensorData, Params], object]
     predict: Callable[[object, SensorData, str], np.ndarray]
-    params: tuple[str, ...]  # the classifier params it reads: the cache key hashes only these
 
 
 @dataclass(frozen=True)
@@ -93,41 +91,43 @@ class Source:
     key: str
 
 
-def _fit_cnn(data: SensorData, params: ClassifierParams):
-    from aerofdi.diagnosis.cnn import train_cnn
+def _fit_cnn(data: SensorData, params: Params):
+    from aerofdi.classifier.cnn import train_cnn
 
     train, val = data.windows["train"], data.windows["val"]
     with tempfile.TemporaryDirectory(prefix="aerofdi-study-cnn-") as work:
-        net, _ = train_cnn(train.X, train.y, val.X, val.y, params, work)
+        net, _ = train_cnn(train.X, train.y, val.X, val.y, params.classifier, work)
     return net
 
 
 def _predict_cnn(net, data: SensorData, split: str) -> np.ndarray:
-    from aerofdi.diagnosis.cnn import predict_cnn
+    from aerofdi.classifier.cnn import predict_cnn
 
     return predict_cnn(net, data.windows[split].X)[0]
 
 
-def _fit_svm(data: SensorData, params: ClassifierParams):
-    from aerofdi.diagnosis.svm import fit_svm
+def _fit_svm(data: SensorData, params: Params):
+    from aerofdi.classifier.svm import fit_svm
 
-    return fit_svm(data.windows["train"].X, data.windows["train"].y, params.svm, params.seed)
+    train = data.windows["train"]
+    return fit_svm(train.X, train.y, params.studies.svm, params.classifier.seed)
 
 
-def _fit_rf(data: SensorData, params: ClassifierParams):
-    from aerofdi.diagnosis.features import fit_rf
+def _fit_rf(data: SensorData, params: Params):
+    from aerofdi.classifier.features import fit_rf
 
-    return fit_rf(data.windows["train"].X, data.windows["train"].y, params.rf, params.seed)
+    train = data.windows["train"]
+    return fit_rf(train.X, train.y, params.studies.rf, params.classifier.outlier_k, params.classifier.seed)
 
 
 def _predict_sklearn(model, data: SensorData, split: str) -> np.ndarray:
     return model.predict(data.windows[split].X).astype(np.int64)
 
 
-def _fit_kf_bank(data: SensorData, params: ClassifierParams):
+def _fit_kf_bank(data: SensorData, params: Params):
     """The bank on the pipeline's linear model; thresholds from pre-fault training windows half a window apart."""
-    from aerofdi.diagnosis.kalman import fit_bank
-    from aerofdi.normalise import Scaler
+    from aerofdi.classifier.kalman import fit_bank
+    from aerofdi.data.normalise import Scaler
     from aerofdi.physics.model_file import load_linear_model
 
     window = data.windows["train"].X.shape[-1]
@@ -137,13 +137,13 @@ def _fit_kf_bank(data: SensorData, params: ClassifierParams):
         Scaler.from_json(paths.SCALER),
         window,
         max(1, window // 2),
-        params.kalman,
+        params.studies.kalman,
     )
 
 
 def _predict_kf_bank(fitted, data: SensorData, split: str) -> np.ndarray:
     """A flagged window (left-out innovation past its threshold, sensor isolated) is called a fault."""
-    from aerofdi.diagnosis.kalman import bank_statistics, score_windows
+    from aerofdi.classifier.kalman import bank_statistics, score_windows
 
     frame, windows = data.frames[split], data.windows[split]
     flagged, _, _ = score_windows(
@@ -152,27 +152,11 @@ def _predict_kf_bank(fitted, data: SensorData, split: str) -> np.ndarray:
     return np.where(flagged, ANY_FAULT, NORMAL_INDEX)
 
 
-_TRAINING = ("seed", "augment_signs")
-METHODS: dict[str, Method] = {  # the CNN reads `rf` too: its features head takes rf.outlier_k
-    "cnn": Method(
-        _fit_cnn,
-        _predict_cnn,
-        (
-            "cnn",
-            "learning_rate",
-            "max_steps",
-            "batch_size",
-            "val_every",
-            "patience",
-            "class_weights",
-            "trainer",
-            "rf",
-            *_TRAINING,
-        ),
-    ),
-    "svm": Method(_fit_svm, _predict_sklearn, ("svm", *_TRAINING)),
-    "rf": Method(_fit_rf, _predict_sklearn, ("rf", *_TRAINING)),
-    "kf_bank": Method(_fit_kf_bank, _predict_kf_bank, ("kalman",)),
+METHODS: dict[str, Method] = {
+    "cnn": Method(_fit_cnn, _predict_cnn),
+    "svm": Method(_fit_svm, _predict_sklearn),
+    "rf": Method(_fit_rf, _predict_sklearn),
+    "kf_bank": Method(_fit_kf_bank, _predict_kf_bank),
 }
 
 
@@ -230,10 +214,10 @@ def score_split(windows: Windows, predicted: np.ndarray) -> dict:
     }
 
 
-def evaluate(row: Row, data: SensorData, params: ClassifierParams) -> dict:
+def evaluate(row: Row, data: SensorData, params: Params) -> dict:
     """Fit the row's method on one sensor's training windows (mirrored if asked), score every split."""
     method = METHODS[row.method]
-    if params.augment_signs and not row.detector:
+    if params.classifier.augment_signs and not row.detector:
         train = data.windows["train"]
         X, y = augment_signs(train.X, train.y)
         table = pd.concat([train.table, train.table[sign_symmetric(train.y)]], ignore_index=True)
@@ -259,12 +243,11 @@ def digest(*parts) -> str:
 
 def outcome_key(row: Row, params: Params, sources: Mapping[str, Source]) -> str:
     """What a (row, sensor) outcome depends on: the row, the method's params, the windows and the data."""
-    classifier = params.classifier.model_dump(mode="json")
-    used = {k: classifier[k] for k in METHODS[row.method].params}
     return digest(
         FORMAT,
         asdict(row),
-        used,
+        params.classifier.model_dump(mode="json"),
+        params.studies.model_dump(mode="json"),
         params.residuals.model_dump(mode="json"),
         sources[REFERENCE].key,
         sources[row.source].key,
@@ -304,7 +287,7 @@ def plan_outcomes(
 
 def plot_windows(windows: Windows, source: str, sensor: str, figures_dir: Path) -> None:
     """PCA and t-SNE maps of one source's test windows of one sensor."""
-    from aerofdi.diagnosis.plots import plot_pca, plot_tsne
+    from aerofdi.classifier.plots import plot_pca, plot_tsne
 
     title = f"{sensor}, {source} residual windows (test)"
     plot_pca(windows.X, windows.y, figures_dir / f"{source}_{sensor}_pca.png", f"PCA: {title}")
@@ -365,9 +348,7 @@ def run_outcomes(
                 plot_windows(data[s].windows["test"], source, s, figures_dir)
         for name, sensor, path, key in todo.get(source, []):
             progress(f"{STUDY}: {name} {sensor}")
-            outcome = {"key": key, "row": name, "sensor": sensor} | evaluate(
-                ROWS[name], data[sensor], params.classifier
-            )
+            outcome = {"key": key, "row": name, "sensor": sensor} | evaluate(ROWS[name], data[sensor], params)
             atomic_write_text(path, json.dumps(outcome, indent=1) + "\n")
             outcomes[name][sensor] = outcome
         del data, frames

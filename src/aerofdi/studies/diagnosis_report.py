@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from aerofdi.channels import CLASSES
-from aerofdi.diagnosis.metrics import balanced_accuracy, main_confusions, per_class, total_accuracy
+from aerofdi.classifier.metrics import balanced_accuracy, main_confusions, per_class, total_accuracy
 from aerofdi.studies.diagnosis import NORMAL_INDEX, SCORED
 
 SPLIT_METRICS = (

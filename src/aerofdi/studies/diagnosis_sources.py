@@ -4,7 +4,7 @@
 linear model's phys_* columns (normalised like the predictor's output). `lstm_data` trains the
 data-only LSTM with the pipeline's predictor params (only the variant changed) into the study's folder,
 reused while its params and data are unchanged. All three are made by the residual stage's rule
-(aerofdi.diagnosis.residuals), so injected faults, where there are any, are the same.
+(aerofdi.classifier.residuals), so injected faults, where there are any, are the same.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from aerofdi.studies.diagnosis import Source, digest
 
 def _inputs() -> tuple[dict[str, pd.DataFrame], object]:
     """The processed splits with their physics predictions, and the scaler."""
-    from aerofdi.normalise import Scaler
+    from aerofdi.data.normalise import Scaler
     from aerofdi.predictor.data import load_split
 
     scaler = Scaler.from_json(paths.SCALER)
@@ -33,7 +33,7 @@ def _inputs() -> tuple[dict[str, pd.DataFrame], object]:
 
 def physics_residuals(params: Params) -> dict[str, pd.DataFrame]:
     """Readings minus the linear model's predictions, every split."""
-    from aerofdi.diagnosis.residuals import residual_frames
+    from aerofdi.classifier.residuals import residual_frames
 
     frames, scaler = _inputs()
     return residual_frames(frames, frames, params, scaler, physics_column)[0]
@@ -41,7 +41,7 @@ def physics_residuals(params: Params) -> dict[str, pd.DataFrame]:
 
 def predictor_residuals(params: Params, model_dir: Path, fresh: bool = False) -> dict[str, pd.DataFrame]:
     """Readings minus the predictions of `params.predictor`, trained into `model_dir` unless it is there."""
-    from aerofdi.diagnosis.residuals import residual_frames
+    from aerofdi.classifier.residuals import residual_frames
     from aerofdi.physics.model_file import load_linear_model
     from aerofdi.predictor.model import load_predictor
     from aerofdi.predictor.predict import predict_recordings, prediction_column
@@ -91,7 +91,7 @@ def project_sources(params: Params, work_dir: Path, fresh: bool = False) -> dict
 
     def kalman() -> dict[str, pd.DataFrame]:
         """The readings with their inputs: what the filter bank runs on (it makes its own predictions)."""
-        from aerofdi.diagnosis.kalman import join_inputs
+        from aerofdi.classifier.kalman import join_inputs
 
         return {
             s: join_inputs(r, pd.read_parquet(paths.split_file(paths.PROCESSED, s)))

@@ -49,7 +49,7 @@ def run_physics_study(
     """Score each physics model and train `variants` on it; write physics_comparison.{md,json}."""
     import mlflow
 
-    from aerofdi.normalise import Scaler
+    from aerofdi.data.normalise import Scaler
     from aerofdi.physics.model_file import save_linear_model
     from aerofdi.physics.predict import predict_recordings
     from aerofdi.physics.virtual import virtual_linear_model

@@ -160,7 +160,7 @@ def run_predictor_study(
     """Train what is not yet done, write the report and JSON, and return the report's main table."""
     import mlflow
 
-    from aerofdi.normalise import Scaler
+    from aerofdi.data.normalise import Scaler
     from aerofdi.physics.model_file import load_linear_model
     from aerofdi.predictor.data import load_split
     from aerofdi.predictor.loss import gain_table

@@ -18,7 +18,7 @@ from sklearn.ensemble import RandomForestClassifier
 from sklearn.pipeline import Pipeline, make_pipeline
 
 from aerofdi.channels import CLASSES, NORMAL, SAMPLE_RATE_HZ
-from aerofdi.diagnosis.params import RFParams
+from aerofdi.classifier.params import RFParams
 
 FEATURES: tuple[str, ...] = (
     "mean",
@@ -140,7 +140,7 @@ class WindowFeatures(TransformerMixin, BaseEstimator):
         return window_features(X, self.spread_, self.noise_, self.k, self.sample_rate)
 
 
-def fit_rf(X: np.ndarray, y: np.ndarray, params: RFParams, seed: int = 0) -> Pipeline:
+def fit_rf(X: np.ndarray, y: np.ndarray, params: RFParams, outlier_k: float, seed: int = 0) -> Pipeline:
     """Features + a random forest with balanced class weights, on one core, seeded."""
     forest = RandomForestClassifier(
         n_estimators=params.n_estimators,
@@ -150,9 +150,4 @@ def fit_rf(X: np.ndarray, y: np.ndarray, params: RFParams, seed: int = 0) -> Pip
         n_jobs=1,
         random_state=seed,
     )
-    return make_pipeline(WindowFeatures(params.outlier_k), forest).fit(np.asarray(X), np.asarray(y))
-
-
-def predict_rf(model: Pipeline, X: np.ndarray) -> np.ndarray:
-    """Predicted class index of each window."""
-    return model.predict(np.asarray(X)).astype(np.int64)
+    return make_pipeline(WindowFeatures(outlier_k), forest).fit(np.asarray(X), np.asarray(y))

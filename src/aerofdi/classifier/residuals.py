@@ -13,10 +13,10 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.channels import SENSORS, true_column
+from aerofdi.classifier.injection import has_fault_labels, inject_faults
+from aerofdi.classifier.windows import residual_frame
 from aerofdi.config import SPLITS, Params
-from aerofdi.diagnosis.injection import has_fault_labels, inject_faults
-from aerofdi.diagnosis.windows import residual_frame
-from aerofdi.normalise import Scaler
+from aerofdi.data.normalise import Scaler
 
 
 def residual_frames(

@@ -48,8 +48,8 @@ class CNNParams(Strict):
     # raw: the residual window as it is; window: each window standardised, its mean and log-std fed to
     # the fully connected layer, so that a bias (a level shift) stays visible
     scaling: Literal["raw", "window"] = "raw"
-    # also feed the fully connected layer the random forest's handcrafted features of the window
-    # (diagnosis.features, with classifier.rf.outlier_k), standardised on the training windows
+    # also feed the fully connected layer the handcrafted features of the window (classifier.features,
+    # with classifier.outlier_k), standardised on the training windows
     features: bool = True
 
 
@@ -78,9 +78,6 @@ class RFParams(Strict):
     n_estimators: int = Field(default=300, ge=1)
     max_depth: int | None = Field(default=None, ge=1)  # None: grow until the leaves are pure
     min_samples_leaf: int = Field(default=1, ge=1)
-    outlier_k: float = Field(
-        default=3.0, gt=0
-    )  # features' k: share beyond k healthy spreads, outliers k noise sds
 
 
 class KalmanParams(Strict):
@@ -91,9 +88,11 @@ class KalmanParams(Strict):
 
 
 class ClassifierParams(Strict):
-    """One classifier per sensor: the CNN (PGNN-CNN) and the SVM baseline (PGNN-SVM)."""
+    """One CNN per sensor (PGNN-CNN): its network, its training, and the window features it shares with the forest."""
 
     cnn: CNNParams = CNNParams()
+    # the window features' k (CNN head and the forest): share beyond k healthy spreads, outliers beyond k noise sds
+    outlier_k: float = Field(default=3.0, gt=0)
     learning_rate: float = Field(default=0.001, gt=0)  # Adam
     max_steps: int = Field(default=2000, ge=1)  # optimiser steps (the paper's 2000 iterations)
     batch_size: int = Field(default=64, ge=1)
@@ -104,8 +103,5 @@ class ClassifierParams(Strict):
     seed: int = 7
     class_weights: Literal["inverse", "none"] = "inverse"  # Eq. 16's w_i
     trainer: TrainerParams = TrainerParams()
-    svm: SVMParams = SVMParams()
-    rf: RFParams = RFParams()
-    kalman: KalmanParams = KalmanParams()  # the reference detector of the diagnosis study (kf_bank)
     # Train on negated copies too, of every class but short/open circuit (which pin one end of the range)
     augment_signs: bool = False

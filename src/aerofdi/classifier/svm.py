@@ -15,15 +15,12 @@ without it, 0.75 with it; normal recall 0.30 and 0.95).
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import joblib
 import numpy as np
 from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import FunctionTransformer, RobustScaler, StandardScaler
 from sklearn.svm import SVC
 
-from aerofdi.diagnosis.params import SVMParams
+from aerofdi.classifier.params import SVMParams
 
 
 def svm_features(X: np.ndarray, downsample: int = 1) -> np.ndarray:
@@ -57,23 +54,3 @@ def fit_svm(X: np.ndarray, y: np.ndarray, params: SVMParams, seed: int = 0) -> P
     steps += [StandardScaler(), SVC(kernel="rbf", C=params.C, gamma=params.gamma, class_weight="balanced")]
     model = make_pipeline(*steps)
     return model.fit(np.asarray(X)[idx], np.asarray(y)[idx])
-
-
-def predict_svm(model: Pipeline, X: np.ndarray) -> np.ndarray:
-    """Predicted class index of each window (n, 1, L)."""
-    return model.predict(np.asarray(X)).astype(np.int64)
-
-
-def save_svm(model: Pipeline, path: str | Path) -> None:
-    """joblib (pickle): load only files this pipeline wrote."""
-    joblib.dump(model, path)
-
-
-def load_svm(path: str | Path) -> Pipeline:
-    try:
-        model = joblib.load(path)
-    except Exception as error:
-        raise ValueError(f"{path}: not a readable SVM model ({error})") from error
-    if not isinstance(model, Pipeline) or not isinstance(model[-1], SVC):
-        raise ValueError(f"{path}: not an aerofdi SVM pipeline")
-    return model

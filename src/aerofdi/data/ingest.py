@@ -4,15 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from aerofdi.atomic import file_md5
 from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column, true_column
 from aerofdi.config import SPLITS, Params
-from aerofdi.contract import ContractError, Problem, format_report, load_recording
-from aerofdi.recordings import RECORDING_SUFFIXES, find_recordings, recording_id
-from aerofdi.splits import split_of
+from aerofdi.data.contract import ContractError, Problem, format_report
+from aerofdi.data.recordings import RECORDING_SUFFIXES, find_recordings, load_recording, recording_id
+from aerofdi.data.splits import split_of
 
 LABELS = [fault_column(s) for s in SENSORS]
 TRUTH = [true_column(s) for s in SENSORS]
@@ -88,8 +87,3 @@ def split_summary(manifest: list[dict]) -> dict:
                 key = f"{sensor}/{kind}"
                 s["faults"][key] = s["faults"].get(key, 0) + 1
     return summary
-
-
-def healthy_mask(frame: pd.DataFrame) -> np.ndarray:
-    """Samples where every sensor is labelled normal."""
-    return np.logical_and.reduce([frame[c].to_numpy() == NORMAL for c in LABELS])

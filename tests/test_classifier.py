@@ -11,7 +11,7 @@ import torch
 import yaml
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, true_column
-from aerofdi.diagnosis.cnn import (
+from aerofdi.classifier.cnn import (
     LeNet1d,
     ModelFileError,
     class_weights,
@@ -22,8 +22,8 @@ from aerofdi.diagnosis.cnn import (
     train_cnn,
     weighted_cross_entropy,
 )
-from aerofdi.diagnosis.injection import inject_faults
-from aerofdi.diagnosis.metrics import (
+from aerofdi.classifier.injection import inject_faults
+from aerofdi.classifier.metrics import (
     balanced_accuracy,
     confusion_matrix,
     macro_averages,
@@ -33,16 +33,16 @@ from aerofdi.diagnosis.metrics import (
     row_normalised,
     total_accuracy,
 )
-from aerofdi.diagnosis.params import ClassifierParams, ResidualParams
-from aerofdi.diagnosis.plots import plot_confusion, plot_pca, plot_tsne
-from aerofdi.diagnosis.reconstruction import (
+from aerofdi.classifier.params import ClassifierParams, ResidualParams, SVMParams
+from aerofdi.classifier.plots import plot_confusion, plot_pca, plot_tsne
+from aerofdi.classifier.reconstruction import (
     fault_intervals,
     reconstruction_rmse,
     sample_decisions,
 )
-from aerofdi.diagnosis.svm import fit_svm, load_svm, predict_svm, save_svm
-from aerofdi.diagnosis.windows import (
-    class_balance,
+from aerofdi.classifier.svm import fit_svm
+from aerofdi.classifier.windows import (
+    class_counts,
     drift_deviation,
     healthy_spread,
     residual_column,
@@ -140,14 +140,13 @@ def test_windows_of_a_recording_with_another_sensor_faulty_are_normal():
     assert set(w.table["label"]) == {"normal"} and len(w.y) == 10
 
 
-def test_healthy_spread_uses_only_normal_windows_and_balance_counts_classes():
+def test_healthy_spread_uses_only_normal_windows_and_class_counts_count_them():
     frame = residual_frame({"N1": [(50, 100, "bias")]})
     frame[residual_column("N1")] = np.r_[np.tile([-1.0, 1.0], 25), np.full(50, 40.0)]
     params = small(window=10, stride=10, normal_stride=10)
     assert healthy_spread(frame, "N1", params) == pytest.approx(1.0)
-    balance = class_balance({("N1", "train"): sensor_windows(frame, "N1", params)})
-    row = balance.iloc[0]
-    assert (row["normal"], row["bias"], row["drift"], row["total"]) == (5, 5, 0, 10)
+    counts = class_counts(sensor_windows(frame, "N1", params).y)
+    assert (counts["normal"], counts["bias"], counts["drift"]) == (5, 5, 0)
 
 
 def test_window_with_a_missing_residual_is_excluded():
@@ -362,16 +361,10 @@ def test_cnn_save_load_round_trip_and_corrupt_files_are_named(tmp_path):
         load_cnn(tmp_path)
 
 
-def test_svm_fits_predicts_and_round_trips(tmp_path):
+def test_svm_learns_the_tiny_windows():
     X, y = tiny_windows()
-    params = ClassifierParams(svm={"downsample": 4}).svm
-    model = fit_svm(X, y, params)
-    assert (predict_svm(model, X) == y).all()
-    save_svm(model, tmp_path / "svm.joblib")
-    assert (predict_svm(load_svm(tmp_path / "svm.joblib"), X) == y).all()
-    (tmp_path / "bad.joblib").write_bytes(b"junk")
-    with pytest.raises(ValueError, match="bad.joblib"):
-        load_svm(tmp_path / "bad.joblib")
+    params = SVMParams(downsample=4)
+    assert (fit_svm(X, y, params).predict(X) == y).all()
 
 
 # --- decisions and reconstruction ----------------------------------------------------------------

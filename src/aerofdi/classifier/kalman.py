@@ -24,27 +24,21 @@ Design choices:
 
 from __future__ import annotations
 
-import time
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 import scipy.linalg
-from sklearn.metrics import roc_auc_score
 
 from aerofdi.channels import (
-    CLASSES,
     INPUTS,
-    NORMAL,
     SAMPLE_RATE_HZ,
     SENSORS,
+    healthy_mask,
     physics_column,
 )
-from aerofdi.diagnosis.params import KalmanParams, ResidualParams
-from aerofdi.diagnosis.windows import healthy_spread, sensor_windows
-from aerofdi.ingest import healthy_mask
-from aerofdi.normalise import Scaler
+from aerofdi.classifier.params import KalmanParams
+from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import (
     LinearEngineModel,
     discretise,
@@ -286,63 +280,11 @@ def score_windows(
     return score > 1, score, np.array(SENSORS)[np.argmin(ratios, axis=1)]
 
 
-def detector_metrics(
-    y_true_classes: np.ndarray, detected: np.ndarray, scores: np.ndarray
-) -> dict[str, float]:
-    """Two-class view of fault windows: detection rate, false-alarm rate, ROC AUC and their balanced accuracy."""
-    fault = np.asarray(y_true_classes) != CLASSES.index(NORMAL)
-    detected = np.asarray(detected, bool)
-    rate = float(detected[fault].mean()) if fault.any() else float("nan")
-    false_alarm = float(detected[~fault].mean()) if (~fault).any() else float("nan")
-    auc = float(roc_auc_score(fault, scores)) if 0 < fault.sum() < len(fault) else float("nan")
-    return {
-        "detection_rate": rate,
-        "false_alarm_rate": false_alarm,
-        "auc": auc,
-        "balanced_accuracy": (rate + 1 - false_alarm) / 2,
-    }
-
-
 def join_inputs(residuals: pd.DataFrame, processed: pd.DataFrame) -> pd.DataFrame:
-    """A residual frame (data/residuals) with its split's normalised inputs: what `kf_bank_row` reads."""
+    """A residual frame (data/residuals) with its split's normalised inputs: what the bank reads."""
     aligned = len(residuals) == len(processed) and np.array_equal(
         residuals["recording"].to_numpy(str), processed["recording"].to_numpy(str)
     )
     if not aligned or not np.allclose(residuals["time"].to_numpy(), processed["time"].to_numpy()):
         raise ValueError("residual and processed frames are not row-aligned")
     return residuals.assign(**{c: processed[c].to_numpy() for c in INPUTS})
-
-
-def kf_bank_row(
-    frames_by_split: Mapping[str, pd.DataFrame],
-    linear_model: LinearEngineModel,
-    scaler: Scaler,
-    residual_params: ResidualParams,
-    kalman_params: KalmanParams,
-) -> dict[str, dict[str, dict[str, float]]]:
-    """The bank scored on the classifiers' windows: {split: {sensor: metrics}} for val, test and holdout.
-
-    Frames are residual frames with inputs (`join_inputs`), "train" among them. fit_time_s is the whole fit;
-    predict_time_s a split's bank run plus its six sensors' scoring, so both are shared by the sensors.
-    """
-    rp, train = residual_params, frames_by_split["train"]
-    start = time.perf_counter()
-    fitted = fit_bank(train, linear_model, scaler, rp.window, rp.normal_stride, kalman_params)
-    fit_time = time.perf_counter() - start
-    spreads = {s: healthy_spread(train, s, rp) for s in SENSORS}
-    result: dict[str, dict[str, dict[str, float]]] = {}
-    for split in SCORED:
-        frame = frames_by_split[split]
-        windows = {s: sensor_windows(frame, s, rp, spreads[s]) for s in SENSORS}
-        start = time.perf_counter()
-        stats = bank_statistics(fitted.bank, frame)
-        scored = {
-            s: score_windows(fitted, stats, frame, w.table, s, rp.window)[:2] for s, w in windows.items()
-        }
-        predict_time = time.perf_counter() - start
-        result[split] = {
-            s: detector_metrics(windows[s].y, *scored[s])
-            | {"fit_time_s": fit_time, "predict_time_s": predict_time}
-            for s in SENSORS
-        }
-    return result

@@ -29,9 +29,9 @@ from torch import nn
 from torch.utils.data import DataLoader, TensorDataset
 
 from aerofdi.channels import CLASSES
-from aerofdi.diagnosis.features import FEATURES, features_of, healthy_scales
-from aerofdi.diagnosis.metrics import balanced_accuracy, confusion_matrix
-from aerofdi.diagnosis.params import ClassifierParams
+from aerofdi.classifier.features import FEATURES, features_of, healthy_scales
+from aerofdi.classifier.metrics import balanced_accuracy, confusion_matrix
+from aerofdi.classifier.params import ClassifierParams
 
 WEIGHTS_FILE = "cnn.pt"
 HPARAMS_FILE = "cnn.json"
@@ -258,7 +258,7 @@ def train_cnn(
         "window": int(X_train.shape[-1]),
         "n_classes": len(CLASSES),
         **params.cnn.model_dump(),
-        "outlier_k": params.rf.outlier_k,
+        "outlier_k": params.outlier_k,
     }
     module = CNNClassifier(net_hparams, params.learning_rate, weights.tolist())
     if module.net.with_features:

@@ -15,7 +15,7 @@ recording's first sample.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,7 +30,7 @@ from aerofdi.channels import (
     physics_column,
     true_column,
 )
-from aerofdi.diagnosis.params import ResidualParams
+from aerofdi.classifier.params import ResidualParams
 
 CLASS_INDEX = {name: i for i, name in enumerate(CLASSES)}
 DRIFT = "drift"
@@ -298,19 +298,3 @@ def class_counts(y: np.ndarray) -> dict[str, int]:
     """Windows per class, in CLASSES order (absent classes count 0)."""
     counts = np.bincount(np.asarray(y, int), minlength=len(CLASSES))
     return {name: int(c) for name, c in zip(CLASSES, counts)}
-
-
-def class_balance(windows: Mapping[tuple[str, str], Windows]) -> pd.DataFrame:
-    """Class balance per (sensor, split): window counts per class plus the excluded counts."""
-    rows = []
-    for (sensor, split), w in windows.items():
-        rows.append(
-            {
-                "sensor": sensor,
-                "split": split,
-                **class_counts(w.y),
-                "total": len(w.y),
-                **{f"excluded_{k}": v for k, v in w.excluded.items()},
-            }
-        )
-    return pd.DataFrame(rows)

@@ -14,7 +14,7 @@ from sklearn.manifold import TSNE
 from threadpoolctl import threadpool_limits
 
 from aerofdi.channels import CLASSES
-from aerofdi.diagnosis.metrics import row_normalised
+from aerofdi.classifier.metrics import row_normalised
 from aerofdi.figures import save_figure
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,8 @@ import scipy.io
 from nptdms import ChannelObject, TdmsFile, TdmsWriter
 
 from aerofdi.atomic import atomic_write
-from aerofdi.contract import ContractError, Problem
+from aerofdi.config import ContractParams
+from aerofdi.data.contract import ContractError, Problem, check_recording, validate_recording
 
 RECORDING_SUFFIXES: tuple[str, ...] = (".csv", ".parquet", ".mat", ".tdms")
 TDMS_GROUP = "recording"  # the group write_recording puts the channels in
@@ -155,3 +157,23 @@ def _vectors(df: pd.DataFrame) -> dict[str, np.ndarray]:
         str(name): column.to_numpy(dtype=str if column.dtype.kind in "OSU" else None)
         for name, column in df.items()
     }
+
+
+def load_recording(path: Path, contract: ContractParams, check_plausibility: bool = True) -> pd.DataFrame:
+    """Read and validate one rig file; a file that cannot be read is a ContractError too."""
+    return validate_recording(read_recording(path), str(path), contract, check_plausibility)
+
+
+def validate_files(
+    paths: Iterable[Path], contract: ContractParams, check_plausibility: bool = True
+) -> dict[str, list[Problem]]:
+    """Problems per file (none for a good one): a bad file never hides the files after it."""
+    problems: dict[str, list[Problem]] = {}
+    for path in paths:
+        try:
+            df = read_recording(path)
+        except ContractError as err:
+            problems[str(path)] = err.problems
+        else:
+            problems[str(path)] = check_recording(df, str(path), contract, check_plausibility)
+    return problems

@@ -2,7 +2,7 @@
 
 One recording per file: `.csv`, `.parquet`, `.mat` (MATLAB v5/v7, not v7.3) or `.tdms` (NI TDMS), one
 column per channel (in a MAT file: one vector per top-level variable, or the fields of a single struct;
-in a TDMS file: the channels of its one group, see `aerofdi.recordings`).
+in a TDMS file: the channels of its one group, see `aerofdi.data.recordings`).
 
 Required columns, numeric and finite on every row:
 - `time` in s: strictly increasing and uniform: every step within `contract.rate_tolerance`
@@ -26,9 +26,8 @@ rows; a time step is reported at the row it arrives at).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -95,30 +94,6 @@ def validate_recording(
         label = fault_column(sensor)
         out[label] = out[label].astype(str) if label in out.columns else NORMAL
     return out
-
-
-def load_recording(path: Path, contract: ContractParams, check_plausibility: bool = True) -> pd.DataFrame:
-    """Read and validate one rig file; a file that cannot be read is a ContractError too."""
-    from aerofdi.recordings import read_recording  # recordings raises our errors, so it imports us
-
-    return validate_recording(read_recording(path), str(path), contract, check_plausibility)
-
-
-def validate_files(
-    paths: Iterable[Path], contract: ContractParams, check_plausibility: bool = True
-) -> dict[str, list[Problem]]:
-    """Problems per file (none for a good one): a bad file never hides the files after it."""
-    from aerofdi.recordings import read_recording  # recordings raises our errors, so it imports us
-
-    problems: dict[str, list[Problem]] = {}
-    for path in paths:
-        try:
-            df = read_recording(path)
-        except ContractError as err:
-            problems[str(path)] = err.problems
-        else:
-            problems[str(path)] = check_recording(df, str(path), contract, check_plausibility)
-    return problems
 
 
 def format_report(problems_by_file: Mapping[str, list[Problem]]) -> str:
