@@ -1,29 +1,81 @@
+# Each stage's src/ deps are every aerofdi module its command imports (transitively, package __init__s
+# included) and its params the keys it reads: tests/test_stages.py fails on drift, and
+# `python -m aerofdi.stages.deps aerofdi.stages.<stage>` prints what a stage should list.
 stages:
   simulate:
     cmd: python -m aerofdi.stages.simulate
     deps:
-      - src/aerofdi/rig
+      - src/aerofdi/__init__.py
+      - src/aerofdi/atomic.py
+      - src/aerofdi/channels.py
+      - src/aerofdi/classifier/__init__.py
+      - src/aerofdi/classifier/params.py
+      - src/aerofdi/config.py
+      - src/aerofdi/data/__init__.py
+      - src/aerofdi/data/contract.py
+      - src/aerofdi/data/recordings.py
+      - src/aerofdi/data/splits.py
+      - src/aerofdi/diagnoser/__init__.py
+      - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/paths.py
+      - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/params.py
+      - src/aerofdi/retrain/__init__.py
+      - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/controller.py
+      - src/aerofdi/rig/engine.py
+      - src/aerofdi/rig/faults.py
+      - src/aerofdi/rig/scenario.py
+      - src/aerofdi/rig/sensors.py
+      - src/aerofdi/rig/simulate.py
+      - src/aerofdi/rig/throttle.py
+      - src/aerofdi/schema.py
+      - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/simulate.py
+      - src/aerofdi/studies/__init__.py
+      - src/aerofdi/studies/params.py
+      - src/aerofdi/tracking.py
     params:
-      - rig
+      - contract
       - faults
-      - contract.sensor_range
       - ingest.source
       - ingest.split
+      - rig
     outs:
       - data/raw/virtual
   ingest:
     cmd: python -m aerofdi.stages.ingest
     deps:
       - data/raw
+      - src/aerofdi/__init__.py
+      - src/aerofdi/atomic.py
+      - src/aerofdi/channels.py
+      - src/aerofdi/classifier/__init__.py
+      - src/aerofdi/classifier/params.py
+      - src/aerofdi/config.py
+      - src/aerofdi/data/__init__.py
       - src/aerofdi/data/contract.py
       - src/aerofdi/data/ingest.py
       - src/aerofdi/data/recordings.py
       - src/aerofdi/data/splits.py
+      - src/aerofdi/diagnoser/__init__.py
+      - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/paths.py
+      - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/params.py
+      - src/aerofdi/retrain/__init__.py
+      - src/aerofdi/retrain/params.py
+      - src/aerofdi/schema.py
+      - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/ingest.py
+      - src/aerofdi/studies/__init__.py
+      - src/aerofdi/studies/params.py
+      - src/aerofdi/tracking.py
     params:
       - contract
-      - ingest
+      - ingest.source
+      - ingest.split
     outs:
       - data/interim
     metrics:
@@ -33,8 +85,27 @@ stages:
     cmd: python -m aerofdi.stages.normalise
     deps:
       - data/interim
+      - src/aerofdi/__init__.py
+      - src/aerofdi/atomic.py
+      - src/aerofdi/channels.py
+      - src/aerofdi/classifier/__init__.py
+      - src/aerofdi/classifier/params.py
+      - src/aerofdi/config.py
+      - src/aerofdi/data/__init__.py
       - src/aerofdi/data/normalise.py
+      - src/aerofdi/diagnoser/__init__.py
+      - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/paths.py
+      - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/params.py
+      - src/aerofdi/retrain/__init__.py
+      - src/aerofdi/retrain/params.py
+      - src/aerofdi/schema.py
+      - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/normalise.py
+      - src/aerofdi/studies/__init__.py
+      - src/aerofdi/studies/params.py
+      - src/aerofdi/tracking.py
     outs:
       - data/processed
       - models/scaler.json
@@ -43,12 +114,42 @@ stages:
     deps:
       - data/interim
       - data/raw  # a user's YAML engine model lives here, tracked with the rig files
-      - src/aerofdi/physics
-      - src/aerofdi/rig
+      - src/aerofdi/__init__.py
+      - src/aerofdi/atomic.py
+      - src/aerofdi/channels.py
+      - src/aerofdi/classifier/__init__.py
+      - src/aerofdi/classifier/params.py
+      - src/aerofdi/config.py
+      - src/aerofdi/diagnoser/__init__.py
+      - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/paths.py
+      - src/aerofdi/physics/__init__.py
+      - src/aerofdi/physics/linear_model.py
+      - src/aerofdi/physics/model_file.py
+      - src/aerofdi/physics/predict.py
+      - src/aerofdi/physics/simulation.py
+      - src/aerofdi/physics/virtual.py
+      - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/params.py
+      - src/aerofdi/retrain/__init__.py
+      - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/controller.py
+      - src/aerofdi/rig/engine.py
+      - src/aerofdi/rig/faults.py
+      - src/aerofdi/rig/linearise.py
+      - src/aerofdi/rig/sensors.py
+      - src/aerofdi/rig/simulate.py
+      - src/aerofdi/schema.py
+      - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/physics.py
+      - src/aerofdi/studies/__init__.py
+      - src/aerofdi/studies/params.py
+      - src/aerofdi/tracking.py
     params:
+      - contract
       - physics
-      - contract.sensor_range
+      - tracking.experiment
     outs:
       - data/physics
       - models/linear_model.yaml
@@ -62,10 +163,41 @@ stages:
       - data/physics
       - models/scaler.json
       - models/linear_model.yaml
-      - src/aerofdi/predictor
+      - src/aerofdi/__init__.py
+      - src/aerofdi/atomic.py
+      - src/aerofdi/channels.py
+      - src/aerofdi/classifier/__init__.py
+      - src/aerofdi/classifier/params.py
+      - src/aerofdi/config.py
+      - src/aerofdi/data/__init__.py
+      - src/aerofdi/data/normalise.py
+      - src/aerofdi/diagnoser/__init__.py
+      - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/figures.py
+      - src/aerofdi/paths.py
+      - src/aerofdi/physics/__init__.py
+      - src/aerofdi/physics/linear_model.py
+      - src/aerofdi/physics/model_file.py
+      - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/data.py
+      - src/aerofdi/predictor/loss.py
+      - src/aerofdi/predictor/metrics.py
+      - src/aerofdi/predictor/model.py
+      - src/aerofdi/predictor/params.py
+      - src/aerofdi/predictor/plots.py
+      - src/aerofdi/predictor/predict.py
+      - src/aerofdi/predictor/train.py
+      - src/aerofdi/retrain/__init__.py
+      - src/aerofdi/retrain/params.py
+      - src/aerofdi/schema.py
+      - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/train_predictor.py
+      - src/aerofdi/studies/__init__.py
+      - src/aerofdi/studies/params.py
+      - src/aerofdi/tracking.py
     params:
       - predictor
+      - tracking.experiment
     outs:
       - models/predictor
       - reports/figures/predictor:
@@ -80,16 +212,46 @@ stages:
       - data/physics
       - models/scaler.json
       - models/predictor
+      - src/aerofdi/__init__.py
+      - src/aerofdi/atomic.py
+      - src/aerofdi/channels.py
+      - src/aerofdi/classifier/__init__.py
       - src/aerofdi/classifier/injection.py
+      - src/aerofdi/classifier/params.py
       - src/aerofdi/classifier/residuals.py
       - src/aerofdi/classifier/windows.py
+      - src/aerofdi/config.py
+      - src/aerofdi/data/__init__.py
+      - src/aerofdi/data/normalise.py
+      - src/aerofdi/diagnoser/__init__.py
+      - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/paths.py
+      - src/aerofdi/physics/__init__.py
+      - src/aerofdi/physics/linear_model.py
+      - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/data.py
+      - src/aerofdi/predictor/loss.py
+      - src/aerofdi/predictor/metrics.py
+      - src/aerofdi/predictor/model.py
+      - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/predict.py
+      - src/aerofdi/predictor/train.py
+      - src/aerofdi/retrain/__init__.py
+      - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/faults.py
+      - src/aerofdi/schema.py
+      - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/residuals.py
+      - src/aerofdi/studies/__init__.py
+      - src/aerofdi/studies/params.py
+      - src/aerofdi/tracking.py
     params:
-      - residuals.injection
+      - contract
       - faults
-      - contract.sensor_range
       - predictor.predict
+      - predictor.trainer.threads
+      - residuals.injection
     outs:
       - data/residuals
   classify:
@@ -98,16 +260,36 @@ stages:
       cmd: python -m aerofdi.stages.classify ${item}
       deps:
         - data/residuals
-        - src/aerofdi/classifier/augment.py  # the modules the CNN's training and scoring read
+        - src/aerofdi/__init__.py
+        - src/aerofdi/atomic.py
+        - src/aerofdi/channels.py
+        - src/aerofdi/classifier/__init__.py
+        - src/aerofdi/classifier/augment.py
         - src/aerofdi/classifier/cnn.py
+        - src/aerofdi/classifier/features.py
         - src/aerofdi/classifier/metrics.py
         - src/aerofdi/classifier/params.py
         - src/aerofdi/classifier/plots.py
         - src/aerofdi/classifier/windows.py
+        - src/aerofdi/config.py
+        - src/aerofdi/diagnoser/__init__.py
+        - src/aerofdi/diagnoser/params.py
+        - src/aerofdi/figures.py
+        - src/aerofdi/paths.py
+        - src/aerofdi/predictor/__init__.py
+        - src/aerofdi/predictor/params.py
+        - src/aerofdi/retrain/__init__.py
+        - src/aerofdi/retrain/params.py
+        - src/aerofdi/schema.py
+        - src/aerofdi/stages/__init__.py
         - src/aerofdi/stages/classify.py
+        - src/aerofdi/studies/__init__.py
+        - src/aerofdi/studies/params.py
+        - src/aerofdi/tracking.py
       params:
-        - residuals
         - classifier
+        - residuals
+        - tracking.experiment
       outs:
         - models/cnn/${item}
         - reports/figures/cnn_${item}:
@@ -137,14 +319,54 @@ stages:
       - models/cnn/P6
       - models/cnn/T25
       - models/cnn/PH
-      - src/aerofdi/diagnoser
+      - src/aerofdi/__init__.py
+      - src/aerofdi/atomic.py
+      - src/aerofdi/channels.py
+      - src/aerofdi/classifier/__init__.py
+      - src/aerofdi/classifier/cnn.py
+      - src/aerofdi/classifier/features.py
+      - src/aerofdi/classifier/metrics.py
+      - src/aerofdi/classifier/params.py
+      - src/aerofdi/classifier/reconstruction.py
+      - src/aerofdi/classifier/windows.py
+      - src/aerofdi/config.py
+      - src/aerofdi/data/__init__.py
+      - src/aerofdi/data/contract.py
+      - src/aerofdi/data/normalise.py
+      - src/aerofdi/diagnoser/__init__.py
+      - src/aerofdi/diagnoser/core.py
+      - src/aerofdi/diagnoser/files.py
+      - src/aerofdi/diagnoser/model_code.py
+      - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/diagnoser/pyfunc.py
+      - src/aerofdi/paths.py
+      - src/aerofdi/physics/__init__.py
+      - src/aerofdi/physics/linear_model.py
+      - src/aerofdi/physics/model_file.py
+      - src/aerofdi/physics/predict.py
+      - src/aerofdi/physics/simulation.py
+      - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/data.py
+      - src/aerofdi/predictor/loss.py
+      - src/aerofdi/predictor/metrics.py
+      - src/aerofdi/predictor/model.py
+      - src/aerofdi/predictor/params.py
+      - src/aerofdi/predictor/predict.py
+      - src/aerofdi/predictor/train.py
+      - src/aerofdi/retrain/__init__.py
+      - src/aerofdi/retrain/params.py
+      - src/aerofdi/schema.py
+      - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/register.py
+      - src/aerofdi/studies/__init__.py
+      - src/aerofdi/studies/params.py
+      - src/aerofdi/tracking.py
     params:
-      - diagnoser
-      - tracking.registered_model
-      - residuals.window
-      - predictor.predict
       - contract
+      - diagnoser
+      - predictor.predict
+      - residuals
+      - tracking
     outs:
       - models/registered.json:
           cache: false

@@ -129,9 +129,26 @@ retrain:
   tolerance: 0.02
   sensor_tolerance: 0.05
 
-# Read by `aerofdi study` only (no pipeline stage depends on it): the diagnosis study's references.
+# The comparison studies (studies/dvc.yaml, `dvc repro studies/dvc.yaml`; no pipeline stage reads this).
+# Their grids expand studies/dvc.yaml's matrix stages: a training or a (row, sensor) each.
 studies:
-  svm:
+  predictors:                # every variant x seed x size, on the pipeline's split
+    variants: [lstm_data, lstm_hybrid, pgnn_dnn, pgnn_lstm, pgnn_lstm_paper]
+    seeds: [0, 1, 2]
+    sizes: [5300, full]      # healthy training samples (5300: the paper's training set); full: all of them
+  physics:                   # linear models of the virtual rig, and the variants trained on each
+    points: [1, 3, 5]        # n linearisation points at the centres of n equal slices of rig.pla
+    variants: [pgnn_lstm, pgnn_lstm_paper]
+    seeds: [0]
+  diagnosis:                 # rows: a method on a residual source, all on the same windows; plus kf_bank
+    sensors: [N1, N2, P31, P6, T25, PH]
+    sources: [pgnn, lstm_data, physics]   # pgnn: the pipeline's residuals, whose windows every row shares
+    cnn: [pgnn, lstm_data, physics]       # the sources each method is scored on
+    svm: [pgnn]
+    rf: [pgnn, physics]
+  diagnoser:
+    split: holdout           # whose whole recordings the pipeline's diagnoser is run over
+  svm:                       # the diagnosis study's references
     C: 10.0
     gamma: scale
     downsample: 1            # block mean over this many samples; 1: the raw window

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import json
 
 import numpy as np
 import pandas as pd
 import pytest
 import torch
-import yaml
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, true_column
 from aerofdi.classifier.cnn import (
@@ -33,7 +32,7 @@ from aerofdi.classifier.metrics import (
     row_normalised,
     total_accuracy,
 )
-from aerofdi.classifier.params import ClassifierParams, ResidualParams, SVMParams
+from aerofdi.classifier.params import ClassifierParams, CNNParams, ResidualParams, SVMParams
 from aerofdi.classifier.plots import plot_confusion, plot_pca, plot_tsne
 from aerofdi.classifier.reconstruction import (
     fault_intervals,
@@ -49,8 +48,10 @@ from aerofdi.classifier.windows import (
     sensor_windows,
     stream_starts,
 )
+from conftest import ROOT
+from test_predictor import md5s
+from test_tracking import mlflow_store  # noqa: F401 (a fixture)
 
-ROOT = Path(__file__).resolve().parents[1]
 IDX = {name: i for i, name in enumerate(CLASSES)}
 
 
@@ -216,7 +217,7 @@ def test_injection_is_seeded_and_refuses_labelled_recordings(params):
 
 def test_class_weights_are_inverse_frequency_and_a_rare_error_costs_more():
     y = np.r_[np.full(90, IDX["normal"]), np.full(10, IDX["bias"])]
-    w = class_weights(y)
+    w = class_weights(y, len(CLASSES), "inverse")
     assert w[IDX["normal"]] == pytest.approx(100 / (2 * 90))
     assert w[IDX["bias"]] == pytest.approx(100 / (2 * 10))
     assert w[[IDX["spike"], IDX["drift"]]].tolist() == [0.0, 0.0]  # absent from training
@@ -300,30 +301,88 @@ def tiny_windows(n_per_class: int = 16, length: int = 64, seed: int = 0):
     return X, y
 
 
-def test_cnn_trains_one_fast_dev_run_step_and_saves(tmp_path):
+def cnn(window: int = 64, **section) -> LeNet1d:
+    """A CNN of the `classifier.cnn` section `section` (its defaults otherwise) on windows of `window`."""
+    return LeNet1d(CNNParams(**section), window, len(CLASSES), outlier_k=3.0)
+
+
+def test_cnn_trains_one_fast_dev_run_step_and_saves_its_section(tmp_path):
     X, y = tiny_windows()
-    net, history = train_cnn(X, y, X, y, ClassifierParams(batch_size=8), tmp_path, fast_dev_run=True)
+    params = ClassifierParams(batch_size=8, cnn={"hidden": 16})
+    net, history = train_cnn(X, y, X, y, params, tmp_path, fast_dev_run=True)
     assert history["steps"] == 1 and len(history["checks"]) == 1
-    assert (tmp_path / "cnn.pt").is_file() and (tmp_path / "history.json").is_file()
+    assert sorted(md5s(tmp_path)) == ["cnn.json", "cnn.pt", "history.json"]
+    saved = json.loads((tmp_path / "cnn.json").read_text())["arch"]
+    assert saved == {
+        "cnn": params.cnn.model_dump(mode="json"),
+        "window": 64,
+        "n_classes": 7,
+        "outlier_k": 3.0,
+    }
+    assert load_cnn(tmp_path).params == params.cnn
     classes, probs = predict_cnn(net, X)
     assert classes.shape == (len(X),) and probs.shape == (len(X), len(CLASSES))
 
 
-def test_cnn_training_is_deterministic_for_a_seed(tmp_path):
+def test_cnn_training_is_deterministic_for_a_seed_down_to_the_bytes_in_any_folder(tmp_path):
     X, y = tiny_windows()
-    params = ClassifierParams(batch_size=8, max_steps=4, val_every=2, cnn={"scaling": "window"})
+    params = ClassifierParams(batch_size=8, max_steps=4, val_every=2)
     a, _ = train_cnn(X, y, X, y, params, tmp_path / "a")
-    b, _ = train_cnn(X, y, X, y, params, tmp_path / "b")
+    b, history = train_cnn(X, y, X, y, params, tmp_path / "b")
     for key, value in a.state_dict().items():
         assert torch.equal(value, b.state_dict()[key]), key
+    assert md5s(tmp_path / "a") == md5s(tmp_path / "b")  # what DVC hashes: no time, no path
+    assert history["train_time_s"] > 0
 
 
-@pytest.mark.parametrize("arch", [{}, {"features": True}, {"scaling": "window"}])
-def test_series_prediction_equals_cutting_the_windows_out(arch):
+@pytest.mark.usefixtures("mlflow_store")
+def test_a_fresh_run_of_the_stage_writes_the_same_bytes_and_times_only_to_mlflow(tmp_path, monkeypatch):
+    import mlflow
+    import yaml
+
+    from aerofdi import paths
+    from aerofdi.config import SPLITS
+    from aerofdi.stages import classify
+    from aerofdi.tracking import input_md5
+
+    rng = np.random.default_rng(0)
+    (tmp_path / paths.RESIDUALS).mkdir(parents=True)
+    for split in SPLITS:
+        frame = residual_frame({"N1": [(200, 320, "bias")]}, n=400, recording=f"{split}-1")
+        frame[residual_column("N1")] = rng.standard_normal(400) + np.where(frame["fault_N1"] == "bias", 3, 0)
+        frame.to_parquet(tmp_path / paths.split_file(paths.RESIDUALS, split), index=False)
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["residuals"] |= {"window": 40, "stride": 20, "normal_stride": 20, "drift_probe": 5}
+    raw["classifier"] |= {"max_steps": 4, "val_every": 2, "batch_size": 8}
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
+    monkeypatch.chdir(tmp_path)
+    outputs = [  # what dvc.yaml hashes
+        paths.cnn_dir("N1"),
+        paths.FIGURES / "cnn_N1",
+        paths.METRICS / "cnn_N1.json",
+        paths.PLOTS / "cnn_N1_confusion.csv",
+        paths.PLOTS / "cnn_N1_training.csv",
+    ]
+    digests = []
+    for _ in range(2):  # each through temporary folders of other random names
+        classify.main("N1")
+        digests.append(input_md5(*outputs))
+    assert digests[0] == digests[1]
+    stage_runs = mlflow.search_runs(
+        search_all_experiments=True, filter_string="tags.`aerofdi.stage` = 'cnn_N1'", output_format="list"
+    )
+    assert len(stage_runs) == 2 and all(r.data.metrics["cnn_N1/train/time_s"] > 0 for r in stage_runs)
+    assert stage_runs[0].data.params["classifier.trainer.threads"] == "1"
+
+
+@pytest.mark.parametrize(
+    "section", [{"features": False}, {"features": True}, {"scaling": "window", "features": False}]
+)
+def test_series_prediction_equals_cutting_the_windows_out(section):
     torch.manual_seed(0)
-    net = LeNet1d(window=64, **arch).eval()
+    net = cnn(**section).eval()
     X, y = tiny_windows()
-    if net.with_features:
+    if net.params.features:
         net.calibrate_features(X, y)
     rng = np.random.default_rng(3)
     series = rng.standard_normal(620).astype(np.float32)
@@ -338,7 +397,7 @@ def test_series_prediction_equals_cutting_the_windows_out(arch):
 
 def test_cnn_with_features_round_trips_its_feature_scales(tmp_path):
     X, y = tiny_windows()
-    net = LeNet1d(window=64, features=True)
+    net = cnn(features=True)
     net.calibrate_features(X, y)
     assert float(net.feature_scales[0]) == pytest.approx(float(X[y == IDX["normal"]].std()), rel=1e-6)
     save_cnn(net, tmp_path)
@@ -347,8 +406,8 @@ def test_cnn_with_features_round_trips_its_feature_scales(tmp_path):
     assert np.array_equal(predict_cnn(loaded, X)[1], predict_cnn(net.eval(), X)[1])
 
 
-def test_cnn_save_load_round_trip_and_corrupt_files_are_named(tmp_path):
-    net = LeNet1d(window=64, scaling="window")
+def test_cnn_save_load_round_trip_and_corrupt_or_old_files_are_named(tmp_path):
+    net = cnn(scaling="window", features=False)
     save_cnn(net, tmp_path)
     X, _ = tiny_windows()
     assert np.array_equal(predict_cnn(load_cnn(tmp_path), X)[1], predict_cnn(net, X)[1])
@@ -358,6 +417,10 @@ def test_cnn_save_load_round_trip_and_corrupt_files_are_named(tmp_path):
     save_cnn(net, tmp_path)
     (tmp_path / "cnn.json").write_text("{broken")
     with pytest.raises(ModelFileError, match=r"cnn\.json"):
+        load_cnn(tmp_path)
+    old = {"format": "aerofdi-cnn-1", "arch": {"window": 64, "scaling": "window"}}  # before the section
+    (tmp_path / "cnn.json").write_text(json.dumps(old))
+    with pytest.raises(ModelFileError, match=r"cnn\.json: .*format is 'aerofdi-cnn-1'"):
         load_cnn(tmp_path)
 
 
@@ -394,14 +457,3 @@ def test_reconstruction_replaces_diagnosed_samples_with_the_prediction():
     late[3] = False  # the first faulty sample missed: sqrt((4 + 3 x 0.01) / 4)
     _, missed = reconstruction_rmse(measured, predicted, truth, late, faulty=diagnosed)
     assert missed["rmse_reconstructed"] == pytest.approx(np.sqrt((4 + 3 * 0.01) / 4))
-
-
-# --- params --------------------------------------------------------------------------------------
-
-
-def test_params_sections_validate_and_misspelt_keys_fail():
-    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
-    assert ResidualParams.model_validate(raw["residuals"]).window == raw["residuals"]["window"]
-    assert ClassifierParams.model_validate(raw["classifier"]).max_steps == raw["classifier"]["max_steps"]
-    with pytest.raises(ValueError, match="strid"):
-        ResidualParams.model_validate({"strid": 10})

@@ -21,8 +21,9 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
-from aerofdi.channels import NORMAL, SENSORS, fault_column
+from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column
 from aerofdi.classifier.cnn import LeNet1d
+from aerofdi.classifier.params import CNNParams
 from aerofdi.classifier.windows import CLASS_INDEX
 from aerofdi.cli import app
 from aerofdi.config import TrackingParams
@@ -32,9 +33,8 @@ from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_dia
 from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.diagnoser.pyfunc import log_diagnoser
 from aerofdi.diagnoser.streaming import StreamingDiagnoser
-from aerofdi.predictor.data import FEATURES
 from aerofdi.predictor.model import PredictorModule
-from aerofdi.predictor.params import PredictParams
+from aerofdi.predictor.params import PredictorParams, PredictParams
 from aerofdi.stages import register
 from conftest import ROOT
 from test_predictor import hand_model, one_thread, recording, scaler_of  # noqa: F401 (one_thread: autouse)
@@ -48,7 +48,8 @@ runner = CliRunner()
 
 def mean_threshold_cnn(threshold: float = 3.0) -> LeNet1d:
     """A hand-set CNN: `bias` where the window's mean residual exceeds `threshold`, else `normal`."""
-    net = LeNet1d(window=WINDOW, scaling="window", hidden=2, dropout=0.0)
+    section = CNNParams(scaling="window", hidden=2, dropout=0.0, features=False)
+    net = LeNet1d(section, WINDOW, len(CLASSES), outlier_k=3.0)
     with torch.no_grad():
         for p in net.parameters():
             p.zero_()
@@ -77,7 +78,8 @@ def faulty(rig) -> pd.DataFrame:
 def diagnoser(rig, params) -> Diagnoser:
     """The hand-made engine model, an untrained small LSTM and a mean-threshold CNN per sensor."""
     torch.manual_seed(0)
-    predictor = PredictorModule("lstm", list(range(len(FEATURES))), [8, 4], [0.0, 0.0], 4).eval()
+    network = {"hidden": [8, 4], "dropout": [0.0, 0.0], "fc": 4}
+    predictor = PredictorModule(PredictorParams(variant="lstm_hybrid", network=network)).eval()
     settings = DiagnoserSettings(
         window=WINDOW,
         stride=STRIDE,
@@ -337,6 +339,16 @@ def test_diagnose_takes_a_local_folder_and_names_a_missing_model(store, folder, 
     unknown = runner.invoke(app, ["diagnose", str(path), "--model", "models:/no-such-model@champion"])
     assert unknown.exit_code == 1 and "models:/no-such-model@champion" in unknown.output
     assert "Traceback" not in missing.output + unknown.output
+
+
+def test_diagnose_defaults_to_the_champion_of_the_registered_model_params_names(store, faulty, tmp_path):
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["tracking"]["registered_model"] = "another-diagnoser"
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
+    path = tmp_path / "bench.parquet"
+    faulty.to_parquet(path)
+    result = runner.invoke(app, ["diagnose", str(path), "--params", str(tmp_path / "params.yaml")])
+    assert result.exit_code == 1 and "models:/another-diagnoser@champion" in result.output
 
 
 # --- mlflow models serve ------------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -47,10 +48,11 @@ from aerofdi.predictor.loss import (
     window_gains,
 )
 from aerofdi.predictor.metrics import rmse_metrics
-from aerofdi.predictor.model import PredictorFileError, load_predictor
+from aerofdi.predictor.model import PredictorFileError, PredictorModule, load_predictor
 from aerofdi.predictor.params import PAPER_PRIORS, VARIANTS, PredictorParams, Prior, resolve
 from aerofdi.predictor.predict import PREDICTIONS, predict_features, predict_recordings, to_physical
-from aerofdi.predictor.train import HPARAMS, WEIGHTS, build_module, build_trainer, train_predictor
+from aerofdi.predictor.train import HPARAMS, TIMINGS, WEIGHTS, build_trainer, train_predictor
+from test_tracking import mlflow_store  # noqa: F401 (a fixture)
 
 DT = 1.0 / SAMPLE_RATE_HZ
 U0 = np.array([14.0, 446.0, -9.0, -15.0])
@@ -156,8 +158,21 @@ def tiny(**overrides) -> PredictorParams:
     return PredictorParams.model_validate(base | overrides)
 
 
-def train(rig: dict, out: Path, params: PredictorParams, **kwargs) -> dict:
-    return train_predictor(params, rig["data"], rig["physics"], rig["scaler"], rig["model"], out, **kwargs)
+def train(rig: dict, root: Path, params: PredictorParams, **kwargs) -> dict:
+    """Train into `root/model`, with Lightning's checkpoints in `root/checkpoints`."""
+    model, checkpoints = root / "model", root / "checkpoints"
+    return train_predictor(
+        params, rig["data"], rig["physics"], rig["scaler"], rig["model"], model, checkpoints, **kwargs
+    )
+
+
+def md5s(folder: Path) -> dict[str, str]:
+    """md5 of every file under `folder`, by relative path."""
+    return {
+        p.relative_to(folder).as_posix(): hashlib.md5(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 # ---------------------------------------------------------------- the loss
@@ -213,9 +228,12 @@ def test_lambda_auto_is_the_std_ratio_and_a_fixed_lambda_is_that_number():
     assert not balance_weight(y, y_hat, weight, "auto").requires_grad  # detached
 
 
+def unit_scaler() -> Scaler:
+    return Scaler(mean=dict.fromkeys([*INPUTS, *SENSORS], 0.0), std=dict.fromkeys([*INPUTS, *SENSORS], 1.0))
+
+
 def test_prior_check_refuses_a_prior_the_linear_model_contradicts_unless_forced():
-    scaler = Scaler(mean=dict.fromkeys([*INPUTS, *SENSORS], 0.0), std=dict.fromkeys([*INPUTS, *SENSORS], 1.0))
-    table = gain_table(hand_model(), scaler)
+    table = gain_table(hand_model(), unit_scaler())
     check_priors(PredictorParams().priors, table)  # the defaults agree with GAIN
     contradicted = Prior(output="N1", input="D8", sign=-1)  # GAIN says N1 rises with D8
     with pytest.raises(PriorError, match="N1 does not increase as D8 increases"):
@@ -253,17 +271,21 @@ def test_the_paper_variant_forces_the_papers_priors_and_the_baselines_drop_the_p
     assert not resolve(PredictorParams(variant="lstm_data")).hybrid
 
 
-def test_params_yaml_predictor_section_is_the_code_defaults():
-    import yaml
-
-    raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
-    assert PredictorParams.model_validate(raw["predictor"]) == PredictorParams()
+def test_the_module_trains_what_the_variant_resolves_and_keeps_the_section_whole():
+    table = gain_table(hand_model(), unit_scaler()).to_dict()
+    data = PredictorModule(PredictorParams(variant="lstm_data"), table)
+    assert data.resolved.w_phy == 0.0 and data.priors == [] and data.columns.tolist() == [6, 7, 8, 9]
+    assert data.hparams["params"]["loss"]["w_phy"] == 1.0  # the section as set; the setup says 0
+    paper = PredictorModule(PredictorParams(variant="pgnn_lstm_paper", loss={"w_phy": 0.1}), table)
+    assert paper.resolved.w_phy == 1.0 and len(paper.priors) == len(PAPER_PRIORS)
+    rebuilt = PredictorModule(paper.hparams["params"], paper.hparams["gains"])
+    assert rebuilt.params == paper.params and rebuilt.resolved == paper.resolved
+    with pytest.raises(ValueError, match="priors need the physics model's gains"):
+        PredictorModule(PredictorParams())
 
 
 def test_default_network_is_table_3():
-    params = PredictorParams()
-    scaler = Scaler(mean=dict.fromkeys([*INPUTS, *SENSORS], 0.0), std=dict.fromkeys([*INPUTS, *SENSORS], 1.0))
-    net = build_module(params, resolve(params), gain_table(hand_model(), scaler)).net
+    net = PredictorModule(PredictorParams(), gain_table(hand_model(), unit_scaler()).to_dict()).net
     shapes = [(m.input_size, m.hidden_size) for m in net.layers]
     assert shapes == [(10, 128), (128, 64)] and net.rates == [0.2, 0.1]
     assert (net.fc.out_features, net.out.out_features) == (50, 6)
@@ -299,7 +321,7 @@ def test_each_variant_builds_and_trains_one_fast_dev_run_step(rig, tmp_path, var
     params = tiny(variant=variant)
     frames = {s: load_split(rig["data"], rig["physics"], s, rig["scaler"]) for s in ("train", "val")}
     table = gain_table(rig["model"], rig["scaler"])
-    module = build_module(params, resolve(params), table)
+    module = PredictorModule(params, table.to_dict())
     trainer = build_trainer(params, tmp_path, fast_dev_run=True)
     trainer.fit(module, PredictorDataModule(frames["train"], frames["val"], params.window))
     assert trainer.global_step == 1
@@ -326,9 +348,13 @@ class StepRecorder(Logger):
         pass
 
 
-def test_training_resumes_from_the_last_checkpoint(rig, tmp_path):
+def test_training_resumes_from_the_last_checkpoint_kept_outside_the_model_folder(rig, tmp_path):
     train(rig, tmp_path, tiny(steps=4, trainer={"log_every_n_steps": 1}))
-    assert (tmp_path / "checkpoints" / "last.ckpt").exists()
+    last = tmp_path / "checkpoints" / "last.ckpt"
+    assert sorted(md5s(tmp_path / "model")) == [HPARAMS, WEIGHTS]
+    assert PredictorModule.load_from_checkpoint(last).params == tiny(
+        steps=4, trainer={"log_every_n_steps": 1}
+    )
     recorder = StepRecorder()
     metrics = train(
         rig, tmp_path, tiny(steps=6, trainer={"log_every_n_steps": 1}), loggers=[recorder], resume=True
@@ -337,16 +363,19 @@ def test_training_resumes_from_the_last_checkpoint(rig, tmp_path):
     assert min(recorder.steps) >= 4  # continued, not restarted
 
 
-def test_one_seed_gives_identical_metrics_and_the_saved_model_predicts_the_same(rig, tmp_path):
+def test_one_seed_gives_identical_metrics_and_bytes_in_any_folder_and_the_saved_model_predicts_the_same(
+    rig, tmp_path
+):
     runs = [train(rig, tmp_path / name, tiny(seed=3)) for name in ("a", "b")]
-    timing = ("train_time_s", "predict_time_s", "predict_samples_per_s")
-    strip = [{k: v for k, v in run.items() if k not in timing} for run in runs]
+    strip = [{k: v for k, v in run.items() if k not in TIMINGS} for run in runs]
     assert strip[0] == strip[1]
-    assert {"test/rmse_true_norm", "test/rmse_N1", "test/mono_violation_pct", "train_time_s"} <= set(runs[0])
+    assert md5s(tmp_path / "a" / "model") == md5s(tmp_path / "b" / "model")  # what DVC hashes
+    assert {"test/rmse_true_norm", "test/rmse_N1", "test/mono_violation_pct", *TIMINGS} <= set(runs[0])
     other = train(rig, tmp_path / "c", tiny(seed=4))
     assert other["val/rmse_norm"] != runs[0]["val/rmse_norm"]
 
-    module = load_predictor(tmp_path / "a" / WEIGHTS, tmp_path / "a" / HPARAMS)
+    module = load_predictor(tmp_path / "a" / "model" / WEIGHTS, tmp_path / "a" / "model" / HPARAMS)
+    assert module.params == tiny(seed=3)
     frame = load_split(rig["data"], rig["physics"], "val", rig["scaler"])
     p = tiny().predict
     predictions = predict_recordings(module, frame, p.chunk, p.warmup, p.batch_chunks)
@@ -355,15 +384,26 @@ def test_one_seed_gives_identical_metrics_and_the_saved_model_predicts_the_same(
     )
 
 
-def test_a_corrupt_or_mismatched_model_file_is_a_clear_error(rig, tmp_path):
+def test_a_corrupt_old_or_mismatched_model_file_is_a_clear_error_naming_it(rig, tmp_path):
     train(rig, tmp_path, tiny(steps=2))
-    hparams = json.loads((tmp_path / HPARAMS).read_text())
-    (tmp_path / "wide.json").write_text(json.dumps(hparams | {"hidden": [32, 8]}))
-    with pytest.raises(PredictorFileError, match="does not fit"):
-        load_predictor(tmp_path / WEIGHTS, tmp_path / "wide.json")
-    (tmp_path / "broken.pt").write_bytes((tmp_path / WEIGHTS).read_bytes()[:100])
-    with pytest.raises(PredictorFileError, match="not a readable state_dict"):
-        load_predictor(tmp_path / "broken.pt", tmp_path / HPARAMS)
+    weights, hparams = tmp_path / "model" / WEIGHTS, tmp_path / "model" / HPARAMS
+    saved = json.loads(hparams.read_text())
+    wide = saved["params"] | {"network": {"hidden": [32, 8], "dropout": [0.0, 0.0], "fc": 8}}
+    for name, content, error in [
+        ("wide.json", saved | {"params": wide}, "does not fit the network described by .*wide.json"),
+        (
+            "old.json",
+            {"format": "aerofdi-predictor/1", "hidden": [16, 8]},
+            "old.json: format is 'aerofdi-predictor/1'",
+        ),
+        ("misspelt.json", saved | {"params": {"stepz": 3}}, "misspelt.json: hyperparameters do not build"),
+    ]:
+        (tmp_path / name).write_text(json.dumps(content))
+        with pytest.raises(PredictorFileError, match=error):
+            load_predictor(weights, tmp_path / name)
+    (tmp_path / "broken.pt").write_bytes(weights.read_bytes()[:100])
+    with pytest.raises(PredictorFileError, match="broken.pt: not a readable state_dict"):
+        load_predictor(tmp_path / "broken.pt", hparams)
 
 
 DDP_SCRIPT = """
@@ -378,7 +418,7 @@ root = Path(sys.argv[1])
 params = PredictorParams.model_validate(json.loads((root / "params.json").read_text()))
 scaler = Scaler.from_json(root / "scaler.json")
 metrics = train_predictor(params, root / "processed", root / "physics", scaler,
-                          load_linear_model(root / "model.yaml"), root / "out")
+                          load_linear_model(root / "model.yaml"), root / "out", root / "checkpoints")
 if metrics:  # global rank 0 only
     (root / "metrics.json").write_text(json.dumps(metrics))
 """
@@ -407,8 +447,7 @@ def test_ddp_on_two_cpu_processes(rig, tmp_path):
 
 
 def test_whole_recording_prediction_covers_every_sample_once_and_chunks_match_one_pass(rig):
-    params = tiny()
-    module = build_module(params, resolve(params), gain_table(rig["model"], rig["scaler"]))
+    module = PredictorModule(tiny(), gain_table(rig["model"], rig["scaler"]).to_dict())
     frame = load_split(rig["data"], rig["physics"], "test", rig["scaler"])
     predictions = predict_recordings(module, frame, chunk=70, warmup=60, batch_chunks=3)
     assert len(predictions) == len(frame) and predictions[PREDICTIONS].notna().all().all()
@@ -444,32 +483,62 @@ def test_training_subset_keeps_fault_free_stretches_of_different_recordings(rig)
         training_subset(frame, 2000, 2)  # 1000 in a row: no 400-sample recording has them
 
 
+def pipeline_workspace(rig: dict, root: Path, monkeypatch, params: PredictorParams) -> None:
+    """`root` as the stages see the repository, and the working directory: the rig's inputs where they
+    read them, params.yaml with `params`' sizes."""
+    import yaml
+
+    from aerofdi.physics.model_file import save_linear_model
+
+    for name, folder in (("processed", rig["data"]), ("physics", rig["physics"])):
+        (root / "data" / name).mkdir(parents=True)
+        for f in folder.glob("*.parquet"):
+            (root / "data" / name / f.name).write_bytes(f.read_bytes())
+    (root / "models").mkdir()
+    (root / "models" / "scaler.json").write_text(rig["scaler"].to_json())
+    save_linear_model(rig["model"], root / "models" / "linear_model.yaml")
+    raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
+    sizes = {"steps", "val_every", "network", "window", "mono", "predict"}
+    raw["predictor"] |= json.loads(params.model_dump_json(include=sizes))
+    (root / "params.yaml").write_text(yaml.safe_dump(raw))
+    monkeypatch.chdir(root)
+
+
+@pytest.mark.usefixtures("mlflow_store")
+def test_a_fresh_run_of_the_stage_writes_the_same_bytes_and_times_only_to_mlflow(rig, tmp_path, monkeypatch):
+    import mlflow
+
+    from aerofdi import paths
+    from aerofdi.stages import train_predictor as stage
+    from aerofdi.tracking import input_md5
+
+    pipeline_workspace(rig, tmp_path, monkeypatch, tiny())
+    outputs = [paths.PREDICTOR, paths.METRICS / "predictor.json", stage.FIGURES]  # what dvc.yaml hashes
+    digests = []
+    for _ in range(2):  # each through a temporary folder of another random name
+        stage.main()
+        digests.append(input_md5(*outputs))
+    assert digests[0] == digests[1]
+    assert not set(json.loads((paths.METRICS / "predictor.json").read_text())) & {
+        f"pgnn/{t}" for t in TIMINGS
+    }
+    stage_runs = mlflow.search_runs(
+        search_all_experiments=True,
+        filter_string="tags.`aerofdi.stage` = 'train_predictor'",
+        output_format="list",
+    )
+    assert len(stage_runs) == 2 and all(r.data.metrics["pgnn/train_time_s"] > 0 for r in stage_runs)
+
+
+@pytest.mark.usefixtures("mlflow_store")
 def test_predictor_study_reports_every_variant_and_size_and_resumes_without_retraining(
     rig, tmp_path, monkeypatch
 ):
     import mlflow
-    import yaml
 
-    from aerofdi.physics.model_file import save_linear_model
     from aerofdi.studies.predictors import Size, run_predictor_study
 
-    root = Path(__file__).resolve().parents[1]
-    for name, folder in (("processed", rig["data"]), ("physics", rig["physics"])):
-        (tmp_path / "data" / name).mkdir(parents=True)
-        for f in folder.glob("*.parquet"):
-            (tmp_path / "data" / name / f.name).write_bytes(f.read_bytes())
-    (tmp_path / "models").mkdir()
-    (tmp_path / "models" / "scaler.json").write_text(rig["scaler"].to_json())
-    save_linear_model(rig["model"], tmp_path / "models" / "linear_model.yaml")
-    raw = yaml.safe_load((root / "params.yaml").read_text())
-    raw["predictor"] |= json.loads(
-        tiny(steps=3, val_every=3).model_dump_json(
-            include={"steps", "val_every", "network", "window", "mono", "predict"}
-        )
-    )
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    pipeline_workspace(rig, tmp_path, monkeypatch, tiny(steps=3, val_every=3))
 
     sizes = [Size("paper", 500, 2), Size("full", None, 2)]
     said: list[str] = []

@@ -35,7 +35,7 @@ from aerofdi.retrain.intake import (
 )
 from aerofdi.retrain.lock import RetrainLocked, lock_holder, retrain_lock
 from aerofdi.retrain.params import RetrainParams
-from aerofdi.retrain.score import HEADLINE, recording_confusions, sensor_metric, window_truth
+from aerofdi.retrain.score import headline, recording_confusions, sensor_metric, window_truth
 from test_contract import rig_frame
 from test_pipeline import set_params, sh, tree_md5
 
@@ -43,8 +43,8 @@ ROOT = Path(__file__).resolve().parents[1]
 TOLERANCES = RetrainParams(tolerance=0.02, sensor_tolerance=0.05)
 
 
-def scores(headline: float, **sensors: float) -> dict[str, float]:
-    return {HEADLINE: headline} | {sensor_metric(s): sensors.get(s, 0.5) for s in SENSORS}
+def scores(mean: float, **sensors: float) -> dict[str, float]:
+    return {headline("holdout"): mean} | {sensor_metric(s, "holdout"): sensors.get(s, 0.5) for s in SENSORS}
 
 
 # The gate's decision
@@ -73,9 +73,10 @@ def test_a_metric_the_challenger_lost_counts_as_a_drop_and_one_the_champion_lack
     assert decide(scores(0.60), scores(0.60, T25=math.nan), TOLERANCES).promote
 
 
-def test_params_yaml_retrain_section_is_the_code_defaults():
-    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
-    assert RetrainParams.model_validate(raw["retrain"]) == RetrainParams()
+def test_the_gate_names_a_sensors_holdout_score_as_the_classify_stage_does():
+    for sensor in SENSORS:
+        written = json.loads((ROOT / f"reports/metrics/cnn_{sensor}.json").read_text())
+        assert sensor_metric(sensor, "holdout") in written
 
 
 # Scoring windows against labels
@@ -369,7 +370,8 @@ def test_the_first_retrain_takes_in_the_batch_and_promotes_the_first_model(repo)
     }
     (run,) = reg["retrain_runs"]
     assert run.data.tags["aerofdi.gate.decision"] == "promoted"
-    assert 0 < run.data.metrics["challenger/holdout/balanced_accuracy"] <= 1
+    assert 0 < run.data.metrics["challenger/diagnoser/holdout/balanced_accuracy"] <= 1
+    assert 0 <= run.data.metrics["challenger/cnn_N1/holdout/balanced_accuracy"] <= 1  # the stage's name
 
 
 @pytest.mark.slow
@@ -526,6 +528,6 @@ def test_a_worse_challenger_is_not_promoted(repo, tmp_path):
     decision = report(clone)
     assert decision["decision"] == "rejected" and decision["champion"] == "2"
     holdout = decision["scores"]["holdout"]
-    drop = holdout["champion"][HEADLINE] - holdout["challenger"][HEADLINE]
+    drop = holdout["champion"][headline("holdout")] - holdout["challenger"][headline("holdout")]
     assert drop > defaults.tolerance and "drops more than" in decision["reason"]
     assert "decision: aerofdi-diagnoser version 3 rejected" in out

@@ -185,7 +185,7 @@ def test_labels_mark_exactly_the_fault_interval(params, flat):
 
 
 def test_scenario_covers_every_sensor_and_fault_in_every_split_with_both_signs(params):
-    plans = plan_scenario(params)
+    plans = plan_scenario(params.rig, params.faults, params.ingest.split)
     for split in ("train", "val", "test", "holdout"):
         events = [f for p in plans if p.split == split for f in p.faults]
         combos = {(f.sensor, f.kind) for f in events}
@@ -201,9 +201,9 @@ def test_scenario_covers_every_sensor_and_fault_in_every_split_with_both_signs(p
 
 
 def test_scenario_is_reproducible_from_its_seed(params):
-    tiny = params.model_copy(update={"rig": params.rig.model_copy(update={"duration_s": 10.0})})
-    plans = plan_scenario(params)[:2]
-    first = [frame for _, frame in simulate_scenario(plans, tiny)]
-    second = [frame for _, frame in simulate_scenario(plans, tiny)]
+    tiny = params.rig.model_copy(update={"duration_s": 10.0})
+    plans = plan_scenario(params.rig, params.faults, params.ingest.split)[:2]
+    first = [frame for _, frame in simulate_scenario(plans, tiny, params.faults, params.contract)]
+    second = [frame for _, frame in simulate_scenario(plans, tiny, params.faults, params.contract)]
     for a, b in zip(first, second):
         assert a.equals(b)

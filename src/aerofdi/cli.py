@@ -7,13 +7,8 @@ from pathlib import Path
 import typer
 
 from aerofdi import paths
-from aerofdi.predictor.params import VARIANTS
 
 app = typer.Typer(help="Physics-guided sensor fault diagnosis for aeroengine rigs.", no_args_is_help=True)
-study_app = typer.Typer(
-    help="Comparison studies on the pipeline's data (minutes to an hour; resumable).", no_args_is_help=True
-)
-app.add_typer(study_app, name="study")
 
 
 @app.command()
@@ -40,18 +35,18 @@ def simulate(
         raise typer.BadParameter("choose csv, parquet, mat or tdms", param_hint="--format")
     params = load_params(params_file)
     rig = params.rig.model_copy(update={"duration_s": duration, "faults_per_recording": max(faults, 1)})
-    params = params.model_copy(update={"rig": rig})
     rng = np.random.default_rng(seed)
     plans = []
     for i in range(recordings):
         queue = {s: [(str(rng.choice(FAULT_TYPES)), int(rng.choice([-1, 1])))] for s in SENSORS}
         try:
-            events = place_faults(params, queue, rng) if faults else []
+            events = place_faults(rig, params.faults, queue, rng) if faults else []
         except ValueError as error:  # too short a recording for its fault slots
             raise typer.BadParameter(f"{error} (--duration {duration:g}, --faults {faults})") from error
         plans.append(RecordingPlan(f"rig-{seed:03d}-{i:04d}", "", int(rng.integers(2**31)), events))
     out.mkdir(parents=True, exist_ok=True)
-    with typer.progressbar(simulate_scenario(plans, params), length=len(plans), label="simulating") as bar:
+    frames = simulate_scenario(plans, rig, params.faults, params.contract)
+    with typer.progressbar(frames, length=len(plans), label="simulating") as bar:
         for plan, frame in bar:
             write_recording(frame, out / f"{plan.recording_id}.{file_format}")
     typer.echo(f"wrote {len(plans)} recordings of {duration:g} s to {out}")
@@ -121,123 +116,46 @@ def profile(
     typer.echo(f"{params_file}: applied {profile_file}")
 
 
-@study_app.command("physics")
-def study_physics(
-    points: str = typer.Option(
-        "1pt=52.5;3pt=47.5,52.5,57.5;5pt=45,48.75,52.5,56.25,60",
-        help="name=PLA,PLA,... linearisation point sets of the virtual rig, `;`-separated.",
-    ),
-    variants: str = typer.Option("pgnn_lstm,pgnn_lstm_paper", help="Predictor variants trained on each."),
-    seeds: int = typer.Option(1, help="Seeds per (point set, variant)."),
-    steps: int | None = typer.Option(None, help="Optimiser steps per training (default: params.yaml's)."),
-    fresh: bool = typer.Option(False, help="Retrain everything instead of reusing finished runs."),
-    out_dir: Path = typer.Option(paths.REPORTS, help="Where physics_comparison.{md,json} go."),
+# The report stage of each study; `dvc repro` of it runs the study's stages that are not up to date.
+STUDIES = {
+    "predictors": "predictors_report",
+    "physics": "physics_report",
+    "diagnosis": "diagnosis_report",
+    "diagnoser": "diagnoser",
+}
+
+
+@app.command()
+def study(
+    name: str = typer.Argument(..., help=f"{', '.join(STUDIES)}, or all."),
 ) -> None:
-    """Linear models at one or several operating points: their error, and the PGNN trained on each."""
-    from aerofdi.studies.physics import parse_point_sets, run_physics_study
+    """Reproduce a comparison study (studies/dvc.yaml): `dvc repro` of its report, so DVC runs what is stale.
 
-    table = run_physics_study(
-        parse_point_sets(points),
-        [v.strip() for v in variants.split(",") if v.strip()],
-        seeds,
-        out_dir,
-        steps=steps,
-        fresh=fresh,
-        progress=typer.echo,
-    )
-    typer.echo(table)
+    studies/README.md shows how to spread a study's stages over cores and machines.
+    """
+    import subprocess
+    import sys
 
-
-@study_app.command("predictors")
-def study_predictors(
-    variants: str = typer.Option(",".join(VARIANTS), help="Comma-separated predictor variants."),
-    seeds: int = typer.Option(3, help="Seeds per (size, variant): mean and std are over these."),
-    sizes: str = typer.Option(
-        "paper=5300,full", help="name=healthy samples (or `full`) for each training-set size."
-    ),
-    curve: str = typer.Option(
-        "", help="Extra sizes for the RMSE-vs-size curve, e.g. 20000,60000 (seed 0 only)."
-    ),
-    steps: int | None = typer.Option(None, help="Optimiser steps per training (default: params.yaml's)."),
-    fresh: bool = typer.Option(False, help="Retrain everything instead of reusing finished runs."),
-    out_dir: Path = typer.Option(paths.REPORTS, help="Where predictor_comparison.{md,json} go."),
-) -> None:
-    """Train every predictor variant at several training-set sizes and seeds; compare RMSE and consistency."""
-    from aerofdi.studies.predictors import parse_sizes, run_predictor_study
-
-    plan = parse_sizes(sizes, seeds) + parse_sizes(curve, 1, prefix="n")
-    summary = run_predictor_study(
-        [v.strip() for v in variants.split(",") if v.strip()],
-        plan,
-        out_dir,
-        steps=steps,
-        fresh=fresh,
-        progress=typer.echo,
-    )
-    typer.echo(summary)
-
-
-@study_app.command("diagnoser")
-def study_diagnoser(
-    split: str = typer.Option(
-        "holdout", help="The labelled split (data/interim) whose recordings are diagnosed."
-    ),
-    model: Path = typer.Option(paths.MODELS, help="The models/ folder (or a diagnoser folder) to evaluate."),
-    out_dir: Path = typer.Option(paths.REPORTS, help="Where diagnoser_evaluation.{md,json} go."),
-) -> None:
-    """The diagnoser on whole recordings: detection delay per fault type, false alarms per hour, reconstruction."""
-    from aerofdi.studies.diagnoser import markdown, run_diagnoser_study
-
-    typer.echo(markdown(run_diagnoser_study(split, model, out_dir, progress=typer.echo)))
-
-
-@study_app.command("diagnosis")
-def study_diagnosis(
-    rows: str = typer.Option(
-        "all",
-        help="Comma-separated rows (pgnn_cnn, pgnn_svm, pgnn_rf, lstm_data_cnn, "
-        "physics_cnn, physics_rf, kf_bank), or all.",
-    ),
-    fresh: bool = typer.Option(
-        False, help="Recompute every row (and retrain lstm_data) instead of reusing the cache."
-    ),
-    out_dir: Path = typer.Option(
-        paths.REPORTS, help="Where diagnosis_comparison.{md,json}, the cache and figures go."
-    ),
-) -> None:
-    """Every diagnoser (CNN, SVM, random forest on PGNN, data-only LSTM and physics residuals) on the same windows."""
-    import torch
-
-    from aerofdi.config import load_params
-    from aerofdi.studies.diagnosis import ROWS, STUDY, run_diagnosis_study
-    from aerofdi.studies.diagnosis_report import summary_table
-    from aerofdi.studies.diagnosis_sources import project_sources
-
-    torch.set_num_threads(1)  # the small networks gain nothing from more threads, and lose much under load
-    chosen = list(ROWS) if rows == "all" else [r.strip() for r in rows.split(",") if r.strip()]
-    unknown = sorted(set(chosen) - set(ROWS))
-    if unknown:
-        raise typer.BadParameter(
-            f"unknown rows {unknown}: choose from {', '.join(ROWS)}", param_hint="--rows"
-        )
-    params = load_params(paths.PARAMS)
-    sources = project_sources(params, out_dir / "studies" / STUDY, fresh)
-    report = run_diagnosis_study(params, sources, out_dir, chosen, fresh=fresh, progress=typer.echo)
-    typer.echo(summary_table(report))
+    if name != "all" and name not in STUDIES:
+        raise typer.BadParameter(f"{name!r}: choose {', '.join(STUDIES)} or all", param_hint="NAME")
+    target = "studies/dvc.yaml" + ("" if name == "all" else f":{STUDIES[name]}")
+    raise typer.Exit(subprocess.run([sys.executable, "-m", "dvc", "repro", target]).returncode)
 
 
 @app.command()
 def diagnose(
     files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat, .tdms) to diagnose."),
-    model: str = typer.Option(
-        "models:/aerofdi-diagnoser@champion",
-        help="A registered model "
-        "(models:/name@alias, from the project's MLflow store), an MLflow model folder, "
+    model: str | None = typer.Option(
+        None,
+        help="A registered model (models:/name@alias, from the project's MLflow store; default: the "
+        "champion of --params' tracking.registered_model), an MLflow model folder, "
         "or a folder in the models/ layout (its settings from --params).",
     ),
     out: Path = typer.Option(paths.DIAGNOSIS, help="Folder for <recording>_windows.csv and <recording>.png."),
     params_file: Path = typer.Option(
-        paths.PARAMS, "--params", help="params.yaml: the settings of a models/ folder."
+        paths.PARAMS,
+        "--params",
+        help="params.yaml: the registered model's name, the settings of a models/ folder.",
     ),
     threads: int | None = typer.Option(
         None, min=1, help="torch CPU threads (default: torch's; 1 on busy cores)."
@@ -247,18 +165,24 @@ def diagnose(
     import torch
 
     from aerofdi.atomic import atomic_write
-    from aerofdi.config import load_params
+    from aerofdi.config import TrackingParams, load_params
     from aerofdi.data.contract import ContractError
     from aerofdi.data.recordings import read_recording
     from aerofdi.diagnoser.files import DiagnoserFileError, settings_from_params
-    from aerofdi.diagnoser.pyfunc import open_diagnoser
+    from aerofdi.diagnoser.pyfunc import CHAMPION, open_diagnoser
     from aerofdi.diagnoser.report import format_intervals, plot_diagnosis
 
     if threads:
         torch.set_num_threads(threads)
+    params = load_params(params_file) if params_file.is_file() else None
+    settings, name = None, TrackingParams.model_fields["registered_model"].default
+    if params:
+        settings = settings_from_params(
+            params.residuals, params.diagnoser, params.predictor.predict, params.contract
+        )
+        name = params.tracking.registered_model
     try:
-        settings = settings_from_params(load_params(params_file)) if params_file.is_file() else None
-        diagnoser = open_diagnoser(model, settings)
+        diagnoser = open_diagnoser(model or f"models:/{name}@{CHAMPION}", settings)
     except (DiagnoserFileError, ValueError) as error:
         typer.echo(f"aerofdi diagnose: {error}", err=True)
         raise typer.Exit(1) from None

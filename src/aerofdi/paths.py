@@ -13,23 +13,30 @@ INTERIM = Path("data/interim")  # validated recordings in physical units, split 
 PROCESSED = Path("data/processed")  # z-scored recordings
 PHYSICS = Path("data/physics")  # the linear model's predictions
 RESIDUALS = Path("data/residuals")  # measured - predicted per sensor, normalised
+# The models/ layout, inside the pipeline's models/ folder and every diagnoser folder
+SCALER_FILE = "scaler.json"
+LINEAR_MODEL_FILE = "linear_model.yaml"
+PREDICTOR_DIR = "predictor"
+CNN_DIR = "cnn"  # one folder per sensor
 MODELS = Path("models")
-SCALER = MODELS / "scaler.json"
-LINEAR_MODEL = MODELS / "linear_model.yaml"
-PREDICTOR = MODELS / "predictor"
+SCALER = MODELS / SCALER_FILE
+LINEAR_MODEL = MODELS / LINEAR_MODEL_FILE
+PREDICTOR = MODELS / PREDICTOR_DIR
 REGISTERED = MODELS / "registered.json"  # the diagnoser version the `register` stage logged
 REPORTS = Path("reports")
 METRICS = REPORTS / "metrics"
 PLOTS = REPORTS / "plots"  # CSV series that `dvc plots show` renders
 FIGURES = REPORTS / "figures"
 RETRAIN_REPORT = REPORTS / "retrain.json"  # the last decision of `aerofdi retrain`
-RETRAIN_LOCK = Path(".aerofdi/retrain.lock")  # one retrain at a time
+WORK = Path(".aerofdi")  # git-ignored scratch that no stage outputs: locks, checkpoints for resuming
+RETRAIN_LOCK = WORK / "retrain.lock"  # one retrain at a time
+PREDICTOR_CHECKPOINTS = WORK / "checkpoints" / "predictor"  # Lightning's, with absolute paths inside
 DIAGNOSIS = REPORTS / "diagnosis"  # `aerofdi diagnose` output: per-window CSV and a figure per recording
 
 
-def cnn_dir(sensor: str) -> Path:
-    """The trained classifier of one sensor."""
-    return MODELS / "cnn" / sensor
+def cnn_dir(sensor: str, models: Path = MODELS) -> Path:
+    """The trained classifier of one sensor, in the pipeline's models/ or another folder of its layout."""
+    return models / CNN_DIR / sensor
 
 
 def split_file(folder: Path, split: str) -> Path:

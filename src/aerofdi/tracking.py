@@ -16,9 +16,10 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
+from pydantic import BaseModel
+
 from aerofdi.atomic import file_md5
 
-EXPERIMENT = "aerofdi"
 KIND_TAG = "aerofdi.kind"
 EXECUTION_TAG = "aerofdi.execution"
 
@@ -74,7 +75,7 @@ def flatten(tree: Mapping, prefix: str = "") -> dict[str, object]:
     return flat
 
 
-def connect(experiment: str = EXPERIMENT):
+def connect(experiment: str):
     """Point MLflow at the store and fail within seconds, naming the URI, if it cannot be reached."""
     os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "0")
     os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", "5")
@@ -117,11 +118,22 @@ def _parent_run(client, experiment_id: str) -> str:
     return run.info.run_id
 
 
+def log_sections(sections: Mapping[str, BaseModel]) -> None:
+    """Typed params sections as the active run's params, flat `section.key`: the values that ran,
+    defaults filled in, not the text of params.yaml."""
+    import mlflow
+
+    dumped = {name: section.model_dump(mode="json") for name, section in sections.items()}
+    items = [(k, "" if v is None else v) for k, v in flatten(dumped).items()]
+    for i in range(0, len(items), 100):  # MLflow caps a batch at 100 params
+        mlflow.log_params(dict(items[i : i + 100]))
+
+
 @contextmanager
 def stage_run(
-    stage: str, params: Mapping, inputs: Mapping[str, str], experiment: str = EXPERIMENT
+    stage: str, sections: Mapping[str, BaseModel], inputs: Mapping[str, str], experiment: str
 ) -> Iterator[object]:
-    """An MLflow run for one stage under its execution's parent; yields the active run."""
+    """An MLflow run for one stage under its execution's parent, with the sections it ran; yields the run."""
     import mlflow
 
     client, experiment_id = connect(experiment)
@@ -132,10 +144,7 @@ def stage_run(
     with mlflow.start_run(
         experiment_id=experiment_id, run_name=f"{stage} · {name}", parent_run_id=parent, tags=tags
     ) as run:
-        flat = {k: ("" if v is None else v) for k, v in flatten(params).items()}
-        items = list(flat.items())
-        for i in range(0, len(items), 100):  # MLflow caps a batch at 100 params
-            mlflow.log_params(dict(items[i : i + 100]))
+        log_sections(sections)
         yield run
 
 

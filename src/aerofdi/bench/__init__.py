@@ -10,6 +10,7 @@ import os
 import platform
 from pathlib import Path
 
+from aerofdi import paths
 from aerofdi.bench.diagnosis import HOURS, diagnosis_speed
 from aerofdi.bench.physics import physics_simulation
 from aerofdi.bench.pipeline import pipeline, scratch_clone, stage_order
@@ -46,7 +47,7 @@ def run_bench(root: Path, work: Path, with_pipeline: bool = True, hours=HOURS, s
     if with_pipeline:
         trained = scratch_clone(root, work)
         report["pipeline"] = pipeline(trained, stage_order(trained))
-    report["physics_simulation"] = physics_simulation(load_linear_model(trained / "models/linear_model.yaml"))
+    report["physics_simulation"] = physics_simulation(load_linear_model(trained / paths.LINEAR_MODEL))
     report["predictor_training"] = predictor_training(trained, steps)
     report["diagnosis"] = diagnosis_speed(trained, hours)
     return {"machine": machine()} | report  # after the sections: the torch threads they ran with

@@ -28,11 +28,11 @@ def long_recording(holdout: pd.DataFrame, hours: float) -> pd.DataFrame:
     return frame.assign(time=np.arange(n) / SAMPLE_RATE_HZ, recording="bench")
 
 
-def predictor_flops_per_sample(hparams: dict, chunk: int, warmup: int) -> float:
-    """Multiply-adds x 2 of the predictor per predicted sample, warm-up included."""
-    inputs, total = len(hparams["columns"]), 0.0
-    hidden = list(hparams["hidden"])
-    if hparams["network"] == "lstm":
+def predictor_flops_per_sample(module, chunk: int, warmup: int) -> float:
+    """Multiply-adds x 2 of the predictor (a PredictorModule) per predicted sample, warm-up included."""
+    inputs, total, network = len(module.columns), 0.0, module.params.network
+    hidden, fc = list(network.hidden), network.fc
+    if module.resolved.network == "lstm":
         for h in hidden:
             total += 2 * 4 * h * (inputs + h)  # four gates, input and recurrent products
             inputs = h
@@ -40,7 +40,7 @@ def predictor_flops_per_sample(hparams: dict, chunk: int, warmup: int) -> float:
         for h in hidden:
             total += 2 * inputs * h
             inputs = h
-    total += 2 * (inputs * hparams["fc"] + hparams["fc"] * 6)
+    total += 2 * (inputs * fc + fc * 6)
     return total * (chunk + warmup) / chunk
 
 
@@ -94,17 +94,21 @@ def diagnosis_speed(root: Path, hours=HOURS) -> dict:
     """Seconds per step for each length, the real-time factor, and the distance from the FLOP floor."""
     import torch
 
+    from aerofdi import paths
     from aerofdi.channels import SENSORS
     from aerofdi.config import load_params
     from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
 
-    params = load_params(root / "params.yaml")
+    params = load_params(root / paths.PARAMS)
     if params.predictor.trainer.threads:
         torch.set_num_threads(params.predictor.trainer.threads)
-    diagnoser = load_diagnoser(root / "models", settings_from_params(params))
-    holdout = pd.read_parquet(root / "data/interim/holdout.parquet")
+    settings = settings_from_params(
+        params.residuals, params.diagnoser, params.predictor.predict, params.contract
+    )
+    diagnoser = load_diagnoser(root / paths.MODELS, settings)
+    holdout = pd.read_parquet(root / paths.split_file(paths.INTERIM, "holdout"))
     s, p = diagnoser.settings, diagnoser.settings.predict
-    per_sample = predictor_flops_per_sample(dict(diagnoser.predictor.hparams), p.chunk, p.warmup)
+    per_sample = predictor_flops_per_sample(diagnoser.predictor, p.chunk, p.warmup)
     per_sample_cnn = sum(cnn_flops_per_sample(diagnoser.cnns[x], s.stride) for x in SENSORS)
     gflops = matmul_gflops()
     diagnoser.diagnose(long_recording(holdout, 0.05), "warm-up")

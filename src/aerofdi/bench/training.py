@@ -17,28 +17,26 @@ def predictor_training(root: Path, steps: int = 100, repeats: int = 2) -> dict:
     import lightning as L
     import torch
 
+    from aerofdi import paths
     from aerofdi.config import load_params
     from aerofdi.data.normalise import Scaler
     from aerofdi.physics.model_file import load_linear_model
     from aerofdi.predictor.data import PredictorDataModule
     from aerofdi.predictor.loss import gain_table
-    from aerofdi.predictor.params import resolve
-    from aerofdi.predictor.train import build_module
+    from aerofdi.predictor.model import PredictorModule
 
-    params = load_params(root / "params.yaml").predictor.model_copy(update={"variant": "pgnn_lstm"})
+    params = load_params(root / paths.PARAMS).predictor.model_copy(update={"variant": "pgnn_lstm"})
     if params.trainer.threads:
         torch.set_num_threads(params.trainer.threads)
-    scaler = Scaler.from_json(root / "models/scaler.json")
-    table = gain_table(load_linear_model(root / "models/linear_model.yaml"), scaler)
-    data = PredictorDataModule.from_dirs(
-        root / "data/processed", root / "data/physics", scaler, params.window
-    )
+    scaler = Scaler.from_json(root / paths.SCALER)
+    table = gain_table(load_linear_model(root / paths.LINEAR_MODEL), scaler)
+    data = PredictorDataModule.from_dirs(root / paths.PROCESSED, root / paths.PHYSICS, scaler, params.window)
     data.setup()
 
     def module(**mono):
         p = params.model_copy(update={"mono": params.mono.model_copy(update=mono)})
         L.seed_everything(params.seed, verbose=False)
-        return build_module(p, resolve(p), table)
+        return PredictorModule(p, table.to_dict())
 
     def lightning(net) -> float:
         trainer = L.Trainer(

@@ -10,7 +10,7 @@ log-std to the fully connected layer instead. On the virtual rig's physics-only 
 seed 7) raw had the higher validation balanced accuracy on 5 of the 6 sensors (P31 the exception).
 
 Features head (`cnn.features`): the fully connected layer also sees the random forest's handcrafted
-features of the window (`diagnosis.features`: spread, extremes, kurtosis, isolated outliers against
+features of the window (`classifier.features`: spread, extremes, kurtosis, isolated outliers against
 the healthy noise, dominant frequency...), standardised on the training windows and asinh-compressed.
 They are computed inside the forward pass, so a saved CNN carries their scales and needs nothing else.
 """
@@ -31,11 +31,11 @@ from torch.utils.data import DataLoader, TensorDataset
 from aerofdi.channels import CLASSES
 from aerofdi.classifier.features import FEATURES, features_of, healthy_scales
 from aerofdi.classifier.metrics import balanced_accuracy, confusion_matrix
-from aerofdi.classifier.params import ClassifierParams
+from aerofdi.classifier.params import ClassifierParams, CNNParams
 
 WEIGHTS_FILE = "cnn.pt"
 HPARAMS_FILE = "cnn.json"
-FORMAT = "aerofdi-cnn-1"
+FORMAT = "aerofdi-cnn/2"  # 2: the classifier.cnn section whole (aerofdi-cnn-1: a renamed copy of it)
 EPS = 1e-6
 
 
@@ -46,71 +46,55 @@ class ModelFileError(ValueError):
 class LeNet1d(nn.Module):
     """conv(k) -> ReLU -> pool -> conv(k) -> ReLU -> pool -> FC -> ReLU -> dropout -> FC to the classes.
 
-    scaling "window" standardises each window and appends its mean and log-std to the flattened
-    features, so the convolutions see the shape and the fully connected layer still sees the level.
-    features=True appends the window's handcrafted features too (`diagnosis.features`, standardised by
-    `calibrate_features` on the training windows).
+    Built from the `classifier.cnn` section whole, with the shape of its input and output and the
+    features' `classifier.outlier_k`. scaling "window" standardises each window and appends its mean
+    and log-std to the flattened features, so the convolutions see the shape and the fully connected
+    layer still sees the level. features=True appends the window's handcrafted features too
+    (`classifier.features`, standardised by `calibrate_features` on the training windows).
     """
 
-    def __init__(
-        self,
-        window: int = 500,
-        n_classes: int = len(CLASSES),
-        filters=(6, 16),
-        kernel: int = 5,
-        pool: int = 2,
-        hidden: int = 120,
-        dropout: float = 0.5,
-        scaling: str = "raw",
-        features: bool = False,
-        outlier_k: float = 3.0,
-    ):
+    def __init__(self, params: CNNParams, window: int, n_classes: int, outlier_k: float):
         super().__init__()
-        if scaling not in ("raw", "window"):
-            raise ValueError(f"unknown scaling {scaling!r}")
-        self.arch = {
-            "window": window,
-            "n_classes": n_classes,
-            "filters": list(filters),
-            "kernel": kernel,
-            "pool": pool,
-            "hidden": hidden,
-            "dropout": dropout,
-            "scaling": scaling,
-            "features": features,
-            "outlier_k": outlier_k,
-        }
-        self.scaling = scaling
-        self.with_features = features
+        self.params, self.window, self.n_classes, self.outlier_k = params, window, n_classes, outlier_k
         length = window
-        for _ in filters:
-            length = (length - kernel + 1) // pool
+        for _ in params.filters:
+            length = (length - params.kernel + 1) // params.pool
         if length < 1:
-            raise ValueError(f"window {window} too short for {len(filters)} conv/pool blocks")
+            raise ValueError(f"window {window} too short for {len(params.filters)} conv/pool blocks")
         self.conv_length = length  # per channel, after the blocks
         layers, channels = [], 1
-        for f in filters:
-            layers += [nn.Conv1d(channels, f, kernel), nn.ReLU(), nn.MaxPool1d(pool)]
+        for f in params.filters:
+            layers += [nn.Conv1d(channels, f, params.kernel), nn.ReLU(), nn.MaxPool1d(params.pool)]
             channels = f
         self.features = nn.Sequential(*layers, nn.Flatten())
-        extra = (2 if scaling == "window" else 0) + (len(FEATURES) if features else 0)
-        if features:  # the features' scales, set from the training windows by `calibrate_features`
+        extra = (2 if params.scaling == "window" else 0) + (len(FEATURES) if params.features else 0)
+        if params.features:  # the features' scales, set from the training windows by `calibrate_features`
             self.register_buffer("feature_scales", torch.ones(2))  # healthy spread and noise
             self.register_buffer("feature_mean", torch.zeros(len(FEATURES)))
             self.register_buffer("feature_std", torch.ones(len(FEATURES)))
         self.head = nn.Sequential(
-            nn.Linear(channels * length + extra, hidden),
+            nn.Linear(channels * length + extra, params.hidden),
             nn.ReLU(),
-            nn.Dropout(dropout),
-            nn.Linear(hidden, n_classes),
+            nn.Dropout(params.dropout),
+            nn.Linear(params.hidden, n_classes),
         )
+
+    @property
+    def arch(self) -> dict:
+        """What rebuilds the network (cnn.json): the section whole, and what is not a setting of it."""
+        return {
+            "cnn": self.params.model_dump(mode="json"),
+            "window": self.window,
+            "n_classes": self.n_classes,
+            "outlier_k": self.outlier_k,
+        }
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.head(torch.cat([self.convolved(x), *self.extras(x)], dim=1))
 
     def convolved(self, x: torch.Tensor) -> torch.Tensor:
         """The flattened output of the convolution blocks."""
-        if self.scaling == "window":
+        if self.params.scaling == "window":
             mean, std = x.mean(dim=-1, keepdim=True), x.std(dim=-1, keepdim=True)
             x = (x - mean) / (std + EPS)
         return self.features(x)
@@ -118,10 +102,10 @@ class LeNet1d(nn.Module):
     def extras(self, x: torch.Tensor) -> list[torch.Tensor]:
         """What the fully connected layer sees beside the convolutions: level, spread, features."""
         out = []
-        if self.scaling == "window":
+        if self.params.scaling == "window":
             std = x.std(dim=-1)
             out += [x.mean(dim=-1), torch.log(std + EPS)]
-        if self.with_features:
+        if self.params.features:
             f = self.raw_features(x)
             out.append(torch.asinh((f - self.feature_mean) / self.feature_std))  # asinh: circuits' extremes
         return out
@@ -129,7 +113,7 @@ class LeNet1d(nn.Module):
     def raw_features(self, x: torch.Tensor) -> torch.Tensor:
         """The handcrafted features of windows x (n, 1, L), before standardisation."""
         spread, noise = self.feature_scales
-        return features_of(x[:, 0, :], spread, noise, self.arch["outlier_k"])
+        return features_of(x[:, 0, :], spread, noise, self.outlier_k)
 
     @torch.no_grad()
     def calibrate_features(self, X: np.ndarray, y: np.ndarray) -> None:
@@ -140,7 +124,7 @@ class LeNet1d(nn.Module):
         self.feature_std.copy_(f.std(dim=0).clamp_min(EPS))
 
 
-def class_weights(y: np.ndarray, n_classes: int = len(CLASSES), scheme: str = "inverse") -> np.ndarray:
+def class_weights(y: np.ndarray, n_classes: int, scheme: str) -> np.ndarray:
     """Eq. 16's w_i: N / (K_present x n_i), so the mean weight per training window is 1; absent classes 0."""
     counts = np.bincount(np.asarray(y, int), minlength=n_classes).astype(float)
     if scheme == "none":
@@ -160,12 +144,18 @@ def weighted_cross_entropy(logits: torch.Tensor, target: torch.Tensor, weights: 
 
 
 class CNNClassifier(L.LightningModule):
-    """LightningModule around LeNet1d: weighted cross-entropy, Adam, val/balanced_accuracy."""
+    """LightningModule around LeNet1d: weighted cross-entropy, Adam, val/balanced_accuracy.
 
-    def __init__(self, net_hparams: dict, learning_rate: float, weights: list[float]):
+    Takes the `classifier:` section whole (its hyperparameters), the window length and the class weights.
+    """
+
+    def __init__(self, params: ClassifierParams | dict, window: int, weights: list[float]):
         super().__init__()
-        self.save_hyperparameters()
-        self.net = LeNet1d(**net_hparams)
+        self.params = ClassifierParams.model_validate(params)
+        self.save_hyperparameters(
+            {"params": self.params.model_dump(mode="json"), "window": window, "weights": list(weights)}
+        )
+        self.net = LeNet1d(self.params.cnn, window, len(CLASSES), self.params.outlier_k)
         self.register_buffer("weights", torch.tensor(weights, dtype=torch.float32))
         self._best = -np.inf
         self._val_true: list[torch.Tensor] = []
@@ -190,14 +180,14 @@ class CNNClassifier(L.LightningModule):
     def on_validation_epoch_end(self):
         y, p = torch.cat(self._val_true).cpu().numpy(), torch.cat(self._val_pred).cpu().numpy()
         self._val_true.clear(), self._val_pred.clear()
-        cm = confusion_matrix(y, p, self.net.arch["n_classes"])
+        cm = confusion_matrix(y, p, self.net.n_classes)
         score = balanced_accuracy(cm)
         self._best = max(self._best, score)
         self.log("val/balanced_accuracy", score)
         self.log("val/balanced_accuracy_best", self._best)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.hparams.learning_rate)
+        return torch.optim.Adam(self.parameters(), lr=self.params.learning_rate)
 
 
 class _BestAndHistory(L.Callback):
@@ -247,21 +237,19 @@ def train_cnn(
     loggers=None,
     fast_dev_run: bool = False,
 ) -> tuple[LeNet1d, dict]:
-    """Train one sensor's CNN; saves the best weights and the history to `out_dir`; returns both."""
+    """Train one sensor's CNN; saves the best weights and the history to `out_dir`; returns both.
+
+    The returned history adds the training's wall-clock `train_time_s`; the saved one has no time in it,
+    so that the same training writes the same bytes.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if params.trainer.threads is not None:
         torch.set_num_threads(params.trainer.threads)
     L.seed_everything(params.seed, workers=True, verbose=False)
     weights = class_weights(y_train, len(CLASSES), params.class_weights)
-    net_hparams = {
-        "window": int(X_train.shape[-1]),
-        "n_classes": len(CLASSES),
-        **params.cnn.model_dump(),
-        "outlier_k": params.outlier_k,
-    }
-    module = CNNClassifier(net_hparams, params.learning_rate, weights.tolist())
-    if module.net.with_features:
+    module = CNNClassifier(params, int(X_train.shape[-1]), weights.tolist())
+    if params.cnn.features:
         module.net.calibrate_features(X_train, y_train)
     tracker = _BestAndHistory()
     callbacks: list[L.Callback] = [tracker]
@@ -298,12 +286,11 @@ def train_cnn(
         "best_step": tracker.best_step,
         "val/balanced_accuracy_best": tracker.best_score if tracker.checks else None,
         "steps": trainer.global_step,
-        "train_time_s": elapsed,
         "class_weights": dict(zip(CLASSES, weights.tolist())),
     }
     save_cnn(net, out_dir)
     (out_dir / "history.json").write_text(json.dumps(history, indent=2) + "\n")
-    return net, history
+    return net, history | {"train_time_s": elapsed}
 
 
 @torch.no_grad()
@@ -333,19 +320,19 @@ def predict_series(
     Equal to predict_cnn up to float rounding.
     """
     starts = np.asarray(starts, np.int64)
-    window = net.arch["window"]
+    window = net.window
     x = torch.tensor(np.asarray(series), dtype=torch.float32)
-    if net.scaling != "raw" or not len(starts):  # a standardised window is not a slice of the series
+    if net.params.scaling != "raw" or not len(starts):  # a standardised window is not a slice of the series
         return predict_cnn(
             net, x[torch.from_numpy(starts[:, None] + np.arange(window))][:, None, :].numpy(), batch_size
         )
     net.eval()
-    step = net.arch["pool"] ** len(net.arch["filters"])
+    step = net.params.pool ** len(net.params.filters)
     blocks = net.features[:-1]  # without the final Flatten
     fc, rest = net.head[0], net.head[1:]
-    convolved_inputs = fc.in_features - (len(FEATURES) if net.with_features else 0)
+    convolved_inputs = fc.in_features - (len(FEATURES) if net.params.features else 0)
     kernel = fc.weight[:, :convolved_inputs].reshape(fc.out_features, -1, net.conv_length)
-    p = np.empty((len(starts), net.arch["n_classes"]), np.float32)
+    p = np.empty((len(starts), net.n_classes), np.float32)
     for remainder in np.unique(starts % step):
         mine = np.flatnonzero(starts % step == remainder)
         first, last = int(starts[mine].min()), int(starts[mine].max())
@@ -355,7 +342,7 @@ def predict_series(
         convolved = blocks(x[first : last + window][None, None])  # (1, channels, positions)
         hidden = torch.nn.functional.conv1d(convolved, kernel, fc.bias, stride=spacing)[0]
         h = hidden[:, torch.from_numpy(offsets // spacing)].T  # (windows, fc outputs)
-        if net.with_features:
+        if net.params.features:
             for b in range(0, len(mine), batch_size):
                 cut = x[torch.from_numpy(starts[mine[b : b + batch_size]])[:, None] + torch.arange(window)]
                 h[b : b + batch_size] += (
@@ -366,7 +353,7 @@ def predict_series(
 
 
 def save_cnn(net: LeNet1d, directory: str | Path) -> None:
-    """state_dict via torch.save (cnn.pt) and the architecture as JSON (cnn.json)."""
+    """state_dict via torch.save (cnn.pt) and the section and shapes that rebuild it as JSON (cnn.json)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     torch.save(net.state_dict(), directory / WEIGHTS_FILE)
@@ -383,8 +370,13 @@ def load_cnn(directory: str | Path) -> LeNet1d:
     try:
         meta = json.loads(hp_path.read_text())
         if meta.get("format") != FORMAT:
-            raise ValueError(f"format is {meta.get('format')!r}, expected {FORMAT!r}")
-        net = LeNet1d(**meta["arch"])
+            raise ValueError(
+                f"format is {meta.get('format')!r}, expected {FORMAT!r} (saved by another aerofdi version: retrain it)"
+            )
+        arch = meta["arch"]
+        net = LeNet1d(
+            CNNParams.model_validate(arch["cnn"]), arch["window"], arch["n_classes"], arch["outlier_k"]
+        )
     except (ValueError, TypeError, KeyError, AttributeError) as error:
         raise ModelFileError(f"{hp_path}: not a readable CNN description ({error})") from error
     try:

@@ -57,7 +57,8 @@ class TrainerParams(Strict):
     accelerator: str = "cpu"
     devices: int | str = 1
     deterministic: bool = True
-    threads: int | None = Field(default=None, ge=1)  # torch CPU threads; None leaves torch's default
+    # torch CPU threads (None: torch's default): the small CNN gains nothing from more, and loses much under load
+    threads: int | None = Field(default=1, ge=1)
 
 
 class SVMParams(Strict):

@@ -14,15 +14,18 @@ import pandas as pd
 
 from aerofdi.channels import SENSORS, true_column
 from aerofdi.classifier.injection import has_fault_labels, inject_faults
+from aerofdi.classifier.params import InjectionParams
 from aerofdi.classifier.windows import residual_frame
-from aerofdi.config import SPLITS, Params
+from aerofdi.config import SPLITS, ContractParams, FaultParams
 from aerofdi.data.normalise import Scaler
 
 
 def residual_frames(
     frames: Mapping[str, pd.DataFrame],
     predicted: Mapping[str, pd.DataFrame],
-    params: Params,
+    injection: InjectionParams,
+    faults: FaultParams,
+    contract: ContractParams,
     scaler: Scaler,
     predicted_column: Callable[[str], str],
 ) -> tuple[dict[str, pd.DataFrame], list[pd.DataFrame]]:
@@ -31,7 +34,6 @@ def residual_frames(
     The prediction reads only the inputs and the physics, so it is made before the injection:
     a sensor fault cannot reach it.
     """
-    injection = params.residuals.injection
     inject = injection.mode == "auto" and not any(has_fault_labels(f) for f in frames.values() if len(f))
     out, events = {}, []
     for split, frame in frames.items():
@@ -40,8 +42,8 @@ def residual_frames(
             physical, injected = inject_faults(
                 _rescaled(frame, scaler, to_physical=True),
                 SENSORS,
-                params.faults,
-                params.contract,
+                faults,
+                contract,
                 rng,
                 per_recording=injection.per_recording,
                 warmup_s=injection.warmup_s,

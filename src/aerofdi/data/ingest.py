@@ -8,7 +8,7 @@ import pandas as pd
 
 from aerofdi.atomic import file_md5
 from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column, true_column
-from aerofdi.config import SPLITS, Params
+from aerofdi.config import SPLITS, ContractParams, SplitParams
 from aerofdi.data.contract import ContractError, Problem, format_report
 from aerofdi.data.recordings import RECORDING_SUFFIXES, find_recordings, load_recording, recording_id
 from aerofdi.data.splits import split_of
@@ -22,8 +22,10 @@ class IngestError(RuntimeError):
     """The source failed the contract; carries the report of every problem in every file."""
 
 
-def read_source(source: Path, params: Params) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """Load and validate every recording below `source`; all problems of all files in one error."""
+def read_source(
+    source: Path, contract: ContractParams, split_params: SplitParams
+) -> tuple[dict[str, pd.DataFrame], list[dict]]:
+    """Load and validate every recording below `source`, split by id; all problems of all files in one error."""
     files = find_recordings(source)
     if not files:
         raise IngestError(f"{source}: no rig files ({', '.join(RECORDING_SUFFIXES)}) found")
@@ -37,11 +39,11 @@ def read_source(source: Path, params: Params) -> tuple[dict[str, pd.DataFrame], 
             continue
         seen[rec_id] = path
         try:
-            frame = load_recording(path, params.contract)
+            frame = load_recording(path, contract)
         except ContractError as error:
             problems[str(path)] = error.problems
             continue
-        split = split_of(rec_id, params.ingest.split)
+        split = split_of(rec_id, split_params)
         frame = frame[[c for c in KEPT if c in frame.columns]]
         frame.insert(0, "recording", rec_id)
         parts[split].append(frame)

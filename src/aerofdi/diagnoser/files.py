@@ -1,4 +1,4 @@
-"""The diagnoser's folder: the models/ layout the pipeline writes, plus `diagnoser.json` with the settings.
+"""The diagnoser's folder: the models/ layout the pipeline writes (`aerofdi.paths`), plus `diagnoser.json`.
 
     diagnoser.json          {"format": "aerofdi-diagnoser/1", "classes": [...], "sensors": [...], "settings": {...}}
     scaler.json             normalise.Scaler
@@ -19,32 +19,31 @@ from pathlib import Path
 
 from aerofdi.channels import CLASSES, SENSORS
 from aerofdi.classifier.cnn import HPARAMS_FILE, load_cnn, save_cnn
-from aerofdi.config import Params
+from aerofdi.classifier.params import ResidualParams
+from aerofdi.config import ContractParams
 from aerofdi.data.normalise import Scaler
 from aerofdi.diagnoser.core import Diagnoser, DiagnoserSettings
+from aerofdi.diagnoser.params import DiagnoserParams
+from aerofdi.paths import LINEAR_MODEL_FILE, PREDICTOR_DIR, SCALER_FILE, cnn_dir
 from aerofdi.physics.model_file import load_linear_model, save_linear_model
 from aerofdi.predictor.model import load_predictor, save_predictor
+from aerofdi.predictor.params import PredictParams
 from aerofdi.predictor.train import HPARAMS, WEIGHTS
 
 FORMAT = "aerofdi-diagnoser/1"
 SETTINGS_FILE = "diagnoser.json"
-SCALER_FILE = "scaler.json"
-LINEAR_MODEL_FILE = "linear_model.yaml"
-PREDICTOR_DIR = "predictor"
-CNN_DIR = "cnn"
 
 
 class DiagnoserFileError(ValueError):
     """A diagnoser folder that is incomplete, corrupt or from an incompatible version; names the file."""
 
 
-def settings_from_params(params: Params) -> DiagnoserSettings:
-    """The settings of the pipeline's own models/ folder, read from its params."""
+def settings_from_params(
+    residuals: ResidualParams, diagnoser: DiagnoserParams, predict: PredictParams, contract: ContractParams
+) -> DiagnoserSettings:
+    """The settings of the pipeline's own models/ folder, from the params sections it was trained with."""
     return DiagnoserSettings(
-        window=params.residuals.window,
-        stride=params.diagnoser.stride,
-        predict=params.predictor.predict,
-        contract=params.contract,
+        window=residuals.window, stride=diagnoser.stride, predict=predict, contract=contract
     )
 
 
@@ -56,7 +55,7 @@ def save_diagnoser(diagnoser: Diagnoser, folder: Path) -> Path:
     save_linear_model(diagnoser.linear_model, folder / LINEAR_MODEL_FILE)
     save_predictor(diagnoser.predictor, folder / PREDICTOR_DIR / WEIGHTS, folder / PREDICTOR_DIR / HPARAMS)
     for sensor in SENSORS:
-        save_cnn(diagnoser.cnns[sensor], folder / CNN_DIR / sensor)
+        save_cnn(diagnoser.cnns[sensor], cnn_dir(sensor, folder))
     manifest = {
         "format": FORMAT,
         "classes": list(CLASSES),
@@ -85,12 +84,12 @@ def load_diagnoser(folder: Path, settings: DiagnoserSettings | None = None) -> D
         folder / PREDICTOR_DIR / WEIGHTS,
         folder / PREDICTOR_DIR / HPARAMS,
     )
-    cnns = {s: _guarded(folder / CNN_DIR / s, load_cnn, folder / CNN_DIR / s) for s in SENSORS}
+    cnns = {s: _guarded(cnn_dir(s, folder), load_cnn, cnn_dir(s, folder)) for s in SENSORS}
     for sensor, net in cnns.items():
         arch = net.arch
         if arch["window"] != settings.window or arch["n_classes"] != len(CLASSES):
             raise DiagnoserFileError(
-                f"{folder / CNN_DIR / sensor / HPARAMS_FILE}: a CNN for windows of {arch['window']} samples and "
+                f"{cnn_dir(sensor, folder) / HPARAMS_FILE}: a CNN for windows of {arch['window']} samples and "
                 f"{arch['n_classes']} classes; the diagnoser needs {settings.window} and {len(CLASSES)}"
             )
     return Diagnoser(scaler, linear_model, predictor, cnns, settings)

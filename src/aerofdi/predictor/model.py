@@ -13,7 +13,7 @@ from torch import Tensor, nn
 
 from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.channels import SENSORS
-from aerofdi.predictor.data import PHYSICS_SLICE
+from aerofdi.predictor.data import PHYSICS_SLICE, input_columns
 from aerofdi.predictor.loss import (
     GainTable,
     balance_weight,
@@ -23,8 +23,9 @@ from aerofdi.predictor.loss import (
     physics_deviation,
     window_gains,
 )
+from aerofdi.predictor.params import NetworkParams, PredictorParams, resolve
 
-FORMAT = "aerofdi-predictor/1"
+FORMAT = "aerofdi-predictor/2"  # 2: the predictor section whole (1: a renamed copy of it)
 
 
 class PredictorNet(nn.Module):
@@ -34,25 +35,17 @@ class PredictorNet(nn.Module):
     memory (the pgnn_dnn baseline).
     """
 
-    def __init__(
-        self,
-        kind: str,
-        n_in: int,
-        hidden: list[int],
-        dropout: list[float],
-        fc: int,
-        n_out: int = len(SENSORS),
-    ):
+    def __init__(self, kind: str, n_in: int, network: NetworkParams, n_out: int = len(SENSORS)):
         super().__init__()
         if kind not in ("lstm", "mlp"):
             raise ValueError(f"unknown network {kind!r}")
         self.recurrent = kind == "lstm"
-        sizes = [n_in, *hidden]
+        sizes = [n_in, *network.hidden]
         layer = (lambda a, b: nn.LSTM(a, b, batch_first=True)) if self.recurrent else nn.Linear
         self.layers = nn.ModuleList(layer(a, b) for a, b in itertools.pairwise(sizes))
-        self.rates = list(dropout)
-        self.fc = nn.Linear(hidden[-1], fc)
-        self.out = nn.Linear(fc, n_out)
+        self.rates = list(network.dropout)
+        self.fc = nn.Linear(network.hidden[-1], network.fc)
+        self.out = nn.Linear(network.fc, n_out)
 
     def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
         h = x
@@ -65,37 +58,24 @@ class PredictorNet(nn.Module):
 class PredictorModule(L.LightningModule):
     """Trains a network on loss = MSE + w_phy * physics deviation + lambda * R_mono (see predictor.loss).
 
-    R_mono runs on the first `mono_windows` windows of each batch every `mono_every` steps, with dropout
+    Every setting comes from the `predictor:` section, through the variant's setup (`params.resolve`);
+    the section is the module's hyperparameters, so the checkpoint and predictor.json rebuild it.
+    R_mono runs on the first `mono.share` of each batch's windows every `mono.every` steps, with dropout
     off, so that level differences measure the weights and not the dropout noise. Validation evaluates it
     on as many windows per batch, so that val/loss costs little more than val/rmse.
     """
 
-    def __init__(
-        self,
-        network: str,
-        columns: list[int],
-        hidden: list[int],
-        dropout: list[float],
-        fc: int,
-        lr: float = 0.005,
-        lr_decay: float = 0.2,
-        lr_period: int = 125,
-        w_phy: float = 0.0,
-        lam: str | float = "auto",
-        lam_max: float = 2.0,
-        priors: list | None = None,  # [(output, input, sign)], empty: no R_mono
-        levels: int = 5,
-        span: float = 0.5,
-        mono_windows: int = 8,  # of each batch, training and validation
-        mono_every: int = 1,
-        mono_start: int = 0,
-        gains: dict | None = None,  # GainTable.to_dict()
-    ):
+    def __init__(self, params: PredictorParams | dict, gains: dict | None = None):
+        """`params` as the section or its JSON dump (a checkpoint's); `gains` is GainTable.to_dict()."""
         super().__init__()
-        self.save_hyperparameters()
-        self.net = PredictorNet(network, len(columns), hidden, dropout, fc)
+        self.params = PredictorParams.model_validate(params)
+        self.resolved = resolve(self.params)
+        self.save_hyperparameters({"params": self.params.model_dump(mode="json"), "gains": gains})
+        columns = input_columns(self.resolved.hybrid)
+        self.net = PredictorNet(self.resolved.network, len(columns), self.params.network)
         self.register_buffer("columns", torch.tensor(columns, dtype=torch.long), persistent=False)
-        self.priors = [tuple(p) for p in (priors or [])]
+        self.priors = [(p.output, p.input, p.sign) for p in self.resolved.priors]  # none: no R_mono
+        self.mono_windows = max(1, round(self.params.mono.share * self.params.window.batch_size))
         self.gain_table = GainTable.from_dict(gains) if gains else None
         if self.priors and self.gain_table is None:
             raise ValueError("priors need the physics model's gains")
@@ -106,8 +86,9 @@ class PredictorModule(L.LightningModule):
         return self.net(x.index_select(-1, self.columns), dropout=dropout)
 
     def mono_due(self, step: int) -> bool:
-        """Whether R_mono is evaluated at this optimiser step (from `mono_start`, every `mono_every`)."""
-        return step >= self.hparams.mono_start and step % self.hparams.mono_every == 0
+        """Whether R_mono is evaluated at this optimiser step (from `mono.start`, every `mono.every`)."""
+        mono = self.params.mono
+        return step >= mono.start and step % mono.every == 0
 
     def loss_terms(
         self, batch: dict[str, Tensor], with_mono: bool
@@ -119,16 +100,18 @@ class PredictorModule(L.LightningModule):
             "mse": masked_mse(y_hat, y, healthy),
             "phy": physics_deviation(y_hat, x[..., PHYSICS_SLICE], valid),
         }
-        loss = terms["mse"] + self.hparams.w_phy * terms["phy"]
+        loss = terms["mse"] + self.resolved.w_phy * terms["phy"]
         if with_mono and self.priors:
-            k = min(len(x), self.hparams.mono_windows)
-            terms["lambda"] = balance_weight(y, y_hat, healthy, self.hparams.lam, self.hparams.lam_max)
+            k, mono = min(len(x), self.mono_windows), self.params.mono
+            terms["lambda"] = balance_weight(
+                y, y_hat, healthy, self.params.loss.lam, self.params.loss.lam_max
+            )
             terms["mono"] = monotonicity_penalty(
                 lambda v: self(v, dropout=False),
                 x[:k],
                 window_gains(self.gain_table, x[:k]),
                 self.priors,
-                level_offsets(self.hparams.levels, self.hparams.span),
+                level_offsets(mono.levels, mono.span),
                 valid[:k],
             )
             loss = loss + terms["lambda"] * terms["mono"]
@@ -163,8 +146,9 @@ class PredictorModule(L.LightningModule):
         self.log("val/loss", (total[-2] / total[-1].clamp_min(1)).float(), sync_dist=True)
 
     def configure_optimizers(self):
-        optimiser = torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
-        schedule = torch.optim.lr_scheduler.StepLR(optimiser, self.hparams.lr_period, self.hparams.lr_decay)
+        opt = self.params.optimiser
+        optimiser = torch.optim.Adam(self.parameters(), lr=opt.lr)
+        schedule = torch.optim.lr_scheduler.StepLR(optimiser, opt.period, opt.decay)
         return {"optimizer": optimiser, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
@@ -182,10 +166,14 @@ class PredictorFileError(ValueError):
 
 
 def save_predictor(module: PredictorModule, weights: Path, hparams: Path) -> None:
-    """The network's state_dict (torch.save) and the hyperparameters that rebuild it (JSON), atomically."""
-    with atomic_write(Path(weights)) as tmp:
-        torch.save(module.state_dict(), tmp)
-    atomic_write_text(Path(hparams), json.dumps({"format": FORMAT, **dict(module.hparams)}, indent=2) + "\n")
+    """The network's state_dict (torch.save) and the section and gains that rebuild it (JSON), atomically.
+
+    torch.save writes through a file object: given a path, it names the archive inside after the file,
+    here a randomly named temporary one, and the same weights would give other bytes.
+    """
+    with atomic_write(Path(weights)) as tmp, open(tmp, "wb") as f:
+        torch.save(module.state_dict(), f)
+    atomic_write_text(Path(hparams), json.dumps({"format": FORMAT, **module.hparams}, indent=2) + "\n")
 
 
 def load_predictor(weights: Path, hparams: Path) -> PredictorModule:
@@ -194,11 +182,14 @@ def load_predictor(weights: Path, hparams: Path) -> PredictorModule:
         raw = json.loads(Path(hparams).read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise PredictorFileError(f"{hparams}: not a readable predictor hyperparameter file: {err}") from err
-    if not isinstance(raw, dict) or raw.pop("format", None) != FORMAT:
-        raise PredictorFileError(f"{hparams}: expected format {FORMAT!r}")
+    found = raw.get("format") if isinstance(raw, dict) else None
+    if found != FORMAT:
+        raise PredictorFileError(
+            f"{hparams}: format is {found!r}, expected {FORMAT!r} (saved by another aerofdi version: retrain it)"
+        )
     try:
-        module = PredictorModule(**raw)
-    except (TypeError, ValueError, KeyError) as err:
+        module = PredictorModule(raw["params"], raw["gains"])
+    except (TypeError, ValueError, KeyError) as err:  # pydantic's ValidationError is a ValueError
         raise PredictorFileError(f"{hparams}: hyperparameters do not build a predictor: {err}") from err
     try:
         state = torch.load(Path(weights), map_location="cpu", weights_only=True)

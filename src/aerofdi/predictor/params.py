@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -169,26 +168,40 @@ class PredictorParams(Strict):
         return self
 
 
-@dataclass(frozen=True)
-class Setup:
-    """What a variant trains: network kind, its input, and the loss terms it uses."""
+class Setup(Strict):
+    """What a variant trains: network kind, its input, and the loss terms it uses (logged with the section)."""
 
     network: Literal["lstm", "mlp"]
     hybrid: bool  # physics predictions in the input (Eq. 7), else the 4 measured inputs only
     w_phy: float
     mono: bool
-    priors: tuple[Prior, ...]  # R_mono's priors when `mono`
+    priors: tuple[Prior, ...]  # R_mono's priors; none when not `mono`
     force_priors: bool
 
 
 def resolve(params: PredictorParams) -> Setup:
     """The variant's setup: the baselines drop the physics loss, the paper's variant forces its priors."""
     v = params.variant
+    baseline = dict(network="lstm", w_phy=0.0, mono=False, priors=(), force_priors=False)
     if v == "lstm_data":
-        return Setup("lstm", False, 0.0, False, (), False)
+        return Setup(hybrid=False, **baseline)
     if v == "lstm_hybrid":
-        return Setup("lstm", True, 0.0, False, (), False)
+        return Setup(hybrid=True, **baseline)
     if v == "pgnn_lstm_paper":
-        return Setup("lstm", True, 1.0, True, PAPER_PRIORS, True)
-    network = "mlp" if v == "pgnn_dnn" else "lstm"
-    return Setup(network, True, params.loss.w_phy, True, tuple(params.priors), params.force_priors)
+        return Setup(
+            network="lstm", hybrid=True, w_phy=1.0, mono=True, priors=PAPER_PRIORS, force_priors=True
+        )
+    return Setup(
+        network="mlp" if v == "pgnn_dnn" else "lstm",
+        hybrid=True,
+        w_phy=params.loss.w_phy,
+        mono=True,
+        priors=tuple(params.priors),
+        force_priors=params.force_priors,
+    )
+
+
+def trained_sections(params: PredictorParams) -> dict[str, Strict]:
+    """What a training ran, as MLflow logs it: the section, and its variant's setup as `predictor.setup`
+    (a lstm_data run shows `predictor.setup.w_phy` 0 whatever `predictor.loss.w_phy` says)."""
+    return {"predictor": params, "predictor.setup": resolve(params)}

@@ -3,7 +3,8 @@
 A step budget replaces the paper's epochs: the paper trains on one long sequence, so its epoch is one
 optimiser step; here each step is a batch of windows. Validation runs every `val_every` steps; the
 checkpoint with the lowest `val/rmse` is the model saved (early stopping by selection), `last.ckpt`
-is kept for resuming.
+is kept for resuming. The checkpoints live outside the output folder: Lightning writes absolute paths
+into them, so inside it the same training would give other bytes in every other folder.
 """
 
 from __future__ import annotations
@@ -18,12 +19,12 @@ import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.utilities import rank_zero_only
 
+from aerofdi import paths
 from aerofdi.channels import healthy_mask
 from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel
 from aerofdi.predictor.data import (
     PredictorDataModule,
-    input_columns,
     load_split,
     probe_batch,
     split_arrays,
@@ -32,47 +33,23 @@ from aerofdi.predictor.data import (
 from aerofdi.predictor.loss import GainTable, check_priors, gain_table
 from aerofdi.predictor.metrics import inconsistency_metrics, rmse_metrics
 from aerofdi.predictor.model import PredictorModule, save_predictor
-from aerofdi.predictor.params import PredictorParams, Setup, resolve
+from aerofdi.predictor.params import PredictorParams, resolve
 from aerofdi.predictor.predict import predict_recordings
 
 WEIGHTS = "predictor.pt"
 HPARAMS = "predictor.json"
-CHECKPOINTS = "checkpoints"
+# Wall-clock figures among the metrics: they differ between identical runs, so they go to MLflow only.
+TIMINGS = ("train_time_s", "predict_time_s", "predict_samples_per_s")
 EVAL_SPLITS = ("val", "test")
 
 
-def build_module(params: PredictorParams, setup: Setup, table: GainTable) -> PredictorModule:
-    """The LightningModule of the variant: its network, input columns and loss terms."""
-    net, opt, mono = params.network, params.optimiser, params.mono
-    return PredictorModule(
-        network=setup.network,
-        columns=input_columns(setup.hybrid),
-        hidden=list(net.hidden),
-        dropout=list(net.dropout),
-        fc=net.fc,
-        lr=opt.lr,
-        lr_decay=opt.decay,
-        lr_period=opt.period,
-        w_phy=setup.w_phy,
-        lam=params.loss.lam,
-        lam_max=params.loss.lam_max,
-        priors=[[p.output, p.input, p.sign] for p in setup.priors] if setup.mono else [],
-        levels=mono.levels,
-        span=mono.span,
-        mono_windows=max(1, round(mono.share * params.window.batch_size)),
-        mono_every=mono.every,
-        mono_start=mono.start,
-        gains=table.to_dict(),
-    )
-
-
 def build_trainer(
-    params: PredictorParams, out_dir: Path, loggers=None, callbacks=(), **overrides
+    params: PredictorParams, checkpoint_dir: Path, loggers=None, callbacks=(), **overrides
 ) -> L.Trainer:
     """A Trainer from params.trainer, validating every `val_every` steps and keeping best.ckpt and last.ckpt."""
     t = params.trainer
     checkpoint = ModelCheckpoint(
-        dirpath=Path(out_dir) / CHECKPOINTS,
+        dirpath=Path(checkpoint_dir),
         filename="best",
         monitor="val/rmse",
         mode="min",
@@ -97,7 +74,7 @@ def build_trainer(
         enable_model_summary=False,
         log_every_n_steps=t.log_every_n_steps,
         callbacks=[checkpoint, *callbacks],
-        default_root_dir=str(out_dir),
+        default_root_dir=str(checkpoint_dir),
     )
     return L.Trainer(**(settings | overrides))
 
@@ -109,17 +86,18 @@ def train_predictor(
     scaler: Scaler,
     linear_model: LinearEngineModel,
     out_dir: Path,
+    checkpoint_dir: Path = paths.PREDICTOR_CHECKPOINTS,
     loggers=None,
     resume: bool = False,
     callbacks=(),
 ) -> dict[str, float]:
     """Train, save `predictor.pt` + `predictor.json` in `out_dir`, and return the metrics.
 
-    `resume` continues from `out_dir/checkpoints/last.ckpt` when there is one: step count, optimiser,
+    `resume` continues from `checkpoint_dir/last.ckpt` when there is one: step count, optimiser,
     schedule and best score; not the window order of the interrupted epoch. Under DDP only global rank 0
     writes the model and measures; the other ranks return an empty dict.
     """
-    out_dir = Path(out_dir)
+    out_dir, checkpoint_dir = Path(out_dir), Path(checkpoint_dir)
     setup = resolve(params)
     table = gain_table(linear_model, scaler)
     if setup.mono:
@@ -129,9 +107,9 @@ def train_predictor(
                 f"mono.start ({params.mono.start}) >= steps ({params.steps}): R_mono is never evaluated",
                 stacklevel=2,
             )
-    last = out_dir / CHECKPOINTS / "last.ckpt"
+    last = checkpoint_dir / "last.ckpt"
     if not resume and rank_zero_only.rank == 0:  # a DDP child starts this function again: leave it to rank 0
-        shutil.rmtree(out_dir / CHECKPOINTS, ignore_errors=True)
+        shutil.rmtree(checkpoint_dir, ignore_errors=True)
     if params.trainer.threads:
         torch.set_num_threads(params.trainer.threads)
     L.seed_everything(params.seed, workers=True, verbose=False)
@@ -139,8 +117,8 @@ def train_predictor(
     if params.train_samples:
         frames["train"] = training_subset(frames["train"], params.train_samples, params.train_segments)
     data = PredictorDataModule(frames["train"], frames["val"], params.window)
-    module = build_module(params, setup, table)
-    trainer = build_trainer(params, out_dir, loggers, callbacks)
+    module = PredictorModule(params, table.to_dict())
+    trainer = build_trainer(params, checkpoint_dir, loggers, callbacks)
     started = time.perf_counter()
     with warnings.catch_warnings():
         warnings.filterwarnings(

@@ -24,7 +24,7 @@ import pandas as pd
 from aerofdi import paths
 from aerofdi.channels import SENSORS
 from aerofdi.retrain.params import RetrainParams
-from aerofdi.retrain.score import HEADLINE, score, sensor_metric
+from aerofdi.retrain.score import headline, score, sensor_metric
 
 GATE = "aerofdi.gate"
 DECISION, REASON, AGAINST, BATCH, RUN = (
@@ -56,8 +56,8 @@ def decide(
     """
     if champion is None:
         return Decision(True, "first model: there is no champion to compare with")
-    limits = [(HEADLINE, "headline", params.tolerance)]
-    limits += [(sensor_metric(s), s, params.sensor_tolerance) for s in SENSORS]
+    limits = [(headline(DECIDING), "headline", params.tolerance)]
+    limits += [(sensor_metric(s, DECIDING), s, params.sensor_tolerance) for s in SENSORS]
     failures = []
     for key, label, tolerance in limits:
         before, after = champion[key], challenger[key]
@@ -67,7 +67,7 @@ def decide(
         return Decision(False, f"{DECIDING}: " + "; ".join(failures))
     return Decision(
         True,
-        f"{DECIDING}: headline {champion[HEADLINE]:.3f} -> {challenger[HEADLINE]:.3f} within "
+        f"{DECIDING}: headline {champion[headline(DECIDING)]:.3f} -> {challenger[headline(DECIDING)]:.3f} within "
         f"{params.tolerance:g}, no sensor drops more than {params.sensor_tolerance:g}",
     )
 
@@ -123,7 +123,7 @@ def run_gate(
                 if done == n or done % 10 == 0:
                     progress(f"gate: {role} v{version} on the {set_name}: {done}/{n} recordings")  # noqa: B023 (called inside the loop)
 
-            scores[set_name][role] = score(diagnoser, recordings, step)
+            scores[set_name][role] = score(diagnoser, recordings, set_name, step)
     decision = decide(scores[DECIDING]["challenger"], scores[DECIDING].get("champion"), params)
     return {
         "model": name,
@@ -163,10 +163,10 @@ def record(report: dict, client, experiment: str) -> str:
         mlflow.log_params(
             {"retrain.tolerance": report["tolerance"], "retrain.sensor_tolerance": report["sensor_tolerance"]}
         )
-        log_metrics(
+        log_metrics(  # the pipeline's names, qualified by the model that scored them
             {
-                f"{role}/{set_name}/{key}": value
-                for set_name, roles in report["scores"].items()
+                f"{role}/{key}": value
+                for roles in report["scores"].values()
                 for role, values in roles.items()
                 for key, value in values.items()
             }

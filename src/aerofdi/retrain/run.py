@@ -19,8 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from aerofdi import paths
-from aerofdi.channels import SENSORS
-from aerofdi.config import Params, load_params
+from aerofdi.config import ContractParams, Params, load_params
 from aerofdi.data.contract import format_report
 from aerofdi.data.recordings import RECORDING_SUFFIXES, find_recordings, load_recording, recording_id
 from aerofdi.retrain import RetrainError, vcs
@@ -36,7 +35,8 @@ from aerofdi.retrain.intake import (
     take_in,
 )
 from aerofdi.retrain.lock import describe, lock_holder, retrain_lock
-from aerofdi.retrain.score import HEADLINE, sensor_metric
+from aerofdi.retrain.params import RetrainParams
+from aerofdi.retrain.score import metric_names
 
 Progress = Callable[[str], None]
 
@@ -85,13 +85,13 @@ class Summary:
 
 def _score_table(gate: dict) -> list[str]:
     champion = f"champion v{gate['champion']}" if gate["champion"] else "no champion"
-    lines = [f"  {'metric':32} {champion:>14} {'challenger v' + gate['challenger']:>15} {'change':>8}"]
+    lines = [f"  {'metric':36} {champion:>14} {'challenger v' + gate['challenger']:>15} {'change':>8}"]
     for set_name, roles in gate["scores"].items():
-        for key in (HEADLINE, *map(sensor_metric, SENSORS)):
+        for key in metric_names(set_name):
             after, before = roles["challenger"][key], roles.get("champion", {}).get(key)
             shown = "-" if before is None else f"{before:.3f}"
             change = "-" if before is None else f"{after - before:+.3f}"
-            lines.append(f"  {set_name + ' ' + key:32} {shown:>14} {after:>15.3f} {change:>8}")
+            lines.append(f"  {key:36} {shown:>14} {after:>15.3f} {change:>8}")
     return lines
 
 
@@ -115,9 +115,9 @@ def _incoming(incoming: Path, progress: Progress) -> list[Path]:
     return files
 
 
-def _validate(files: list[Path], incoming: Path, params: Params, progress: Progress) -> None:
+def _validate(files: list[Path], incoming: Path, contract: ContractParams, progress: Progress) -> None:
     progress(f"validate: {len(files)} rig files in {incoming}")
-    problems = check_incoming(files, incoming, params.contract)
+    problems = check_incoming(files, incoming, contract)
     if any(problems.values()):
         raise InvalidBatch(
             f"{format_report(problems)}\nNothing was taken in and nothing changed: "
@@ -140,7 +140,7 @@ def retrain(incoming: Path, commit: bool = False, progress: Progress = print) ->
     with retrain_lock(paths.RETRAIN_LOCK) as stale:
         if stale:
             progress(f"lock: taking over from a retrain that is gone ({describe(stale)})")
-        _take_in(summary, source, params, progress)
+        _take_in(summary, source, params.contract, progress)
         vcs.track(source)
         progress("pipeline: dvc repro")
         summary.stages = vcs.repro(progress)
@@ -161,11 +161,11 @@ def retrain(incoming: Path, commit: bool = False, progress: Progress = print) ->
     return summary
 
 
-def _take_in(summary: Summary, source: Path, params: Params, progress: Progress) -> None:
+def _take_in(summary: Summary, source: Path, contract: ContractParams, progress: Progress) -> None:
     """Validate the incoming folder whole, then copy what is new into a batch (or name the last batch)."""
     remove_leftovers(source, progress)
     files = _incoming(summary.incoming, progress)
-    _validate(files, summary.incoming, params, progress)
+    _validate(files, summary.incoming, contract, progress)
     summary.files = len(files)
     intake = plan_intake(files, source)
     if not intake.new:
@@ -215,7 +215,7 @@ def _decide(summary: Summary, params: Params, source: Path, progress: Progress) 
             "(or set ingest.split.holdout) and run the retrain again"
         )
     if summary.batch:
-        sets["batch"] = batch_recordings(source, summary.batch, params)
+        sets["batch"] = batch_recordings(source, summary.batch, params.contract)
     champion = compared_version(client, name, summary.version)
     report = run_gate(name, summary.version, champion, sets, params.retrain, progress)
     summary.gate = report | {
@@ -232,10 +232,10 @@ def holdout_recordings() -> Recordings:
     return [(str(rec), part.reset_index(drop=True)) for rec, part in frame.groupby("recording", sort=True)]
 
 
-def batch_recordings(source: Path, batch: str, params: Params) -> Recordings:
+def batch_recordings(source: Path, batch: str, contract: ContractParams) -> Recordings:
     """A batch's recordings as ingestion reads them, named by their recording id."""
     return [
-        (recording_id(path, source), load_recording(path, params.contract))
+        (recording_id(path, source), load_recording(path, contract))
         for path in find_recordings(source / BATCHES / batch)
     ]
 
@@ -266,7 +266,7 @@ def preview(incoming: Path, progress: Progress = print) -> list[str]:
             f"a retrain is running ({describe(holder)}): a retrain now would exit at once without changes"
         ]
     files = _incoming(incoming, progress)
-    _validate(files, incoming, params, progress)
+    _validate(files, incoming, params.contract, progress)
     intake = plan_intake(files, source)
     stale = vcs.stale_stages()
     lines = []
@@ -293,14 +293,14 @@ def preview(incoming: Path, progress: Progress = print) -> list[str]:
             if stale
             else "the pipeline is up to date: no stage would run"
         )
-    lines.append(_gate_preview(params, fresh=bool(intake.new or stale)))
+    lines.append(_gate_preview(params.retrain, fresh=bool(intake.new or stale)))
     return lines
 
 
-def _gate_preview(params: Params, fresh: bool) -> str:
+def _gate_preview(retrain: RetrainParams, fresh: bool) -> str:
     rule = (
-        f"promoting it only if the {DECIDING} headline drops at most {params.retrain.tolerance:g} "
-        f"and no sensor more than {params.retrain.sensor_tolerance:g}"
+        f"promoting it only if the {DECIDING} headline drops at most {retrain.tolerance:g} "
+        f"and no sensor more than {retrain.sensor_tolerance:g}"
     )
     if fresh or not paths.REGISTERED.is_file():
         return f"would gate the new version against the champion, {rule}"

@@ -6,6 +6,10 @@ same footing. A window counts where `diagnosis.windows.label_windows` gives it o
 inside one fault interval of the sensor, or outside all of them); straddling windows do not count. The
 drift-measurability rule of training is not applied (it needs a model's residual spread): both models
 face the same early, still tiny drift windows.
+
+The metrics are named as the pipeline names them, with the scored set in the split's place: a sensor's
+is the `classify` stage's `cnn_N1/holdout/balanced_accuracy` (here over the diagnoser's windows of whole
+recordings, not the stage's residual windows), the mean over sensors `diagnoser/holdout/balanced_accuracy`.
 """
 
 from __future__ import annotations
@@ -19,11 +23,22 @@ from aerofdi.channels import CLASSES, SENSORS, fault_column
 from aerofdi.classifier.metrics import balanced_accuracy, confusion_matrix
 from aerofdi.classifier.windows import CLASS_INDEX, label_windows
 
-HEADLINE = "balanced_accuracy"  # mean over sensors of each sensor's balanced accuracy
+METRIC = "balanced_accuracy"
 
 
-def sensor_metric(sensor: str) -> str:
-    return f"{HEADLINE}_{sensor}"
+def sensor_metric(sensor: str, scored: str) -> str:
+    """One sensor's balanced accuracy on a scored set, the classify stage's name for it."""
+    return f"cnn_{sensor}/{scored}/{METRIC}"
+
+
+def headline(scored: str) -> str:
+    """The mean over sensors of their balanced accuracy on a scored set: the whole diagnoser's."""
+    return f"diagnoser/{scored}/{METRIC}"
+
+
+def metric_names(scored: str) -> list[str]:
+    """The headline and every sensor's metric of a scored set, in that order."""
+    return [headline(scored), *(sensor_metric(s, scored) for s in SENSORS)]
 
 
 def window_truth(labels: np.ndarray, window: int, stride: int) -> pd.DataFrame:
@@ -49,9 +64,10 @@ def recording_confusions(
 def score(
     diagnoser,
     recordings: Iterable[tuple[str, pd.DataFrame]],
+    scored: str,
     progress: Callable[[int], None] = lambda done: None,
 ) -> dict[str, float]:
-    """The headline and each sensor's balanced accuracy over all windows of all recordings."""
+    """The headline and each sensor's balanced accuracy over all windows of the `scored` set's recordings."""
     settings = diagnoser.settings
     total = {s: np.zeros((len(CLASSES), len(CLASSES)), np.int64) for s in SENSORS}
     for done, (name, frame) in enumerate(recordings, 1):
@@ -59,11 +75,11 @@ def score(
         for sensor, cm in recording_confusions(windows, frame, settings.window, settings.stride).items():
             total[sensor] += cm
         progress(done)
-    return metrics(total)
+    return metrics(total, scored)
 
 
-def metrics(confusions: dict[str, np.ndarray]) -> dict[str, float]:
+def metrics(confusions: dict[str, np.ndarray], scored: str) -> dict[str, float]:
     """Balanced accuracy per sensor, and their mean over the sensors that had windows."""
-    per_sensor = {sensor_metric(s): balanced_accuracy(cm) for s, cm in confusions.items()}
-    scored = [v for v in per_sensor.values() if np.isfinite(v)]
-    return {HEADLINE: float(np.mean(scored)) if scored else float("nan")} | per_sensor
+    per_sensor = {sensor_metric(s, scored): balanced_accuracy(cm) for s, cm in confusions.items()}
+    finite = [v for v in per_sensor.values() if np.isfinite(v)]
+    return {headline(scored): float(np.mean(finite)) if finite else float("nan")} | per_sensor

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from contextlib import contextmanager
 from pathlib import Path
+
+from pydantic import BaseModel
 
 from aerofdi.atomic import atomic_dir
 from aerofdi.tracking import TrackingError
@@ -33,23 +35,15 @@ def write_json(path: Path, payload: dict) -> None:
     atomic_write_text(path, json.dumps(payload, indent=2, sort_keys=True) + "\n")
 
 
-def raw_params(path: Path) -> dict:
-    """params.yaml as plain data, for logging sections under their own keys."""
-    import yaml
-
-    return yaml.safe_load(Path(path).read_text())
-
-
 @contextmanager
-def tracked(stage: str, sections: list[str], inputs: list[Path]):
-    """An MLflow run for the stage, opened before any output is written (a dead store fails fast)."""
-    from aerofdi import paths
+def tracked(stage: str, sections: Mapping[str, BaseModel], inputs: list[Path], experiment: str):
+    """An MLflow run for the stage, opened before any output is written (a dead store fails fast).
+
+    It logs the typed params sections the stage runs with (defaults filled in), not params.yaml's text.
+    """
     from aerofdi.tracking import input_md5, stage_run
 
-    raw = raw_params(paths.PARAMS)
-    experiment = raw["tracking"]["experiment"]
-    logged = {k: raw[k] for k in sections if k in raw}
-    with stage_run(stage, logged, input_md5(*inputs), experiment=experiment) as run:
+    with stage_run(stage, sections, input_md5(*inputs), experiment) as run:
         yield run
 
 

@@ -30,27 +30,23 @@ def main(sensor: str) -> None:
     spread = healthy_spread(frames["train"], sensor, params.residuals)
     windows = {s: sensor_windows(frames[s], sensor, params.residuals, spread) for s in SPLITS}
     stage = f"cnn_{sensor}"
-    with tracked(stage, ["residuals", "classifier"], [paths.RESIDUALS]):
+    sections = {"residuals": params.residuals, "classifier": params.classifier}
+    with tracked(stage, sections, [paths.RESIDUALS], params.tracking.experiment):
         X, y = windows["train"].X, windows["train"].y
         if params.classifier.augment_signs:
             X, y = augment_signs(X, y)
         with atomic_dir(paths.cnn_dir(sensor)) as out:
             net, history = train_cnn(X, y, windows["val"].X, windows["val"].y, params.classifier, out)
-        report = {
-            "healthy_spread": spread,
-            "train_time_s": history["train_time_s"],
-            "best_step": history["best_step"],
-            "class_balance": {},
-        }
-        metrics = {f"{stage}/train/time_s": history["train_time_s"]}
+        report = {"healthy_spread": spread, "best_step": history["best_step"], "class_balance": {}}
+        # The time goes to MLflow only: a DVC output with it would change on every identical run.
+        log_metrics({f"{stage}/train/time_s": history["train_time_s"]})
         for check in history["checks"]:  # training curves, the optimiser step as the step
             curve = {f"{stage}/{k}": v for k, v in check.items() if k != "step" and v is not None}
             log_metrics(curve, step=check["step"])
         for split in SPLITS:
             report["class_balance"][split] = class_counts(windows[split].y) | windows[split].excluded
         with atomic_dir(paths.FIGURES / stage) as figure_dir:
-            scored, report["confusions"], plot_rows = score(net, windows, sensor, figure_dir)
-            metrics |= scored
+            metrics, report["confusions"], plot_rows = score(net, windows, sensor, figure_dir)
             (figure_dir / "report.json").write_text(json.dumps(report | {"metrics": metrics}, indent=1))
         mlflow.log_artifacts(str(paths.FIGURES / stage), artifact_path="figures")
         log_metrics(metrics)

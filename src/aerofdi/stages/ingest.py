@@ -19,7 +19,7 @@ def source_dir(source: str) -> Path:
 
 def main() -> None:
     params = load_params(paths.PARAMS)
-    splits, manifest = read_source(source_dir(params.ingest.source), params)
+    splits, manifest = read_source(source_dir(params.ingest.source), params.contract, params.ingest.split)
     with atomic_dir(paths.INTERIM) as out:
         for split in SPLITS:
             splits[split].to_parquet(paths.split_file(out, split), index=False)

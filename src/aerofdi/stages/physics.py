@@ -8,7 +8,7 @@ import mlflow
 import pandas as pd
 
 from aerofdi import paths
-from aerofdi.config import SPLITS, PhysicsParams, load_params
+from aerofdi.config import SPLITS, ContractParams, PhysicsParams, load_params
 from aerofdi.physics.linear_model import LinearModelError
 from aerofdi.physics.model_file import load_linear_model, save_linear_model
 from aerofdi.physics.predict import physics_errors, predict_recordings
@@ -26,9 +26,10 @@ def engine_model(physics: PhysicsParams):
 
 def main() -> None:
     params = load_params(paths.PARAMS)
-    with tracked("physics", ["physics", "contract"], [paths.INTERIM]):
+    sections = {"physics": params.physics, "contract": params.contract}
+    with tracked("physics", sections, [paths.INTERIM], params.tracking.experiment):
         model = engine_model(params.physics)
-        metrics = predict_and_score(model, params)
+        metrics = predict_and_score(model, params.contract)
         log_metrics(flat_metrics("physics", metrics))
         mlflow.log_artifact(str(paths.LINEAR_MODEL))
     for split, per_sensor in metrics.items():
@@ -46,7 +47,7 @@ def flat_metrics(stage: str, metrics: dict) -> dict[str, float]:
     }
 
 
-def predict_and_score(model, params) -> dict:
+def predict_and_score(model, contract: ContractParams) -> dict:
     """Write the model, the predictions of every split and the error metrics; return the metrics."""
     paths.MODELS.mkdir(exist_ok=True)
     save_linear_model(model, paths.LINEAR_MODEL)
@@ -57,7 +58,7 @@ def predict_and_score(model, params) -> dict:
             predicted = predict_recordings(model, frame)
             predicted.to_parquet(paths.split_file(out, split), index=False)
             if len(frame):
-                metrics[split] = physics_errors(frame, predicted, params.contract)
+                metrics[split] = physics_errors(frame, predicted, contract)
     write_json(paths.METRICS / "physics.json", metrics)
     return metrics
 

@@ -16,9 +16,13 @@ from aerofdi.stages import run, tracked, write_json
 
 def main() -> None:
     params = load_params(paths.PARAMS)
-    diagnoser = load_diagnoser(paths.MODELS, settings_from_params(params))
+    settings = settings_from_params(
+        params.residuals, params.diagnoser, params.predictor.predict, params.contract
+    )
+    diagnoser = load_diagnoser(paths.MODELS, settings)
     models = [paths.SCALER, paths.LINEAR_MODEL, paths.PREDICTOR, *(paths.cnn_dir(s) for s in SENSORS)]
-    with tracked("register", ["diagnoser", "tracking"], models):
+    sections = {"diagnoser": params.diagnoser, "tracking": params.tracking}
+    with tracked("register", sections, models, params.tracking.experiment):
         registered = log_diagnoser(diagnoser, params.tracking.registered_model)
     write_json(paths.REGISTERED, registered)
     print(

@@ -32,7 +32,15 @@ def main() -> None:
     predicted = {
         s: predict_recordings(module, f, p.chunk, p.warmup, p.batch_chunks) for s, f in frames.items()
     }
-    residuals, events = residual_frames(frames, predicted, params, scaler, prediction_column)
+    residuals, events = residual_frames(
+        frames,
+        predicted,
+        params.residuals.injection,
+        params.faults,
+        params.contract,
+        scaler,
+        prediction_column,
+    )
     with atomic_dir(paths.RESIDUALS) as out:
         for split, frame in residuals.items():
             frame.to_parquet(paths.split_file(out, split), index=False)

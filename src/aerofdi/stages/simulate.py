@@ -17,7 +17,9 @@ def main() -> None:
             return
         from aerofdi.rig.scenario import write_scenario
 
-        plans = write_scenario(params, out, progress=_progress)
+        plans = write_scenario(
+            params.rig, params.faults, params.contract, params.ingest.split, out, progress=_progress
+        )
         scenario = [
             {
                 "recording": p.recording_id,

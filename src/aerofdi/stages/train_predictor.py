@@ -10,7 +10,8 @@ from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearModelError
 from aerofdi.physics.model_file import load_linear_model
 from aerofdi.predictor.loss import PriorError
-from aerofdi.predictor.train import train_predictor
+from aerofdi.predictor.params import trained_sections
+from aerofdi.predictor.train import TIMINGS, train_predictor
 from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json
 from aerofdi.tracking import lightning_metrics_callback
 
@@ -51,7 +52,7 @@ def main() -> None:
     scaler = Scaler.from_json(paths.SCALER)
     linear_model = load_linear_model(paths.LINEAR_MODEL)
     inputs = [paths.PROCESSED, paths.PHYSICS, paths.SCALER, paths.LINEAR_MODEL]
-    with tracked("train_predictor", ["predictor"], inputs):
+    with tracked("train_predictor", trained_sections(params.predictor), inputs, params.tracking.experiment):
         mlflow.set_tag("aerofdi.variant", params.predictor.variant)
         with atomic_dir(paths.PREDICTOR) as out:
             metrics = train_predictor(
@@ -61,15 +62,18 @@ def main() -> None:
                 scaler,
                 linear_model,
                 out,
+                paths.PREDICTOR_CHECKPOINTS,
                 callbacks=[lightning_metrics_callback(PREFIX)],
             )
-        flat = {f"{PREFIX}/{k}": v for k, v in metrics.items()}
-        log_metrics(flat)
+        log_metrics({f"{PREFIX}/{k}": v for k, v in metrics.items()})
         mlflow.log_artifacts(str(paths.PREDICTOR), artifact_path="predictor")
         with atomic_dir(FIGURES) as figures:
             plot_test_recording(params, scaler, figures / "test_recording.png")
         mlflow.log_artifacts(str(FIGURES), artifact_path="figures")
-    write_json(paths.METRICS / "predictor.json", flat)
+    # DVC's copy has no wall-clock times: the same inputs give the same bytes (MLflow has the times).
+    write_json(
+        paths.METRICS / "predictor.json", {f"{PREFIX}/{k}": v for k, v in metrics.items() if k not in TIMINGS}
+    )
     print(
         f"train_predictor: {params.predictor.variant}, test RMSE (normalised) "
         f"{metrics.get('test/rmse_norm', float('nan')):.4f}, trained in {metrics['train_time_s']:.0f} s"
