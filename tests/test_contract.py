@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pandas as pd
 import pytest
 import scipy.io
+from asammdf import MDF, Signal
+from nptdms import ChannelObject, TdmsWriter
 
 from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.channels import SENSORS, fault_column
@@ -19,6 +22,7 @@ from aerofdi.data.contract import (
     validate_recording,
 )
 from aerofdi.data.recordings import (
+    WRITE_FORMATS,
     find_recordings,
     load_recording,
     read_recording,
@@ -26,6 +30,7 @@ from aerofdi.data.recordings import (
     validate_files,
     write_recording,
 )
+from aerofdi.schema import Interval
 
 FILE = "data/raw/rig-0001.csv"
 NOMINAL = {
@@ -96,8 +101,10 @@ def test_time_going_back_is_named_at_the_row_it_fails(contract):
 
 def test_20_hz_file_breaks_the_rate_with_measured_and_expected_step(contract):
     _problem, message = only_problem(check_recording(rig_frame(rate_hz=20.0), FILE, contract))
-    assert message.startswith(f"{FILE}: column time, row 1: time step 0.05 s, expected 0.025 s")
-    assert "first of 399 rows" in message
+    assert message == (
+        f"{FILE}: column time, row 1: time step 0.05 s, expected 0.025 s (40 Hz ± 2%), "
+        "set by contract.sample_rate_hz, contract.rate_tolerance (first of 399 rows)"
+    )
 
 
 def test_jitter_within_tolerance_is_accepted(contract):
@@ -110,8 +117,24 @@ def test_implausible_reading_without_fault_label_is_a_problem(contract):
     frame = rig_frame()
     frame.loc[100:139, "N1"] = 12000.0  # above the plausible 11800 rpm
     _problem, message = only_problem(check_recording(frame, FILE, contract))
-    assert message.startswith(f"{FILE}: column N1, row 100: 12000 rpm outside plausible")
-    assert "first of 40 rows" in message
+    assert message == (
+        f"{FILE}: column N1, row 100: 12000 rpm outside plausible [3000, 11800] and no fault label, "
+        "set by contract.plausible.N1 (first of 40 rows)"
+    )
+
+
+def test_healthy_reading_outside_the_measuring_range_names_that_setting(contract):
+    wide = contract.model_copy(update={"plausible": contract.plausible | {"P6": Interval(min=0, max=900)}})
+    frame = rig_frame()
+    frame.loc[30, "P6"] = 650.0  # plausible by a wrong setting, beyond the 600 kPa the transducer reads
+    _problem, message = only_problem(check_recording(frame, FILE, wide))
+    assert message == (
+        f"{FILE}: column P6, row 30: 650 kPa outside the measuring range [0, 600] and no fault label, "
+        "set by contract.sensor_range.P6"
+    )
+    frame[fault_column("P6")] = "normal"
+    frame.loc[30, fault_column("P6")] = "bias"  # a fault may read beyond the range
+    assert check_recording(frame, FILE, wide) == []
 
 
 def test_implausible_reading_with_fault_label_is_accepted(contract):
@@ -121,8 +144,9 @@ def test_implausible_reading_with_fault_label_is_accepted(contract):
     frame.loc[100:139, fault_column("N1")] = "open_circuit"
     assert check_recording(frame, FILE, contract) == []
     frame.loc[139, fault_column("N1")] = "normal"
-    problem, _ = only_problem(check_recording(frame, FILE, contract))
+    problem, message = only_problem(check_recording(frame, FILE, contract))
     assert (problem.column, problem.row) == ("N1", 139)
+    assert "on a row labelled normal, set by contract.plausible.N1" in message
 
 
 def test_implausible_input_is_a_problem_unless_plausibility_is_off(contract):
@@ -172,17 +196,30 @@ def test_every_problem_of_every_file_is_in_one_report(contract, tmp_path):
     assert str(raised.value) == "\n".join(str(p) for p in problems[str(many)])
 
 
-@pytest.mark.parametrize("suffix", [".csv", ".parquet", ".mat"])
-def test_each_format_round_trips(contract, tmp_path, suffix):
+@pytest.mark.parametrize("file_format", list(WRITE_FORMATS))
+def test_each_format_round_trips(contract, tmp_path, file_format):
     frame = rig_frame()
     frame["true_N1"] = frame["N1"]
     frame[fault_column("N1")] = "normal"
-    frame.loc[100:150, fault_column("N1")] = "bias"
+    frame.loc[100:150, fault_column("N1")] = "short_circuit"
     frame[fault_column("P6")] = "normal"
-    path = tmp_path / "rig" / f"rig-0001{suffix}"
-    write_recording(frame, path)
+    path = tmp_path / "rig" / f"rig-0001{WRITE_FORMATS[file_format]}"
+    write_recording(frame, path, file_format)
     back = validate_recording(read_recording(path), str(path), contract)
     pd.testing.assert_frame_equal(back, validate_recording(frame, FILE, contract), check_exact=True)
+
+
+def test_mat73_is_hdf5_behind_matlabs_header(tmp_path):
+    path = tmp_path / "rig.mat"
+    write_recording(rig_frame(rows=5), path, "mat73")
+    header = path.read_bytes()[:128]
+    assert header.startswith(b"MATLAB 7.3 MAT-file") and header[124:] == b"\x00\x02IM"
+    with h5py.File(path, "r") as content:
+        assert content.userblock_size == 512
+        assert content["N1"].shape == (1, 5)  # MATLAB's 5x1 column, dimensions reversed
+        assert content["N1"].attrs["MATLAB_class"] == b"double"
+    with pytest.raises(ValueError, match="cannot write 'mat73' to a '.csv' file"):
+        write_recording(rig_frame(rows=5), tmp_path / "rig.csv", "mat73")
 
 
 def test_mat_struct_fields_are_the_columns(contract, tmp_path):
@@ -196,15 +233,104 @@ def test_mat_struct_fields_are_the_columns(contract, tmp_path):
     np.testing.assert_array_equal(out["N1"], frame["N1"])
 
 
-def test_mat_v73_asks_for_v7(tmp_path):
-    # MATLAB's v7.3 layout: a 512-byte MAT header (version 0x0200), then HDF5; scipy raises
-    # NotImplementedError on the header alone, so no h5py is needed to build one.
-    header = b"MATLAB 7.3 MAT-file, Platform: GLNXA64, HDF5 schema 1.00 ."
+def matlab_v73(path: Path, fields: dict[str, object], strings: dict[str, list[str]]) -> None:
+    """A v7.3 file laid out as MATLAB saves `save -v7.3 rig.mat rec` of a struct of columns and cellstrs."""
+    with h5py.File(path, "w", userblock_size=512) as content:
+        rec = content.create_group("rec")
+        rec.attrs["MATLAB_class"] = np.bytes_("struct")
+        for name, values in fields.items():
+            data = np.asarray(values)
+            rec.create_dataset(name, data=data.reshape(1, -1))  # n×1 in MATLAB, 1×n in HDF5
+            rec[name].attrs["MATLAB_class"] = np.bytes_("double")
+        refs = content.create_group("#refs#")
+        for name, texts in strings.items():
+            cells = []
+            for i, text in enumerate(texts):
+                char = refs.create_dataset(
+                    f"{name}{i}", data=np.array([ord(c) for c in text], np.uint16)[:, None]
+                )
+                char.attrs["MATLAB_class"] = np.bytes_("char")
+                cells.append(char.ref)
+            rec.create_dataset(name, data=np.array(cells, dtype=h5py.ref_dtype)[None, :])
+            rec[name].attrs["MATLAB_class"] = np.bytes_("cell")
+    with open(path, "r+b") as out:
+        out.write(b"MATLAB 7.3 MAT-file, Platform: GLNXA64, HDF5 schema 1.00 .".ljust(124) + b"\x00\x02IM")
+
+
+def test_a_mat73_struct_with_a_cellstr_reads_as_matlab_saved_it(contract, tmp_path):
+    frame = rig_frame()
     path = tmp_path / "rig.mat"
-    path.write_bytes(header.ljust(124) + b"\x00\x02IM" + bytes(384) + b"\x89HDF\r\n\x1a\n")
+    labels = ["normal"] * 300 + ["spike"] * 100
+    matlab_v73(path, {name: frame[name] for name in frame.columns}, {fault_column("P31"): labels})
+    out = load_recording(path, contract)
+    assert list(out[fault_column("P31")]) == labels
+    np.testing.assert_array_equal(out["N1"], frame["N1"])
+
+
+def test_a_mat73_variable_of_another_class_is_named(tmp_path):
+    path = tmp_path / "rig.mat"
+    matlab_v73(path, {"N1": np.ones(3)}, {})
+    with h5py.File(path, "r+") as content:
+        content["rec"].create_dataset("note", data=np.zeros((1, 3), np.uint32))
+        content["rec/note"].attrs["MATLAB_class"] = np.bytes_("string")
     with pytest.raises(ContractError) as raised:
         read_recording(path)
-    assert str(raised.value) == f"{path}: MAT v7.3 (HDF5) is not supported: save with -v7"
+    assert str(raised.value) == (
+        f"{path}: column note: MATLAB class string: expected a numeric, char or cellstr vector"
+    )
+
+
+def test_a_v73_header_without_hdf5_is_a_truncated_file(tmp_path):
+    path = tmp_path / "rig.mat"
+    path.write_bytes(b"MATLAB 7.3 MAT-file, Platform: GLNXA64".ljust(124) + b"\x00\x02IM" + bytes(384))
+    with pytest.raises(ContractError) as raised:
+        read_recording(path)
+    assert str(raised.value) == f"{path}: MAT v7.3 header, but no HDF5 data after it"
+
+
+def test_mdf4_time_is_the_master_and_two_groups_are_refused(tmp_path):
+    frame = rig_frame(rows=50)
+    timestamps = 3.0 + np.arange(50) / 40.0
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(frame[c].to_numpy(), timestamps, name=c) for c in frame.columns if c != "time"])
+    mdf.save(tmp_path / "daq.mf4")
+    np.testing.assert_array_equal(read_recording(tmp_path / "daq.mf4")["time"], timestamps)
+    mdf.append([Signal(np.ones(4), np.arange(4.0), name="CAN_speed")])
+    mdf.save(tmp_path / "two.mf4")
+    with pytest.raises(ContractError, match="2 MDF4 channel groups hold channels: a recording is one"):
+        read_recording(tmp_path / "two.mf4")
+
+
+def test_a_unit_that_is_not_the_contracts_is_named_with_its_channel(contract, tmp_path):
+    frame = rig_frame()
+    units = {"T25": "°C", "PH": "psi", "N1": "1/min", "N2": "RPM", "A1": "°", "LM": "mm"}
+    with TdmsWriter(tmp_path / "rig.tdms") as writer:
+        writer.write_segment(
+            [
+                ChannelObject(
+                    "Engine", name, frame[name].to_numpy(), properties={"unit_string": units.get(name, "")}
+                )
+                for name in frame.columns
+            ]
+        )
+    mdf = MDF(version="4.10")
+    mdf.append(
+        [
+            Signal(frame[c].to_numpy(), frame["time"].to_numpy(), name=c, unit=units.get(c, ""))
+            for c in frame.columns
+            if c != "time"
+        ]
+    )
+    mdf.save(tmp_path / "rig.mf4")
+    problems = validate_files([tmp_path / "rig.tdms", tmp_path / "rig.mf4"], contract)
+    for path, found in problems.items():  # 1/min is rpm, RPM too, ° is deg: not problems
+        assert [str(p) for p in found] == [
+            f"{path}: column T25: unit °C, expected K",
+            f"{path}: column PH: unit psi, expected kPa",
+        ]
+    written = tmp_path / "ours.mf4"
+    write_recording(frame, written)
+    assert read_recording(written).attrs["units"]["T25"] == "K"
 
 
 def test_corrupt_parquet_names_the_file(contract, tmp_path):

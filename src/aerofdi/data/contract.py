@@ -1,14 +1,17 @@
 """The rig-data contract: what a rig file must hold before any stage trusts it.
 
-One recording per file: `.csv`, `.parquet`, `.mat` (MATLAB v5/v7, not v7.3) or `.tdms` (NI TDMS), one
-column per channel (in a MAT file: one vector per top-level variable, or the fields of a single struct;
-in a TDMS file: the channels of its one group, see `aerofdi.data.recordings`).
+One recording per file: `.csv`, `.parquet`, `.mat` (MATLAB v5/v7, or v7.3, which is HDF5), `.tdms`
+(NI TDMS) or `.mf4` (ASAM MDF4), one column per channel (in a MAT file: one vector per top-level
+variable, or the fields of a single struct; in a TDMS or MDF4 file: the channels of its one group,
+see `aerofdi.data.recordings`).
 
 Required columns, numeric and finite on every row:
 - `time` in s: strictly increasing and uniform: every step within `contract.rate_tolerance`
   (relative) of 1 / `contract.sample_rate_hz`.
 - the inputs `LM, D8, A1, A2` and the sensors `N1, N2, P31, P6, T25, PH`
-  (units in `aerofdi.channels.UNITS`).
+  (units in `aerofdi.channels.UNITS`). Where the file states a channel's unit (TDMS `unit_string`,
+  MDF4 channel unit; the reader puts them in `frame.attrs[UNITS_ATTR]`), it must be that unit
+  (a common spelling of it, such as `1/min` for rpm): a file in psi, °C or % speed is refused.
 
 Optional columns:
 - `PLA` in deg; if present, numeric and finite too.
@@ -16,8 +19,11 @@ Optional columns:
   periodic, normal` on every row; a missing label column means the sensor is normal throughout.
 
 Plausibility (skipped with `check_plausibility=False`, e.g. for a rig run known to go off-design):
-- a sensor reading outside `contract.plausible[sensor]` must carry a fault label for that sensor;
+- a sensor reading outside `contract.plausible[sensor]` or its measuring range
+  `contract.sensor_range[sensor]` must carry a fault label for that sensor;
 - an input outside `contract.plausible[input]` is a problem.
+Each such problem names the setting that decides it (`contract.plausible.PH`): another engine's
+limits come from `aerofdi describe`.
 
 A file needs at least 2 rows. Other columns (the virtual rig's `true_N1` ...) are ignored and kept.
 Every problem is reported, each with its file, column and first bad row (0-based, counting data
@@ -38,6 +44,17 @@ from aerofdi.schema import Interval
 
 REQUIRED: tuple[str, ...] = ("time",) + INPUTS + SENSORS
 NUMERIC: tuple[str, ...] = REQUIRED + ("PLA",)
+_LIMIT_WORDS = {"plausible": "plausible", "sensor_range": "the measuring range"}
+UNITS_ATTR = "units"  # key of `frame.attrs`: column -> unit as the file states it
+# Spellings of the contract's units that DAQ software writes, lower case (compared ignoring case).
+UNIT_SPELLINGS: dict[str, frozenset[str]] = {
+    "s": frozenset({"s", "sec"}),
+    "deg": frozenset({"deg", "°", "degree", "degrees"}),
+    "mm": frozenset({"mm"}),
+    "rpm": frozenset({"rpm", "1/min", "min-1", "min^-1", "r/min", "rev/min"}),
+    "kPa": frozenset({"kpa"}),
+    "K": frozenset({"k", "kelvin"}),
+}
 
 
 @dataclass(frozen=True)
@@ -126,13 +143,21 @@ def _checked(
     labels = {s: df[fault_column(s)] for s in SENSORS if fault_column(s) in present}
     for sensor, label in labels.items():
         problems += _unknown_labels(label, file, fault_column(sensor))
+    problems += _unit_problems(df.attrs.get(UNITS_ATTR, {}), file, present)
     if check_plausibility:
         for name in INPUTS + SENSORS:
             if name in numbers:
-                problems += _implausible(
-                    numbers[name], labels.get(name), contract.plausible[name], file, name
-                )
+                problems += _implausible(numbers[name], labels.get(name), contract, file, name)
     return problems, numbers
+
+
+def _unit_problems(units: Mapping[str, str], file: str, present: list[str]) -> list[Problem]:
+    """Channels whose stated unit is not the contract's: a psi or °C file would pass every limit wrongly."""
+    return [
+        Problem(file, f"unit {unit}, expected {UNITS[name]}", column=name)
+        for name, unit in units.items()
+        if name in UNITS and name in present and unit.strip().casefold() not in UNIT_SPELLINGS[UNITS[name]]
+    ]
 
 
 def _as_numbers(column: pd.Series, file: str, name: str) -> tuple[np.ndarray, list[Problem]]:
@@ -171,7 +196,7 @@ def _time_problems(time: np.ndarray, file: str, contract: ContractParams) -> lis
     period = 1.0 / contract.sample_rate_hz
     off_rate = forward & (np.abs(step - period) > contract.rate_tolerance * period)
     tolerance = f"{contract.sample_rate_hz:g} Hz ± {100 * contract.rate_tolerance:g}%"
-    expected = f"expected {period:g} s ({tolerance})"
+    expected = f"expected {period:g} s ({tolerance}), set by contract.sample_rate_hz, contract.rate_tolerance"
     problems = _first_bad(
         np.r_[False, backward],
         file,
@@ -188,24 +213,30 @@ def _time_problems(time: np.ndarray, file: str, contract: ContractParams) -> lis
 
 
 def _implausible(
-    values: np.ndarray, label: pd.Series | None, limits: Interval, file: str, name: str
+    values: np.ndarray, label: pd.Series | None, contract: ContractParams, file: str, name: str
 ) -> list[Problem]:
-    """Readings outside the plausible interval that no fault label explains (inputs have none)."""
-    outside = np.isfinite(values) & ((values < limits.min) | (values > limits.max))
+    """Readings outside the plausible interval or the measuring range that no fault label explains.
+
+    Inputs have no labels and no measuring range. A faulty reading may leave the range (the virtual
+    rig biases a reading after the DAQ clipped it), a healthy one cannot.
+    """
+    unexplained = np.isfinite(values)
     if label is not None:
-        outside &= (label == NORMAL).to_numpy(dtype=bool, na_value=False)
+        unexplained &= (label == NORMAL).to_numpy(dtype=bool, na_value=False)
     if name in INPUTS:
-        unexplained = ""
+        why = ""
     else:
-        unexplained = " on a row labelled normal" if label is not None else " and no fault label"
-    return _first_bad(
-        outside,
-        file,
-        name,
-        lambda row: (
-            f"{values[row]:g} {UNITS[name]} outside plausible [{limits.min:g}, {limits.max:g}]{unexplained}"
-        ),
-    )
+        why = " on a row labelled normal" if label is not None else " and no fault label"
+    problems: list[Problem] = []
+    for setting in ("plausible", "sensor_range") if name in SENSORS else ("plausible",):
+        limits: Interval = getattr(contract, setting)[name]
+        message = (
+            f"{UNITS[name]} outside {_LIMIT_WORDS[setting]} [{limits.min:g}, {limits.max:g}]{why}, "
+            f"set by contract.{setting}.{name}"
+        )
+        outside = unexplained & ((values < limits.min) | (values > limits.max))
+        problems += _first_bad(outside, file, name, lambda row, message=message: f"{values[row]:g} {message}")
+    return problems
 
 
 def _first_bad(mask: np.ndarray, file: str, column: str, describe: Callable[[int], str]) -> list[Problem]:

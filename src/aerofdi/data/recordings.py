@@ -1,7 +1,10 @@
-"""Rig files on disk: one recording per CSV, Parquet, MAT (v5/v7) or NI TDMS file; writes are atomic.
+"""Rig files on disk: one recording per CSV, Parquet, MAT, NI TDMS or ASAM MDF4 file; writes are atomic.
 
+A MAT file is v5/v7 (read by scipy) or v7.3, HDF5 behind MATLAB's 512-byte header (read by h5py).
 A TDMS file holds one group of channels, one channel per column; without a `time` channel the time
 comes from the channels' waveform timing (`wf_start_offset`, `wf_increment`), as NI DAQ software writes it.
+An MDF4 file holds one channel group, its master channel the time. TDMS and MDF4 state units
+(`unit_string`, the channel unit): they are read into `frame.attrs[UNITS_ATTR]` for the contract to check.
 """
 
 from __future__ import annotations
@@ -17,11 +20,29 @@ import scipy.io
 from nptdms import ChannelObject, TdmsFile, TdmsWriter
 
 from aerofdi.atomic import atomic_write
+from aerofdi.channels import UNITS
 from aerofdi.config import ContractParams
-from aerofdi.data.contract import ContractError, Problem, check_recording, validate_recording
+from aerofdi.data.contract import UNITS_ATTR, ContractError, Problem, check_recording, validate_recording
 
-RECORDING_SUFFIXES: tuple[str, ...] = (".csv", ".parquet", ".mat", ".tdms")
+# The formats write_recording writes, by name, and the suffix of each; read_recording reads them all.
+WRITE_FORMATS: dict[str, str] = {
+    "csv": ".csv",
+    "parquet": ".parquet",
+    "mat": ".mat",
+    "mat73": ".mat",
+    "tdms": ".tdms",
+    "mf4": ".mf4",
+}
+RECORDING_SUFFIXES: tuple[str, ...] = tuple(dict.fromkeys(WRITE_FORMATS.values()))
 TDMS_GROUP = "recording"  # the group write_recording puts the channels in
+# MATLAB's header of a v7.3 file: 116 bytes of text, 8 of subsystem offset, version 0x0200, endian.
+_MAT73_HEADER = (
+    b"MATLAB 7.3 MAT-file, Created by: aerofdi, HDF5 schema 1.00 .".ljust(116) + bytes(8) + b"\x00\x02IM"
+)
+# MATLAB's class of each numeric dtype; a logical is stored as uint8.
+_MATLAB_CLASSES = {"float64": "double", "float32": "single", "bool": "logical"} | {
+    f"{sign}int{bits}": f"{sign}int{bits}" for sign in ("", "u") for bits in (8, 16, 32, 64)
+}
 
 # MATLAB cannot load other variable names; savemat even skips some (a leading "_") with a warning.
 _MATLAB_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,62}")
@@ -42,7 +63,12 @@ def read_recording(path: Path) -> pd.DataFrame:
             return pd.read_parquet(path, engine="pyarrow")
         if suffix == ".tdms":
             return _frame_from_tdms(path, TdmsFile.read(path))
-        content = scipy.io.loadmat(path, simplify_cells=True)
+        if suffix == ".mf4":
+            return _frame_from_mdf(path)
+        if _is_hdf5(path):
+            content = _mat73_variables(path)
+        else:
+            content = scipy.io.loadmat(path, simplify_cells=True)
     except ContractError:
         raise
     # Parsers raise all sorts on a corrupt file (scipy even IndexError): the file is the problem.
@@ -53,8 +79,8 @@ def read_recording(path: Path) -> pd.DataFrame:
 
 def _unreadable(err: Exception, suffix: str) -> str:
     """Why a file could not be read, in one line and without the library's internals."""
-    if isinstance(err, NotImplementedError) and suffix == ".mat":  # scipy's answer to HDF5
-        return "MAT v7.3 (HDF5) is not supported: save with -v7"
+    if isinstance(err, NotImplementedError) and suffix == ".mat":  # scipy's answer to a v7.3 header
+        return "MAT v7.3 header, but no HDF5 data after it"
     if isinstance(err, pd.errors.EmptyDataError):
         return "empty file"
     if isinstance(err, OSError) and err.strerror:
@@ -86,11 +112,69 @@ def _frame_from_tdms(path: Path, tdms: TdmsFile) -> pd.DataFrame:
     timed = [channel for channel in channels if "wf_increment" in channel.properties]
     if "time" not in variables and timed:
         variables = {"time": timed[0].time_track()} | variables
-    return _frame_from_vectors(path, variables)
+    units = {channel.name: channel.properties.get("unit_string", "") for channel in channels}
+    return _frame_from_vectors(path, variables, units)
 
 
-def _frame_from_vectors(path: Path, variables: dict[str, object]) -> pd.DataFrame:
-    """One column per named vector (numbers or strings), all of one length."""
+def _frame_from_mdf(path: Path) -> pd.DataFrame:
+    """Columns from the channels of the file's one channel group; time from its master channel."""
+    from asammdf import MDF
+
+    with MDF(path) as mdf:
+        masters = [mdf.masters_db.get(i) for i in range(len(mdf.groups))]
+        data_channels = {
+            i: [j for j in range(len(group.channels)) if j != masters[i]]
+            for i, group in enumerate(mdf.groups)
+        }
+        groups = [i for i, channels in data_channels.items() if channels]
+        if len(groups) != 1:
+            reason = f"{len(groups)} MDF4 channel groups hold channels: a recording is one, on one time base"
+            raise ContractError([Problem(str(path), reason)])
+        signals = [mdf.get(group=groups[0], index=j) for j in data_channels[groups[0]]]
+    variables: dict[str, object] = {"time": signals[0].timestamps}
+    for signal in signals:  # text channels are bytes in MDF4
+        samples = signal.samples
+        variables[signal.name] = np.char.decode(samples, "utf-8") if samples.dtype.kind == "S" else samples
+    return _frame_from_vectors(path, variables, {signal.name: signal.unit for signal in signals})
+
+
+def _is_hdf5(path: Path) -> bool:
+    """A MAT v7.3 file, which is HDF5 behind MATLAB's header (v5/v7 files are not)."""
+    import h5py
+
+    return h5py.is_hdf5(path)
+
+
+def _mat73_variables(path: Path) -> dict[str, object]:
+    """The variables of a MAT v7.3 file as scipy gives those of v5: vectors, a struct as a dict of fields."""
+    import h5py
+
+    def value(item: h5py.Dataset | h5py.Group, name: str) -> object:
+        matlab_class = item.attrs.get("MATLAB_class", b"").decode()
+        if isinstance(item, h5py.Group) and matlab_class == "struct":
+            return {field: value(member, field) for field, member in item.items()}
+        if isinstance(item, h5py.Group) or matlab_class not in {"char", "cell", *_MATLAB_CLASSES.values()}:
+            reason = f"MATLAB class {matlab_class or 'unknown'}: expected a numeric, char or cellstr vector"
+            raise ContractError([Problem(str(path), reason, column=name)])
+        if item.attrs.get("MATLAB_empty", 0):
+            return np.array([], dtype=str if matlab_class == "char" else float)
+        array = item[()].T  # HDF5 lists MATLAB's dimensions in reverse
+        if matlab_class == "char":  # a char matrix: one string per row
+            codes = np.ascontiguousarray(array, dtype=np.uint32)
+            return codes.view(f"U{codes.shape[1]}")[:, 0]
+        if matlab_class == "cell":  # a cellstr: each cell a reference to a char row
+            return np.array(["".join(value(item.file[ref], name)) for ref in array.ravel()], dtype=object)
+        return array.ravel() if min(array.shape, default=0) == 1 else array
+
+    with h5py.File(path, "r") as content:
+        # MATLAB keeps a cell's contents and its object data in "#refs#" and "#subsystem#".
+        return {name: value(item, name) for name, item in content.items() if not name.startswith("#")}
+
+
+def _frame_from_vectors(
+    path: Path, variables: dict[str, object], units: dict[str, str] | None = None
+) -> pd.DataFrame:
+    """One column per named vector (numbers or strings), all of one length; the units the file states."""
     columns: dict[str, np.ndarray] = {}
     problems: list[Problem] = []
     for name, value in variables.items():
@@ -106,7 +190,9 @@ def _frame_from_vectors(path: Path, variables: dict[str, object]) -> pd.DataFram
         problems.append(Problem(str(path), f"columns differ in length: {sizes}"))
     if problems:
         raise ContractError(problems)
-    return pd.DataFrame(columns)
+    frame = pd.DataFrame(columns)
+    frame.attrs[UNITS_ATTR] = {name: unit for name, unit in (units or {}).items() if unit}
+    return frame
 
 
 def find_recordings(root: Path) -> list[Path]:
@@ -129,26 +215,36 @@ def recording_id(path: Path, root: Path) -> str:
     return path.relative_to(root).with_suffix("").as_posix()
 
 
-def write_recording(df: pd.DataFrame, path: Path) -> None:
-    """Write one recording in the format its suffix names, atomically; the index is not written."""
+def write_recording(df: pd.DataFrame, path: Path, file_format: str | None = None) -> None:
+    """Write one recording atomically, the index left out, in `file_format` (one of WRITE_FORMATS).
+
+    The format defaults to the one the suffix names; `mat73` (MAT v7.3) needs saying, as it shares `.mat`.
+    """
     suffix = path.suffix.lower()
-    if suffix not in RECORDING_SUFFIXES:
-        raise ValueError(f"unknown file type {suffix!r}: expected one of {RECORDING_SUFFIXES}")
+    file_format = file_format or suffix[1:]
+    if WRITE_FORMATS.get(file_format) != suffix:
+        raise ValueError(
+            f"cannot write {file_format!r} to a {suffix!r} file: expected one of {WRITE_FORMATS}"
+        )
     with atomic_write(path) as temp:
-        if suffix == ".csv":
+        if file_format == "csv":
             df.to_csv(temp, index=False)
-        elif suffix == ".parquet":
+        elif file_format == "parquet":
             df.to_parquet(temp, engine="pyarrow", index=False)
-        elif suffix == ".tdms":
+        elif file_format == "tdms":
             with TdmsWriter(temp) as writer:
                 writer.write_segment(
-                    [ChannelObject(TDMS_GROUP, name, values) for name, values in _vectors(df).items()]
+                    [
+                        ChannelObject(TDMS_GROUP, name, values, properties=_unit(name, "unit_string"))
+                        for name, values in _vectors(df).items()
+                    ]
                 )
+        elif file_format == "mf4":
+            _write_mdf(_vectors(df), temp)
+        elif file_format == "mat73":
+            _write_mat73(_matlab_vectors(df), temp)
         else:
-            bad = [str(name) for name in df.columns if not _MATLAB_NAME.fullmatch(str(name))]
-            if bad:
-                raise ValueError(f"not valid MATLAB variable names: {bad}")
-            scipy.io.savemat(temp, _vectors(df), appendmat=False, oned_as="column")
+            scipy.io.savemat(temp, _matlab_vectors(df), appendmat=False, oned_as="column")
 
 
 def _vectors(df: pd.DataFrame) -> dict[str, np.ndarray]:
@@ -157,6 +253,64 @@ def _vectors(df: pd.DataFrame) -> dict[str, np.ndarray]:
         str(name): column.to_numpy(dtype=str if column.dtype.kind in "OSU" else None)
         for name, column in df.items()
     }
+
+
+def _matlab_vectors(df: pd.DataFrame) -> dict[str, np.ndarray]:
+    """The vectors of `df`, each a variable MATLAB can load."""
+    bad = [str(name) for name in df.columns if not _MATLAB_NAME.fullmatch(str(name))]
+    if bad:
+        raise ValueError(f"not valid MATLAB variable names: {bad}")
+    return _vectors(df)
+
+
+def _unit(name: str, key: str) -> dict[str, str]:
+    """The contract's unit of a channel under `key`, for the formats that carry units; none for others."""
+    return {key: UNITS[name]} if name in UNITS else {}
+
+
+def _write_mdf(vectors: dict[str, np.ndarray], path: Path) -> None:
+    """One MDF4 channel group on the `time` column as master, the contract's units on its channels."""
+    from asammdf import MDF, Signal
+
+    if "time" not in vectors:
+        raise ValueError("an MDF4 recording needs a time column: it is the master channel")
+    time = vectors["time"]
+    signals = [
+        Signal(np.char.encode(values, "utf-8"), time, name=name, encoding="utf-8")
+        if values.dtype.kind == "U"
+        else Signal(values, time, name=name, **_unit(name, "unit"))
+        for name, values in vectors.items()
+        if name != "time"
+    ]
+    mdf = MDF(version="4.10")
+    mdf.append(signals, common_timebase=True)
+    with open(path, "wb") as out:  # a file object: given a path, asammdf would rename it to .mf4
+        mdf.save(out, overwrite=True)
+
+
+def _write_mat73(vectors: dict[str, np.ndarray], path: Path) -> None:
+    """A MAT v7.3 file MATLAB loads: HDF5 behind MATLAB's header, each column an n×1 variable."""
+    import h5py
+
+    with h5py.File(path, "w", userblock_size=512, track_order=True) as content:
+        for name, values in vectors.items():
+            if values.dtype.kind == "U":  # a char matrix, padded with blanks as MATLAB pads it
+                padded = np.char.ljust(values, max(values.dtype.itemsize // 4, 1))
+                codes = padded.view(np.uint32).reshape(len(values), -1)
+                if codes.max(initial=0) > 0xFFFF:
+                    raise ValueError(f"{name}: MATLAB's char holds 16-bit characters only")
+                data, matlab_class = codes.astype(np.uint16), "char"
+            elif values.dtype.name in _MATLAB_CLASSES:
+                matlab_class = _MATLAB_CLASSES[values.dtype.name]
+                data = values.astype(np.uint8) if matlab_class == "logical" else values
+            else:
+                raise ValueError(f"{name}: {values.dtype} has no MATLAB class")
+            dataset = content.create_dataset(name, data=data.reshape(len(values), -1).T)  # n×1 is HDF5's 1×n
+            dataset.attrs["MATLAB_class"] = np.bytes_(matlab_class)
+            if matlab_class == "char":
+                dataset.attrs["MATLAB_int_decode"] = np.int32(2)
+    with open(path, "r+b") as out:
+        out.write(_MAT73_HEADER)
 
 
 def load_recording(path: Path, contract: ContractParams, check_plausibility: bool = True) -> pd.DataFrame:
