@@ -21,3 +21,8 @@ predictor:
   network: {hidden: [32, 16], dropout: [0.2, 0.1], fc: 16}
   mono: {levels: 3, span: 0.5, share: 0.25, every: 1, start: 5, probe_windows: 32}
   trainer: {threads: 1}
+studies:                     # tiny grids: every kind of study stage, each method and source once
+  predictors: {variants: [pgnn_lstm], seeds: [0, 1], sizes: [800, full]}
+  physics: {points: [1, 2], variants: [pgnn_lstm], seeds: [0]}
+  diagnosis: {sensors: [N1, N2], cnn: [pgnn], svm: [lstm_data], rf: [physics]}
+  rf: {n_estimators: 20}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -102,7 +103,7 @@ def test_second_repro_does_nothing_and_opens_no_run(repo):
 
 
 def stale_stages(repo: Path) -> set[str]:
-    return set(json.loads(sh(repo, sys.executable, "-m", "dvc", "status", "--json").stdout))
+    return set(json.loads(sh(repo, sys.executable, "-m", "dvc", "status", "dvc.yaml", "--json").stdout))
 
 
 CLASSIFY = {f"classify@{s}" for s in ("N1", "N2", "P31", "P6", "T25", "PH")}
@@ -229,64 +230,169 @@ def test_two_executions_against_a_tracking_server_compare_side_by_side(repo, tra
     set_params(repo, classifier__seed=7)
 
 
-def test_predictor_and_physics_studies_run_on_the_pipeline_data(repo):
-    sh(
-        repo,
-        "aerofdi",
-        "study",
-        "predictors",
-        "--variants",
-        "lstm_data,pgnn_lstm",
-        "--seeds",
-        "2",
-        "--sizes",
-        "paper=800,full",
-        "--steps",
-        "3",
-    )
-    report = json.loads((repo / "reports/predictor_comparison.json").read_text())
-    assert set(report) == {"paper", "full"} and set(report["paper"]) == {"lstm_data", "pgnn_lstm", "physics"}
-    assert report["paper"]["lstm_data"]["test_rmse_true_mean"]["n"] == 2
-    assert report["paper"]["pgnn_lstm"]["train_healthy_samples"]["mean"] == 800
+# --- the studies: studies/dvc.yaml on the pipeline's data (tiny grids from profiles/tiny.yaml) -----------
 
-    sh(
-        repo,
-        "aerofdi",
-        "study",
-        "physics",
-        "--points",
-        "1pt=52.5;2pt=48,57",
-        "--variants",
-        "pgnn_lstm",
-        "--steps",
-        "3",
-    )
-    physics = json.loads((repo / "reports/physics_comparison.json").read_text())
-    assert physics["2pt"]["points"] == [48.0, 57.0]
-    one, two = (physics[k]["physics"]["test_rmse_true_mean"] for k in ("1pt", "2pt"))
-    assert one > 0 and two > 0 and one != two
-    assert physics["2pt"]["pgnn_lstm"]["test_rmse_true_mean"]["n"] == 1
+STUDIES = "studies/dvc.yaml"
+# One process per core (studies/README.md): each matrix group at once, then `dvc repro` for what is left.
+TWO_CORES = (
+    "for group in 'predictors|physics_model|diagnosis_windows' 'physics_train|diagnosis_[a-z_]+'; do "
+    f'dvc stage list --name-only {STUDIES} | grep -E ":($group)@" '
+    "| xargs -P 2 -n 1 dvc --wait-for-lock repro -s; done"
+)
 
 
-def test_diagnosis_study_scores_the_filter_bank_with_the_same_keys_as_the_cnn(repo):
-    sh(repo, "aerofdi", "study", "diagnosis", "--rows", "pgnn_cnn,pgnn_rf,kf_bank")
-    report = json.loads((repo / "reports/diagnosis_comparison.json").read_text())
-    assert list(report) == ["pgnn_cnn", "pgnn_rf", "kf_bank"]
-    assert set(report["kf_bank"]) == set(report["pgnn_cnn"])
+def study_stages(repo: Path) -> set[str]:
+    """The stale stages of studies/dvc.yaml, by their names there."""
+    stale = json.loads(sh(repo, sys.executable, "-m", "dvc", "status", STUDIES, "--json").stdout)
+    return {name.removeprefix(f"{STUDIES}:") for name in stale}
+
+
+def ran(out: str) -> set[str]:
+    """The stages a `dvc repro` output says it ran (not those it skipped or restored from the run-cache)."""
+    return set(re.findall(rf"Running stage '{re.escape(STUDIES)}:([^']+)'", out))
+
+
+def study_runs(repo: Path) -> list:
+    import mlflow
+
+    client = mlflow.MlflowClient(f"sqlite:///{repo / 'mlflow.db'}")
+    experiment = client.get_experiment_by_name("aerofdi").experiment_id
+    return client.search_runs([experiment], filter_string="tags.`aerofdi.study` != ''", max_results=1000)
+
+
+@pytest.fixture(scope="module")
+def studied(repo: Path) -> Path:
+    """The tiny repo after its studies: the stage groups two at a time on two cores, then `dvc repro`."""
+    sh(repo, "bash", "-c", TWO_CORES)
+    sh(repo, sys.executable, "-m", "dvc", "repro", STUDIES)
+    return repo
+
+
+def test_predictor_study_reports_every_variant_and_size_under_the_stage_metric_names(studied):
+    report = json.loads((studied / "reports/predictor_comparison.json").read_text())
+    assert set(report) == {"800", "full"} and set(report["800"]) == {"pgnn_lstm", "physics"}
+    trained, full = report["800"]["pgnn_lstm"], report["full"]["pgnn_lstm"]
+    assert set(trained["test/rmse_true_norm"]) == {"mean", "std", "n"}
+    assert trained["test/rmse_true_norm"]["n"] == 2  # over the two seeds
+    assert trained["train_healthy_samples"]["mean"] == 800 < full["train_healthy_samples"]["mean"]
+    assert report["full"]["physics"]["test/rmse_true_norm"]["std"] == 0.0
+    stage = json.loads((studied / "reports/metrics/predictor.json").read_text())
+    assert {f"pgnn/{k}" for k in trained} >= set(stage)  # one name per quantity: the stage's
+    assert (studied / "reports/figures/predictor_study/test_recording.png").stat().st_size > 0
+    assert "| 800 | pgnn_lstm |" in (studied / "reports/predictor_comparison.md").read_text()
+
+
+def test_physics_study_linearises_at_the_centres_of_equal_slices_of_the_throttle_range(studied, params):
+    from aerofdi.studies.physics_model import slice_centres
+
+    assert slice_centres(params.rig.pla, 3) == params.physics.operating_pla  # 3 points: the pipeline's
+    physics = json.loads((studied / "reports/physics_comparison.json").read_text())
+    assert set(physics) == {"1pt", "2pt"} and physics["2pt"]["points"] == [48.75, 56.25]
+    one, two = (physics[k]["physics"]["test/rmse_true_norm"] for k in ("1pt", "2pt"))
+    assert one > two > 0  # two points follow the engine better than one
+    assert physics["2pt"]["pgnn_lstm"]["test/rmse_true_norm"]["n"] == 1
+
+
+def test_diagnosis_study_scores_every_row_with_the_same_keys_and_logs_a_child_run_each(studied):
+    report = json.loads((studied / "reports/diagnosis_comparison.json").read_text())
+    assert list(report) == ["pgnn_cnn", "lstm_data_svm", "physics_rf", "kf_bank"]
+    assert all(set(row) == set(report["pgnn_cnn"]) for row in report.values())
     holdout = report["kf_bank"]["balanced_accuracy"]["holdout"]
-    assert set(holdout) == {"N1", "N2", "P31", "P6", "T25", "PH", "mean"}
-    assert 0 <= holdout["mean"] <= 1
+    assert set(holdout) == {"N1", "N2", "mean"} and 0 <= holdout["mean"] <= 1
+    assert (studied / "reports/figures/diagnosis_study/physics/N1_tsne.png").stat().st_size > 0
+    rows = {r.data.tags["aerofdi.row"]: r for r in study_runs(studied) if "aerofdi.row" in r.data.tags}
+    assert set(rows) == set(report)
+    assert rows["pgnn_cnn"].data.metrics["pgnn_cnn/test/balanced_accuracy_N1"] == pytest.approx(
+        report["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"]
+    )
 
 
-def test_diagnoser_study_reports_delays_false_alarms_and_reconstruction(repo):
-    sh(repo, "aerofdi", "study", "diagnoser", "--split", "test")
-    report = json.loads((repo / "reports/diagnoser_evaluation.json").read_text())
-    assert report["recordings"] > 0 and set(report["detection"]) >= {"bias", "drift", "short_circuit"}
+def test_diagnoser_study_reports_delays_false_alarms_and_reconstruction(studied):
+    report = json.loads((studied / "reports/diagnoser_evaluation.json").read_text())
+    assert report["split"] == "holdout" and report["recordings"] > 0
+    assert set(report["detection"]) >= {"bias", "drift", "short_circuit"}
     assert sum(d["faults"] for d in report["detection"].values()) > 0
     assert "healthy" in report["false_alarms_per_hour"]
     assert report["reconstruction"] and all(  # a faulty reading is off the truth; the rebuilt one is a number
         r["rmse_raw"] > 0 and np.isfinite(r["rmse_reconstructed"]) for r in report["reconstruction"].values()
     )
+
+
+def test_every_training_is_a_child_of_one_study_run_though_stages_ran_two_at_a_time(studied):
+    runs = study_runs(studied)
+    studies = [r for r in runs if r.data.tags["aerofdi.kind"] == "study"]
+    assert sorted(r.data.tags["aerofdi.study"] for r in studies) == ["diagnosis", "physics", "predictors"]
+    parents = {
+        r.data.tags["aerofdi.study"]: r for r in studies
+    }  # one each, though two stages started at once
+    trainings = [
+        r for r in runs if r.data.tags["aerofdi.study"] == "predictors" and "aerofdi.seed" in r.data.tags
+    ]
+    assert sorted(r.info.run_name for r in trainings) == [
+        f"pgnn_lstm-{s}-{n}" for s in (0, 1) for n in (800, "full")
+    ]
+    assert {r.data.tags["mlflow.parentRunId"] for r in trainings} == {parents["predictors"].info.run_id}
+    assert trainings[0].data.params["predictor.variant"] == "pgnn_lstm"
+    assert "pgnn/test/rmse_true_norm" in trainings[0].data.metrics  # as the train_predictor stage logs it
+
+
+def test_a_second_study_repro_does_nothing_and_opens_no_run(studied):
+    lock, runs = (studied / "studies/dvc.lock").read_text(), len(study_runs(studied))
+    out = sh(studied, sys.executable, "-m", "dvc", "repro", STUDIES).stdout
+    assert "Running stage" not in out
+    assert (studied / "studies/dvc.lock").read_text() == lock and len(study_runs(studied)) == runs
+
+
+def test_editing_a_module_reruns_exactly_the_study_stages_that_import_it(studied):
+    svm = studied / "src/aerofdi/classifier/svm.py"
+    source = svm.read_text()
+    svm.write_text(source + "\n# an edit\n")
+    svm_stages = {"diagnosis_svm@lstm_data-N1", "diagnosis_svm@lstm_data-N2"}
+    assert study_stages(studied) == svm_stages
+    out = sh(studied, sys.executable, "-m", "dvc", "repro", STUDIES).stdout
+    assert ran(out) == svm_stages | {"diagnosis_report"}  # new fit times, so a new report
+    svm.write_text(source)  # back: the run-cache has the stages' outcomes of this code
+    assert ran(sh(studied, sys.executable, "-m", "dvc", "repro", STUDIES).stdout) == {"diagnosis_report"}
+    assert study_stages(studied) == set()
+
+
+def test_a_param_makes_stale_only_the_study_stages_that_read_it(studied):
+    params = yaml.safe_load((studied / "params.yaml").read_text())
+    svm, steps = params["studies"]["svm"], params["classifier"]["max_steps"]
+    set_params(studied, studies__svm=svm | {"C": 3.0})
+    assert study_stages(studied) == {"diagnosis_svm@lstm_data-N1", "diagnosis_svm@lstm_data-N2"}
+    set_params(studied, studies__svm=svm, classifier__max_steps=steps + 1)
+    assert study_stages(studied) == {"diagnosis_cnn@pgnn-N1", "diagnosis_cnn@pgnn-N2", "diagnosis_report"}
+    set_params(
+        studied, classifier__max_steps=steps, retrain__tolerance=0.5, rig__seed=1
+    )  # no study reads them
+    assert study_stages(studied) == set()
+    set_params(studied, retrain__tolerance=params["retrain"]["tolerance"], rig__seed=params["rig"]["seed"])
+
+
+def test_another_machine_gathers_a_study_from_the_shared_run_cache_without_training(studied, tmp_path):
+    """A SLURM array's last job: the trainings ran elsewhere and pushed their run-cache; none runs again."""
+    remote = str(tmp_path / "remote")
+    sh(studied, sys.executable, "-m", "dvc", "remote", "add", "--local", "shared", remote)
+    try:
+        sh(studied, sys.executable, "-m", "dvc", "push", "--run-cache", "-r", "shared")
+    finally:
+        sh(studied, sys.executable, "-m", "dvc", "remote", "remove", "--local", "shared")
+    fresh = ("data/interim", "data/processed", "data/physics", "data/residuals", "studies/predictors")
+    made = {
+        studied / p for p in (*fresh, ".dvc/cache", ".dvc/tmp", "studies/dvc.lock", "mlflow.db", "mlruns")
+    }
+    machine = tmp_path / "machine"  # a fresh checkout of the same commit: no data, no outcomes, no lock
+    shutil.copytree(
+        studied, machine, ignore=lambda folder, names: [n for n in names if Path(folder, n) in made]
+    )
+    sh(machine, sys.executable, "-m", "dvc", "remote", "add", "--local", "-d", "shared", remote)
+    out = sh(machine, sys.executable, "-m", "dvc", "repro", "--pull", f"{STUDIES}:predictors_report").stdout
+    assert ran(out) == {"predictors_report"}  # its outputs stay in git, so the run-cache does not hold it
+    restored = set(re.findall(rf"Stage '{re.escape(STUDIES)}:([^']+)' is cached", out))
+    assert restored == {f"predictors@pgnn_lstm-{s}-{n}" for s in (0, 1) for n in (800, "full")}  # pulled
+    report = "reports/predictor_comparison.json"
+    assert (machine / report).read_text() == (studied / report).read_text()
 
 
 def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):

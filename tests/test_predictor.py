@@ -528,39 +528,3 @@ def test_a_fresh_run_of_the_stage_writes_the_same_bytes_and_times_only_to_mlflow
         output_format="list",
     )
     assert len(stage_runs) == 2 and all(r.data.metrics["pgnn/train_time_s"] > 0 for r in stage_runs)
-
-
-@pytest.mark.usefixtures("mlflow_store")
-def test_predictor_study_reports_every_variant_and_size_and_resumes_without_retraining(
-    rig, tmp_path, monkeypatch
-):
-    import mlflow
-
-    from aerofdi.studies.predictors import Size, run_predictor_study
-
-    pipeline_workspace(rig, tmp_path, monkeypatch, tiny(steps=3, val_every=3))
-
-    sizes = [Size("paper", 500, 2), Size("full", None, 2)]
-    said: list[str] = []
-    run_predictor_study(["lstm_data", "pgnn_lstm"], sizes, tmp_path / "reports", progress=said.append)
-    report = json.loads((tmp_path / "reports" / "predictor_comparison.json").read_text())
-    assert set(report) == {"paper", "full"}
-    for size in report.values():
-        assert set(size) == {"lstm_data", "pgnn_lstm", "physics"}
-        for variant in ("lstm_data", "pgnn_lstm"):
-            for key in ("test_rmse_mean", "test_rmse_true_mean", "test_mono_violation_pct", "train_time_s"):
-                assert set(size[variant][key]) == {"mean", "std", "n"} and size[variant][key]["n"] == 2
-        assert size["physics"]["test_rmse_true_mean"]["std"] == 0.0
-    assert report["paper"]["pgnn_lstm"]["train_healthy_samples"]["mean"] == 500
-    assert report["full"]["pgnn_lstm"]["train_healthy_samples"]["mean"] > 500
-    assert (tmp_path / "reports" / "figures" / "predictor_study" / "test_recording.png").stat().st_size > 0
-    assert "| paper | lstm_data |" in (tmp_path / "reports" / "predictor_comparison.md").read_text()
-
-    said.clear()
-    run_predictor_study(["lstm_data", "pgnn_lstm"], sizes, tmp_path / "reports", progress=said.append)
-    assert len(said) == 8 and all("reused" in line for line in said)
-    assert json.loads((tmp_path / "reports" / "predictor_comparison.json").read_text()) == report
-    trainings = mlflow.search_runs(
-        search_all_experiments=True, filter_string="tags.`aerofdi.kind` = 'study_run'"
-    )
-    assert len(trainings) == 8 and set(trainings["tags.aerofdi.variant"]) == {"lstm_data", "pgnn_lstm"}

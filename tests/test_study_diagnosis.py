@@ -1,17 +1,19 @@
-"""The diagnosis study: window features, sign augmentation, the random forest, and the study's outputs."""
+"""The diagnosis study: window features, sign augmentation, the random forest, and the study's pure functions.
+
+studies/dvc.yaml runs them as stages; tests/test_pipeline.py runs those end to end.
+"""
 
 from __future__ import annotations
 
-import json
-
-import mlflow
 import numpy as np
 import pandas as pd
 import pytest
+from pydantic import ValidationError
 from typer.testing import CliRunner
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column
 from aerofdi.classifier.augment import augment_signs
+from aerofdi.classifier.cnn import predict_cnn
 from aerofdi.classifier.features import FEATURES, fit_rf, window_features
 from aerofdi.classifier.params import RFParams
 from aerofdi.classifier.residuals import residual_frames
@@ -19,16 +21,17 @@ from aerofdi.classifier.windows import residual_column
 from aerofdi.cli import app
 from aerofdi.data.normalise import CHANNELS, Scaler
 from aerofdi.predictor.predict import prediction_column
-from aerofdi.studies.diagnosis import (
-    ROWS,
-    Source,
+from aerofdi.studies.diagnosis import cnn
+from aerofdi.studies.diagnosis.evaluate import Method, detector_calls, evaluate
+from aerofdi.studies.diagnosis.report import comparison_markdown, flat_metrics, row_report
+from aerofdi.studies.diagnosis.windows import (
     cut_windows,
-    detector_calls,
+    load_windows,
     recording_context,
     reference_windows,
-    run_diagnosis_study,
+    save_windows,
 )
-from aerofdi.studies.diagnosis_report import flat_metrics
+from aerofdi.studies.params import DiagnosisStudy
 
 IDX = {name: i for i, name in enumerate(CLASSES)}
 L = 500
@@ -195,13 +198,13 @@ def test_windows_carry_the_context_of_their_recording(frames, small_params):
     context = recording_context(frames["train"], "N1")
     assert context["0-N1-bias"] == "own" and context["0-N2-bias"] == "spillover"
     assert context["0-healthy-0"] == "healthy"
-    w = reference_windows(frames, "N1", small_params)["test"]
+    w = reference_windows(frames, "N1", small_params.residuals)["test"]
     assert set(w.table.loc[w.table["label"] != NORMAL, "context"]) == {"own"}
     assert set(w.table["context"]) == {"own", "spillover", "healthy"}
 
 
 def test_other_residuals_are_cut_at_the_reference_windows_and_labels_must_agree(frames, small_params):
-    like = reference_windows(frames, "N2", small_params)["val"]
+    like = reference_windows(frames, "N2", small_params.residuals)["val"]
     other = frames["val"].assign(**{residual_column("N2"): frames["val"][residual_column("N2")] * 2})
     cut = cut_windows(other, "N2", like)
     assert np.allclose(cut.X, 2 * like.X) and np.array_equal(cut.y, like.y)
@@ -210,101 +213,81 @@ def test_other_residuals_are_cut_at_the_reference_windows_and_labels_must_agree(
         cut_windows(relabelled, "N2", like)
 
 
+def test_saved_windows_load_back_as_they_were_and_the_same_windows_write_the_same_bytes(
+    frames, small_params, tmp_path
+):
+    windows = reference_windows(frames, "N1", small_params.residuals)
+    save_windows(windows, tmp_path / "a")
+    save_windows(reference_windows(frames, "N1", small_params.residuals), tmp_path / "b")
+    loaded = load_windows(tmp_path / "a")
+    for split, w in windows.items():
+        assert np.array_equal(loaded[split].X, w.X) and np.array_equal(loaded[split].y, w.y)
+        pd.testing.assert_frame_equal(loaded[split].table, w.table)
+    # a rerun that changes nothing leaves the rows scored on these windows up to date in DVC
+    for file in sorted((tmp_path / "a").iterdir()):
+        assert file.read_bytes() == (tmp_path / "b" / file.name).read_bytes(), file.name
+
+
 def test_a_detector_is_right_on_a_fault_window_it_calls_any_fault():
     y = np.array([IDX["bias"], IDX["bias"], IDX[NORMAL], IDX[NORMAL]])
     called = np.array([IDX["spike"], IDX[NORMAL], IDX["drift"], IDX[NORMAL]])
     assert list(detector_calls(y, called)) == [IDX["bias"], IDX[NORMAL], IDX["drift"], IDX[NORMAL]]
 
 
-def test_study_writes_one_shape_for_every_row_resumes_from_its_cache_and_logs(
-    frames, small_params, tmp_path, monkeypatch
-):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
-    noisier = {
-        s: f.assign(**{residual_column(x): f[residual_column(x)] * 1.5 for x in SMALL})
-        for s, f in frames.items()
-    }
-    sources = {
-        "pgnn": Source(lambda: frames, "a"),
-        "lstm_data": Source(lambda: noisier, "b"),
-        "physics": Source(lambda: noisier, "c"),
-    }
-    out = tmp_path / "reports"
-    rows = [
-        r for r in ROWS if r != "kf_bank"
-    ]  # the filter bank needs the rig's inputs: test_pipeline runs it
-    report = run_diagnosis_study(
-        small_params,
-        sources,
-        out,
-        rows=rows,
-        sensors=SMALL,
-        params_file=tmp_path / "none.yaml",
-        progress=lambda _: None,
+def test_every_row_has_one_shape_in_the_report_and_its_markdown(frames, small_params):
+    windows = {s: reference_windows(frames, s, small_params.residuals) for s in SMALL}
+    forest = Method(
+        lambda w: fit_rf(w["train"].X, w["train"].y, small_params.studies.rf, 3.0, 0),
+        lambda model, w, _: model.predict(w.X).astype(np.int64),
     )
-    written = json.loads((out / "diagnosis_comparison.json").read_text())
-    assert written == report and list(written) == rows
+    classifier = small_params.classifier
+    methods = {
+        "pgnn_rf": forest,
+        "pgnn_cnn": Method(lambda w: cnn.fit(w, classifier), lambda net, w, _: predict_cnn(net, w.X)[0]),
+        "kf_bank": Method(forest.fit, forest.predict, detector=True),  # any detector: the rows' shape is one
+    }
+    outcomes = {row: {s: evaluate(m, windows[s]) for s in SMALL} for row, m in methods.items()}
+    report = {row: row_report(by_sensor, SMALL) for row, by_sensor in outcomes.items()}
 
     def shape(tree):
         return {k: shape(v) for k, v in tree.items()} if isinstance(tree, dict) else None
 
-    shapes = [shape(row) for row in written.values()]
-    assert all(s == shapes[0] for s in shapes)
-    row = written["pgnn_rf"]
+    assert shape(report["pgnn_rf"]) == shape(report["pgnn_cnn"]) == shape(report["kf_bank"])
+    row = report["pgnn_rf"]
     assert set(row["balanced_accuracy"]) == {"val", "test", "holdout"}
     assert set(row["balanced_accuracy"]["test"]) == {*SMALL, "mean"}
     assert set(row["recall"]["test"]["N1"]) == set(CLASSES)
     assert row["balanced_accuracy"]["test"]["mean"] > 0.5  # the random forest separates these faults
+    assert report["kf_bank"]["balanced_accuracy"]["test"]["mean"] >= row["balanced_accuracy"]["test"]["mean"]
     assert row["false_alarm_rate_healthy"]["test"]["N1"] is not None
     assert set(row["fit_time_s"]) == set(SMALL)
 
-    md = (out / "diagnosis_comparison.md").read_text()
-    assert "Table 6" in md and "Table 7" in md and all(f"| {name} |" in md for name in rows)
-    figures = out / "figures" / "diagnosis_study"
-    assert {p.name for p in figures.iterdir()} >= {"pgnn_N1_tsne.png", "physics_N2_pca.png"}
-
-    def refuse():
-        raise AssertionError("a cached study loaded its residuals")
-
-    gone = {name: Source(refuse, s.key) for name, s in sources.items()}
-    assert (
-        run_diagnosis_study(
-            small_params, gone, out, rows=rows, sensors=SMALL, track=False, progress=lambda _: None
-        )
-        == report
-    )
-    changed = small_params.model_copy(
-        update={"studies": small_params.studies.model_copy(update={"rf": RFParams(n_estimators=5)})}
-    )
-    with pytest.raises(AssertionError, match="cached"):  # the forest's params changed: its rows recompute
-        run_diagnosis_study(changed, gone, out, rows=["pgnn_cnn", "pgnn_rf"], sensors=SMALL, track=False)
-    drawn = {p.name: p.stat().st_mtime_ns for p in figures.iterdir()}
-    new_physics = dict(sources, physics=Source(lambda: noisier, "c2"))  # the physics residuals changed
-    run_diagnosis_study(
-        small_params,
-        new_physics,
-        out,
-        rows=["physics_rf"],
-        sensors=SMALL,
-        track=False,
-        progress=lambda _: None,
-    )
-    redrawn = {name for name, mtime in drawn.items() if (figures / name).stat().st_mtime_ns != mtime}
-    assert redrawn == {f"physics_{s}_{kind}.png" for s in SMALL for kind in ("pca", "tsne")}
-
-    runs = mlflow.search_runs(search_all_experiments=True, filter_string="tags.`aerofdi.study` = 'diagnosis'")
-    assert set(runs["tags.aerofdi.kind"]) == {"study", "study_run"}
-    child = runs[runs["tags.aerofdi.row"] == "pgnn_cnn"].iloc[0]
-    assert child["metrics.pgnn_cnn/test/balanced_accuracy_N1"] == pytest.approx(
-        written["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"]
-    )
-    assert "pgnn_cnn/holdout/recall_normal_N2" in flat_metrics("pgnn_cnn", written["pgnn_cnn"])
+    md = comparison_markdown(report, outcomes, SMALL)
+    assert "Table 6" in md and "Table 7" in md and all(f"| {name} |" in md for name in report)
+    flat = flat_metrics("pgnn_cnn", report["pgnn_cnn"])  # the stage's quantity names, per sensor
+    assert flat["pgnn_cnn/test/balanced_accuracy_N1"] == report["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"]
+    assert "pgnn_cnn/holdout/recall_normal_N2" in flat and "pgnn_cnn/fit_time_s_N1" in flat
 
 
-def test_cli_refuses_an_unknown_row_before_loading_anything():
-    result = CliRunner().invoke(app, ["study", "diagnosis", "--rows", "pgnn_cnn,kf_bnak"])
-    assert result.exit_code == 2 and "kf_bnak" in result.output
+def test_the_diagnosis_grid_names_its_rows_and_refuses_rows_without_windows():
+    assert DiagnosisStudy().rows() == [
+        "pgnn_cnn",
+        "pgnn_svm",
+        "pgnn_rf",
+        "lstm_data_cnn",
+        "physics_cnn",
+        "physics_rf",
+        "kf_bank",
+    ]
+    with pytest.raises(ValidationError, match=r"must list \['physics'\]"):
+        DiagnosisStudy(sources=["pgnn"], cnn=["pgnn"], svm=[], rf=["physics"])
+    with pytest.raises(ValidationError, match=r"must list \['pgnn'\]"):  # the reference: every row's windows
+        DiagnosisStudy(sources=["physics"], cnn=["physics"], svm=[], rf=[])
+
+
+def test_cli_refuses_an_unknown_study_before_running_dvc():
+    result = CliRunner().invoke(app, ["study", "diagnosys"])
+    assert result.exit_code == 2 and "diagnosys" in result.output
 
 
 def test_every_predictors_residuals_carry_the_same_injected_faults(params):
@@ -328,8 +311,9 @@ def test_every_predictors_residuals_carry_the_same_injected_faults(params):
             for k, f in frames.items()
         }
 
-    a, events = residual_frames(frames, predicted(0.0), params, scaler, prediction_column)
-    b, _ = residual_frames(frames, predicted(0.1), params, scaler, prediction_column)
+    sections = (params.residuals.injection, params.faults, params.contract)
+    a, events = residual_frames(frames, predicted(0.0), *sections, scaler, prediction_column)
+    b, _ = residual_frames(frames, predicted(0.1), *sections, scaler, prediction_column)
     assert [e["split"].iloc[0] for e in events] == ["val", "test"] and len(events[0]) == 2
     for split in frames:
         labels = [fault_column(s) for s in SENSORS]

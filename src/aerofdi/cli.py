@@ -18,7 +18,9 @@ def simulate(
     duration: float = typer.Option(120.0, help="Length of each recording in seconds."),
     faults: int = typer.Option(1, help="Faults per recording (0 for healthy runs), on different sensors."),
     seed: int = typer.Option(0, help="Seed of throttle profiles, noise and faults."),
-    file_format: str = typer.Option("csv", "--format", help="csv, parquet, mat or tdms."),
+    file_format: str = typer.Option(
+        "csv", "--format", help="csv, parquet, mat (v7), mat73 (MAT v7.3, HDF5), tdms or mf4 (ASAM MDF4)."
+    ),
     params_file: Path = typer.Option(
         paths.PARAMS, "--params", help="params.yaml with the rig, fault and contract settings."
     ),
@@ -28,11 +30,11 @@ def simulate(
 
     from aerofdi.channels import FAULT_TYPES, SENSORS
     from aerofdi.config import load_params
-    from aerofdi.data.recordings import write_recording
+    from aerofdi.data.recordings import WRITE_FORMATS, write_recording
     from aerofdi.rig.scenario import RecordingPlan, place_faults, simulate_scenario
 
-    if file_format not in ("csv", "parquet", "mat", "tdms"):
-        raise typer.BadParameter("choose csv, parquet, mat or tdms", param_hint="--format")
+    if file_format not in WRITE_FORMATS:
+        raise typer.BadParameter(f"choose one of {', '.join(WRITE_FORMATS)}", param_hint="--format")
     params = load_params(params_file)
     rig = params.rig.model_copy(update={"duration_s": duration, "faults_per_recording": max(faults, 1)})
     rng = np.random.default_rng(seed)
@@ -48,14 +50,14 @@ def simulate(
     frames = simulate_scenario(plans, rig, params.faults, params.contract)
     with typer.progressbar(frames, length=len(plans), label="simulating") as bar:
         for plan, frame in bar:
-            write_recording(frame, out / f"{plan.recording_id}.{file_format}")
+            write_recording(frame, out / f"{plan.recording_id}{WRITE_FORMATS[file_format]}", file_format)
     typer.echo(f"wrote {len(plans)} recordings of {duration:g} s to {out}")
 
 
 @app.command()
 def validate(
     files: list[Path] = typer.Argument(
-        ..., help="Rig files (.csv, .parquet, .mat, .tdms) or folders of them."
+        ..., help="Rig files (.csv, .parquet, .mat, .tdms, .mf4) or folders of them."
     ),
     params_file: Path = typer.Option(
         paths.PARAMS, "--params", help="params.yaml with the contract settings."
@@ -73,6 +75,56 @@ def validate(
     typer.echo(format_report(problems))
     if any(problems.values()):
         raise typer.Exit(1)
+
+
+@app.command()
+def describe(
+    folder: Path = typer.Argument(
+        ..., exists=True, file_okay=False, help="Folder of a rig's files (any format validate reads)."
+    ),
+    params_file: Path | None = typer.Option(
+        None,
+        "--params",
+        help="Write the proposed limits into this params file (only contract.sensor_range and "
+        "contract.plausible change); without it the block is only printed.",
+    ),
+) -> None:
+    """Summarise a rig's files per channel and propose the contract limits they pass, for you to check."""
+    from aerofdi.channels import INPUTS, SENSORS
+    from aerofdi.data.describe import (
+        MARGIN,
+        RANGE_MARGIN,
+        contract_yaml,
+        describe_recordings,
+        format_description,
+        propose_limits,
+        write_limits,
+    )
+    from aerofdi.data.recordings import RECORDING_SUFFIXES, find_recordings
+
+    recordings = find_recordings(folder)
+    if not recordings:
+        typer.echo(f"{folder}: no rig files ({', '.join(RECORDING_SUFFIXES)})", err=True)
+        raise typer.Exit(1)
+    description = describe_recordings(recordings)
+    limits = propose_limits(description)
+    typer.echo(format_description(description))
+    typer.echo(
+        f"\n# plausible: the healthy range ± {MARGIN:.0%} of its span. sensor_range: what short and open"
+        f"\n# circuits read where seen, else plausible ± {RANGE_MARGIN:.0%} of the span; check the data sheets.\n"
+        + contract_yaml(limits).rstrip()
+    )
+    missing = [name for name in (*SENSORS, *INPUTS) if name not in limits["plausible"]]
+    if missing:
+        typer.echo(f"no healthy readings of {', '.join(missing)}: no limits proposed for them", err=True)
+        raise typer.Exit(1)
+    if params_file is not None:
+        try:
+            write_limits(params_file, limits)
+        except (OSError, ValueError) as error:
+            typer.echo(f"aerofdi describe: {error}", err=True)
+            raise typer.Exit(1) from None
+        typer.echo(f"\nwrote contract.sensor_range and contract.plausible to {params_file}")
 
 
 @app.command()
@@ -144,7 +196,9 @@ def study(
 
 @app.command()
 def diagnose(
-    files: list[Path] = typer.Argument(..., help="Rig files (.csv, .parquet, .mat, .tdms) to diagnose."),
+    files: list[Path] = typer.Argument(
+        ..., help="Rig files (.csv, .parquet, .mat, .tdms, .mf4) to diagnose."
+    ),
     model: str | None = typer.Option(
         None,
         help="A registered model (models:/name@alias, from the project's MLflow store; default: the "

@@ -7,6 +7,7 @@ from pathlib import Path
 from aerofdi.config import SPLITS
 
 PARAMS = Path("params.yaml")
+PIPELINE = Path("dvc.yaml")  # the pipeline; studies/dvc.yaml holds the studies
 RAW = Path("data/raw")
 VIRTUAL_RAW = RAW / "virtual"  # the virtual rig's recordings, when ingest.source is "virtual"
 INTERIM = Path("data/interim")  # validated recordings in physical units, split by recording

@@ -61,8 +61,8 @@ def repro(progress: Callable[[str], None] = print) -> list[str]:
 
 
 def stale_stages() -> list[str]:
-    """The stages `dvc repro` would run now (without new data)."""
-    return sorted(json.loads(dvc("status", "--json") or "{}"))
+    """The pipeline's stages `dvc repro` would run now (without new data); the studies are not its."""
+    return sorted(json.loads(dvc("status", str(paths.PIPELINE), "--json") or "{}"))
 
 
 def dvc_file(folder: Path) -> Path:
@@ -99,7 +99,7 @@ def pipeline_records(source: Path) -> list[Path]:
         uncached = [
             Path(out.fs_path).relative_to(Path.cwd().resolve())
             for out in repo.index.outs
-            if not out.use_cache
+            if not out.use_cache and Path(out.stage.path) == paths.PIPELINE.resolve()
         ]
     found = [
         Path("dvc.lock"),

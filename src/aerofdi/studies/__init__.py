@@ -1,1 +1,1 @@
-"""Comparison studies run on demand (`aerofdi study ...`), not in every `dvc repro`: they train many models."""
+"""Comparison studies: the stages of studies/dvc.yaml (`dvc repro studies/dvc.yaml`), not of the pipeline's."""

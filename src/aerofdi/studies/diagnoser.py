@@ -1,4 +1,4 @@
-"""`aerofdi study diagnoser`: the registered diagnoser as an operator meets it, on whole labelled recordings.
+"""Stage `diagnoser`: the pipeline's diagnoser (models/) as an operator meets it, on whole labelled recordings.
 
 The window study scores windows that lie wholly inside or outside a fault; here the trained diagnoser
 runs over whole recordings as `aerofdi diagnose` and its streaming form do (window every
@@ -10,13 +10,12 @@ runs over whole recordings as `aerofdi diagnose` and its streaming form do (wind
   that sensor is never faulty, per hour of such recording (healthy recordings and spill-over apart);
 - fault reconstruction (§3.5): RMSE against the noise-free truth on faulty samples, of the raw reading
   and of the reconstructed signal (the PGNN prediction where the sensor is judged faulty).
+The recordings are those of `studies.diagnoser.split` (data/interim); writes diagnoser_evaluation.{json,md}.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -25,9 +24,11 @@ from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
 from aerofdi.channels import FAULT_TYPES, NORMAL, SAMPLE_RATE_HZ, SENSORS, fault_column, true_column
 from aerofdi.classifier.reconstruction import reconstruction_rmse
+from aerofdi.config import load_params
+from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
 from aerofdi.predictor.predict import prediction_column
 
-STUDY = "diagnoser"
+REPORT = paths.REPORTS / "diagnoser_evaluation"  # .json and .md
 
 
 def fault_events(frame: pd.DataFrame, sensor: str) -> list[tuple[str, int, int]]:
@@ -115,33 +116,9 @@ def summarise(results: list[dict]) -> dict:
     return {"detection": by_kind, "false_alarms_per_hour": per_hour, "reconstruction": reconstruction}
 
 
-def run_diagnoser_study(
-    split: str = "holdout",
-    model: Path = paths.MODELS,
-    out_dir: Path = paths.REPORTS,
-    progress: Callable[[str], None] = print,
-) -> dict:
-    """Diagnose every recording of `split` (data/interim) with the pipeline's models; write the report."""
-    from aerofdi.config import load_params
-    from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
-
-    params = load_params(paths.PARAMS)
-    diagnoser = load_diagnoser(Path(model), settings_from_params(params))
-    frame = pd.read_parquet(paths.split_file(paths.INTERIM, split))
-    results = []
-    for name, recording in frame.groupby("recording", sort=True):
-        progress(f"{STUDY}: {name}")
-        results.append(evaluate_recording(diagnoser, recording.reset_index(drop=True), str(name)))
-    summary = {"split": split, "recordings": len(results)} | summarise(results)
-    out_dir = Path(out_dir)
-    atomic_write_text(out_dir / f"{STUDY}_evaluation.json", json.dumps(summary, indent=1) + "\n")
-    atomic_write_text(out_dir / f"{STUDY}_evaluation.md", markdown(summary))
-    return summary
-
-
 def markdown(summary: dict) -> str:
     lines = [
-        f"# The diagnoser on whole {summary['split']} recordings (`aerofdi study diagnoser`)",
+        f"# The diagnoser on whole {summary['split']} recordings (`dvc repro studies/dvc.yaml:diagnoser`)",
         "",
         f"{summary['recordings']} recordings, windows every `diagnoser.stride` samples, as `aerofdi diagnose` "
         "runs. Delay: fault onset to the end of the first window over the fault called its type.",
@@ -177,3 +154,25 @@ def markdown(summary: dict) -> str:
     for s, r in summary["reconstruction"].items():
         lines.append(f"| {s} | {r['faults']} | {r['rmse_raw']:.4g} | {r['rmse_reconstructed']:.4g} |")
     return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    params = load_params(paths.PARAMS)
+    split = params.studies.diagnoser.split
+    settings = settings_from_params(
+        params.residuals, params.diagnoser, params.predictor.predict, params.contract
+    )
+    diagnoser = load_diagnoser(paths.MODELS, settings)
+    frame = pd.read_parquet(paths.split_file(paths.INTERIM, split))
+    results = [
+        evaluate_recording(diagnoser, recording.reset_index(drop=True), str(name))
+        for name, recording in frame.groupby("recording", sort=True)
+    ]
+    summary = {"split": split, "recordings": len(results)} | summarise(results)
+    atomic_write_text(REPORT.with_suffix(".json"), json.dumps(summary, indent=1) + "\n")
+    atomic_write_text(REPORT.with_suffix(".md"), markdown(summary))
+    print(markdown(summary))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,14 +1,87 @@
-"""Typed `studies:` section of params.yaml: read by `aerofdi study` only, so no pipeline stage depends on it."""
+"""Typed `studies:` section of params.yaml: the grids of studies/dvc.yaml and the study-only references.
+
+studies/dvc.yaml reads the grids as `vars` to expand its `matrix` stages (one stage per training or per
+(row, sensor)); its report stages read them here, typed, to collect exactly the grid's outcomes.
+"""
 
 from __future__ import annotations
 
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from aerofdi.channels import SENSORS
 from aerofdi.classifier.params import KalmanParams, RFParams, SVMParams
+from aerofdi.predictor.params import VARIANTS, Variant
 from aerofdi.schema import Strict
+
+Size = int | Literal["full"]  # healthy training samples (predictor.train_samples); full: the whole split
+Source = Literal[
+    "pgnn", "lstm_data", "physics"
+]  # residuals: the pipeline's, a data-only LSTM's, physics alone
+REFERENCE: Source = "pgnn"  # the source whose windows every row is scored on
+METHODS = ("cnn", "svm", "rf")  # classifiers a row can put on a source; the filter bank is a row of its own
+DETECTOR = "kf_bank"
+
+
+class PredictorStudy(Strict):
+    """Every variant x seed x training-set size, trained as the pipeline's `train_predictor` is."""
+
+    variants: list[Variant] = Field(default=list(VARIANTS), min_length=1)
+    seeds: list[int] = Field(default=[0, 1, 2], min_length=1)
+    sizes: list[Size] = Field(default=[5300, "full"], min_length=1)  # 5300: the paper's training set
+
+
+class PhysicsStudy(Strict):
+    """Linear models of the virtual rig at n points, and the predictor variants trained on each."""
+
+    points: list[int] = Field(default=[1, 3, 5], min_length=1)  # n: the centres of n equal slices of rig.pla
+    variants: list[Variant] = Field(default=["pgnn_lstm", "pgnn_lstm_paper"], min_length=1)
+    seeds: list[int] = Field(default=[0], min_length=1)
+
+    @model_validator(mode="after")
+    def _positive(self) -> PhysicsStudy:
+        if min(self.points) < 1:
+            raise ValueError("physics.points: at least one linearisation point per model")
+        return self
+
+
+class DiagnosisStudy(Strict):
+    """The rows of the diagnosis comparison: each method on its residual sources, plus the filter bank."""
+
+    sensors: list[str] = Field(default=list(SENSORS), min_length=1)
+    sources: list[Source] = ["pgnn", "lstm_data", "physics"]  # whose windows are cut (and drawn)
+    cnn: list[Source] = ["pgnn", "lstm_data", "physics"]  # the sources each method is scored on
+    svm: list[Source] = ["pgnn"]
+    rf: list[Source] = ["pgnn", "physics"]
+
+    @model_validator(mode="after")
+    def _known(self) -> DiagnosisStudy:
+        if set(self.sensors) - set(SENSORS):
+            raise ValueError(f"diagnosis.sensors: unknown {sorted(set(self.sensors) - set(SENSORS))}")
+        missing = ({s for m in METHODS for s in getattr(self, m)} | {REFERENCE}) - set(self.sources)
+        if missing:
+            raise ValueError(
+                f"diagnosis.sources must list {sorted(missing)}: rows are scored on their windows"
+            )
+        return self
+
+    def rows(self) -> list[str]:
+        """Row names in report order: `<source>_<method>` by source, then method, then the filter bank."""
+        return [f"{s}_{m}" for s in self.sources for m in METHODS if s in getattr(self, m)] + [DETECTOR]
+
+
+class DiagnoserStudy(Strict):
+    split: Literal["train", "val", "test", "holdout"] = "holdout"  # whose whole recordings are diagnosed
 
 
 class StudiesParams(Strict):
-    """The diagnosis study's reference diagnosers: the SVM, the random forest and the Kalman filter bank."""
+    """The studies' grids, and the diagnosis study's reference diagnosers (SVM, random forest, filter bank)."""
 
+    predictors: PredictorStudy = PredictorStudy()
+    physics: PhysicsStudy = PhysicsStudy()
+    diagnosis: DiagnosisStudy = DiagnosisStudy()
+    diagnoser: DiagnoserStudy = DiagnoserStudy()
     svm: SVMParams = SVMParams()
     rf: RFParams = RFParams()
     kalman: KalmanParams = KalmanParams()
