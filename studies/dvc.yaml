@@ -90,7 +90,6 @@ stages:
       - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/plots.py
-      - src/aerofdi/predictor/predict.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
       - src/aerofdi/schema.py
@@ -147,7 +146,6 @@ stages:
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/params.py
-      - src/aerofdi/predictor/predict.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
       - src/aerofdi/rig/__init__.py
@@ -246,7 +244,6 @@ stages:
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/params.py
-      - src/aerofdi/predictor/predict.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
       - src/aerofdi/schema.py

@@ -50,7 +50,7 @@ from aerofdi.predictor.loss import (
 from aerofdi.predictor.metrics import rmse_metrics
 from aerofdi.predictor.model import PredictorFileError, PredictorModule, load_predictor
 from aerofdi.predictor.params import PAPER_PRIORS, VARIANTS, PredictorParams, Prior, resolve
-from aerofdi.predictor.predict import PREDICTIONS, predict_features, predict_recordings, to_physical
+from aerofdi.predictor.predict import PREDICTIONS, predict_features, predict_recordings
 from aerofdi.predictor.train import HPARAMS, TIMINGS, WEIGHTS, build_trainer, train_predictor
 from test_tracking import mlflow_store  # noqa: F401 (a fixture)
 
@@ -455,9 +455,10 @@ def test_whole_recording_prediction_covers_every_sample_once_and_chunks_match_on
     arrays = split_arrays(frame)
     one_pass = predict_features(module, arrays.x, arrays.bounds, chunk=10_000, warmup=60)
     np.testing.assert_allclose(predictions[PREDICTIONS].to_numpy(), one_pass, atol=1e-4)
-    physical = to_physical(predictions, rig["scaler"])
     s = rig["scaler"]
+    physical = s.to_physical(predictions)
     np.testing.assert_allclose(physical["pred_N1"], predictions["pred_N1"] * s.std["N1"] + s.mean["N1"])
+    np.testing.assert_allclose(s.transform(physical)[PREDICTIONS], predictions[PREDICTIONS], atol=1e-12)
 
 
 def test_rmse_is_zero_against_the_truth_for_a_perfect_prediction(rig):

@@ -14,7 +14,7 @@ import pytest
 from dvc.dependency.param import ParamsDependency
 from dvc.repo import Repo
 
-from aerofdi.stages.deps import StageDepsError, imported_modules, stage_reads
+from aerofdi.stages.deps import StageDepsError, imported_modules, rewrite, stage_reads
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src"
@@ -181,3 +181,33 @@ def test_a_stage_whose_reads_cannot_be_seen_is_refused(tmp_path, stage, lib, mes
     )
     with pytest.raises(StageDepsError, match=message):
         stage_reads("pkg.stage", src)
+
+
+def test_rewrite_sets_the_module_deps_and_params_and_keeps_the_rest():
+    stale = textwrap.dedent(
+        """\
+        stages:
+          normalise:  # a comment that stays
+            cmd: python -m aerofdi.stages.normalise
+            deps:
+              - data/interim
+              - src/aerofdi/rig/engine.py
+            params:
+              - rig
+            outs:
+              - data/processed
+        """
+    )
+    fixed = rewrite(stale, ROOT)
+    reads = stage_reads("aerofdi.stages.normalise")
+    assert "# a comment that stays" in fixed and "  - data/interim\n" in fixed and "data/processed" in fixed
+    assert "rig/engine.py" not in fixed and "- src/aerofdi/data/normalise.py\n" in fixed
+    assert fixed.count("      - src/") == len(reads.files)
+    assert "params:" not in fixed  # normalise reads no params
+    assert rewrite(fixed, ROOT) == fixed
+
+
+@pytest.mark.parametrize("dvc_file", ["dvc.yaml", "studies/dvc.yaml"])
+def test_the_dvc_files_are_what_rewrite_makes_of_them(dvc_file):
+    text = (ROOT / dvc_file).read_text()
+    assert rewrite(text, ROOT) == text, f"run `python -m aerofdi.stages.deps --write {dvc_file}`"

@@ -55,6 +55,11 @@ def physics_column(sensor: str) -> str:
     return f"phys_{sensor}"
 
 
+def prediction_column(sensor: str) -> str:
+    """Name of the predictor's estimate of `sensor`."""
+    return f"pred_{sensor}"
+
+
 def healthy_mask(frame: pd.DataFrame) -> np.ndarray:
     """Samples where every sensor is labelled normal."""
     return np.logical_and.reduce([frame[fault_column(s)].to_numpy() == NORMAL for s in SENSORS])

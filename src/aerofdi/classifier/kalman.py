@@ -183,9 +183,7 @@ def pre_fault_mask(frame: pd.DataFrame) -> np.ndarray:
 
 def measurement_noise(frame: pd.DataFrame, model: LinearEngineModel, scaler: Scaler) -> np.ndarray:
     """R per sensor (normalised units): half the variance of the differenced pre-fault physics residual."""
-    physical = frame[["recording", "time"]].assign(
-        **{c: frame[c].to_numpy(float) * scaler.std[c] + scaler.mean[c] for c in INPUTS}
-    )
+    physical = scaler.to_physical(frame[["recording", "time", *INPUTS]])
     predicted = scaler.transform(predict_recordings(model, physical))
     residual = (
         frame[list(SENSORS)].to_numpy(float) - predicted[[physics_column(s) for s in SENSORS]].to_numpy()

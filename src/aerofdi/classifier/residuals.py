@@ -12,7 +12,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 import pandas as pd
 
-from aerofdi.channels import SENSORS, true_column
+from aerofdi.channels import SENSORS
 from aerofdi.classifier.injection import has_fault_labels, inject_faults
 from aerofdi.classifier.params import InjectionParams
 from aerofdi.classifier.windows import residual_frame
@@ -40,7 +40,7 @@ def residual_frames(
         if inject and len(frame):
             rng = np.random.default_rng([injection.seed, SPLITS.index(split)])
             physical, injected = inject_faults(
-                _rescaled(frame, scaler, to_physical=True),
+                scaler.to_physical(frame),
                 SENSORS,
                 faults,
                 contract,
@@ -48,18 +48,7 @@ def residual_frames(
                 per_recording=injection.per_recording,
                 warmup_s=injection.warmup_s,
             )
-            frame = _rescaled(physical, scaler, to_physical=False)
+            frame = scaler.transform(physical)  # the injector is relative to the reading
             events.append(injected.assign(split=split))
         out[split] = residual_frame(frame, predicted[split], predicted_column=predicted_column)
     return out, events
-
-
-def _rescaled(frame: pd.DataFrame, scaler: Scaler, to_physical: bool) -> pd.DataFrame:
-    """Sensor readings and truth between z-scores and physical units: the injector is relative to the reading."""
-    out = frame.copy()
-    for s in SENSORS:
-        for column in (s, true_column(s)):
-            if column in out:
-                mean, std = scaler.mean[s], scaler.std[s]
-                out[column] = out[column] * std + mean if to_physical else (out[column] - mean) / std
-    return out

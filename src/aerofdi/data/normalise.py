@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from aerofdi.channels import INPUTS, SENSORS, physics_column, true_column
+from aerofdi.channels import INPUTS, SENSORS, physics_column, prediction_column, true_column
 
 CHANNELS = (*INPUTS, *SENSORS)
 
@@ -22,13 +22,24 @@ class Scaler:
     std: dict[str, float]
 
     def transform(self, frame: pd.DataFrame) -> pd.DataFrame:
-        """Z-score the channels; a sensor's truth and physics prediction share the sensor's scale."""
+        """Z-score the channels; a sensor's truth and its physics and predictor estimates share its scale."""
         out = frame.copy()
-        for name in CHANNELS:
-            for column in (name, true_column(name), physics_column(name)):
-                if column in out.columns:
-                    out[column] = (out[column] - self.mean[name]) / self.std[name]
+        for column, name in self._scaled(out):
+            out[column] = (out[column] - self.mean[name]) / self.std[name]
         return out
+
+    def to_physical(self, frame: pd.DataFrame) -> pd.DataFrame:
+        """The inverse of `transform`: the same columns back in physical units."""
+        out = frame.copy()
+        for column, name in self._scaled(out):
+            out[column] = out[column].astype("float64") * self.std[name] + self.mean[name]
+        return out
+
+    @staticmethod
+    def _scaled(frame: pd.DataFrame) -> list[tuple[str, str]]:
+        """(column, channel) of every column of `frame` that is on a channel's scale."""
+        families = (lambda c: c, true_column, physics_column, prediction_column)
+        return [(f(name), name) for name in CHANNELS for f in families if f(name) in frame.columns]
 
     def to_json(self) -> str:
         return json.dumps({"mean": self.mean, "std": self.std}, indent=2) + "\n"

@@ -22,7 +22,7 @@ import pandas as pd
 from pydantic import Field
 from torch import nn
 
-from aerofdi.channels import CLASSES, INPUTS, NORMAL, SENSORS, fault_column, physics_column
+from aerofdi.channels import CLASSES, INPUTS, NORMAL, SENSORS, fault_column, physics_column, prediction_column
 from aerofdi.classifier.cnn import predict_series
 from aerofdi.classifier.reconstruction import UNDECIDED, fault_intervals, reconstruct, sample_decisions
 from aerofdi.classifier.windows import CLASS_INDEX, residual_column, residual_frame, stream_starts
@@ -32,7 +32,7 @@ from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel
 from aerofdi.physics.predict import predict_recordings as predict_physics
 from aerofdi.predictor.params import PredictParams
-from aerofdi.predictor.predict import predict_recordings, prediction_column, to_physical
+from aerofdi.predictor.predict import predict_recordings
 from aerofdi.schema import Strict
 
 PROBABILITIES = [f"p_{c}" for c in CLASSES]
@@ -171,7 +171,7 @@ class Diagnoser:
         """Windows to samples: each sample's class and confidence, the reconstruction and the intervals."""
         name, n = str(checked["recording"].iat[0]), len(checked)
         time = checked["time"].to_numpy(float)
-        physical = to_physical(predicted, self.scaler)
+        physical = self.scaler.to_physical(predicted)
         samples, intervals, ordered = {"time": time}, [], []
         for sensor in SENSORS:
             mine = windows[windows["sensor"] == sensor].sort_values("start", kind="stable")

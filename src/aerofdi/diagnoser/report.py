@@ -11,10 +11,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from aerofdi.atomic import atomic_write
-from aerofdi.channels import FAULT_TYPES, SENSORS, UNITS
+from aerofdi.channels import FAULT_TYPES, SENSORS, UNITS, prediction_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.diagnoser.core import Diagnosis
-from aerofdi.predictor.predict import prediction_column
 
 COLOURS = dict(zip(FAULT_TYPES, plt.get_cmap("tab10").colors[1:]))
 

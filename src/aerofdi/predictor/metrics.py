@@ -8,10 +8,9 @@ import numpy as np
 import pandas as pd
 from torch import Tensor
 
-from aerofdi.channels import NORMAL, SENSORS, fault_column, healthy_mask, true_column
+from aerofdi.channels import NORMAL, SENSORS, fault_column, healthy_mask, prediction_column, true_column
 from aerofdi.data.normalise import Scaler
 from aerofdi.predictor.loss import GainTable, inconsistency, level_offsets, window_gains
-from aerofdi.predictor.predict import prediction_column
 
 
 def _rmse(error: np.ndarray) -> float:

@@ -9,13 +9,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-import numpy as np
 import pandas as pd
 
-from aerofdi.channels import SENSORS, healthy_mask, true_column
+from aerofdi.channels import SENSORS, healthy_mask, prediction_column, true_column
 from aerofdi.data.normalise import Scaler
 from aerofdi.figures import save_figure
-from aerofdi.predictor.predict import prediction_column
 
 UNITS = {"N1": "rpm", "N2": "rpm", "P31": "kPa", "P6": "kPa", "T25": "K", "PH": "kPa"}
 
@@ -41,14 +39,15 @@ def plot_predictions(
     its pred_* columns row-aligned with it.
     """
     time = frame["time"].to_numpy()
+    measured = scaler.to_physical(frame)
+    predictions = {name: scaler.to_physical(predicted) for name, predicted in predictions.items()}
     fig, axes = plt.subplots(len(SENSORS), 1, figsize=(10, 12), sharex=True)
     for ax, s in zip(axes, SENSORS):
-        physical = lambda v: np.asarray(v, dtype=float) * scaler.std[s] + scaler.mean[s]  # noqa: E731, B023
-        ax.plot(time, physical(frame[s]), color="0.6", lw=0.8, label="measured")
-        if true_column(s) in frame and frame[true_column(s)].notna().all():
-            ax.plot(time, physical(frame[true_column(s)]), color="k", lw=0.8, ls=":", label="truth")
+        ax.plot(time, measured[s], color="0.6", lw=0.8, label="measured")
+        if true_column(s) in measured and measured[true_column(s)].notna().all():
+            ax.plot(time, measured[true_column(s)], color="k", lw=0.8, ls=":", label="truth")
         for name, predicted in predictions.items():
-            ax.plot(time, physical(predicted[prediction_column(s)]), lw=1.0, label=name)
+            ax.plot(time, predicted[prediction_column(s)], lw=1.0, label=name)
         ax.set_ylabel(f"{s} [{UNITS[s]}]")
     axes[0].legend(fontsize=7, ncol=4, loc="upper left")
     axes[-1].set_xlabel("time [s]")

@@ -14,15 +14,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-from aerofdi.channels import SENSORS
-from aerofdi.data.normalise import Scaler
+from aerofdi.channels import SENSORS, prediction_column
 from aerofdi.predictor.data import FEATURES, recording_bounds, window_rows
-
-
-def prediction_column(sensor: str) -> str:
-    """Name of the predictor's estimate of `sensor`."""
-    return f"pred_{sensor}"
-
 
 PREDICTIONS = [prediction_column(s) for s in SENSORS]
 
@@ -73,11 +66,3 @@ def predict_recordings(
         {"recording": frame["recording"].to_numpy(), "time": frame["time"].to_numpy()}
         | {c: y[:, j] for j, c in enumerate(PREDICTIONS)}
     )
-
-
-def to_physical(predictions: pd.DataFrame, scaler: Scaler) -> pd.DataFrame:
-    """Predictions in the sensors' physical units (the scaler's inverse)."""
-    out = predictions.copy()
-    for s, c in zip(SENSORS, PREDICTIONS):
-        out[c] = out[c].astype("float64") * scaler.std[s] + scaler.mean[s]
-    return out

@@ -193,8 +193,48 @@ def _scope(node: ast.AST, parents: dict) -> ast.AST:
     return node
 
 
+def rewrite(text: str, root: Path, src: Path = SRC) -> str:
+    """A dvc.yaml's text with every stage's `src/` deps and its params list set to what its command reads.
+
+    Works on the text, so comments, order and the other deps stay as they are: a stage's data and model
+    deps come first, then its modules sorted. Params lists that name another file are left alone.
+    """
+    lines, out, reads = text.splitlines(keepends=True), [], None
+    i = 0
+    while i < len(lines):
+        line, stripped = lines[i], lines[i].strip()
+        if stripped.startswith("cmd: python -m "):
+            reads = stage_reads(stripped.split()[3], src)
+        indent = len(line) - len(line.lstrip())
+        if reads is None or stripped not in ("deps:", "params:"):
+            out.append(line)
+            i += 1
+            continue
+        j = i + 1
+        while j < len(lines) and (not lines[j].strip() or len(lines[j]) - len(lines[j].lstrip()) > indent):
+            j += 1
+        items = lines[i + 1 : j]
+        pad = " " * (indent + 2) + "- "
+        if stripped == "deps:":
+            kept = [x for x in items if not x.strip().startswith("- src/")]
+            names = sorted(f.relative_to(root).as_posix() for f in reads.files)
+        elif all(x.strip().startswith("- ") and ":" not in x for x in items):
+            kept, names = [], sorted(reads.params)
+        else:
+            kept, names = items, []
+        if kept or names or stripped == "deps:":  # a stage that reads no params lists none
+            out += [line, *kept, *(f"{pad}{n}\n" for n in names)]
+        i = j
+    return "".join(out)
+
+
 if __name__ == "__main__":
-    reads = stage_reads(sys.argv[1])
-    root = SRC.parent
-    print("deps:", *sorted(p.relative_to(root).as_posix() for p in reads.files), sep="\n  - ")
-    print("params:", *sorted(reads.params), sep="\n  - ")
+    if sys.argv[1] == "--write":  # python -m aerofdi.stages.deps --write dvc.yaml studies/dvc.yaml
+        for name in sys.argv[2:]:
+            path = Path(name)
+            path.write_text(rewrite(path.read_text(), SRC.parent))
+    else:
+        reads = stage_reads(sys.argv[1])
+        root = SRC.parent
+        print("deps:", *sorted(p.relative_to(root).as_posix() for p in reads.files), sep="\n  - ")
+        print("params:", *sorted(reads.params), sep="\n  - ")

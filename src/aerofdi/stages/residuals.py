@@ -11,12 +11,13 @@ import pandas as pd
 import torch
 
 from aerofdi import paths
+from aerofdi.channels import prediction_column
 from aerofdi.classifier.residuals import residual_frames
 from aerofdi.config import SPLITS, load_params
 from aerofdi.data.normalise import Scaler
 from aerofdi.predictor.data import load_split
 from aerofdi.predictor.model import PredictorFileError, load_predictor
-from aerofdi.predictor.predict import predict_recordings, prediction_column
+from aerofdi.predictor.predict import predict_recordings
 from aerofdi.predictor.train import HPARAMS, WEIGHTS
 from aerofdi.stages import atomic_dir, run
 

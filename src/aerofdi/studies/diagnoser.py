@@ -22,11 +22,18 @@ import pandas as pd
 
 from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
-from aerofdi.channels import FAULT_TYPES, NORMAL, SAMPLE_RATE_HZ, SENSORS, fault_column, true_column
+from aerofdi.channels import (
+    FAULT_TYPES,
+    NORMAL,
+    SAMPLE_RATE_HZ,
+    SENSORS,
+    fault_column,
+    prediction_column,
+    true_column,
+)
 from aerofdi.classifier.reconstruction import reconstruction_rmse
 from aerofdi.config import load_params
 from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
-from aerofdi.predictor.predict import prediction_column
 
 REPORT = paths.REPORTS / "diagnoser_evaluation"  # .json and .md
 

@@ -63,9 +63,9 @@ def physics_metrics(
     """The linear model alone per split (load_split frames), under the predictors' metric names."""
     import torch
 
+    from aerofdi.channels import prediction_column
     from aerofdi.predictor.data import PHYSICS_SLICE, probe_batch, split_arrays
     from aerofdi.predictor.metrics import inconsistency_metrics, rmse_metrics
-    from aerofdi.predictor.predict import prediction_column
 
     metrics: dict[str, float] = {}
     physics: Callable[[torch.Tensor], torch.Tensor] = lambda x: x[..., PHYSICS_SLICE]  # noqa: E731

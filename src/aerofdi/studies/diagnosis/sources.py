@@ -50,7 +50,7 @@ def lstm_predictions(frames: dict[str, pd.DataFrame], scaler: Scaler, predictor:
 
 def source_residuals(source: Source, params) -> dict[str, pd.DataFrame]:
     """The residual frames of every split of a source other than the reference."""
-    from aerofdi.predictor.predict import prediction_column
+    from aerofdi.channels import prediction_column
 
     scaler = Scaler.from_json(paths.SCALER)
     frames = {s: load_split(paths.PROCESSED, paths.PHYSICS, s, scaler) for s in SPLITS}
