@@ -11,7 +11,7 @@ import pytest
 from pydantic import ValidationError
 from typer.testing import CliRunner
 
-from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column
+from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, prediction_column
 from aerofdi.classifier.augment import augment_signs
 from aerofdi.classifier.cnn import predict_cnn
 from aerofdi.classifier.features import FEATURES, fit_rf, window_features
@@ -20,7 +20,6 @@ from aerofdi.classifier.residuals import residual_frames
 from aerofdi.classifier.windows import residual_column
 from aerofdi.cli import app
 from aerofdi.data.normalise import CHANNELS, Scaler
-from aerofdi.predictor.predict import prediction_column
 from aerofdi.studies.diagnosis import cnn
 from aerofdi.studies.diagnosis.evaluate import Method, detector_calls, evaluate
 from aerofdi.studies.diagnosis.report import comparison_markdown, flat_metrics, row_report
