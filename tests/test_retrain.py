@@ -20,19 +20,8 @@ from nptdms import ChannelObject, TdmsWriter
 from aerofdi.channels import SENSORS, fault_column
 from aerofdi.data.contract import ContractError
 from aerofdi.data.recordings import find_recordings, read_recording, write_recording
-from aerofdi.retrain import RetrainError
+from aerofdi.retrain import RetrainError, intake
 from aerofdi.retrain.gate import decide
-from aerofdi.retrain.intake import (
-    BATCHES,
-    MANIFEST,
-    batch_names,
-    check_incoming,
-    next_batch_name,
-    plan_intake,
-    remove_leftovers,
-    rig_source,
-    take_in,
-)
 from aerofdi.retrain.lock import RetrainLocked, lock_holder, retrain_lock
 from aerofdi.retrain.params import RetrainParams
 from aerofdi.retrain.score import headline, recording_confusions, sensor_metric, window_truth
@@ -165,11 +154,11 @@ def dataset(tmp_path, monkeypatch) -> Path:
 
 def test_the_virtual_rig_and_a_folder_outside_data_raw_are_refused_with_what_to_do(dataset, tmp_path):
     with pytest.raises(RetrainError, match="set ingest.source in params.yaml to a folder under data/raw"):
-        rig_source("virtual")
+        intake.rig_source("virtual")
     (tmp_path / "elsewhere").mkdir()
     with pytest.raises(RetrainError, match="not a folder under data/raw"):
-        rig_source("elsewhere")
-    assert rig_source(str(dataset)) == dataset
+        intake.rig_source("elsewhere")
+    assert intake.rig_source(str(dataset)) == dataset
 
 
 def test_every_bad_file_and_a_recording_id_clash_are_reported(tmp_path, params):
@@ -180,7 +169,7 @@ def test_every_bad_file_and_a_recording_id_clash_are_reported(tmp_path, params):
     bad.loc[7, "P6"] = np.nan
     write_recording(bad, incoming / "b.csv")
     files = find_recordings(incoming)
-    problems = check_incoming(files, incoming, params.contract)
+    problems = intake.check_incoming(files, incoming, params.contract)
     assert problems[str(incoming / "b.csv")][0].row == 7
     assert "same recording id 'a'" in problems[str(incoming / "a.parquet")][0].reason
     assert problems[str(incoming / "a.csv")] == []
@@ -192,19 +181,21 @@ def test_new_files_go_into_a_dated_batch_and_known_content_is_skipped(dataset, t
     shutil.copy(dataset / "rig-0001.csv", incoming / "same.csv")  # the same content under another name
     write_recording(rig_frame(seed=6), incoming / "day2/new.csv")
     write_recording(rig_frame(seed=6), incoming / "twice.csv")  # and a file the batch brings twice
-    intake = plan_intake(find_recordings(incoming), dataset)
-    assert [p.name for p, _ in intake.new] == ["new.csv"]
-    assert incoming / "same.csv" in intake.known and incoming / "twice.csv" in intake.known
-    name = next_batch_name(dataset, date(2026, 12, 14))
-    taken = take_in(intake, incoming, dataset, name, progress=lambda line: None)
-    assert name == "2026-12-14-1" and f"{BATCHES}/2026-12-14-1/day2/new.csv" in taken
-    assert (dataset / BATCHES / name / "day2/new.csv").read_bytes() == (
+    plan = intake.plan_intake(find_recordings(incoming), dataset)
+    assert [p.name for p, _ in plan.new] == ["new.csv"]
+    assert incoming / "same.csv" in plan.known and incoming / "twice.csv" in plan.known
+    name = intake.next_batch_name(dataset, date(2026, 12, 14))
+    taken = intake.take_in(plan, incoming, dataset, name, progress=lambda line: None)
+    assert name == "2026-12-14-1" and f"{intake.BATCHES}/2026-12-14-1/day2/new.csv" in taken
+    assert (dataset / intake.BATCHES / name / "day2/new.csv").read_bytes() == (
         incoming / "day2/new.csv"
     ).read_bytes()
-    manifest = json.loads((dataset / MANIFEST).read_text())["files"]
+    manifest = json.loads((dataset / intake.MANIFEST).read_text())["files"]
     assert set(manifest) == {"rig-0001.csv", "holdout/rig-0002.csv", *taken}
-    assert next_batch_name(dataset, date(2026, 12, 14)) == "2026-12-14-2"
-    assert plan_intake(find_recordings(incoming), dataset).new == []  # the same batch again brings nothing
+    assert intake.next_batch_name(dataset, date(2026, 12, 14)) == "2026-12-14-2"
+    assert (
+        intake.plan_intake(find_recordings(incoming), dataset).new == []
+    )  # the same batch again brings nothing
 
 
 def test_an_intake_that_fails_midway_leaves_no_batch_and_a_killed_ones_leftover_is_removed(
@@ -213,8 +204,8 @@ def test_an_intake_that_fails_midway_leaves_no_batch_and_a_killed_ones_leftover_
     incoming = tmp_path / "incoming"
     for seed in (7, 8):
         write_recording(rig_frame(seed=seed), incoming / f"r{seed}.csv")
-    intake = plan_intake(find_recordings(incoming), dataset)
-    manifest = dataset / MANIFEST
+    plan = intake.plan_intake(find_recordings(incoming), dataset)
+    manifest = dataset / intake.MANIFEST
     copies, copy = [], shutil.copyfile
 
     def failing_copy(src, dst):
@@ -224,18 +215,18 @@ def test_an_intake_that_fails_midway_leaves_no_batch_and_a_killed_ones_leftover_
 
     monkeypatch.setattr("aerofdi.retrain.intake.shutil.copyfile", failing_copy)
     with pytest.raises(OSError, match="disk full"):
-        take_in(intake, incoming, dataset, "2026-12-14-1", progress=lambda line: None)
-    assert list((dataset / BATCHES).iterdir()) == [] and not manifest.exists()
+        intake.take_in(plan, incoming, dataset, "2026-12-14-1", progress=lambda line: None)
+    assert list((dataset / intake.BATCHES).iterdir()) == [] and not manifest.exists()
     monkeypatch.setattr("aerofdi.retrain.intake.shutil.copyfile", copy)
-    killed = dataset / BATCHES / ".2026-12-14-1.x1y2"  # what a kill -9 during copying leaves
+    killed = dataset / intake.BATCHES / ".2026-12-14-1.x1y2"  # what a kill -9 during copying leaves
     killed.mkdir()
     (killed / "r7.csv").write_text("time,LM\n0.0,")
-    assert batch_names(dataset) == [] and len(find_recordings(dataset)) == 2
-    remove_leftovers(dataset, progress=lambda line: None)
+    assert intake.batch_names(dataset) == [] and len(find_recordings(dataset)) == 2
+    intake.remove_leftovers(dataset, progress=lambda line: None)
     assert not killed.exists()
-    take_in(intake, incoming, dataset, "2026-12-14-1", progress=lambda line: None)
-    assert batch_names(dataset) == ["2026-12-14-1"]
-    assert len(find_recordings(dataset / BATCHES)) == 2
+    intake.take_in(plan, incoming, dataset, "2026-12-14-1", progress=lambda line: None)
+    assert intake.batch_names(dataset) == ["2026-12-14-1"]
+    assert len(find_recordings(dataset / intake.BATCHES)) == 2
 
 
 # TDMS, the NI data-acquisition format
@@ -246,7 +237,7 @@ def test_a_tdms_recording_reads_back_as_written_and_validates(tmp_path, params):
     write_recording(frame, tmp_path / "rig.tdms")
     back = read_recording(tmp_path / "rig.tdms")
     pd.testing.assert_frame_equal(back, frame, check_dtype=False)
-    assert check_incoming([tmp_path / "rig.tdms"], tmp_path, params.contract) == {
+    assert intake.check_incoming([tmp_path / "rig.tdms"], tmp_path, params.contract) == {
         str(tmp_path / "rig.tdms"): []
     }
 
