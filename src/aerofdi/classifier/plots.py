@@ -65,18 +65,10 @@ def _subsample(X: np.ndarray, y: np.ndarray, limit: int, seed: int):
     return flat, np.asarray(y)
 
 
-def plot_pca(
-    X: np.ndarray,
-    y: np.ndarray,
-    path: str | Path,
-    title: str = "PCA",
-    classes=CLASSES,
-    max_points: int = 5000,
-    seed: int = 0,
-) -> Path:
+def plot_pca(X: np.ndarray, y: np.ndarray, path: str | Path, title: str = "PCA", seed: int = 0) -> Path:
     """First two principal components of the windows, coloured by class."""
-    flat, y = _subsample(X, y, max_points, seed)
-    return _scatter(PCA(n_components=2, random_state=seed).fit_transform(flat), y, path, title, classes)
+    flat, y = _subsample(X, y, 5000, seed)
+    return _scatter(PCA(n_components=2, random_state=seed).fit_transform(flat), y, path, title, CLASSES)
 
 
 def plot_tsne(
@@ -84,20 +76,18 @@ def plot_tsne(
     y: np.ndarray,
     path: str | Path,
     title: str = "t-SNE",
-    classes=CLASSES,
     max_points: int = 2000,
     seed: int = 0,
-    threads: int = 1,
 ) -> Path:
     """2-D t-SNE of at most `max_points` windows (seeded subsample), coloured by class.
 
-    OpenMP threads are capped (`threads`): on a loaded 2-core machine the Barnes-Hut threads spin, and
+    OpenMP is held to one thread: on a loaded 2-core machine the Barnes-Hut threads spin, and
     30 points took 32 s instead of 0.1 s; 2000 windows of 500 take about 17 s on one thread.
     """
     flat, y = _subsample(X, y, max_points, seed)
     perplexity = min(30.0, max(2.0, (len(flat) - 1) / 3))
-    with threadpool_limits(threads, user_api="openmp"):
+    with threadpool_limits(1, user_api="openmp"):
         points = TSNE(n_components=2, perplexity=perplexity, init="pca", random_state=seed).fit_transform(
             flat
         )
-    return _scatter(points, y, path, title, classes)
+    return _scatter(points, y, path, title, CLASSES)
