@@ -18,6 +18,7 @@ pinned pip requirements, so logging never spends seconds inferring them. It is l
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Mapping
 from importlib.metadata import version
 from pathlib import Path
 
@@ -99,8 +100,11 @@ def pip_requirements() -> list[str]:
     return [f"{name}=={version(name).split('+')[0]}" for name in RUNTIME]
 
 
-def log_diagnoser(diagnoser: Diagnoser, registered_model: str) -> dict:
-    """Log the diagnoser to the active run, register a version, alias it; what was registered.
+def log_diagnoser(
+    diagnoser: Diagnoser, registered_model: str, description: str = "", tags: Mapping[str, str] | None = None
+) -> dict:
+    """Log the diagnoser to the active run, register a version with `description` and `tags`, alias it;
+    what was registered.
 
     Every version becomes `challenger`; the first version of the name also becomes `champion`
     (promoting a later one is the retraining gate's decision).
@@ -119,6 +123,10 @@ def log_diagnoser(diagnoser: Diagnoser, registered_model: str) -> dict:
         )
     version_ = str(info.registered_model_version)
     client = mlflow.MlflowClient()
+    if description:
+        client.update_model_version(registered_model, version_, description=description)
+    for key, value in (tags or {}).items():
+        client.set_model_version_tag(registered_model, version_, key, value)
     aliases = [CHALLENGER] + ([CHAMPION] if version_ == "1" else [])
     for alias in aliases:
         client.set_registered_model_alias(registered_model, alias, version_)

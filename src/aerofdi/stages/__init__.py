@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import logging
+import re
 import sys
+import warnings
 from collections.abc import Callable, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -17,10 +20,28 @@ RESTORE_HINT = (
     "Nothing was written. DVC removed this stage's previous outputs before running it; "
     "`dvc checkout` restores them from its cache."
 )
+LITLOGGER_TIP = "💡 Tip: For seamless cloud logging"  # Lightning 2.6, on every Trainer without its LitLogger
+# torch 2.13 deprecates LeafSpec; Lightning 2.6's CombinedLoader still makes one in every fit.
+PYTREE_DEPRECATION = "`isinstance(treespec, LeafSpec)` is deprecated"
+
+
+def _no_litlogger_tip(record: logging.LogRecord) -> bool:
+    return not record.getMessage().startswith(LITLOGGER_TIP)
+
+
+def quiet_frameworks() -> None:
+    """Drop, from the stage's log, Lightning's advertisement for its cloud logger and the torch deprecation
+    that Lightning triggers: lines that no setting of ours acts on. Every other warning stays.
+
+    Here, in the entry point, not in the library: filters of logging and warnings are the process's.
+    """
+    logging.getLogger("lightning.pytorch.utilities.rank_zero").addFilter(_no_litlogger_tip)
+    warnings.filterwarnings("ignore", message=re.escape(PYTREE_DEPRECATION), category=FutureWarning)
 
 
 def run(stage: str, body: Callable[[], None], expected: tuple[type[Exception], ...]) -> None:
     """Run a stage; an expected failure (bad data, bad model) prints its report, not a traceback."""
+    quiet_frameworks()
     try:
         body()
     except (*expected, TrackingError) as error:
@@ -39,7 +60,8 @@ def write_json(path: Path, payload: dict) -> None:
 def tracked(stage: str, sections: Mapping[str, BaseModel], inputs: list[Path], experiment: str):
     """An MLflow run for the stage, opened before any output is written (a dead store fails fast).
 
-    It logs the typed params sections the stage runs with (defaults filled in), not params.yaml's text.
+    It logs the typed params sections the stage runs with (defaults filled in), not params.yaml's text,
+    and each input as a dataset with the md5 `dvc.lock` gives it.
     """
     from aerofdi.tracking import input_md5, stage_run
 
@@ -47,11 +69,12 @@ def tracked(stage: str, sections: Mapping[str, BaseModel], inputs: list[Path], e
         yield run
 
 
-def log_metrics(metrics: dict[str, float], step: int | None = None) -> None:
+def log_metrics(metrics: dict[str, float], step: int | None = None, model_id: str | None = None) -> None:
+    """Metrics of the active run; with `model_id`, also of that logged model (its view lists them)."""
     import mlflow
 
     # NaN too (a precision with no window called that class): every run of a stage has the same keys.
-    mlflow.log_metrics({k: float(v) for k, v in metrics.items()}, step=step)
+    mlflow.log_metrics({k: float(v) for k, v in metrics.items()}, step=step, model_id=model_id)
 
 
 __all__ = ["RESTORE_HINT", "atomic_dir", "log_metrics", "run", "tracked", "write_json"]

@@ -18,6 +18,7 @@ from aerofdi.classifier.plots import plot_confusion
 from aerofdi.classifier.windows import class_counts, healthy_spread, sensor_windows
 from aerofdi.config import SPLITS, load_params
 from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json
+from aerofdi.tracking import log_headline, log_model_folder
 
 SCORED = ("val", "test", "holdout")
 
@@ -37,6 +38,7 @@ def main(sensor: str) -> None:
             X, y = augment_signs(X, y)
         with atomic_dir(paths.cnn_dir(sensor)) as out:
             net, history = train_cnn(X, y, windows["val"].X, windows["val"].y, params.classifier, out)
+        model_id = log_model_folder(paths.cnn_dir(sensor), stage, "cnn")
         report = {"healthy_spread": spread, "best_step": history["best_step"], "class_balance": {}}
         # The time goes to MLflow only: a DVC output with it would change on every identical run.
         log_metrics({f"{stage}/train/time_s": history["train_time_s"]})
@@ -49,7 +51,9 @@ def main(sensor: str) -> None:
             metrics, report["confusions"], plot_rows = score(net, windows, sensor, figure_dir)
             (figure_dir / "report.json").write_text(json.dumps(report | {"metrics": metrics}, indent=1))
         mlflow.log_artifacts(str(paths.FIGURES / stage), artifact_path="figures")
-        log_metrics(metrics)
+        # At the last step: the kept model's val/balanced_accuracy is then the run's, not the last check's.
+        log_metrics(metrics, step=history["steps"], model_id=model_id)
+        log_headline(metrics)
     write_json(paths.METRICS / f"{stage}.json", _headline(stage, metrics))
     paths.PLOTS.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(plot_rows, columns=["actual", "predicted"]).to_csv(

@@ -13,7 +13,7 @@ from aerofdi.predictor.loss import PriorError
 from aerofdi.predictor.params import trained_sections
 from aerofdi.predictor.train import TIMINGS, train_predictor
 from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json
-from aerofdi.tracking import lightning_metrics_callback
+from aerofdi.tracking import lightning_metrics_callback, log_headline, log_model_folder
 
 PREFIX = "pgnn"
 
@@ -25,11 +25,11 @@ def plot_test_recording(params, scaler: Scaler, path) -> None:
     """The trained predictor and the physics model on one healthy test recording (the paper's Fig. 10)."""
     import pandas as pd
 
-    from aerofdi.channels import SENSORS, physics_column
+    from aerofdi.channels import SENSORS, physics_column, prediction_column
     from aerofdi.predictor.data import load_split
     from aerofdi.predictor.model import load_predictor
     from aerofdi.predictor.plots import example_recording, plot_predictions
-    from aerofdi.predictor.predict import predict_recordings, prediction_column
+    from aerofdi.predictor.predict import predict_recordings
     from aerofdi.predictor.train import HPARAMS, WEIGHTS
 
     frame = example_recording(load_split(paths.PROCESSED, paths.PHYSICS, "test", scaler))
@@ -65,8 +65,10 @@ def main() -> None:
                 paths.PREDICTOR_CHECKPOINTS,
                 callbacks=[lightning_metrics_callback(PREFIX)],
             )
-        log_metrics({f"{PREFIX}/{k}": v for k, v in metrics.items()})
-        mlflow.log_artifacts(str(paths.PREDICTOR), artifact_path="predictor")
+        model_id = log_model_folder(paths.PREDICTOR, "predictor", params.predictor.variant)
+        logged = {f"{PREFIX}/{k}": v for k, v in metrics.items()}
+        log_metrics(logged, model_id=model_id)
+        log_headline(logged)
         with atomic_dir(FIGURES) as figures:
             plot_test_recording(params, scaler, figures / "test_recording.png")
         mlflow.log_artifacts(str(FIGURES), artifact_path="figures")
