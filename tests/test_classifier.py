@@ -50,7 +50,6 @@ from aerofdi.classifier.windows import (
 )
 from conftest import ROOT
 from test_predictor import md5s
-from test_tracking import mlflow_store  # noqa: F401 (a fixture)
 
 IDX = {name: i for i, name in enumerate(CLASSES)}
 

@@ -52,7 +52,6 @@ from aerofdi.predictor.model import PredictorFileError, PredictorModule, load_pr
 from aerofdi.predictor.params import PAPER_PRIORS, VARIANTS, PredictorParams, Prior, resolve
 from aerofdi.predictor.predict import PREDICTIONS, predict_features, predict_recordings
 from aerofdi.predictor.train import HPARAMS, TIMINGS, WEIGHTS, build_trainer, train_predictor
-from test_tracking import mlflow_store  # noqa: F401 (a fixture)
 
 DT = 1.0 / SAMPLE_RATE_HZ
 U0 = np.array([14.0, 446.0, -9.0, -15.0])

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import socket
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -38,17 +37,6 @@ def test_experiments_run_in_dvc_temp_copies_log_to_the_repository_store(tmp_path
 def test_params_are_logged_under_their_params_yaml_keys():
     flat = flatten({"predictor": {"loss": {"w_phy": 0.1}, "variant": "pgnn_lstm"}})
     assert flat == {"predictor.loss.w_phy": 0.1, "predictor.variant": "pgnn_lstm"}
-
-
-@pytest.fixture
-def mlflow_store(tmp_path, monkeypatch) -> Iterator[str]:
-    """A SQLite store of the test's own, by MLFLOW_TRACKING_URI; MLflow's process-wide URI reset after it."""
-    import mlflow
-
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
-    yield uri
-    mlflow.set_tracking_uri(None)  # `connect` set it: left, it would outrank the next test's store
 
 
 def test_a_stage_run_logs_the_typed_sections_that_ran_not_the_text_of_params_yaml(
