@@ -302,7 +302,7 @@ def test_diagnosis_study_scores_every_row_with_the_same_keys_and_logs_a_child_ru
     assert (studied / "reports/figures/diagnosis_study/physics/N1_tsne.png").stat().st_size > 0
     rows = {r.data.tags["aerofdi.row"]: r for r in study_runs(studied) if "aerofdi.row" in r.data.tags}
     assert set(rows) == set(report)
-    assert rows["pgnn_cnn"].data.metrics["pgnn_cnn/test/balanced_accuracy_N1"] == pytest.approx(
+    assert rows["pgnn_cnn"].data.metrics["cnn_N1/test/balanced_accuracy"] == pytest.approx(
         report["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"]
     )
 

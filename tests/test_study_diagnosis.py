@@ -263,9 +263,10 @@ def test_every_row_has_one_shape_in_the_report_and_its_markdown(frames, small_pa
 
     md = comparison_markdown(report, outcomes, SMALL)
     assert "Table 6" in md and "Table 7" in md and all(f"| {name} |" in md for name in report)
-    flat = flat_metrics("pgnn_cnn", report["pgnn_cnn"])  # the stage's quantity names, per sensor
-    assert flat["pgnn_cnn/test/balanced_accuracy_N1"] == report["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"]
-    assert "pgnn_cnn/holdout/recall_normal_N2" in flat and "pgnn_cnn/fit_time_s_N1" in flat
+    flat = flat_metrics("pgnn_cnn", report["pgnn_cnn"])  # the classify stage's metric names
+    assert flat["cnn_N1/test/balanced_accuracy"] == report["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"]
+    assert "cnn_N2/holdout/recall_normal" in flat and "cnn_N1/fit_time_s" in flat
+    assert "kf_bank_N1/test/balanced_accuracy" in flat_metrics("kf_bank", report["kf_bank"])
 
 
 def test_the_diagnosis_grid_names_its_rows_and_refuses_rows_without_windows():

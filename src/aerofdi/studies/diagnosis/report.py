@@ -20,6 +20,7 @@ from aerofdi.classifier.metrics import balanced_accuracy, main_confusions, per_c
 from aerofdi.config import load_params
 from aerofdi.studies import layout
 from aerofdi.studies.diagnosis.evaluate import NORMAL_INDEX, SCORED
+from aerofdi.studies.params import DETECTOR
 from aerofdi.studies.tracking import child_run, resumed_study_run
 from aerofdi.tracking import log_sections
 
@@ -85,16 +86,18 @@ def row_report(outcomes: Mapping[str, Mapping], sensors: Sequence[str]) -> dict:
 
 
 def flat_metrics(name: str, row: Mapping) -> dict[str, float]:
-    """A row's figures as flat MLflow names: `{row}/{split}/balanced_accuracy_{sensor}`, `{row}/fit_time_s_N1`."""
+    """A row's figures under the pipeline's metric names, for the row's own MLflow run: the pgnn_cnn row's
+    `cnn_N1/holdout/balanced_accuracy` is the quantity the classify@N1 stage logs under that name."""
+    method = DETECTOR if name == DETECTOR else name.rsplit("_", 1)[1]
     flat = {}
     for m in SPLIT_METRICS:
         for split, values in row[m].items():
-            flat |= {f"{name}/{split}/{m}_{s}": v for s, v in values.items()}
+            flat |= {f"{method}_{s}/{split}/{m}": v for s, v in values.items() if s != "mean"}
     for split, sensors in row["recall"].items():
         for s, classes in sensors.items():
-            flat |= {f"{name}/{split}/recall_{c}_{s}": v for c, v in classes.items()}
+            flat |= {f"{method}_{s}/{split}/recall_{c}": v for c, v in classes.items()}
     for t in ("fit_time_s", "predict_time_s"):
-        flat |= {f"{name}/{t}_{s}": v for s, v in row[t].items()}
+        flat |= {f"{method}_{s}/{t}": v for s, v in row[t].items()}
     return {k: v for k, v in flat.items() if v is not None}
 
 
