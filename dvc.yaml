@@ -26,6 +26,8 @@ stages:
       - src/aerofdi/rig/controller.py
       - src/aerofdi/rig/engine.py
       - src/aerofdi/rig/faults.py
+      - src/aerofdi/rig/params.py
+      - src/aerofdi/rig/plant.py
       - src/aerofdi/rig/scenario.py
       - src/aerofdi/rig/sensors.py
       - src/aerofdi/rig/simulate.py
@@ -66,6 +68,8 @@ stages:
       - src/aerofdi/predictor/params.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/ingest.py
@@ -100,6 +104,8 @@ stages:
       - src/aerofdi/predictor/params.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/normalise.py
@@ -138,6 +144,7 @@ stages:
       - src/aerofdi/rig/engine.py
       - src/aerofdi/rig/faults.py
       - src/aerofdi/rig/linearise.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/rig/sensors.py
       - src/aerofdi/rig/simulate.py
       - src/aerofdi/schema.py
@@ -189,6 +196,8 @@ stages:
       - src/aerofdi/predictor/train.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/train_predictor.py
@@ -240,6 +249,7 @@ stages:
       - src/aerofdi/retrain/params.py
       - src/aerofdi/rig/__init__.py
       - src/aerofdi/rig/faults.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/residuals.py
@@ -280,6 +290,8 @@ stages:
         - src/aerofdi/predictor/params.py
         - src/aerofdi/retrain/__init__.py
         - src/aerofdi/retrain/params.py
+        - src/aerofdi/rig/__init__.py
+        - src/aerofdi/rig/params.py
         - src/aerofdi/schema.py
         - src/aerofdi/stages/__init__.py
         - src/aerofdi/stages/classify.py
@@ -355,6 +367,8 @@ stages:
       - src/aerofdi/predictor/train.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/stages/__init__.py
       - src/aerofdi/stages/register.py

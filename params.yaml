@@ -8,14 +8,35 @@ rig:
   faults_per_recording: 3    # on different sensors, at different times
   recordings_per_fault: {train: 5, val: 2, test: 2, holdout: 2}   # per (sensor, fault type)
   healthy_recordings: {train: 8, val: 2, test: 2, holdout: 2}
+  plant:                     # the engine on the rig: a production unit, not the nominal engine the physics model is
+    nominal: false           # true: the nominal engine on the standard day (the physics model's own plant)
+    seed: 5171               # the unit's production scatter, drawn once per rig
+    scatter:                 # off nominal, uniform; efficiency and flow capacity of fan, HPC, HPT and LPT
+      efficiency: {min: -0.03, max: 0.01}
+      flow: {min: -0.03, max: 0.01}
+      inertia: {min: -0.1, max: 0.1}      # LP and HP spools
+      volume: {min: -0.1, max: 0.1}       # the P31 and P6 plenums' time constants
+    deterioration: {efficiency: -0.02, flow: -0.015}   # per 1000 running hours, every component
+    campaign_hours: {min: 0.0, max: 200.0}   # running hours a recording starts at, uniform over the campaign
+  ambient:                   # fan inlet, recorded as T2 (K) and P2 (kPa); off the ISA day, per recording
+    t2_k: {min: -15.0, max: 15.0}
+    p2_kpa: {min: -5.0, max: 5.0}
+    wander: {t2_k: 1.0, p2_kpa: 0.2, tau_s: 120.0}   # slow change within a recording (std, time constant)
+  transducers:               # relative to the reading
+    white: {N1: 0.0025, N2: 0.0025, P31: 0.003, P6: 0.003, T25: 0.002, PH: 0.003}   # N1: the paper's 0.25 %
+    coloured: {N1: 0.0005, N2: 0.0005, P31: 0.001, P6: 0.001, T25: 0.0015, PH: 0.001}   # low-frequency part
+    coloured_tau_s: 5.0
+    adc_bits: 14             # quantisation over each measuring range
+    lag_s: {T25: 0.6}        # the sheathed thermocouple
+    inputs_white: 0.0005     # actuator position transducers
 
 # The fault injector, shared by the virtual rig and open-loop injection into rig data.
 faults:
-  bias: {min: 0.02, max: 0.05}          # relative to the reading
-  drift: {min: 0.02, max: 0.05}         # reached at the end of the fault
-  spike: {min: 0.02, max: 0.05}
+  bias: {min: 0.005, max: 0.05}         # relative to the reading; both signs
+  drift: {min: 0.005, max: 0.05}        # reached at the end of the fault
+  spike: {min: 0.005, max: 0.05}
   spike_rate: 0.03                      # share of samples in the interval that spike
-  periodic: {min: 0.01, max: 0.04}
+  periodic: {min: 0.005, max: 0.05}
   periodic_hz: {min: 0.5, max: 10.0}
   duration_s: {min: 30, max: 60}
 
@@ -41,6 +62,8 @@ contract:
     D8: {min: 300, max: 560}
     A1: {min: -40, max: 20}
     A2: {min: -50, max: 20}
+    T2: {min: 223, max: 333}      # optional ambient inputs: -50 .. +60 degC at the fan inlet
+    P2: {min: 70, max: 110}
 
 ingest:
   source: virtual            # "virtual", or a directory of rig files (under data/raw/ for DVC to track it)

@@ -46,6 +46,8 @@ stages:
       - src/aerofdi/predictor/train.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/layout.py
@@ -92,6 +94,8 @@ stages:
       - src/aerofdi/predictor/plots.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/layout.py
@@ -153,6 +157,7 @@ stages:
       - src/aerofdi/rig/engine.py
       - src/aerofdi/rig/faults.py
       - src/aerofdi/rig/linearise.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/rig/sensors.py
       - src/aerofdi/rig/simulate.py
       - src/aerofdi/schema.py
@@ -206,6 +211,8 @@ stages:
       - src/aerofdi/predictor/train.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/layout.py
@@ -246,6 +253,8 @@ stages:
       - src/aerofdi/predictor/params.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/layout.py
@@ -304,6 +313,7 @@ stages:
       - src/aerofdi/retrain/params.py
       - src/aerofdi/rig/__init__.py
       - src/aerofdi/rig/faults.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnosis/__init__.py
@@ -343,6 +353,8 @@ stages:
       - src/aerofdi/predictor/params.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnosis/__init__.py
@@ -380,6 +392,8 @@ stages:
       - src/aerofdi/predictor/params.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnosis/__init__.py
@@ -417,6 +431,8 @@ stages:
       - src/aerofdi/predictor/params.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnosis/__init__.py
@@ -456,6 +472,8 @@ stages:
       - src/aerofdi/predictor/params.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnosis/__init__.py
@@ -507,6 +525,8 @@ stages:
       - src/aerofdi/predictor/params.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnosis/__init__.py
@@ -542,6 +562,8 @@ stages:
       - src/aerofdi/predictor/params.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnosis/__init__.py
@@ -606,6 +628,8 @@ stages:
       - src/aerofdi/predictor/train.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
       - src/aerofdi/schema.py
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnoser.py

@@ -185,7 +185,7 @@ def test_injected_labels_match_the_injectors_intervals(params):
         per_recording=2,
         warmup_s=5.0,
     )
-    assert len(events) == 6  # one round of the deck: every sensor and every fault type once
+    assert len(events) == 6  # one round of the deck: every sensor once, each with another fault type
     assert events["kind"].nunique() == 6 and events["sensor"].nunique() == 6
     expected = pd.DataFrame(NORMAL, index=out.index, columns=[fault_column(s) for s in SENSORS])
     for e in events.itertuples():
@@ -272,8 +272,10 @@ def test_a_class_absent_from_the_truth_is_left_out_of_the_balanced_accuracy():
 
 
 def test_confusion_matrix_counts_truth_by_row_and_names_metrics_flat(tmp_path):
-    cm = confusion_matrix([0, 0, 1, 6, 6], [0, 1, 1, 6, 0])
-    assert cm.shape == (7, 7) and cm[0, 0] == 1 and cm[0, 1] == 1 and cm[6, 0] == 1 and cm.sum() == 5
+    normal = IDX[NORMAL]
+    cm = confusion_matrix([0, 0, 1, normal, normal], [0, 1, 1, normal, 0])
+    assert cm.shape == (len(CLASSES),) * 2 and cm[0, 0] == 1 and cm[0, 1] == 1 and cm[normal, 0] == 1
+    assert cm.sum() == 5
     flat = metrics_dict(cm, "cnn_N1/test")
     assert flat["cnn_N1/test/total_accuracy"] == pytest.approx(3 / 5)
     assert flat["cnn_N1/test/recall_normal"] == pytest.approx(0.5)
@@ -315,7 +317,7 @@ def test_cnn_trains_one_fast_dev_run_step_and_saves_its_section(tmp_path):
     assert saved == {
         "cnn": params.cnn.model_dump(mode="json"),
         "window": 64,
-        "n_classes": 7,
+        "n_classes": len(CLASSES),
         "outlier_k": 3.0,
     }
     assert load_cnn(tmp_path).params == params.cnn

@@ -13,10 +13,11 @@ from asammdf import MDF, Signal
 from nptdms import ChannelObject, TdmsWriter
 
 from aerofdi.atomic import atomic_write, atomic_write_text
-from aerofdi.channels import SENSORS, fault_column
+from aerofdi.channels import AMBIENT, SENSORS, STANDARD_DAY, fault_column
 from aerofdi.config import ContractParams, load_params
 from aerofdi.data.contract import (
     ContractError,
+    absent_ambient,
     check_recording,
     format_report,
     validate_recording,
@@ -164,9 +165,9 @@ def test_implausible_input_is_a_problem_unless_plausibility_is_off(contract):
 def test_unknown_label_is_named_with_its_row_and_value(contract):
     frame = rig_frame()
     frame[fault_column("PH")] = "normal"
-    frame.loc[17, fault_column("PH")] = "stuck"
+    frame.loc[17, fault_column("PH")] = "erratic"  # a failure the classifiers do not know
     _problem, message = only_problem(check_recording(frame, FILE, contract))
-    assert message.startswith(f"{FILE}: column fault_PH, row 17: unknown label 'stuck'")
+    assert message.startswith(f"{FILE}: column fault_PH, row 17: unknown label 'erratic'")
 
 
 def test_fewer_than_two_rows_is_a_problem(contract):
@@ -385,3 +386,82 @@ def test_atomic_dir_replaces_whole_and_clears_what_a_killed_run_left(tmp_path):
         (out / "train.parquet").write_text("half")
         raise RuntimeError("stage failed")
     assert (target / "train.parquet").read_text() == "new"
+
+
+# --- the optional ambient inputs T2 and P2 ---------------------------------------------------------------
+
+
+def on_a_day(frame: pd.DataFrame, t2: float = 300.0, p2: float = 95.0) -> pd.DataFrame:
+    """`frame` with the fan-inlet conditions of a warm, low-pressure day."""
+    return frame.assign(T2=t2 + 0.01 * np.arange(len(frame)) / len(frame), P2=p2)
+
+
+def test_aerofdi_validate_accepts_files_with_the_ambient_inputs_and_files_without(tmp_path):
+    from typer.testing import CliRunner
+
+    from aerofdi.cli import app
+
+    write_recording(on_a_day(rig_frame()), tmp_path / "with.tdms")  # K and kPa as the units it states
+    write_recording(on_a_day(rig_frame()), tmp_path / "with.mf4")
+    write_recording(rig_frame(), tmp_path / "without.csv")
+    write_recording(rig_frame().assign(T2=280.0), tmp_path / "only_t2.parquet")
+    result = CliRunner().invoke(app, ["validate", str(tmp_path), "--params", "/work/main/params.yaml"])
+    assert result.exit_code == 0, result.output
+    assert "0 of 4 files failed" in result.output
+
+
+def test_ambient_outside_plausible_names_column_row_and_setting(contract):
+    frame = on_a_day(rig_frame())
+    frame.loc[12:13, "T2"] = 350.0  # 77 °C at the fan inlet
+    problem, message = only_problem(check_recording(frame, FILE, contract))
+    assert message == (
+        f"{FILE}: column T2, row 12: 350 K outside plausible [223, 333], set by contract.plausible.T2 "
+        "(first of 2 rows)"
+    )
+    frame = on_a_day(rig_frame())
+    frame.loc[7, "P2"] = np.nan
+    problem, message = only_problem(check_recording(frame, FILE, contract))
+    assert (problem.column, problem.row) == ("P2", 7) and message.endswith("NaN or inf")
+    assert check_recording(on_a_day(rig_frame(), p2=60.0), FILE, contract, check_plausibility=False) == []
+
+
+def test_ambient_without_its_limits_in_the_params_names_the_setting(contract):
+    older = contract.model_copy(
+        update={"plausible": {k: v for k, v in contract.plausible.items() if k != "P2"}}
+    )
+    assert check_recording(rig_frame(), FILE, older) == []  # no P2, nothing to check
+    _problem, message = only_problem(check_recording(on_a_day(rig_frame()), FILE, older))
+    assert message == f"{FILE}: column P2: no limits to check it against: set contract.plausible.P2"
+
+
+def test_ambient_in_another_unit_is_refused(contract, tmp_path):
+    frame = on_a_day(rig_frame())
+    with TdmsWriter(tmp_path / "rig.tdms") as writer:
+        units = {"T2": "°C", "P2": "bar"}
+        writer.write_segment(
+            [
+                ChannelObject("Engine", c, frame[c].to_numpy(), {"unit_string": units.get(c, "")})
+                for c in frame
+            ]
+        )
+    assert [
+        str(p) for p in validate_files([tmp_path / "rig.tdms"], contract)[str(tmp_path / "rig.tdms")]
+    ] == [
+        f"{tmp_path / 'rig.tdms'}: column T2: unit °C, expected K",
+        f"{tmp_path / 'rig.tdms'}: column P2: unit bar, expected kPa",
+    ]
+
+
+def test_an_absent_ambient_input_is_the_standard_day_and_a_present_one_is_kept(contract):
+    without = validate_recording(rig_frame(), FILE, contract)
+    assert (without["T2"] == STANDARD_DAY["T2"]).all() and (without["P2"] == STANDARD_DAY["P2"]).all()
+    assert without["T2"].dtype == without["P2"].dtype == np.float64
+    only_t2 = validate_recording(
+        rig_frame().assign(T2="281.5"), FILE, contract
+    )  # text that reads as a number
+    assert (only_t2["T2"] == 281.5).all() and (only_t2["P2"] == STANDARD_DAY["P2"]).all()
+    assert absent_ambient(rig_frame().assign(T2=281.5)) == ["P2"]
+    both = on_a_day(rig_frame())
+    pd.testing.assert_frame_equal(
+        validate_recording(both, FILE, contract)[list(AMBIENT)], both[list(AMBIENT)]
+    )

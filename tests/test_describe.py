@@ -9,7 +9,7 @@ import shutil
 import pytest
 import yaml
 
-from aerofdi.channels import INPUTS, SENSORS, fault_column
+from aerofdi.channels import AMBIENT, INPUTS, SENSORS, fault_column
 from aerofdi.config import load_params
 from aerofdi.data.describe import (
     ChannelSummary,
@@ -91,7 +91,10 @@ def test_writing_the_limits_changes_their_lines_and_nothing_else(engine_files, p
     before = params_file.read_text()
     write_limits(params_file, propose_limits(describe_recordings(engine_files)))
     after = params_file.read_text()
-    limit_line = re.compile(rf"    ({'|'.join(SENSORS + INPUTS)}): \{{min: -?[\d.]+, max: -?[\d.]+\}}\n")
+    channels = "|".join(SENSORS + INPUTS + AMBIENT)
+    limit_line = re.compile(
+        rf"    ({channels}): \{{min: -?[\d.]+, max: -?[\d.]+\}}( +#.*)?\n"
+    )  # a comment in it goes
     changed = [
         line
         for line in difflib.ndiff(before.splitlines(True), after.splitlines(True))
@@ -145,3 +148,22 @@ def test_an_unreadable_file_is_listed_and_the_others_described(engine_files, tmp
     assert [problem.file for problem in description.unreadable] == [str(broken)]
     assert len(description.rows) == len(engine_files)
     assert description.channels["PH"].labels["short_circuit"] == 5 * 40
+
+
+def test_ambient_limits_are_proposed_where_the_files_have_them_and_kept_where_they_do_not(
+    engine_files, params_file
+):
+    limits = propose_limits(describe_recordings(engine_files))  # the virtual rig writes T2 and P2
+    for name in AMBIENT:
+        assert name in limits["plausible"] and name not in limits["sensor_range"]  # an input: no range
+    t2 = describe_recordings(engine_files).channels["T2"]
+    assert (
+        limits["plausible"]["T2"]["min"] < t2.healthy_min <= t2.healthy_max < limits["plausible"]["T2"]["max"]
+    )
+
+    before = load_params(params_file).contract.plausible
+    without = {key: {k: v for k, v in mapping.items() if k not in AMBIENT} for key, mapping in limits.items()}
+    write_limits(params_file, without)  # a rig whose files lack T2, P2
+    after = load_params(params_file).contract.plausible
+    assert {name: after[name] for name in AMBIENT} == {name: before[name] for name in AMBIENT}
+    assert after["N1"] != before["N1"]  # the proposal was written

@@ -21,7 +21,7 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
-from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column
+from aerofdi.channels import AMBIENT, CLASSES, NORMAL, SENSORS, STANDARD_DAY, fault_column
 from aerofdi.classifier.cnn import LeNet1d
 from aerofdi.classifier.params import CNNParams
 from aerofdi.classifier.windows import CLASS_INDEX
@@ -147,6 +147,11 @@ def test_a_fault_interval_has_its_type_confidence_and_first_detection(diagnosis)
     assert 0.5 < interval.confidence <= 1.0
     assert interval.detected_at in set(diagnosis.windows["end_time"])
     assert interval.start_time < interval.detected_at <= interval.start_time + WINDOW / 40
+
+
+def test_a_recording_without_ambient_inputs_is_diagnosed_as_on_the_standard_day(diagnoser, faulty):
+    without = diagnoser.diagnose(faulty.drop(columns=list(AMBIENT)), "faulty")
+    assert_same_diagnosis(without, diagnoser.diagnose(faulty.assign(**STANDARD_DAY), "faulty"))
 
 
 def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_are_diagnosed(
@@ -284,6 +289,7 @@ def test_the_registered_pyfunc_model_answers_like_the_diagnoser(registered, diag
     assert model.predict(longer)["end"].max() == 2 * SAMPLES  # any length: not fixed by the input example
     inputs = {c.name: c for c in model.metadata.get_input_schema().inputs}
     assert inputs["N1"].type.name == "double" and inputs["N1"].required and not inputs["fault_N1"].required
+    assert not inputs["T2"].required and not inputs["P2"].required  # kept, not dropped as extra columns
     local = Path(mlflow.artifacts.download_artifacts(f"models:/{MODEL}/1"))
     assert not list(local.rglob("*.pkl"))  # logged from code: no pickle to load
     assert "torch==" in (local / "requirements.txt").read_text()

@@ -17,10 +17,12 @@ import torch
 from lightning.pytorch.loggers.logger import Logger
 
 from aerofdi.channels import (
+    AMBIENT,
     INPUTS,
     NORMAL,
     SAMPLE_RATE_HZ,
     SENSORS,
+    STANDARD_DAY,
     fault_column,
     healthy_mask,
     physics_column,
@@ -47,7 +49,7 @@ from aerofdi.predictor.loss import (
     perturb,
     window_gains,
 )
-from aerofdi.predictor.metrics import rmse_metrics
+from aerofdi.predictor.metrics import physics_rmse_metrics, rmse_metrics
 from aerofdi.predictor.model import PredictorFileError, PredictorModule, load_predictor
 from aerofdi.predictor.params import PAPER_PRIORS, VARIANTS, PredictorParams, Prior, resolve
 from aerofdi.predictor.predict import PREDICTIONS, predict_features, predict_recordings
@@ -87,6 +89,8 @@ def recording(rng: np.random.Generator, name: str, n: int, fault: bool) -> pd.Da
     readings = truth + 0.01 * Y0 * rng.standard_normal(truth.shape) * 0.1
     frame = pd.DataFrame({"recording": name, "time": np.arange(n) * DT})
     frame[list(INPUTS)] = u
+    day = np.sin(2 * np.pi * np.arange(n) / n)  # a day that wanders; the truth does not depend on it
+    frame["T2"], frame["P2"] = STANDARD_DAY["T2"] + 10 * day, STANDARD_DAY["P2"] - 3 * day
     frame[list(SENSORS)] = readings
     for j, s in enumerate(SENSORS):
         frame[fault_column(s)] = NORMAL
@@ -110,9 +114,9 @@ def synthetic_splits(seed: int = 0, n: int = 400) -> dict[str, pd.DataFrame]:
 
 
 def scaler_of(frame: pd.DataFrame) -> Scaler:
-    cols = [*INPUTS, *SENSORS]
+    cols = [*INPUTS, *AMBIENT, *SENSORS]
     healthy = frame[[true_column(s) for s in SENSORS]].rename(columns=lambda c: c[5:])
-    values = pd.concat([frame[list(INPUTS)], healthy], axis=1)
+    values = pd.concat([frame[[*INPUTS, *AMBIENT]], healthy], axis=1)
     return Scaler(
         mean={c: float(values[c].mean()) for c in cols}, std={c: float(values[c].std()) for c in cols}
     )
@@ -211,10 +215,19 @@ def test_levels_move_the_physics_inputs_exactly_as_the_linear_model_responds():
     delta = 0.3  # normalised units of LM
     shifted = u + np.array([delta * U_SCALE[0], 0, 0, 0])
     phys = [(simulate(model, v, DT) - 0) / (Y0 / 10) for v in (u, shifted)]
-    x = torch.tensor(np.hstack([phys[0], u / U_SCALE]), dtype=torch.float32)[None]
+    ambient = np.random.default_rng(2).standard_normal((200, len(AMBIENT)))
+    x = torch.tensor(np.hstack([phys[0], u / U_SCALE, ambient]), dtype=torch.float32)[None]
+    assert x.shape[-1] == len(FEATURES)
     gains = torch.tensor(gain_table(model, scaler).gains, dtype=torch.float32)
     levels = perturb(x, gains, INPUTS.index("LM"), torch.tensor([0.0, delta]))
     np.testing.assert_allclose(levels[0, 1, :, :6].numpy(), phys[1], rtol=1e-4, atol=1e-4)
+    ambient_columns = [FEATURES.index(name) for name in AMBIENT]
+    for i in range(len(INPUTS)):  # no fuel or nozzle probe changes the day
+        levels = perturb(x, gains, i, torch.tensor([-0.5, 0.5]))
+        assert torch.equal(
+            levels[..., ambient_columns],
+            x[:, None, :, ambient_columns].expand_as(levels[..., ambient_columns]),
+        )
 
 
 def test_lambda_auto_is_the_std_ratio_and_a_fixed_lambda_is_that_number():
@@ -273,7 +286,7 @@ def test_the_paper_variant_forces_the_papers_priors_and_the_baselines_drop_the_p
 def test_the_module_trains_what_the_variant_resolves_and_keeps_the_section_whole():
     table = gain_table(hand_model(), unit_scaler()).to_dict()
     data = PredictorModule(PredictorParams(variant="lstm_data"), table)
-    assert data.resolved.w_phy == 0.0 and data.priors == [] and data.columns.tolist() == [6, 7, 8, 9]
+    assert data.resolved.w_phy == 0.0 and data.priors == [] and data.columns.tolist() == [6, 7, 8, 9, 10, 11]
     assert data.hparams["params"]["loss"]["w_phy"] == 1.0  # the section as set; the setup says 0
     paper = PredictorModule(PredictorParams(variant="pgnn_lstm_paper", loss={"w_phy": 0.1}), table)
     assert paper.resolved.w_phy == 1.0 and len(paper.priors) == len(PAPER_PRIORS)
@@ -286,7 +299,7 @@ def test_the_module_trains_what_the_variant_resolves_and_keeps_the_section_whole
 def test_default_network_is_table_3():
     net = PredictorModule(PredictorParams(), gain_table(hand_model(), unit_scaler()).to_dict()).net
     shapes = [(m.input_size, m.hidden_size) for m in net.layers]
-    assert shapes == [(10, 128), (128, 64)] and net.rates == [0.2, 0.1]
+    assert shapes == [(12, 128), (128, 64)] and net.rates == [0.2, 0.1]  # Table 3's, with T2 and P2
     assert (net.fc.out_features, net.out.out_features) == (50, 6)
 
 
@@ -302,7 +315,7 @@ def test_windows_score_every_sample_and_mask_faults_out_of_the_supervised_loss()
         item = data[i]
         rows = np.arange(first, first + 60)
         scored[rows[item["valid"].numpy() > 0]] += 1
-        assert item["x"].shape == (60, 10)
+        assert item["x"].shape == (60, len(FEATURES)) == (60, 12)
         assert not item["healthy"][item["valid"] == 0].any()
     assert (scored > 0).all()
     first = data[0]  # starts 10 rows before the recording: those repeat its first sample
@@ -395,6 +408,11 @@ def test_a_corrupt_old_or_mismatched_model_file_is_a_clear_error_naming_it(rig, 
             {"format": "aerofdi-predictor/1", "hidden": [16, 8]},
             "old.json: format is 'aerofdi-predictor/1'",
         ),
+        (  # ten features: before T2 and P2
+            "ten.json",
+            saved | {"format": "aerofdi-predictor/2"},
+            "ten.json: format is 'aerofdi-predictor/2', expected 'aerofdi-predictor/3' .*ambient inputs T2 and P2",
+        ),
         ("misspelt.json", saved | {"params": {"stepz": 3}}, "misspelt.json: hyperparameters do not build"),
     ]:
         (tmp_path / name).write_text(json.dumps(content))
@@ -469,6 +487,25 @@ def test_rmse_is_zero_against_the_truth_for_a_perfect_prediction(rig):
     assert 0 < metrics["val/rmse_norm_N1"] < 0.1  # only the noise: the short circuit is not scored
 
 
+def test_the_physics_reference_is_the_linear_models_rmse_against_the_truth_on_the_same_samples():
+    n = 8
+    frame = pd.DataFrame({"recording": "r", "time": np.arange(n) * DT})
+    for j, s in enumerate(SENSORS):
+        frame[s] = frame[true_column(s)] = np.linspace(-1, 1, n) * (j + 1)
+        frame[physics_column(s)] = frame[true_column(s)] + np.arange(n) * 0.1 * (
+            j + 1
+        )  # off by 0.1 j per row
+        frame[fault_column(s)] = NORMAL
+    frame.loc[5:, fault_column("P6")] = "bias"  # rows 5..7 are not healthy
+    unit = Scaler(mean=dict.fromkeys(SENSORS, 0.0), std=dict.fromkeys(SENSORS, 1.0))
+    metrics = physics_rmse_metrics({"test": frame, "val": frame.iloc[:0]}, unit)
+    error = np.arange(n)[:, None] * 0.1 * np.arange(1, 7)[None]  # truth - physics, every sensor
+    rmse = lambda rows: np.mean(np.sqrt(np.mean(error[rows] ** 2, axis=0)))  # noqa: E731
+    assert metrics["test/rmse_true_norm"] == pytest.approx(rmse(slice(None)))
+    assert metrics["test/rmse_true_norm_healthy"] == pytest.approx(rmse(slice(0, 5)))
+    assert not any(k.startswith("val/") for k in metrics)  # an empty split has none
+
+
 # ---------------------------------------------------------------- the comparison study
 
 
@@ -519,9 +556,14 @@ def test_a_fresh_run_of_the_stage_writes_the_same_bytes_and_times_only_to_mlflow
         stage.main()
         digests.append(input_md5(*outputs))
     assert digests[0] == digests[1]
-    assert not set(json.loads((paths.METRICS / "predictor.json").read_text())) & {
-        f"pgnn/{t}" for t in TIMINGS
-    }
+    published = json.loads((paths.METRICS / "predictor.json").read_text())
+    assert not set(published) & {f"pgnn/{t}" for t in TIMINGS}
+    frames = {s: load_split(paths.PROCESSED, paths.PHYSICS, s, rig["scaler"]) for s in ("val", "test")}
+    reference = physics_rmse_metrics(frames, rig["scaler"])
+    for split in ("val", "test"):  # the linear model beside the predictor, on the same samples
+        for name in ("rmse_true_norm_healthy", "rmse_true_norm"):
+            assert {f"pgnn/{split}/{name}", f"physics/{split}/{name}"} <= set(published)
+            assert published[f"physics/{split}/{name}"] == pytest.approx(reference[f"{split}/{name}"])
     stage_runs = mlflow.search_runs(
         search_all_experiments=True,
         filter_string="tags.`aerofdi.stage` = 'train_predictor'",

@@ -1,4 +1,5 @@
-"""The virtual rig: thermodynamic trends, closed-loop behaviour, fault signatures and linearisation."""
+"""The virtual rig: thermodynamic trends, closed-loop behaviour, fault signatures and linearisation; the
+production unit, its ambient and transducers; recordings that depend on their own seeds only."""
 
 from __future__ import annotations
 
@@ -6,26 +7,28 @@ import control
 import numpy as np
 import pytest
 
-from aerofdi.channels import NORMAL, SENSORS
+from aerofdi.channels import FAULT_TYPES, NORMAL, SENSORS, STANDARD_DAY, fault_column, true_column
 from aerofdi.physics.linear_model import discretise, steady_state_gain
 from aerofdi.physics.simulation import simulate
 from aerofdi.physics.virtual import linearise_rig, virtual_linear_model
-from aerofdi.rig import engine
+from aerofdi.rig import engine, plant
 from aerofdi.rig.faults import FaultEvent, fault_overlay, inject
 from aerofdi.rig.linearise import jacobians, operating_point
 from aerofdi.rig.scenario import plan_scenario, simulate_scenario
-from aerofdi.rig.simulate import simulate_batch
+from aerofdi.rig.sensors import relative_noise
+from aerofdi.rig.simulate import Conditions, simulate_batch
 from aerofdi.rig.throttle import pla_profile
 
 DT = 0.025
 VANES = (-8.0, -15.0)
+T2, P2 = STANDARD_DAY["T2"], STANDARD_DAY["P2"]
 
 
-def steady(lm: float, d8: float) -> np.ndarray:
-    """True outputs of the engine at rest for fixed actuators."""
-    u = np.array([lm, d8, *VANES])
-    op = control.find_operating_point(engine.engine_system(), [9000, 12000, 800, 220], u)
-    return engine.outputs(np.asarray(op.states), u)
+def steady(lm: float, d8: float, health=engine.NOMINAL, t2=T2, p2=P2, vanes=VANES) -> np.ndarray:
+    """True outputs of an engine at rest for fixed actuators."""
+    u = np.array([lm, d8, *vanes])
+    op = control.find_operating_point(engine.engine_system(health, t2, p2), [9000, 12000, 800, 220], u)
+    return engine.outputs(np.asarray(op.states), u, health, t2, p2)
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +97,9 @@ def test_single_linearisation_is_worse_at_the_ends_of_the_range(params):
     assert errors[52.5][n1] < 1e-6
 
 
-def _run(params, events, seed=3, seconds=60.0):
+def _run(params, events, seed=3, seconds=60.0, ambient=None, hours=None):
+    """One recording through the closed loop: the nominal engine on the standard day, or (given `hours`)
+    the rig's production unit at those running hours, on the days of `ambient`."""
     n = int(seconds / DT)
     time = np.arange(n) * DT
     rng = np.random.default_rng(seed)
@@ -102,20 +107,26 @@ def _run(params, events, seed=3, seconds=60.0):
     overlay = fault_overlay(events, time, params.contract, params.faults.spike_rate)
     lo = np.array([params.contract.sensor_range[s].min for s in SENSORS])
     hi = np.array([params.contract.sensor_range[s].max for s in SENSORS])
-    cols = simulate_batch(pla, [overlay], DT, lo, hi, np.random.default_rng(seed))
-    return time, {k: v[0] for k, v in cols.items()}
+    noise, input_noise = relative_noise(params.rig.transducers, n, DT, rng)
+    health = engine.NOMINAL
+    if hours is not None:
+        health = plant.health(plant.production_unit(params.rig.plant), params.rig.plant, np.array([hours]))
+    weather = plant.ambient_history(ambient, n, DT, rng)
+    conditions = Conditions(weather[None], noise[None], input_noise[None], health)
+    cols = simulate_batch(pla, [overlay], conditions, params.rig.transducers, lo, hi, DT)
+    return time, {k: v[0] for k, v in cols.items()}, overlay.labels
 
 
 def test_a_faulty_speed_sensor_moves_the_engine_through_the_controller(params):
-    _, healthy = _run(params, [])
-    _, faulty = _run(params, [FaultEvent("N2", "bias", 20.0, 20.0, amplitude=0.05, sign=1)])
+    _, healthy, _ = _run(params, [])
+    _, faulty, _ = _run(params, [FaultEvent("N2", "bias", 20.0, 20.0, amplitude=0.05, sign=1)])
     # The controller holds measured N2 on schedule, so a +5 % reading pulls the true spool down.
     assert np.mean(faulty["true_N2"][1000:1500]) < np.mean(healthy["true_N2"][1000:1500]) - 200
     np.testing.assert_allclose(faulty["true_N2"][:700], healthy["true_N2"][:700])
 
 
 def test_sensor_noise_matches_the_papers_n1_figure(params):
-    _, run = _run(params, [])
+    _, run, _ = _run(params, [])
     relative = (run["N1"] - run["true_N1"]) / run["true_N1"]
     assert 0.0022 < relative.std() < 0.0028
 
@@ -189,7 +200,7 @@ def test_scenario_covers_every_sensor_and_fault_in_every_split_with_both_signs(p
     for split in ("train", "val", "test", "holdout"):
         events = [f for p in plans if p.split == split for f in p.faults]
         combos = {(f.sensor, f.kind) for f in events}
-        assert len(combos) == len(SENSORS) * 6, split
+        assert len(combos) == len(SENSORS) * len(FAULT_TYPES), split
         for kind in ("bias", "drift"):
             assert {f.sign for f in events if f.kind == kind} == {-1, 1}
     per_combo = {}
@@ -207,3 +218,182 @@ def test_scenario_is_reproducible_from_its_seed(params):
     second = [frame for _, frame in simulate_scenario(plans, tiny, params.faults, params.contract)]
     for a, b in zip(first, second):
         assert a.equals(b)
+
+
+# The rig is not its model: a production unit with scatter and deterioration, on days that are not the
+# standard day, measured by realistic transducers; and its recordings depend on their own seeds only.
+
+
+@pytest.fixture(scope="module")
+def unit(params):
+    return plant.production_unit(params.rig.plant)
+
+
+@pytest.fixture(scope="module")
+def aged(params, unit):
+    """The rig's unit at the end of its campaign."""
+    return plant.health(unit, params.rig.plant, np.array(params.rig.plant.campaign_hours.max))
+
+
+def test_the_unit_is_drawn_once_from_its_own_seed_within_the_scatter(params, unit):
+    assert plant.production_unit(params.rig.plant) == unit
+    other = plant.production_unit(params.rig.plant.model_copy(update={"seed": params.rig.plant.seed + 1}))
+    assert other != unit
+    scatter = params.rig.plant.scatter
+    for values, interval in ((unit.efficiency, scatter.efficiency), (unit.flow, scatter.flow)):
+        assert all(interval.min <= v <= interval.max for v in values.values())
+        assert any(v != 0 for v in values.values())
+    assert plant.production_unit(params.rig.plant.model_copy(update={"nominal": True})) is None
+
+
+def test_deterioration_grows_with_running_hours(params, unit):
+    new, old = (plant.health(unit, params.rig.plant, np.array([h])) for h in (0.0, 1000.0))
+    rate = params.rig.plant.deterioration
+    for component in ("fan", "hpc", "hpt", "lpt"):
+        lost = getattr(old, f"{component}_eff") / getattr(new, f"{component}_eff") - 1
+        assert lost == pytest.approx(rate.efficiency)
+        assert getattr(old, f"{component}_flow") / getattr(new, f"{component}_flow") - 1 == pytest.approx(
+            rate.flow
+        )
+
+
+@pytest.fixture(scope="module")
+def production_grid(aged):
+    """Steady outputs of the aged unit on a hot, low-pressure day over fuel and nozzle."""
+    fuel = np.linspace(9.0, 19.0, 5)
+    nozzle = np.linspace(420.0, 470.0, 5)
+    return np.array([[steady(lm, d8, aged, T2 + 12.0, P2 - 4.0) for d8 in nozzle] for lm in fuel])
+
+
+def test_thermodynamic_trends_hold_on_the_production_unit(production_grid):
+    y = production_grid
+    for name in ("N1", "P6", "T25"):  # rise with fuel
+        assert np.all(np.diff(y[:, :, SENSORS.index(name)], axis=0) > 0), name
+    assert np.all(np.diff(y[:, :, SENSORS.index("P6")], axis=1) < 0)  # fall as the nozzle opens
+    assert np.all(np.diff(y[:, :, SENSORS.index("N1")], axis=1) > 0)  # and the LP spool speeds up
+
+
+def test_nominal_linearisation_misses_the_unit_by_the_configured_order(params, aged):
+    x0, u0 = operating_point(52.5)  # the physics model's mid-range point, nominal engine
+    nominal = engine.outputs(x0, u0)
+    assert np.allclose(steady(*u0[:2], vanes=u0[2:]), nominal, rtol=1e-6)
+    off = np.abs(steady(*u0[:2], aged, vanes=u0[2:]) / nominal - 1)
+    scatter = params.rig.plant.scatter
+    order = max(-scatter.efficiency.min, scatter.efficiency.max, -scatter.flow.min, scatter.flow.max)
+    assert 0.1 * order < off.max() < 5 * order, off
+
+
+def test_a_hotter_day_lowers_corrected_speed_at_the_same_fuel():
+    standard, hot = steady(14.0, 440.0), steady(14.0, 440.0, t2=T2 + 15.0)
+    root_theta = np.sqrt((T2 + 15.0) / T2)
+    for name in ("N1", "N2"):
+        j = SENSORS.index(name)
+        assert hot[j] / root_theta < standard[j] - 50, name
+    j = SENSORS.index("T25")  # yet the fan delivers hotter air
+    assert hot[j] > standard[j]
+
+
+def test_a_low_pressure_day_scales_pressures_at_the_same_corrected_fuel():
+    delta = (P2 - 5.0) / P2
+    standard, thin = steady(14.0, 440.0), steady(14.0, 440.0, p2=P2 - 5.0)
+    assert thin[SENSORS.index("N2")] > standard[SENSORS.index("N2")]  # same fuel: more per unit of air
+    # Fuel cut by delta (Wf/delta the same; the valve's flow goes as LM^1.1): the same corrected point.
+    same = steady(14.0 * delta ** (1 / 1.1), 440.0, p2=P2 - 5.0)
+    for name in ("N1", "N2", "T25"):
+        assert same[SENSORS.index(name)] == pytest.approx(standard[SENSORS.index(name)], rel=1e-6), name
+    for name in ("P31", "P6", "PH"):
+        assert same[SENSORS.index(name)] == pytest.approx(delta * standard[SENSORS.index(name)], rel=1e-6), (
+            name
+        )
+
+
+def test_a_stuck_sensor_freezes_at_its_onset_reading_without_noise(params):
+    event = FaultEvent("P6", "stuck", 20.0, 20.0)
+    _, run, labels = _run(params, [event], ambient=params.rig.ambient, hours=100.0)
+    inside = labels[:, SENSORS.index("P6")] == "stuck"
+    first = np.flatnonzero(inside)[0]
+    assert inside.sum() == int(20.0 / DT)
+    assert np.all(run["P6"][inside] == run["P6"][first])  # frozen, no noise
+    assert np.std(run["true_P6"][inside]) > 0.5  # while the engine moves on
+    after = np.flatnonzero(inside)[-1] + 1
+    assert np.std(np.diff(run["P6"][after : after + 200])) > 0  # and it reads again after the fault
+
+
+def test_readings_carry_coloured_noise_and_the_adc_step(params):
+    _, run, _ = _run(params, [], seconds=120.0, ambient=params.rig.ambient, hours=100.0)
+    tr = params.rig.transducers
+    for s in ("P31", "T25"):
+        lo, hi = params.contract.sensor_range[s].min, params.contract.sensor_range[s].max
+        codes = (run[s] - lo) / ((hi - lo) / 2**tr.adc_bits)
+        np.testing.assert_allclose(codes, np.round(codes), atol=1e-6)
+    error = run["P31"] / run["true_P31"] - 1
+    # The low-frequency part: means over 2 s blocks spread as the coloured component, not as white/sqrt(80).
+    blocks = error[: error.size // 80 * 80].reshape(-1, 80).mean(axis=1)
+    white_only = tr.white["P31"] / np.sqrt(80)
+    assert blocks.std() > 2 * white_only
+    assert 0.4 * tr.coloured["P31"] < blocks.std() < 1.6 * np.hypot(tr.coloured["P31"], white_only)
+
+
+def test_ambient_differs_between_recordings_and_wanders_slowly_within_one(params):
+    rig = params.rig.model_copy(update={"duration_s": 60.0, "warmup_s": 5.0})
+    plans = [p for p in plan_scenario(rig, params.faults, params.ingest.split) if p.split == "val"][:4]
+    frames = [frame for _, frame in simulate_scenario(plans, rig, params.faults, params.contract)]
+    t2 = np.array([f["T2"].mean() for f in frames])
+    assert np.ptp(t2) > 3.0 and np.all(np.abs(t2 - T2) < 15.0 + 5 * rig.ambient.wander.t2_k)
+    for f in frames:
+        assert 0 < f["T2"].std() < 3 * rig.ambient.wander.t2_k
+        assert np.abs(np.diff(f["T2"])).max() < 0.1  # slow: no jumps between samples
+
+
+def test_the_nominal_switch_gives_the_nominal_engine_on_the_standard_day(params):
+    rig = params.rig.model_copy(
+        update={
+            "duration_s": 30.0,
+            "warmup_s": 5.0,
+            "plant": params.rig.plant.model_copy(update={"nominal": True}),
+        }
+    )
+    plans = plan_scenario(rig, params.faults, params.ingest.split)[:1]
+    ((_, frame),) = simulate_scenario(plans, rig, params.faults, params.contract)
+    assert (frame["T2"] == T2).all() and (frame["P2"] == P2).all()
+    assert plant.health(None, rig.plant, np.array([150.0])) is engine.NOMINAL
+
+
+def _grown(rig):
+    more = {"train": rig.recordings_per_fault.train + 1, "holdout": rig.recordings_per_fault.holdout + 1}
+    healthy = {"train": rig.healthy_recordings.train + 3, "val": rig.healthy_recordings.val + 1}
+    return rig.model_copy(
+        update={
+            "recordings_per_fault": rig.recordings_per_fault.model_copy(update=more),
+            "healthy_recordings": rig.healthy_recordings.model_copy(update=healthy),
+        }
+    )
+
+
+def test_a_recording_is_bit_identical_when_the_scenario_around_it_grows(params):
+    rig = params.rig.model_copy(update={"duration_s": 40.0, "warmup_s": 5.0})
+    small = plan_scenario(rig, params.faults, params.ingest.split)
+    large = plan_scenario(_grown(rig), params.faults, params.ingest.split)
+    by_id = {p.recording_id: p for p in large}
+    assert len(large) > len(small) and all(by_id.get(p.recording_id) == p for p in small)
+    # Simulated in different company (a batch of 3 against one of 2), the same recording reads the same.
+    picked = [small[0], small[-1]]
+    alone = {p.recording_id: f for p, f in simulate_scenario(picked, rig, params.faults, params.contract)}
+    new = next(p for p in large if p.recording_id not in alone)
+    crowd = [new, by_id[small[-1].recording_id], by_id[small[0].recording_id]]
+    compared = 0
+    for plan, frame in simulate_scenario(crowd, _grown(rig), params.faults, params.contract):
+        if plan.recording_id in alone:
+            assert frame.equals(alone[plan.recording_id]), plan.recording_id
+            compared += 1
+    assert compared == 2
+
+
+def test_faulty_labels_and_truth_columns_of_a_scenario_recording(params):
+    rig = params.rig.model_copy(update={"duration_s": 40.0, "warmup_s": 5.0})
+    plan = next(p for p in plan_scenario(rig, params.faults, params.ingest.split) if p.faults)
+    ((_, frame),) = simulate_scenario([plan], rig, params.faults, params.contract)
+    for event in plan.faults:
+        labels = frame[fault_column(event.sensor)]
+        assert set(labels) == {NORMAL, event.kind}
+    assert all(true_column(s) in frame for s in SENSORS)

@@ -56,6 +56,7 @@ def test_a_constant_bias_window_has_its_level_as_mean_and_no_slope_or_shape():
         "end_minus_start",
         "dominant_hz",
         "dominant_share",
+        "roughness",
     ):
         assert f[name][0] == pytest.approx(0.0, abs=1e-12), name
     assert f["share_beyond"][0] == 1.0  # beyond 3 x the 0.1 healthy spread
@@ -132,6 +133,8 @@ def synthetic_windows(n_per_class: int, seed: int) -> tuple[np.ndarray, np.ndarr
                 x[rng.random(len(t)) < 0.05] += sign * 0.8
             elif c == "periodic":
                 x += 0.3 * np.sin(2 * np.pi * rng.uniform(1, 8) * t)
+            elif c == "stuck":  # the frozen reading minus a prediction that moves slowly: no noise left
+                x = rng.uniform(-0.2, 0.2) + 0.1 * np.sin(2 * np.pi * rng.uniform(0.05, 0.2) * t)
             X.append(x)
             y.append(IDX[c])
     return np.asarray(X)[:, None, :], np.asarray(y)

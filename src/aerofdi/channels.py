@@ -7,6 +7,10 @@ import pandas as pd
 
 # Actuator inputs, in the order the physics model and the predictor take them.
 INPUTS: tuple[str, ...] = ("LM", "D8", "A1", "A2")
+# Optional inputs: fan-inlet total temperature and pressure (the field's station 2). A rig file without
+# them is taken to run on the standard day, which is what the linear physics model assumes.
+AMBIENT: tuple[str, ...] = ("T2", "P2")
+STANDARD_DAY: dict[str, float] = {"T2": 288.15, "P2": 101.325}
 # Sensors, in the order the physics model, the predictor and the classifiers emit them.
 SENSORS: tuple[str, ...] = ("N1", "N2", "P31", "P6", "T25", "PH")
 
@@ -17,6 +21,8 @@ UNITS: dict[str, str] = {
     "D8": "mm",  # nozzle throat diameter
     "A1": "deg",  # fan inlet guide-vane angle
     "A2": "deg",  # HPC variable-stator angle
+    "T2": "K",  # fan inlet total temperature
+    "P2": "kPa",  # fan inlet total pressure
     "N1": "rpm",  # low-pressure spool speed
     "N2": "rpm",  # high-pressure spool speed
     "P31": "kPa",  # HPC outlet total pressure
@@ -26,7 +32,8 @@ UNITS: dict[str, str] = {
 }
 
 NORMAL = "normal"
-# Fault classes in the paper's label order (Table 2), normal last.
+# Fault classes in the paper's label order (Table 2), then the stuck reading (the commonest field failure
+# of a transducer or its acquisition), normal last.
 FAULT_TYPES: tuple[str, ...] = (
     "short_circuit",
     "open_circuit",
@@ -34,6 +41,7 @@ FAULT_TYPES: tuple[str, ...] = (
     "spike",
     "drift",
     "periodic",
+    "stuck",
 )
 CLASSES: tuple[str, ...] = FAULT_TYPES + (NORMAL,)
 

@@ -16,7 +16,9 @@ def simulate(
     out: Path = typer.Option(..., "--out", help="Folder to write the rig files into (created)."),
     recordings: int = typer.Option(4, help="Number of recordings."),
     duration: float = typer.Option(120.0, help="Length of each recording in seconds."),
-    faults: int = typer.Option(1, help="Faults per recording (0 for healthy runs), on different sensors."),
+    faults: int = typer.Option(
+        1, min=0, max=6, help="Faults per recording (0 for healthy runs), on different sensors."
+    ),
     seed: int = typer.Option(0, help="Seed of throttle profiles, noise and faults."),
     file_format: str = typer.Option(
         "csv", "--format", help="csv, parquet, mat (v7), mat73 (MAT v7.3, HDF5), tdms or mf4 (ASAM MDF4)."
@@ -40,12 +42,14 @@ def simulate(
     rng = np.random.default_rng(seed)
     plans = []
     for i in range(recordings):
-        queue = {s: [(str(rng.choice(FAULT_TYPES)), int(rng.choice([-1, 1])))] for s in SENSORS}
+        sensors = rng.choice(SENSORS, size=faults, replace=False) if faults else []
+        items = [(str(s), str(rng.choice(FAULT_TYPES)), int(rng.choice([-1, 1]))) for s in sensors]
         try:
-            events = place_faults(rig, params.faults, queue, rng) if faults else []
+            events = place_faults(rig, params.faults, items, rng)
         except ValueError as error:  # too short a recording for its fault slots
             raise typer.BadParameter(f"{error} (--duration {duration:g}, --faults {faults})") from error
-        plans.append(RecordingPlan(f"rig-{seed:03d}-{i:04d}", "", int(rng.integers(2**31)), events))
+        hours = rig.plant.campaign_hours.draw(rng)
+        plans.append(RecordingPlan(f"rig-{seed:03d}-{i:04d}", "", int(rng.integers(2**31)), events, hours))
     out.mkdir(parents=True, exist_ok=True)
     frames = simulate_scenario(plans, rig, params.faults, params.contract)
     with typer.progressbar(frames, length=len(plans), label="simulating") as bar:

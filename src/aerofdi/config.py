@@ -12,6 +12,7 @@ from aerofdi.classifier.params import ClassifierParams, ResidualParams
 from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.predictor.params import PredictorParams
 from aerofdi.retrain.params import RetrainParams
+from aerofdi.rig.params import AmbientParams, PlantParams, TransducerParams
 from aerofdi.schema import Interval, Strict
 from aerofdi.studies.params import StudiesParams
 
@@ -50,6 +51,9 @@ class RigParams(Strict):
     healthy_recordings: PerSplit
     sensors: list[str] = list(SENSORS)
     fault_types: list[str] = list(FAULT_TYPES)
+    plant: PlantParams = PlantParams()  # the production unit, its scatter and deterioration
+    ambient: AmbientParams = AmbientParams()  # the days it runs on (T2, P2)
+    transducers: TransducerParams = TransducerParams()  # noise, ADC, lags
 
     @model_validator(mode="after")
     def _known(self) -> RigParams:

@@ -2,7 +2,9 @@
 
 A bias, drift, spike or periodic fault is drawn with either sign, and a healthy residual has no sign
 of its own, so the negated window is as likely as the window. Short and open circuits are not: they
-pin the reading to one end of the measuring range, so their sign is what tells them apart.
+pin the reading to one end of the measuring range, so their sign is what tells them apart. A stuck
+reading draws no sign either: its residual is the engine's own movement since the onset seen against
+the frozen reading, so it is left as recorded.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ from aerofdi.classifier.params import ClassifierParams, CNNParams
 
 WEIGHTS_FILE = "cnn.pt"
 HPARAMS_FILE = "cnn.json"
-FORMAT = "aerofdi-cnn/2"  # 2: the classifier.cnn section whole (aerofdi-cnn-1: a renamed copy of it)
+FORMAT = "aerofdi-cnn/3"  # 3: eight classes (stuck), the roughness feature; 2: the cnn section whole
 EPS = 1e-6
 
 

@@ -3,10 +3,12 @@
 Each feature answers one fault's question: the level (bias, circuits), the spread and the extremes,
 the shape of the distribution (spikes make it heavy-tailed), the trend (drift), the share of samples
 beyond k healthy spreads, the isolated outliers (spikes), the dominant frequency and its power share
-(periodic). Two scales come from the healthy training windows, so a window is judged against normal
-operation: the spread (std of their samples) and the noise (std of each sample's distance to the
-median of itself and its two neighbours, which a slow predictor error does not inflate). On the PGNN
-residuals of P31 the spread is 9x the noise: its spikes stand 1.4 spreads but 13 noise sds out.
+(periodic), the roughness (stuck: a frozen reading has no noise, so its residual keeps only the
+prediction's own, smooth movement). Two scales come from the healthy training windows, so a window is
+judged against normal operation: the spread (std of their samples) and the noise (std of each sample's
+distance to the median of itself and its two neighbours, which a slow predictor error does not
+inflate). On the PGNN residuals of P31 the spread is 9x the noise: its spikes stand 1.4 spreads but
+13 noise sds out.
 """
 
 from __future__ import annotations
@@ -34,12 +36,14 @@ FEATURES: tuple[str, ...] = (
     "dominant_hz",
     "dominant_share",
     "end_minus_start",
+    "roughness",
 )
 FLAT = 1e-9  # a window whose std is below this (relative to its level) has no shape: kurtosis, skewness 0
 
 
 def _flat(X: np.ndarray) -> np.ndarray:
-    return np.asarray(X, float).reshape(len(X), -1)
+    x = np.asarray(X, float)
+    return x.reshape(len(x), int(np.prod(x.shape[1:])))  # not -1: no window is (0, L), not an error
 
 
 def _median_deviation(x: torch.Tensor) -> torch.Tensor:
@@ -83,6 +87,9 @@ def features_of(
     dominant_share = torch.where(has_power, top / torch.where(has_power, total, torch.ones_like(total)), zero)
     quarter = max(1, length // 4)
     low, high = x.min(dim=1).values, x.max(dim=1).values
+    step = x[:, 1:] - x[:, :-1]
+    # median absolute deviation of the steps: a throttle step or ramp in the prediction does not move it
+    roughness = (step - step.median(dim=1, keepdim=True).values).abs().median(dim=1).values / noise
     return torch.stack(
         [
             mean,
@@ -98,6 +105,7 @@ def features_of(
             dominant_hz,
             dominant_share,
             x[:, -quarter:].mean(dim=1) - x[:, :quarter].mean(dim=1),
+            roughness,
         ],
         dim=1,
     )
@@ -110,10 +118,14 @@ def window_features(
 
     Args:
         spread: the healthy residual spread: `share_beyond` counts samples with |x| > k x spread.
-        noise: the healthy sample noise: `outliers` counts samples beyond k x noise from both neighbours.
+        noise: the healthy sample noise: `outliers` counts samples beyond k x noise from both neighbours,
+            `roughness` is the median absolute deviation of the window's first differences in units of
+            it (about 1.1 on white noise, near 0 on a stuck reading).
     """
     if spread <= 0 or noise <= 0:
         raise ValueError(f"spread ({spread}) and noise ({noise}) must be positive")
+    if not len(X):  # torch's FFT refuses an empty batch
+        return np.empty((0, len(FEATURES)))
     return features_of(torch.from_numpy(_flat(X)), spread, noise, k, sample_rate).numpy()
 
 

@@ -8,6 +8,7 @@ healthy sensor in a recording where another sensor is faulty is `normal`):
 - a `drift` window is kept only once the drift is measurable: its deviation, averaged over the `drift_probe`
   samples at the window's start, exceeds `drift_k` x the sensor's healthy residual spread (the standard
   deviation of the residual over healthy training windows). Below that it is excluded, not called normal.
+  A `stuck` window needs no such rule: its reading loses its noise from the onset.
 - a window with a non-finite residual sample is excluded.
 Fault windows are taken every `stride` samples, normal windows every `normal_stride`, both from each
 recording's first sample.

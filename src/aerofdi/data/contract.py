@@ -15,13 +15,18 @@ Required columns, numeric and finite on every row:
 
 Optional columns:
 - `PLA` in deg; if present, numeric and finite too.
+- the ambient inputs `T2` (K) and `P2` (kPa), fan-inlet total temperature and pressure: numeric and
+  finite when present, with units and plausibility checked as for the other inputs. A file without
+  one of them was taken on the standard day as far as that one goes: `validate_recording` fills each
+  absent column on its own with `channels.STANDARD_DAY` (a rig that measures T2 but not P2 keeps its
+  T2), so every stage downstream sees both. The linear physics model assumes the standard day.
 - the labels `fault_N1` ... `fault_PH`, one of `short_circuit, open_circuit, bias, spike, drift,
-  periodic, normal` on every row; a missing label column means the sensor is normal throughout.
+  periodic, stuck, normal` on every row; a missing label column means the sensor is normal throughout.
 
 Plausibility (skipped with `check_plausibility=False`, e.g. for a rig run known to go off-design):
 - a sensor reading outside `contract.plausible[sensor]` or its measuring range
   `contract.sensor_range[sensor]` must carry a fault label for that sensor;
-- an input outside `contract.plausible[input]` is a problem.
+- an input (ambient ones included) outside `contract.plausible[input]` is a problem.
 Each such problem names the setting that decides it (`contract.plausible.PH`): another engine's
 limits come from `aerofdi describe`.
 
@@ -38,12 +43,12 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from aerofdi.channels import CLASSES, INPUTS, NORMAL, SENSORS, UNITS, fault_column
+from aerofdi.channels import AMBIENT, CLASSES, INPUTS, NORMAL, SENSORS, STANDARD_DAY, UNITS, fault_column
 from aerofdi.config import ContractParams
 from aerofdi.schema import Interval
 
 REQUIRED: tuple[str, ...] = ("time",) + INPUTS + SENSORS
-NUMERIC: tuple[str, ...] = REQUIRED + ("PLA",)
+NUMERIC: tuple[str, ...] = REQUIRED + ("PLA",) + AMBIENT
 _LIMIT_WORDS = {"plausible": "plausible", "sensor_range": "the measuring range"}
 UNITS_ATTR = "units"  # key of `frame.attrs`: column -> unit as the file states it
 # Spellings of the contract's units that DAQ software writes, lower case (compared ignoring case).
@@ -95,7 +100,8 @@ def check_recording(
 def validate_recording(
     df: pd.DataFrame, file: str, contract: ContractParams, check_plausibility: bool = True
 ) -> pd.DataFrame:
-    """The recording in the form every stage relies on: channels float64, all six labels as str.
+    """The recording in the form every stage relies on: channels float64, all six labels as str, and
+    the ambient inputs, at the standard day where the file lacks them (`with_ambient`).
 
     Raises:
         ContractError: with every problem found, if the contract does not hold.
@@ -110,7 +116,17 @@ def validate_recording(
     for sensor in SENSORS:
         label = fault_column(sensor)
         out[label] = out[label].astype(str) if label in out.columns else NORMAL
-    return out
+    return with_ambient(out)
+
+
+def absent_ambient(frame: pd.DataFrame) -> list[str]:
+    """The ambient inputs `frame` lacks: those it was taken at the standard day for."""
+    return [name for name in AMBIENT if name not in frame.columns]
+
+
+def with_ambient(frame: pd.DataFrame) -> pd.DataFrame:
+    """`frame` with each absent ambient input at its standard-day value (ingest and diagnosis alike)."""
+    return frame.assign(**{name: STANDARD_DAY[name] for name in absent_ambient(frame)})
 
 
 def format_report(problems_by_file: Mapping[str, list[Problem]]) -> str:
@@ -145,7 +161,7 @@ def _checked(
         problems += _unknown_labels(label, file, fault_column(sensor))
     problems += _unit_problems(df.attrs.get(UNITS_ATTR, {}), file, present)
     if check_plausibility:
-        for name in INPUTS + SENSORS:
+        for name in INPUTS + AMBIENT + SENSORS:
             if name in numbers:
                 problems += _implausible(numbers[name], labels.get(name), contract, file, name)
     return problems, numbers
@@ -218,12 +234,15 @@ def _implausible(
     """Readings outside the plausible interval or the measuring range that no fault label explains.
 
     Inputs have no labels and no measuring range. A faulty reading may leave the range (the virtual
-    rig biases a reading after the DAQ clipped it), a healthy one cannot.
+    rig biases a reading after the DAQ clipped it), a healthy one cannot. Ambient inputs are optional,
+    and so may be their limits in an older params file: a file that has one needs its setting.
     """
+    if name not in contract.plausible:
+        return [Problem(file, f"no limits to check it against: set contract.plausible.{name}", name)]
     unexplained = np.isfinite(values)
     if label is not None:
         unexplained &= (label == NORMAL).to_numpy(dtype=bool, na_value=False)
-    if name in INPUTS:
+    if name not in SENSORS:
         why = ""
     else:
         why = " on a row labelled normal" if label is not None else " and no fault label"

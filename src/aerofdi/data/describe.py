@@ -2,7 +2,8 @@
 
 `describe_recordings` summarises every channel over a set of rig files: the units the files state,
 samples, the range of its healthy rows (for a sensor the rows labelled normal, all rows where it has
-no label column; for an input every row) and the labels seen. `propose_limits` turns that into a
+no label column; for an input every row) and the labels seen. The ambient inputs T2 and P2 are
+summarised where the files have them. `propose_limits` turns that into a
 proposal for the user to check against the rig's data sheets:
 - `plausible`: the healthy range widened on each side by MARGIN (10 %) of its span, then rounded
   outward to a tenth of the span's order of magnitude (600-760 kPa gives [580, 780]);
@@ -12,7 +13,8 @@ proposal for the user to check against the rig's data sheets:
   usually much wider than the engine's envelope: take it from the data sheet where there is one.
   It always contains the plausible limits.
 `write_limits` puts a proposal into a params file, replacing the lines of `contract.sensor_range` and
-`contract.plausible` only: every other byte (comments too) stays.
+`contract.plausible` only: every other byte (comments outside those blocks too) stays. An ambient
+input the proposal has no limits for (files without T2, P2) keeps the limits the file had.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import pandas as pd
 import yaml
 
 from aerofdi.atomic import atomic_write
-from aerofdi.channels import INPUTS, NORMAL, SENSORS, UNITS, fault_column
+from aerofdi.channels import AMBIENT, INPUTS, NORMAL, SENSORS, UNITS, fault_column
 from aerofdi.config import load_params
 from aerofdi.data.contract import UNITS_ATTR, ContractError, Problem
 from aerofdi.data.recordings import read_recording
@@ -38,6 +40,7 @@ MARGIN = 0.1  # share of the healthy span each plausible limit lies beyond the d
 RANGE_MARGIN = 1.0  # share of the healthy span the measuring range lies beyond the plausible limits
 ABSOLUTE_UNITS = ("rpm", "kPa", "K")  # quantities that cannot go below 0
 LIMITS = ("sensor_range", "plausible")  # the contract settings describe proposes
+CHANNELS = SENSORS + INPUTS + AMBIENT  # the channels described, in the order params.yaml lists them
 
 
 @dataclass
@@ -78,7 +81,7 @@ def describe_recordings(paths: Iterable[Path]) -> Description:
             step = step[np.isfinite(step) & (step > 0)]
             if step.size:
                 description.rate_hz[str(path)] = 1.0 / float(np.median(step))
-        for name in SENSORS + INPUTS:
+        for name in CHANNELS:
             if name in frame:
                 summary = description.channels.setdefault(name, ChannelSummary())
                 _add(summary, frame, name)
@@ -110,7 +113,7 @@ def _add(summary: ChannelSummary, frame: pd.DataFrame, name: str) -> None:
 def propose_limits(description: Description) -> dict[str, dict[str, dict[str, float]]]:
     """`sensor_range` and `plausible` per channel with healthy readings, in the layout of params.yaml."""
     limits: dict[str, dict[str, dict[str, float]]] = {key: {} for key in LIMITS}
-    for name in SENSORS + INPUTS:
+    for name in CHANNELS:
         summary = description.channels.get(name)
         if summary is None or summary.healthy_min > summary.healthy_max:
             continue
@@ -182,6 +185,7 @@ def write_limits(params_path: Path, limits: dict[str, dict[str, dict[str, float]
     `load_params`, or the file is left as it was.
     """
     text = params_path.read_bytes().decode("utf-8")
+    limits = _with_kept_ambient(limits, yaml.safe_load(text))
     for key, mapping in limits.items():
         text = _replace_block(text, key, mapping, params_path)
     with atomic_write(params_path) as temp:
@@ -190,6 +194,15 @@ def write_limits(params_path: Path, limits: dict[str, dict[str, dict[str, float]
             load_params(temp)
         except yaml.YAMLError as error:
             raise ValueError(f"{params_path}: the rewritten file would not parse: {error}") from error
+
+
+def _with_kept_ambient(limits: dict, current: dict) -> dict:
+    """`limits` with the current plausible limits of each ambient input they lack."""
+    if "plausible" not in limits:
+        return limits
+    kept = ((current or {}).get("contract") or {}).get("plausible") or {}
+    lacking = {name: kept[name] for name in AMBIENT if name in kept and name not in limits["plausible"]}
+    return limits | {"plausible": limits["plausible"] | lacking}
 
 
 def _replace_block(text: str, key: str, mapping: dict, path: Path) -> str:

@@ -1,4 +1,8 @@
-"""Z-score normalisation per channel (the paper's Eq. 5), fitted on healthy training samples only."""
+"""Z-score normalisation per channel (the paper's Eq. 5), fitted on healthy training samples only.
+
+A channel that does not vary (T2 and P2 of a rig whose files all lack them: the standard day throughout)
+gets scale 1, as scikit-learn's StandardScaler does, so it normalises to 0 and never to NaN or inf.
+"""
 
 from __future__ import annotations
 
@@ -9,14 +13,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from aerofdi.channels import INPUTS, SENSORS, physics_column, prediction_column, true_column
+from aerofdi.channels import AMBIENT, INPUTS, SENSORS, physics_column, prediction_column, true_column
 
-CHANNELS = (*INPUTS, *SENSORS)
+CHANNELS = (*INPUTS, *AMBIENT, *SENSORS)
 
 
 @dataclass(frozen=True)
 class Scaler:
-    """Mean and standard deviation of each input and sensor channel, in physical units."""
+    """Mean and standard deviation of each input (ambient ones too) and sensor channel, in physical units."""
 
     mean: dict[str, float]
     std: dict[str, float]
@@ -59,5 +63,15 @@ def fit_scaler(train: pd.DataFrame, healthy: np.ndarray) -> Scaler:
     if len(rows) < 2:
         raise ValueError("the training split has fewer than 2 healthy samples to fit the scaler on")
     mean = {c: float(rows[c].mean()) for c in CHANNELS}
-    std = {c: float(rows[c].std(ddof=0)) or 1.0 for c in CHANNELS}
+    std = {c: _scale(float(rows[c].std(ddof=0)), mean[c], len(rows)) for c in CHANNELS}
     return Scaler(mean=mean, std=std)
+
+
+def _scale(std: float, mean: float, n: int) -> float:
+    """`std`, or 1 for a constant channel.
+
+    Rounding leaves a constant column of 288.15 a std of about 6e-14, not 0: the bound is scikit-learn's
+    (`_is_constant_feature`), the variance rounding alone gives n samples of that mean.
+    """
+    eps = np.finfo(np.float64).eps
+    return 1.0 if std**2 <= n * eps * std**2 + (n * mean * eps) ** 2 else std

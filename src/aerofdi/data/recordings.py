@@ -314,7 +314,8 @@ def _write_mat73(vectors: dict[str, np.ndarray], path: Path) -> None:
 
 
 def load_recording(path: Path, contract: ContractParams, check_plausibility: bool = True) -> pd.DataFrame:
-    """Read and validate one rig file; a file that cannot be read is a ContractError too."""
+    """Read and validate one rig file (absent ambient inputs at the standard day); a file that cannot be
+    read is a ContractError too."""
     return validate_recording(read_recording(path), str(path), contract, check_plausibility)
 
 

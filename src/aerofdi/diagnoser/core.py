@@ -9,6 +9,8 @@ judged faulty its reconstructed signal is the prediction in physical units, else
 
 A recording's structure is checked as the rig-data contract says (columns, types, time base), but never
 its plausibility: an implausible reading is what the diagnoser is there to find. Fault labels are ignored.
+A recording without the ambient inputs T2, P2 is taken at the standard day, as ingestion takes it (the
+contract's `validate_recording` fills them for both).
 """
 
 from __future__ import annotations
@@ -22,7 +24,16 @@ import pandas as pd
 from pydantic import Field
 from torch import nn
 
-from aerofdi.channels import CLASSES, INPUTS, NORMAL, SENSORS, fault_column, physics_column, prediction_column
+from aerofdi.channels import (
+    AMBIENT,
+    CLASSES,
+    INPUTS,
+    NORMAL,
+    SENSORS,
+    fault_column,
+    physics_column,
+    prediction_column,
+)
 from aerofdi.classifier.cnn import predict_series
 from aerofdi.classifier.reconstruction import UNDECIDED, fault_intervals, reconstruct, sample_decisions
 from aerofdi.classifier.windows import CLASS_INDEX, residual_column, residual_frame, stream_starts
@@ -39,7 +50,7 @@ PROBABILITIES = [f"p_{c}" for c in CLASSES]
 WINDOW_COLUMNS = ["sensor", "start", "end", "start_time", "end_time", "class", *PROBABILITIES]
 INTERVAL_COLUMNS = ["sensor", "kind", "start", "end", "start_time", "end_time", "confidence", "detected_at"]
 NORMAL_INDEX = CLASS_INDEX[NORMAL]
-READ = ["recording", "time", *INPUTS, *SENSORS]  # what the diagnosis reads of a recording
+READ = ["recording", "time", *INPUTS, *AMBIENT, *SENSORS]  # what the diagnosis reads of a recording
 SAMPLE_CLASSES = np.asarray(
     [*CLASSES, "undecided"], dtype=object
 )  # index UNDECIDED (-1): no window covers it

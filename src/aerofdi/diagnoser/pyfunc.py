@@ -3,7 +3,7 @@
 Input: one recording as a DataFrame in the rig-data contract (`time`, the inputs and the sensors as
 float columns, any number of rows from one window up; `PLA` and the fault labels optional, ignored).
 Output, chosen by the `output` param of `predict`:
-- `windows` (default): one row per (sensor, window): start, end, their times, class and the seven
+- `windows` (default): one row per (sensor, window): start, end, their times, class and the eight
   class probabilities p_short_circuit ... p_normal;
 - `samples`: one row per sample: per sensor the reading, the prediction (pred_, physical units), the
   residual (normalised), the sample's class and confidence, and the reconstructed signal;
@@ -29,7 +29,7 @@ from mlflow.models import ModelSignature
 from mlflow.types.schema import ColSpec, ParamSchema, ParamSpec, Schema
 
 import aerofdi
-from aerofdi.channels import SENSORS, fault_column
+from aerofdi.channels import AMBIENT, SENSORS, fault_column
 from aerofdi.data.contract import REQUIRED
 from aerofdi.diagnoser.core import PROBABILITIES, Diagnoser, DiagnoserSettings
 from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_diagnoser
@@ -68,7 +68,8 @@ class DiagnoserModel(mlflow.pyfunc.PythonModel):
 
 def signature() -> ModelSignature:
     """The rig-data contract as the input schema; the `windows` table as the output schema."""
-    optional = [ColSpec("double", "PLA", required=False)]
+    # MLflow drops the columns its schema does not name: a rig's T2, P2 would become the standard day.
+    optional = [ColSpec("double", name, required=False) for name in ("PLA", *AMBIENT)]
     optional += [ColSpec("string", fault_column(s), required=False) for s in SENSORS]
     outputs = [
         ColSpec("string", "sensor"),

@@ -1,8 +1,10 @@
 """The predictor's data: hybrid inputs per sample (Eq. 7), training windows, and the Lightning DataModule.
 
-Every sample carries the full hybrid feature row `FEATURES` = [phys_N1 .. phys_PH, LM, D8, A1, A2] in
-normalised units; a variant's network reads the columns it needs (`input_columns`), so the monotonicity
-probes perturb one layout whatever the variant.
+Every sample carries the full hybrid feature row `FEATURES` = [phys_N1 .. phys_PH, LM, D8, A1, A2, T2, P2]
+in normalised units; a variant's network reads the columns it needs (`input_columns`), so the monotonicity
+probes perturb one layout whatever the variant. The ambient inputs T2 and P2 (the standard day where a
+rig file lacks them, see `data.contract`) tell the network the day the linear model does not know; the
+probes move only the actuator inputs.
 
 Faulty samples stay in the windows and are masked out of the supervised loss (weight `healthy`) rather
 than dropped: the inputs are actuator positions and the physics model's response to them, which a sensor
@@ -24,18 +26,27 @@ import pandas as pd
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from aerofdi.channels import INPUTS, NORMAL, SENSORS, fault_column, healthy_mask, physics_column, true_column
+from aerofdi.channels import (
+    AMBIENT,
+    INPUTS,
+    NORMAL,
+    SENSORS,
+    fault_column,
+    healthy_mask,
+    physics_column,
+    true_column,
+)
 from aerofdi.data.normalise import Scaler
 from aerofdi.paths import split_file
 from aerofdi.predictor.params import WindowParams
 
-FEATURES: tuple[str, ...] = tuple(physics_column(s) for s in SENSORS) + INPUTS
+FEATURES: tuple[str, ...] = tuple(physics_column(s) for s in SENSORS) + INPUTS + AMBIENT
 PHYSICS_SLICE = slice(0, len(SENSORS))  # where the physics predictions sit in a feature row
 INPUT_OFFSET = len(SENSORS)  # feature index of INPUTS[0]
 
 
 def input_columns(hybrid: bool) -> list[int]:
-    """Feature indices a network reads: all ten (hybrid) or the four measured inputs."""
+    """Feature indices a network reads: all twelve (hybrid) or the six measured inputs, ambient included."""
     return list(range(len(FEATURES))) if hybrid else list(range(INPUT_OFFSET, len(FEATURES)))
 
 
@@ -95,7 +106,7 @@ def _longest_run(mask: np.ndarray) -> tuple[int, int]:
 
 @dataclass(frozen=True)
 class SplitArrays:
-    """One split as arrays: features (N, 10), readings (N, 6), health, truth (N, 6) or None, bounds (R, 2)."""
+    """One split as arrays: features (N, 12), readings (N, 6), health, truth (N, 6) or None, bounds (R, 2)."""
 
     x: np.ndarray
     y: np.ndarray
@@ -165,7 +176,7 @@ def window_rows(first: int, length: int, start: int, end: int) -> np.ndarray:
 class WindowDataset(Dataset):
     """Fixed-length windows of the features with their readings and weights.
 
-    Each item: x (L, 10), y (L, 6), healthy (L,) weight of the supervised loss, valid (L,) weight of the
+    Each item: x (L, 12), y (L, 6), healthy (L,) weight of the supervised loss, valid (L,) weight of the
     label-free terms, normal (L, 6) weight of each sensor's validation error. A window's first `burn_in`
     samples have weight 0: the LSTM starts each window from a zero state and has settled by then.
     """

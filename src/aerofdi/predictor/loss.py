@@ -81,7 +81,7 @@ def gain_table(model: LinearEngineModel, scaler: Scaler, dt: float = 1.0 / SAMPL
 
 
 def window_gains(table: GainTable, x: Tensor) -> Tensor:
-    """The gain (B, 6, 4) for each window of x (B, T, 10), blended at the window's mean schedule input."""
+    """The gain (B, 6, 4) for each window of x (B, T, 12), blended at the window's mean schedule input."""
     g = torch.as_tensor(table.gains, dtype=x.dtype, device=x.device)
     if table.schedule_input is None:
         return g[0].expand(x.shape[0], *g.shape[1:])
@@ -155,7 +155,10 @@ def level_offsets(levels: int, span: float, dtype=torch.float32) -> Tensor:
 
 
 def perturb(x: Tensor, gains: Tensor, input_index: int, offsets: Tensor) -> Tensor:
-    """x (B, T, 10) at each level of one input -> (B, n_d, T, 10); physics columns move by the gain."""
+    """x (B, T, 12) at each level of one actuator input -> (B, n_d, T, 12); physics columns move by the gain.
+
+    The ambient inputs stay: the linear model has no gain for them, and a probe holds the day fixed.
+    """
     xp = x[:, None].repeat(1, len(offsets), 1, 1)
     xp[..., INPUT_OFFSET + input_index] += offsets.view(1, -1, 1)
     xp[..., PHYSICS_SLICE] += offsets.view(1, -1, 1, 1) * gains[:, None, None, :, input_index]

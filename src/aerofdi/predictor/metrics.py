@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 from torch import Tensor
 
-from aerofdi.channels import NORMAL, SENSORS, fault_column, healthy_mask, prediction_column, true_column
+from aerofdi.channels import (
+    NORMAL,
+    SENSORS,
+    fault_column,
+    healthy_mask,
+    physics_column,
+    prediction_column,
+    true_column,
+)
 from aerofdi.data.normalise import Scaler
 from aerofdi.predictor.loss import GainTable, inconsistency, level_offsets, window_gains
 
@@ -48,6 +56,21 @@ def rmse_metrics(
         for name, rows in (("healthy", healthy), ("during_faults", ~healthy)):
             out[f"{split}/rmse_true_norm_{name}"] = float(np.mean([_rmse(e[rows]) for e in error]))
     return out
+
+
+def physics_predictions(frame: pd.DataFrame) -> pd.DataFrame:
+    """The linear model's predictions in a frame (its phys_* columns) under the predictor's names, pred_*."""
+    return pd.DataFrame({prediction_column(s): frame[physics_column(s)].to_numpy() for s in SENSORS})
+
+
+def physics_rmse_metrics(frames: Mapping[str, pd.DataFrame], scaler: Scaler) -> dict[str, float]:
+    """`rmse_metrics` of the linear model alone per split (predictor.data.load_split frames, empty ones
+    skipped): the reference the predictor is scored against, on the same samples and by the same function."""
+    metrics: dict[str, float] = {}
+    for split, frame in frames.items():
+        if len(frame):
+            metrics |= rmse_metrics(frame, physics_predictions(frame), scaler, split)
+    return metrics
 
 
 def inconsistency_metrics(

@@ -25,7 +25,12 @@ from aerofdi.predictor.loss import (
 )
 from aerofdi.predictor.params import NetworkParams, PredictorParams, resolve
 
-FORMAT = "aerofdi-predictor/2"  # 2: the predictor section whole (1: a renamed copy of it)
+# 3: twelve features, the ambient inputs T2 and P2 added; 2: the predictor section whole (1: a renamed copy of it)
+FORMAT = "aerofdi-predictor/3"
+# Why an older file cannot be read, by its format.
+OLD_FORMATS = {
+    "aerofdi-predictor/2": "ten features, before the ambient inputs T2 and P2 (format 3 reads twelve)",
+}
 
 
 class PredictorNet(nn.Module):
@@ -82,7 +87,7 @@ class PredictorModule(L.LightningModule):
         self.best_rmse = float("inf")
 
     def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
-        """Predicted sensors (B, T, 6) from the full hybrid features (B, T, 10)."""
+        """Predicted sensors (B, T, 6) from the full hybrid features (B, T, 12)."""
         return self.net(x.index_select(-1, self.columns), dropout=dropout)
 
     def mono_due(self, step: int) -> bool:
@@ -184,9 +189,8 @@ def load_predictor(weights: Path, hparams: Path) -> PredictorModule:
         raise PredictorFileError(f"{hparams}: not a readable predictor hyperparameter file: {err}") from err
     found = raw.get("format") if isinstance(raw, dict) else None
     if found != FORMAT:
-        raise PredictorFileError(
-            f"{hparams}: format is {found!r}, expected {FORMAT!r} (saved by another aerofdi version: retrain it)"
-        )
+        why = OLD_FORMATS.get(found, "saved by another aerofdi version")
+        raise PredictorFileError(f"{hparams}: format is {found!r}, expected {FORMAT!r} ({why}: retrain it)")
     try:
         module = PredictorModule(raw["params"], raw["gains"])
     except (TypeError, ValueError, KeyError) as err:  # pydantic's ValidationError is a ValueError

@@ -34,7 +34,7 @@ def chunk_rows(bounds: np.ndarray, chunk: int, warmup: int) -> tuple[np.ndarray,
 def predict_features(
     net, x: np.ndarray, bounds: np.ndarray, chunk: int = 2000, warmup: int = 200, batch_chunks: int = 64
 ) -> np.ndarray:
-    """net's outputs (N, 6) for features x (N, 10) of the recordings in `bounds`, in eval mode, no grad."""
+    """net's outputs (N, 6) for features x (N, 12) of the recordings in `bounds`, in eval mode, no grad."""
     rows, keeps, ends = chunk_rows(bounds, chunk, warmup)
     out = np.empty((len(x), len(SENSORS)), dtype=np.float32)
     features = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))

@@ -3,8 +3,10 @@
 A fault is an overlay on the measured signal: either the reading is pinned (short circuit to the
 measuring range's minimum, open circuit to its maximum) or it deviates relatively, y(1 + rel(t)):
 `bias` a constant, `drift` a ramp from 0 to its amplitude at the end of the interval, `spike` sparse
-random pulses, `periodic` a sine up to 10 Hz. The virtual rig applies the overlay inside the closed
-loop (the controller reads the faulty value); on recorded data it is applied open-loop.
+random pulses, `periodic` a sine up to 10 Hz. A `stuck` reading is held: it freezes at its value at
+the first sample of the interval, noise included, and stays there without noise (`hold_reading`). The
+virtual rig applies the overlay inside the closed loop (the controller reads the faulty value); on
+recorded data it is applied open-loop.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ class FaultEvent:
     kind: str
     onset_s: float
     duration_s: float
-    amplitude: float = 0.0  # relative to the reading; unused for short and open circuit
+    amplitude: float = 0.0  # relative to the reading; unused for short and open circuit and stuck
     sign: int = 1
     frequency_hz: float = 0.0  # periodic only
     seed: int = 0  # spike positions and periodic phase
@@ -72,11 +74,12 @@ def draw_fault(
 
 @dataclass
 class Overlay:
-    """Per-sample fault overlay of one recording: relative deviation and pinned values (NaN: not pinned)."""
+    """Per-sample fault overlay of one recording: relative deviation, pinned values (NaN: not pinned), holds."""
 
     relative: np.ndarray  # (T, 6)
     pinned: np.ndarray  # (T, 6)
     labels: np.ndarray  # (T, 6) of str
+    held: np.ndarray  # (T, 6) of bool: the reading stays at its value where the hold began
 
     @classmethod
     def healthy(cls, n: int) -> Overlay:
@@ -84,6 +87,7 @@ class Overlay:
             relative=np.zeros((n, len(SENSORS))),
             pinned=np.full((n, len(SENSORS)), np.nan),
             labels=np.full((n, len(SENSORS)), NORMAL, dtype=object),
+            held=np.zeros((n, len(SENSORS)), bool),
         )
 
 
@@ -116,12 +120,37 @@ def fault_overlay(
             phase = rng.uniform(0, 2 * np.pi)
             wave = np.sin(2 * np.pi * event.frequency_hz * elapsed + phase)
             overlay.relative[inside, j] = event.sign * event.amplitude * wave
+        elif event.kind == "stuck":
+            overlay.held[inside, j] = True
     return overlay
 
 
 def apply_overlay(reading: np.ndarray, relative: np.ndarray, pinned: np.ndarray) -> np.ndarray:
     """The faulty reading: pinned where a circuit fault holds it, else the relative deviation applied."""
     return np.where(np.isnan(pinned), reading * (1.0 + relative), pinned)
+
+
+def hold_reading(
+    reading: np.ndarray, held_now: np.ndarray, held_before: np.ndarray, frozen: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """One sample of stuck sensors, elementwise over any batch shape: the measured and the frozen values.
+
+    Where a hold starts (held now, not at the sample before) the reading is captured; while held the
+    captured value is measured; elsewhere the reading passes and `frozen` is kept as it was. The first
+    sample's `held_before` is all False and its `frozen` anything (NaN), so a hold from the start
+    captures the first reading.
+    """
+    frozen = np.where(held_now & ~held_before, reading, frozen)
+    return np.where(held_now, frozen, reading), frozen
+
+
+def hold_series(readings: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """`hold_reading` along the first axis at once: each held run reads its first sample throughout."""
+    n = len(readings)
+    starts = held & ~np.concatenate([np.zeros_like(held[:1]), held[:-1]])
+    steps = np.arange(n).reshape((n,) + (1,) * (held.ndim - 1))
+    since = np.maximum.accumulate(np.where(starts, steps, 0), axis=0)  # each sample's latest hold start
+    return np.where(held, np.take_along_axis(readings, since, axis=0), readings)
 
 
 def inject(
@@ -131,6 +160,10 @@ def inject(
     contract: ContractParams,
     spike_rate: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Open-loop injection into recorded sensor signals (T, 6); returns the faulty signals and labels."""
+    """Open-loop injection into recorded sensor signals (T, 6); returns the faulty signals and labels.
+
+    A stuck interval holds the recorded reading of its first sample.
+    """
     overlay = fault_overlay(events, time, contract, spike_rate)
-    return apply_overlay(sensors, overlay.relative, overlay.pinned), overlay.labels
+    faulty = apply_overlay(sensors, overlay.relative, overlay.pinned)
+    return hold_series(faulty, overlay.held), overlay.labels

@@ -1,14 +1,19 @@
 """The virtual rig's scenario: which recordings to make, which faults each carries, and their seeds.
 
-Faults are spread so that every split holds every (sensor, fault type): each recording carries up to
-`faults_per_recording` faults on different sensors in separate time slots, and bias, drift, spike and
-periodic faults alternate in sign. Recording ids are drawn first and bucketed by the same hash rule that
-ingestion uses, so the split never depends on a recording's content. The holdout set comes from its own
-seed, under `holdout/`.
+Faults are spread so that every split holds every (sensor, fault type): block b of a split gives each
+sensor every fault type once, in an order of its own, and its recordings carry `faults_per_recording`
+faults on different sensors in separate time slots; bias, drift, spike and periodic faults take the sign
++ in even blocks and - in odd ones. A recording's content (its id, faults, running hours, throttle,
+ambient and noise) is drawn from a seed keyed by (split seed, split, block, place in the block) or
+(split seed, split, healthy index), never from a stream shared with other recordings: a scenario that
+grows keeps every recording it had, bit for bit. Ids are bucketed by the same hash rule that ingestion
+uses, so the split never depends on a recording's content; the holdout set comes from its own seed,
+under `holdout/`.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,87 +22,111 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.channels import SAMPLE_RATE_HZ, SENSORS
-from aerofdi.config import ContractParams, FaultParams, RigParams, SplitParams
+from aerofdi.config import SPLITS, ContractParams, FaultParams, RigParams, SplitParams
 from aerofdi.data.splits import HOLDOUT_FOLDER, split_of
+from aerofdi.rig import plant
 from aerofdi.rig.faults import FaultEvent, draw_fault, fault_overlay
-from aerofdi.rig.simulate import recordings_frames, simulate_batch
+from aerofdi.rig.sensors import relative_noise
+from aerofdi.rig.simulate import Conditions, recordings_frames, simulate_batch
 from aerofdi.rig.throttle import pla_profile
 
 SIGNED = {"bias", "drift", "spike", "periodic"}
 BATCH = 64  # recordings simulated together
 GAP_S = 5.0  # margin between fault slots
+FAULTY, HEALTHY = 0, 1  # the kinds of recording in a seed's key
 
 
 @dataclass
 class RecordingPlan:
     recording_id: str
     split: str
-    seed: int
+    seed: int  # of its throttle profile, ambient and noise
     faults: list[FaultEvent] = field(default_factory=list)
-
-
-def _fault_queue(rig: RigParams, per_combo: int, rng: np.random.Generator) -> dict[str, list]:
-    """For each sensor, a shuffled list of (kind, sign) instances to place."""
-    queue = {}
-    for sensor in rig.sensors:
-        items = [
-            (kind, 1 if i % 2 == 0 or kind not in SIGNED else -1)
-            for kind in rig.fault_types
-            for i in range(per_combo)
-        ]
-        rng.shuffle(items)
-        queue[sensor] = items
-    return queue
+    hours: float = 0.0  # the engine's running hours when the recording starts
 
 
 def place_faults(
-    rig: RigParams, faults: FaultParams, queue: dict[str, list], rng: np.random.Generator
+    rig: RigParams, faults: FaultParams, items: list[tuple[str, str, int]], rng: np.random.Generator
 ) -> list[FaultEvent]:
-    """Take faults for one recording from the sensors with most left, one per time slot."""
-    k = min(rig.faults_per_recording, sum(1 for q in queue.values() if q))
-    by_need = sorted(queue, key=lambda s: (-len(queue[s]), rng.random()))
-    chosen = [s for s in by_need if queue[s]][:k]
-    slot = (rig.duration_s - rig.warmup_s) / max(k, 1)
+    """One recording's faults: each (sensor, kind, sign) of `items` (different sensors) in a time slot."""
+    slot = (rig.duration_s - rig.warmup_s) / max(len(items), 1)
     events = []
-    for i, sensor in enumerate(rng.permutation(chosen)):
-        kind, sign = queue[sensor].pop()
+    for i, (sensor, kind, sign) in enumerate(items):
         duration = min(faults.duration_s.draw(rng), slot - GAP_S)
         if duration <= 0:
             raise ValueError("recordings are too short for faults_per_recording fault slots")
         onset = rig.warmup_s + i * slot + rng.uniform(0, slot - GAP_S - duration)
-        events.append(draw_fault(str(sensor), kind, round(onset, 3), round(duration, 3), sign, faults, rng))
+        events.append(draw_fault(sensor, kind, round(onset, 3), round(duration, 3), sign, faults, rng))
     return events
+
+
+def _block(rig: RigParams, key: tuple[int, ...], block: int) -> list[list[tuple[str, str, int]]]:
+    """The recordings of one block: every (sensor, fault type) once, grouped on different sensors."""
+    rng = np.random.default_rng((*key, FAULTY, block))
+    order = {s: rng.permutation(rig.fault_types) for s in rig.sensors}
+    sign = 1 if block % 2 == 0 else -1
+    recordings = []
+    for row in range(len(rig.fault_types)):
+        sensors = [str(s) for s in rng.permutation(rig.sensors)]
+        items = [(s, str(order[s][row]), sign if order[s][row] in SIGNED else 1) for s in sensors]
+        k = rig.faults_per_recording
+        recordings += [items[i : i + k] for i in range(0, len(items), k)]
+    return recordings
+
+
+def _recording_id(split: str, key: tuple[int, ...], split_params: SplitParams) -> str:
+    """A stable id from the recording's key; outside the holdout, the first that hashes into `split`."""
+    for attempt in range(100_000):
+        digest = hashlib.sha256(repr((key, attempt)).encode()).hexdigest()[:8]
+        if split == "holdout":
+            return f"{HOLDOUT_FOLDER}/rig-{digest}"
+        if split_of(f"rig-{digest}", split_params) == split:
+            return f"rig-{digest}"
+    raise ValueError(f"no recording id hashes into split {split!r}: is its share 0?")
+
+
+def _plan(rig, faults, split_params, split, key, items) -> RecordingPlan:
+    rng = np.random.default_rng(key)
+    events = place_faults(rig, faults, items, rng)
+    hours = rig.plant.campaign_hours.draw(rng)
+    return RecordingPlan(
+        _recording_id(split, key, split_params), split, int(rng.integers(2**31)), events, hours
+    )
 
 
 def plan_scenario(rig: RigParams, faults: FaultParams, split_params: SplitParams) -> list[RecordingPlan]:
     """Every recording of the scenario with its split, seed and faults (`split_params`: ingestion's rule)."""
     plans: list[RecordingPlan] = []
-    for pool, seed in (("main", rig.seed), (HOLDOUT_FOLDER, rig.holdout_seed)):
-        rng = np.random.default_rng(seed)
-        splits = ["train", "val", "test"] if pool == "main" else ["holdout"]
-        for split in splits:
-            queue = _fault_queue(rig, getattr(rig.recordings_per_fault, split), rng)
-            wanted: list[list[FaultEvent]] = []
-            while any(queue.values()):
-                wanted.append(place_faults(rig, faults, queue, rng))
-            wanted += [[] for _ in range(getattr(rig.healthy_recordings, split))]
-            rng.shuffle(wanted)
-            ids = _ids_in_split(pool, split, len(wanted), split_params)
-            for rec_id, events in zip(ids, wanted):
-                plans.append(RecordingPlan(rec_id, split, int(rng.integers(2**31)), events))
+    for code, split in enumerate(SPLITS):
+        key = (rig.holdout_seed if split == "holdout" else rig.seed, code)
+        for block in range(getattr(rig.recordings_per_fault, split)):
+            for place, items in enumerate(_block(rig, key, block)):
+                plans.append(_plan(rig, faults, split_params, split, (*key, FAULTY, block, place), items))
+        for i in range(getattr(rig.healthy_recordings, split)):
+            plans.append(_plan(rig, faults, split_params, split, (*key, HEALTHY, i), []))
+    ids = [p.recording_id for p in plans]
+    if len(set(ids)) != len(ids):
+        raise ValueError("two recordings of the scenario drew the same id")
     return plans
 
 
-def _ids_in_split(pool: str, split: str, n: int, split_params: SplitParams) -> list[str]:
-    """The first n ids of the pool whose hash puts them in `split` (each split's are its own)."""
-    prefix = f"{HOLDOUT_FOLDER}/rig" if pool == HOLDOUT_FOLDER else "rig"
-    ids, i = [], 0
-    while len(ids) < n:
-        rec_id = f"{prefix}-{i:04d}"
-        if split_of(rec_id, split_params) == split:
-            ids.append(rec_id)
-        i += 1
-    return ids
+def _conditions(plans: list[RecordingPlan], rig: RigParams, n_t: int, dt: float):
+    """Throttle profiles and conditions of a batch, each recording's from its own seed."""
+    unit = plant.production_unit(rig.plant)
+    ambient_params = None if rig.plant.nominal else rig.ambient
+    pla, ambient, noise, input_noise = [], [], [], []
+    for p in plans:
+        throttle, weather, sensing = (
+            np.random.default_rng(s) for s in np.random.SeedSequence(p.seed).spawn(3)
+        )
+        pla.append(pla_profile(n_t, dt, rig.pla, throttle))
+        ambient.append(plant.ambient_history(ambient_params, n_t, dt, weather))
+        sensor_noise, actuator_noise = relative_noise(rig.transducers, n_t, dt, sensing)
+        noise.append(sensor_noise)
+        input_noise.append(actuator_noise)
+    health = plant.health(unit, rig.plant, np.array([p.hours for p in plans]))
+    conditions = Conditions(np.stack(ambient), np.stack(noise), np.stack(input_noise), health)
+    return np.stack(pla), conditions
 
 
 def simulate_scenario(
@@ -111,11 +140,9 @@ def simulate_scenario(
     hi = np.array([contract.sensor_range[s].max for s in SENSORS])
     for start in range(0, len(plans), BATCH):
         batch = plans[start : start + BATCH]
-        rngs = [np.random.default_rng(p.seed) for p in batch]
-        pla = np.stack([pla_profile(n_t, dt, rig.pla, r) for r in rngs])
+        pla, conditions = _conditions(batch, rig, n_t, dt)
         overlays = [fault_overlay(p.faults, time, contract, faults.spike_rate) for p in batch]
-        noise_rng = np.random.default_rng([p.seed for p in batch])
-        columns = simulate_batch(pla, overlays, dt, lo, hi, noise_rng)
+        columns = simulate_batch(pla, overlays, conditions, rig.transducers, lo, hi, dt)
         yield from zip(batch, recordings_frames(pla, overlays, dt, columns))
 
 

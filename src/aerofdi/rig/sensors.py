@@ -1,32 +1,19 @@
-"""Sensor models of the bench: noise, the T25 thermocouple's lag, and each transducer's measuring range."""
+"""Sensor models of the bench: white and coloured noise, the T25 thermocouple's lag, the measuring range
+and the ADC's quantisation, all set by `rig.transducers`."""
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.signal import lfilter
 
 from aerofdi.channels import INPUTS, SENSORS
-
-# Noise standard deviation relative to the reading: N1 as in the paper (0.25 %), the others typical of
-# rig-grade transducers.
-NOISE_STD: dict[str, float] = {
-    "N1": 0.0025,
-    "N2": 0.0025,
-    "P31": 0.003,
-    "P6": 0.003,
-    "T25": 0.002,
-    "PH": 0.003,
-}
-# Actuator position transducers (LVDTs and angle sensors) are quieter.
-INPUT_NOISE_STD = 0.0005
-# First-order lags of the sensing elements (s): only the sheathed T25 thermocouple is slow enough to matter.
-LAG_S: dict[str, float] = {"T25": 0.6}
-
-NOISE = np.array([NOISE_STD[s] for s in SENSORS])
+from aerofdi.rig.params import TransducerParams
 
 
-def lag_factors(dt: float) -> np.ndarray:
+def lag_factors(transducers: TransducerParams, dt: float) -> np.ndarray:
     """Per-sensor discrete lag coefficient: 1 means no lag."""
-    return np.array([1.0 - np.exp(-dt / LAG_S[s]) if s in LAG_S else 1.0 for s in SENSORS])
+    lags = transducers.lag_s
+    return np.array([1.0 - np.exp(-dt / lags[s]) if lags.get(s, 0.0) > 0 else 1.0 for s in SENSORS])
 
 
 def lagged_reading(previous: np.ndarray, true_value: np.ndarray, factors: np.ndarray) -> np.ndarray:
@@ -34,11 +21,27 @@ def lagged_reading(previous: np.ndarray, true_value: np.ndarray, factors: np.nda
     return previous + factors[:, None] * (true_value - previous)
 
 
-def noisy(clean: np.ndarray, rng: np.random.Generator, relative_std: np.ndarray) -> np.ndarray:
-    """Add white measurement noise proportional to the reading; the last axis is time or the batch."""
-    shape = (clean.shape[0],) + (1,) * (clean.ndim - 1)
-    return clean * (1.0 + relative_std.reshape(shape) * rng.standard_normal(clean.shape))
+def gauss_markov(rng: np.random.Generator, n_samples: int, width: int, dt: float, tau_s: float) -> np.ndarray:
+    """Unit-variance first-order (Gauss-Markov) noise, (n_samples, width), started in its stationary state."""
+    pole = np.exp(-dt / tau_s)
+    innovations = rng.standard_normal((n_samples, width))
+    innovations[0] /= np.sqrt(1.0 - pole**2)  # the first sample carries the stationary spread
+    return lfilter([np.sqrt(1.0 - pole**2)], [1.0, -pole], innovations, axis=0)
 
 
-def input_noise(n_inputs: int = len(INPUTS)) -> np.ndarray:
-    return np.full(n_inputs, INPUT_NOISE_STD)
+def relative_noise(transducers: TransducerParams, n_samples: int, dt: float, rng: np.random.Generator):
+    """One recording's noise, relative to the reading: sensors (T, 6), white plus a first-order
+    low-frequency component started in its stationary state, and the actuator transducers' (T, 4)."""
+    white = np.array([transducers.white[s] for s in SENSORS])
+    coloured = np.array([transducers.coloured[s] for s in SENSORS])
+    low = gauss_markov(rng, n_samples, len(SENSORS), dt, transducers.coloured_tau_s)
+    sensors = white * rng.standard_normal((n_samples, len(SENSORS))) + coloured * low
+    inputs = transducers.inputs_white * rng.standard_normal((n_samples, len(INPUTS)))
+    return sensors, inputs
+
+
+def digitise(reading: np.ndarray, lo: np.ndarray, hi: np.ndarray, bits: int) -> np.ndarray:
+    """The acquired value (6, R): clipped to the measuring range and rounded to the ADC's step."""
+    lo, hi = lo[:, None], hi[:, None]
+    step = (hi - lo) / 2.0**bits
+    return lo + np.round((np.clip(reading, lo, hi) - lo) / step) * step

@@ -27,8 +27,11 @@ def main() -> None:
     summary = split_summary(manifest)
     write_json(paths.METRICS / "ingest.json", summary)
     for split in SPLITS:
-        s = summary.get(split, {"recordings": 0, "samples": 0})
-        print(f"ingest: {split:8s} {s['recordings']:4d} recordings {s['samples']:9d} samples")
+        s = summary.get(split, {"recordings": 0, "samples": 0, "standard_day": 0})
+        standard = (
+            f", {s['standard_day']} without T2/P2: taken at the standard day" if s["standard_day"] else ""
+        )
+        print(f"ingest: {split:8s} {s['recordings']:4d} recordings {s['samples']:9d} samples{standard}")
 
 
 if __name__ == "__main__":

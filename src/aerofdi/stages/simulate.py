@@ -25,6 +25,7 @@ def main() -> None:
                 "recording": p.recording_id,
                 "split": p.split,
                 "seed": p.seed,
+                "engine_hours": round(p.hours, 3),
                 "faults": [f.to_dict() for f in p.faults],
             }
             for p in plans

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.atomic import atomic_write_text
-from aerofdi.channels import NORMAL, SENSORS, fault_column, physics_column, true_column
+from aerofdi.channels import NORMAL, SENSORS, fault_column, true_column
 from aerofdi.data.normalise import Scaler
 from aerofdi.predictor.loss import GainTable
 from aerofdi.predictor.params import MonoParams, Prior, WindowParams
@@ -63,15 +63,13 @@ def physics_metrics(
     """The linear model alone per split (load_split frames), under the predictors' metric names."""
     import torch
 
-    from aerofdi.channels import prediction_column
     from aerofdi.predictor.data import PHYSICS_SLICE, probe_batch, split_arrays
-    from aerofdi.predictor.metrics import inconsistency_metrics, rmse_metrics
+    from aerofdi.predictor.metrics import inconsistency_metrics, physics_predictions, rmse_metrics
 
     metrics: dict[str, float] = {}
     physics: Callable[[torch.Tensor], torch.Tensor] = lambda x: x[..., PHYSICS_SLICE]  # noqa: E731
     for split, frame in frames.items():
-        predicted = pd.DataFrame({prediction_column(s): frame[physics_column(s)].to_numpy() for s in SENSORS})
-        metrics |= rmse_metrics(frame, predicted, scaler, split)
+        metrics |= rmse_metrics(frame, physics_predictions(frame), scaler, split)
         probes = probe_batch(split_arrays(frame), window.length, window.burn_in, mono.probe_windows)
         metrics |= inconsistency_metrics(physics, probes, table, priors, mono.levels, mono.span, split)
         metrics |= noise_floor(frame, split)
