@@ -90,7 +90,7 @@ predictor:
   window: {length: 240, stride: 120, burn_in: 40, batch_size: 32, val_batch_size: 256}
   loss: {w_phy: 1.0, lam: auto, lam_max: 2.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
   #                          w_phy 1.0 against 0.1 on 3-point physics: val RMSE 0.0533 against 0.0555 (issue 8's note)
-  mono: {levels: 3, span: 0.5, share: 0.25, every: 4, start: 50, probe_windows: 256}
+  mono: {levels: 3, span: 0.5, share: 0.25, every: 4, start: 50, probe_windows: 256, check_levels: 7, check_span: 1.0}
   priors:                    # checked against the linear model's steady-state gains before training
     - {output: N1, input: LM, sign: 1}
     - {output: P6, input: LM, sign: 1}

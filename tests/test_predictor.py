@@ -36,6 +36,7 @@ from aerofdi.predictor.data import (
     PredictorDataModule,
     WindowDataset,
     load_split,
+    probe_batch,
     split_arrays,
     training_subset,
 )
@@ -44,6 +45,7 @@ from aerofdi.predictor.loss import (
     balance_weight,
     check_priors,
     gain_table,
+    inconsistency,
     level_offsets,
     monotonicity_penalty,
     perturb,
@@ -303,6 +305,37 @@ def test_default_network_is_table_3():
     assert (net.fc.out_features, net.out.out_features) == (50, 6)
 
 
+def test_the_pgnns_are_residual_and_start_as_the_physics_model_while_the_paper_variant_does_not():
+    table = gain_table(hand_model(), unit_scaler()).to_dict()
+    x = probe_inputs(batch=4, steps=30)
+    for variant in ("pgnn_lstm", "pgnn_dnn"):
+        module = PredictorModule(PredictorParams(variant=variant), table).eval()
+        assert resolve(module.params).residual and resolve(module.params).consistency == "unlabelled"
+        assert torch.equal(module(x), x[..., :6])  # exactly the physics prediction before training
+    for variant in ("pgnn_lstm_paper", "lstm_hybrid", "lstm_data"):
+        module = PredictorModule(PredictorParams(variant=variant), table).eval()
+        assert not resolve(module.params).residual
+        assert not torch.allclose(module(x), x[..., :6], atol=1e-2)
+
+
+def test_the_physics_deviation_counts_only_unscored_samples_for_the_residual_form():
+    table = gain_table(hand_model(), unit_scaler()).to_dict()
+    x, y = probe_inputs(batch=2, steps=10), torch.randn(2, 10, 6)
+    healthy = torch.ones(2, 10)
+    batch = {"x": x, "y": y, "healthy": healthy, "valid": torch.ones(2, 10)}
+    residual = PredictorModule(tiny(), table)
+    with torch.no_grad():
+        residual.net.out.bias.fill_(0.5)  # a correction of 0.5 everywhere
+    _, terms, _ = residual.loss_terms(batch, with_mono=False)
+    assert terms["phy"].item() == 0.0  # every sample is scored by the MSE: no pull to the physics
+    healthy[0, :5] = 0.0  # a fault: those samples' readings are not trusted
+    _, terms, _ = residual.loss_terms(batch, with_mono=False)
+    assert terms["phy"].item() == pytest.approx(0.25)
+    paper = PredictorModule(tiny(variant="pgnn_lstm_paper"), table)
+    _, terms, _ = paper.loss_terms(batch | {"healthy": torch.ones(2, 10)}, with_mono=False)
+    assert terms["phy"].item() > 0  # Eq. 8: on every sample
+
+
 # ---------------------------------------------------------------- data
 
 
@@ -394,6 +427,85 @@ def test_one_seed_gives_identical_metrics_and_bytes_in_any_folder_and_the_saved_
     assert rmse_metrics(frame, predictions, rig["scaler"], "val")["val/rmse_norm"] == pytest.approx(
         runs[0]["val/rmse_norm"], rel=1e-6
     )
+
+
+def test_validation_runs_before_the_first_step_and_selection_can_keep_the_physics_model(rig, tmp_path):
+    recorder = StepRecorder()
+    metrics = train(rig, tmp_path / "a", tiny(steps=2, val_every=1), loggers=[recorder])
+    assert recorder.steps[0] == 0 and metrics["val/rmse_initial"] > 0
+    # A step far too large ruins the correction: the untrained residual PGNN, the physics model, is kept.
+    ruined = train(rig, tmp_path / "b", tiny(steps=2, val_every=1, optimiser={"lr": 50.0}))
+    assert ruined["kept_initial"] == 1.0 and ruined["val/rmse_best"] == ruined["val/rmse_initial"]
+    module = load_predictor(tmp_path / "b" / "model" / WEIGHTS, tmp_path / "b" / "model" / HPARAMS)
+    x = probe_inputs()
+    assert torch.equal(module(x), x[..., :6])
+
+
+def test_the_label_free_terms_see_the_whole_training_split_beside_a_capped_supervised_set(rig):
+    full = load_split(rig["data"], rig["physics"], "train", rig["scaler"])
+    capped = training_subset(full, 120, 2)
+    val = load_split(rig["data"], rig["physics"], "val", rig["scaler"])
+    window = tiny().window
+    data = PredictorDataModule(capped, val, window, free=full)
+    data.setup()
+    supervised = WindowDataset(split_arrays(capped), window.length, window.stride, window.burn_in)
+    free = WindowDataset(split_arrays(full), window.length, window.stride, window.burn_in)
+    assert len(data.train_set) == len(free) > len(supervised)
+    items = [data.train_set[i] for i in range(len(data.train_set))]
+    assert all(item["healthy"][item["valid"] > 0].all() for item in items)  # supervised: healthy only
+    assert any((item["free"]["healthy"][item["free"]["valid"] > 0] == 0).any() for item in items)  # faults
+    assert {round(float(item["free"]["x"][20, 6]), 4) for item in items} > {
+        round(float(item["x"][20, 6]), 4) for item in items
+    }  # inputs the capped set never holds
+    table = gain_table(rig["model"], rig["scaler"])
+    module = PredictorModule(tiny(), table.to_dict())
+    batch = torch.utils.data.default_collate(items[:4])
+    _, terms, _ = module.loss_terms(batch, with_mono=True)
+    assert {"phy", "mono"} <= set(terms)
+
+
+def test_the_independent_probe_uses_other_windows_and_another_probe(rig, tmp_path):
+    frame = load_split(rig["data"], rig["physics"], "val", rig["scaler"])
+    arrays, w = split_arrays(frame), tiny().window
+    metric, check = (
+        probe_batch(arrays, w.length, w.burn_in, 8),
+        probe_batch(arrays, w.length, w.burn_in, 8, offset=30),
+    )
+    assert not torch.equal(metric["x"], check["x"])
+    m = PredictorParams().mono
+    assert (m.check_levels, m.check_span) != (m.levels, m.span)
+    metrics = train(rig, tmp_path, tiny(variant="pgnn_lstm_paper"))
+    for key in ("mono_violation_pct", "mono_violation_pct_check", "mono_violation_pct_check_trained_priors"):
+        assert f"test/{key}" in metrics, key
+
+
+def test_the_monotonicity_penalty_lowers_violations_where_the_data_alone_breaks_the_prior():
+    """N1 = u + 0.5 sin(3u) falls with the fuel input in places: fitted by MSE alone, the network breaks
+    the prior; with R_mono it breaks it less."""
+    u = torch.linspace(-1.5, 1.5, 400).reshape(20, 20, 1)
+    x = torch.zeros(20, 20, len(FEATURES))
+    x[..., 6:7] = u
+    y = torch.zeros(20, 20, 6)
+    y[..., :1] = u + 0.5 * torch.sin(3 * u)
+    gains, offsets, weight = torch.zeros(20, 6, 4), level_offsets(3, 0.1), torch.ones(20, 20)
+    priors = [("N1", "LM", 1)]
+
+    def fitted(lam: float) -> float:
+        torch.manual_seed(0)
+        net = torch.nn.Sequential(torch.nn.Linear(len(FEATURES), 32), torch.nn.Tanh(), torch.nn.Linear(32, 6))
+        optimiser = torch.optim.Adam(net.parameters(), lr=0.02)
+        for _ in range(600):
+            optimiser.zero_grad()
+            loss = ((net(x) - y) ** 2).mean() + lam * monotonicity_penalty(
+                net, x, gains, priors, offsets, weight
+            )
+            loss.backward()
+            optimiser.step()
+        return inconsistency(net, x, gains, priors, offsets, weight)["mono_violation_pct"]
+
+    without, with_penalty = fitted(0.0), fitted(10.0)
+    assert without > 10.0
+    assert with_penalty < 0.5 * without
 
 
 def test_a_corrupt_old_or_mismatched_model_file_is_a_clear_error_naming_it(rig, tmp_path):

@@ -207,21 +207,49 @@ class WindowDataset(Dataset):
         }
 
 
-def probe_batch(arrays: SplitArrays, length: int, burn_in: int, count: int) -> dict[str, torch.Tensor]:
-    """Up to `count` windows spread evenly over a split: the inconsistency metric's probe set."""
+def probe_batch(
+    arrays: SplitArrays, length: int, burn_in: int, count: int, offset: int = 0
+) -> dict[str, torch.Tensor]:
+    """Up to `count` windows spread evenly over a split: the inconsistency metric's probe set; `offset`
+    shifts every window by that many samples (another probe set; samples past a recording's end count 0)."""
     data = WindowDataset(arrays, length, length - burn_in, burn_in)
+    data.windows[:, 0] += offset
     picks = np.unique(np.linspace(0, len(data) - 1, min(count, len(data))).round().astype(int))
     items = [data[int(i)] for i in picks]
     return {k: torch.stack([item[k] for item in items]) for k in items[0]}
 
 
-class PredictorDataModule(L.LightningDataModule):
-    """Training windows (shuffled, with stride) and validation windows (each sample scored once) of two frames."""
+class WithFreeWindows(Dataset):
+    """Supervised windows, each paired with a window of the label-free set under `free`.
 
-    def __init__(self, train: pd.DataFrame, val: pd.DataFrame, window: WindowParams):
+    As long as the larger of the two, cycling the smaller, so that a shuffled pass sees every free window
+    (the whole training split, faults and out-of-envelope inputs included) beside a small supervised set.
+    """
+
+    def __init__(self, supervised: WindowDataset, free: WindowDataset):
+        self.supervised, self.free = supervised, free
+
+    def __len__(self) -> int:
+        return max(len(self.supervised), len(self.free))
+
+    def __getitem__(self, i: int) -> dict:
+        return self.supervised[i % len(self.supervised)] | {"free": self.free[i % len(self.free)]}
+
+
+class PredictorDataModule(L.LightningDataModule):
+    """Training windows (shuffled, with stride) and validation windows (each sample scored once) of two frames.
+
+    `free`, when given, is the frame whose windows feed the label-free loss terms (the whole training
+    split beside a capped `train`).
+    """
+
+    def __init__(
+        self, train: pd.DataFrame, val: pd.DataFrame, window: WindowParams, free: pd.DataFrame | None = None
+    ):
         super().__init__()
         self.window = window
         self.train_arrays, self.val_arrays = split_arrays(train), split_arrays(val)
+        self.free_arrays = split_arrays(free) if free is not None else None
         if not self.train_arrays.healthy.any():
             raise ValueError("the training split has no sample with every sensor normal")
         if not len(self.val_arrays.x):
@@ -236,6 +264,10 @@ class PredictorDataModule(L.LightningDataModule):
     def setup(self, stage: str | None = None) -> None:
         w = self.window
         self.train_set = WindowDataset(self.train_arrays, w.length, w.stride, w.burn_in)
+        if self.free_arrays is not None:
+            self.train_set = WithFreeWindows(
+                self.train_set, WindowDataset(self.free_arrays, w.length, w.stride, w.burn_in)
+            )
         self.val_set = WindowDataset(self.val_arrays, w.length, w.length - w.burn_in, w.burn_in)
 
     def train_dataloader(self) -> DataLoader:

@@ -25,7 +25,7 @@ from aerofdi.predictor.loss import (
 )
 from aerofdi.predictor.params import NetworkParams, PredictorParams, resolve
 
-# 3: twelve features, the ambient inputs T2 and P2 added; 2: the predictor section whole (1: a renamed copy of it)
+# 3: twelve features (the ambient inputs T2 and P2), the PGNNs residual; 2: the predictor section whole
 FORMAT = "aerofdi-predictor/3"
 # Why an older file cannot be read, by its format.
 OLD_FORMATS = {
@@ -63,6 +63,9 @@ class PredictorNet(nn.Module):
 class PredictorModule(L.LightningModule):
     """Trains a network on loss = MSE + w_phy * physics deviation + lambda * R_mono (see predictor.loss).
 
+    The PGNNs are residual: the network corrects the physics prediction, its output layer zero at the
+    start, so an untrained PGNN is the physics model and training can only move it where data says so.
+
     Every setting comes from the `predictor:` section, through the variant's setup (`params.resolve`);
     the section is the module's hyperparameters, so the checkpoint and predictor.json rebuild it.
     R_mono runs on the first `mono.share` of each batch's windows every `mono.every` steps, with dropout
@@ -78,6 +81,9 @@ class PredictorModule(L.LightningModule):
         self.save_hyperparameters({"params": self.params.model_dump(mode="json"), "gains": gains})
         columns = input_columns(self.resolved.hybrid)
         self.net = PredictorNet(self.resolved.network, len(columns), self.params.network)
+        if self.resolved.residual:  # the correction starts at zero: training starts from the physics
+            nn.init.zeros_(self.net.out.weight)
+            nn.init.zeros_(self.net.out.bias)
         self.register_buffer("columns", torch.tensor(columns, dtype=torch.long), persistent=False)
         self.priors = [(p.output, p.input, p.sign) for p in self.resolved.priors]  # none: no R_mono
         self.mono_windows = max(1, round(self.params.mono.share * self.params.window.batch_size))
@@ -85,10 +91,13 @@ class PredictorModule(L.LightningModule):
         if self.priors and self.gain_table is None:
             raise ValueError("priors need the physics model's gains")
         self.best_rmse = float("inf")
+        self.initial_rmse = float("inf")  # val/rmse before the first step (predictor.train)
 
     def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
-        """Predicted sensors (B, T, 6) from the full hybrid features (B, T, 12)."""
-        return self.net(x.index_select(-1, self.columns), dropout=dropout)
+        """Predicted sensors (B, T, 6) from the full hybrid features (B, T, 12): the network's output, or
+        (residual) the physics prediction plus the network's correction."""
+        y = self.net(x.index_select(-1, self.columns), dropout=dropout)
+        return y + x[..., PHYSICS_SLICE] if self.resolved.residual else y
 
     def mono_due(self, step: int) -> bool:
         """Whether R_mono is evaluated at this optimiser step (from `mono.start`, every `mono.every`)."""
@@ -98,26 +107,35 @@ class PredictorModule(L.LightningModule):
     def loss_terms(
         self, batch: dict[str, Tensor], with_mono: bool
     ) -> tuple[Tensor, dict[str, Tensor], Tensor]:
-        """(loss, its terms, prediction) of a batch; a plain PyTorch loop trains with this too (the benchmark)."""
+        """(loss, its terms, prediction) of a batch; a plain PyTorch loop trains with this too (the benchmark).
+
+        The label-free terms (physics deviation, R_mono) run on the batch's `free` windows when it has
+        them (windows of the whole training split beside a capped supervised set), else on the batch.
+        """
         x, y, healthy, valid = batch["x"], batch["y"], batch["healthy"], batch["valid"]
         y_hat = self(x)
+        free = batch.get("free")
+        fx, f_valid, f_healthy = (free["x"], free["valid"], free["healthy"]) if free else (x, valid, healthy)
+        f_hat = self(fx) if free else y_hat
+        # "unlabelled": where a fault makes the readings untrusted, the correction is kept at zero.
+        deviation = f_valid if self.resolved.consistency == "all" else f_valid * (1.0 - f_healthy)
         terms = {
             "mse": masked_mse(y_hat, y, healthy),
-            "phy": physics_deviation(y_hat, x[..., PHYSICS_SLICE], valid),
+            "phy": physics_deviation(f_hat, fx[..., PHYSICS_SLICE], deviation),
         }
         loss = terms["mse"] + self.resolved.w_phy * terms["phy"]
         if with_mono and self.priors:
-            k, mono = min(len(x), self.mono_windows), self.params.mono
+            k, mono = min(len(fx), self.mono_windows), self.params.mono
             terms["lambda"] = balance_weight(
                 y, y_hat, healthy, self.params.loss.lam, self.params.loss.lam_max
             )
             terms["mono"] = monotonicity_penalty(
                 lambda v: self(v, dropout=False),
-                x[:k],
-                window_gains(self.gain_table, x[:k]),
+                fx[:k],
+                window_gains(self.gain_table, fx[:k]),
                 self.priors,
                 level_offsets(mono.levels, mono.span),
-                valid[:k],
+                f_valid[:k],
             )
             loss = loss + terms["lambda"] * terms["mono"]
         return loss, terms, y_hat
@@ -158,9 +176,11 @@ class PredictorModule(L.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["best_rmse"] = self.best_rmse
+        checkpoint["initial_rmse"] = self.initial_rmse
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         self.best_rmse = checkpoint.get("best_rmse", float("inf"))
+        self.initial_rmse = checkpoint.get("initial_rmse", float("inf"))
 
 
 # ---------------------------------------------------------------- files

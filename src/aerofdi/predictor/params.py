@@ -114,6 +114,10 @@ class MonoParams(Strict):
     # training (measured on the default profile); from step 50 the fit matched lstm_hybrid's.
     start: int = Field(default=50, ge=0)
     probe_windows: int = Field(default=256, ge=1)  # val/test windows of the inconsistency metric
+    # The independent check reported beside it: a probe the training never used, other level spacing and
+    # span, on windows offset from the metric's.
+    check_levels: int = Field(default=7, ge=2)
+    check_span: float = Field(default=1.0, gt=0)
 
 
 class TrainerParams(Strict):
@@ -172,7 +176,14 @@ class Setup(Strict):
     """What a variant trains: network kind, its input, and the loss terms it uses (logged with the section)."""
 
     network: Literal["lstm", "mlp"]
-    hybrid: bool  # physics predictions in the input (Eq. 7), else the 4 measured inputs only
+    hybrid: bool  # physics predictions in the input (Eq. 7), else the measured inputs only
+    # Y_hat = Y_phy + correction, the correction's head zero at the start (the method), else the network's
+    # output alone (the paper's form and the baselines).
+    residual: bool
+    # Where the physics deviation counts: "unlabelled", the samples the supervised loss does not score (a
+    # fault on any sensor; all of them outside a capped training set), so it does not cap the correction
+    # on healthy samples; "all" every sample (the paper's Eq. 8, which halves the physics error at best).
+    consistency: Literal["unlabelled", "all"]
     w_phy: float
     mono: bool
     priors: tuple[Prior, ...]  # R_mono's priors; none when not `mono`
@@ -180,20 +191,24 @@ class Setup(Strict):
 
 
 def resolve(params: PredictorParams) -> Setup:
-    """The variant's setup: the baselines drop the physics loss, the paper's variant forces its priors."""
+    """The variant's setup: the PGNNs correct the physics prediction, the paper's variant predicts it whole
+    with its own loss and priors, the baselines drop the physics loss."""
     v = params.variant
-    baseline = dict(network="lstm", w_phy=0.0, mono=False, priors=(), force_priors=False)
+    paper = dict(residual=False, consistency="all")
+    baseline = dict(network="lstm", w_phy=0.0, mono=False, priors=(), force_priors=False, **paper)
     if v == "lstm_data":
         return Setup(hybrid=False, **baseline)
     if v == "lstm_hybrid":
         return Setup(hybrid=True, **baseline)
     if v == "pgnn_lstm_paper":
         return Setup(
-            network="lstm", hybrid=True, w_phy=1.0, mono=True, priors=PAPER_PRIORS, force_priors=True
+            network="lstm", hybrid=True, w_phy=1.0, mono=True, priors=PAPER_PRIORS, force_priors=True, **paper
         )
     return Setup(
         network="mlp" if v == "pgnn_dnn" else "lstm",
         hybrid=True,
+        residual=True,
+        consistency="unlabelled",
         w_phy=params.loss.w_phy,
         mono=True,
         priors=tuple(params.priors),

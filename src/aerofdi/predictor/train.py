@@ -9,6 +9,7 @@ into them, so inside it the same training would give other bytes in every other 
 
 from __future__ import annotations
 
+import copy
 import shutil
 import time
 import warnings
@@ -114,10 +115,14 @@ def train_predictor(
         torch.set_num_threads(params.trainer.threads)
     L.seed_everything(params.seed, workers=True, verbose=False)
     frames = {s: load_split(data_dir, physics_dir, s, scaler) for s in ("train", *EVAL_SPLITS)}
+    free = None
     if params.train_samples:
+        if setup.consistency == "unlabelled":  # the label-free terms see every training input
+            free = frames["train"]
         frames["train"] = training_subset(frames["train"], params.train_samples, params.train_segments)
-    data = PredictorDataModule(frames["train"], frames["val"], params.window)
+    data = PredictorDataModule(frames["train"], frames["val"], params.window, free)
     module = PredictorModule(params, table.to_dict())
+    initial_state = copy.deepcopy(module.state_dict())
     trainer = build_trainer(params, checkpoint_dir, loggers, callbacks)
     started = time.perf_counter()
     with warnings.catch_warnings():
@@ -125,22 +130,33 @@ def train_predictor(
             "ignore", ".*does not have many workers.*"
         )  # in-memory data: workers cost more
         warnings.filterwarnings("ignore", ".*exists and is not empty.*")  # ours: emptied unless resuming
-        trainer.fit(module, data, ckpt_path=str(last) if resume and last.exists() else None)
+        resuming = resume and last.exists()
+        if not resuming:  # a resumed run has the score in its checkpoint, and the seed gives its state
+            # Before the first step, so that selection can keep the untrained network: for a residual
+            # PGNN that is the physics model itself.
+            module.initial_rmse = trainer.validate(module, data, verbose=False)[0]["val/rmse"]
+        trainer.fit(module, data, ckpt_path=str(last) if resuming else None)
     train_time = time.perf_counter() - started
     if not trainer.is_global_zero:
         return {}
+    score = trainer.checkpoint_callback.best_model_score
     best = trainer.checkpoint_callback.best_model_path
-    if best:
+    initial = module.initial_rmse
+    kept_initial = score is None or initial <= float(score)
+    if kept_initial:
+        module.load_state_dict(initial_state)
+    elif best:
         module.load_state_dict(torch.load(best, map_location="cpu", weights_only=True)["state_dict"])
     module = module.cpu().eval()
     save_predictor(module, out_dir / WEIGHTS, out_dir / HPARAMS)
     metrics = evaluate(module, {s: frames[s] for s in EVAL_SPLITS}, scaler, params, table)
-    score = trainer.checkpoint_callback.best_model_score
     return {
         "train_time_s": train_time,
         "train_healthy_samples": float(healthy_mask(frames["train"]).sum()),
         "steps": float(trainer.global_step),
-        "val/rmse_best": float(score) if score is not None else float("nan"),
+        "val/rmse_initial": float(initial),
+        "val/rmse_best": float(initial) if kept_initial else float(score),
+        "kept_initial": float(kept_initial),
         **metrics,
     }
 
@@ -160,7 +176,16 @@ def evaluate(
         metrics["predict_time_s"], metrics["predict_samples_per_s"] = elapsed, len(frame) / elapsed
         metrics |= rmse_metrics(frame, predictions, scaler, split)
         w, m = params.window, params.mono
-        probes = probe_batch(split_arrays(frame), w.length, w.burn_in, m.probe_windows)
+        arrays = split_arrays(frame)
+        probes = probe_batch(arrays, w.length, w.burn_in, m.probe_windows)
+        # The independent check: other windows (offset by half a window) and another probe.
+        check = probe_batch(arrays, w.length, w.burn_in, m.probe_windows, offset=w.length // 2)
         net = lambda v: module(v, dropout=False)  # noqa: E731
         metrics |= inconsistency_metrics(net, probes, table, params.priors, m.levels, m.span, split)
+        checked = inconsistency_metrics(net, check, table, params.priors, m.check_levels, m.check_span, split)
+        metrics |= {f"{key}_check": value for key, value in checked.items()}
+        trained = resolve(params).priors
+        if trained and set(trained) != set(params.priors):  # the paper's variant: its own priors too
+            own = inconsistency_metrics(net, check, table, trained, m.check_levels, m.check_span, split)
+            metrics |= {f"{key}_check_trained_priors": value for key, value in own.items()}
     return metrics
