@@ -13,12 +13,25 @@ from pathlib import Path
 
 from pydantic import BaseModel
 
+from aerofdi import paths
 from aerofdi.atomic import atomic_dir
 from aerofdi.tracking import TrackingError
 
+# The way back to the last commit after a failed stage. DVC deleted the stage's outputs before it ran,
+# and stages before it may have re-run and re-locked (`simulate` does when `ingest.source` changes).
+# Git holds params.yaml, dvc.lock and the uncached outputs (metrics, plots, figures, registered.json),
+# which DVC cannot restore; DVC's cache holds the rest, as the restored dvc.lock names it. `dvc.yaml` as
+# the target: a bare `dvc checkout` also wants the studies' outputs, which this cache may never have held.
+GIT_RESTORED = (paths.PARAMS, "dvc.lock", paths.METRICS, paths.PLOTS, paths.FIGURES, paths.REGISTERED)
+RESTORE_COMMANDS = (
+    f"git checkout HEAD -- {' '.join(str(p) for p in GIT_RESTORED)}",
+    f"dvc checkout {paths.PIPELINE}",
+)
 RESTORE_HINT = (
-    "Nothing was written. DVC removed this stage's previous outputs before running it; "
-    "`dvc checkout` restores them from its cache."
+    "Nothing was written, but DVC deleted this stage's previous outputs before running it, and the "
+    "stages before it may have re-run. Fix what is reported above and run `dvc repro` again, or go back "
+    "to the last commit's data, models and metrics (this discards uncommitted edits of these files):\n"
+    + "\n".join(f"  {command}" for command in RESTORE_COMMANDS)
 )
 LITLOGGER_TIP = "💡 Tip: For seamless cloud logging"  # Lightning 2.6, on every Trainer without its LitLogger
 # torch 2.13 deprecates LeafSpec; Lightning 2.6's CombinedLoader still makes one in every fit.
@@ -77,4 +90,13 @@ def log_metrics(metrics: dict[str, float], step: int | None = None, model_id: st
     mlflow.log_metrics({k: float(v) for k, v in metrics.items()}, step=step, model_id=model_id)
 
 
-__all__ = ["RESTORE_HINT", "atomic_dir", "log_metrics", "run", "tracked", "write_json"]
+__all__ = [
+    "GIT_RESTORED",
+    "RESTORE_COMMANDS",
+    "RESTORE_HINT",
+    "atomic_dir",
+    "log_metrics",
+    "run",
+    "tracked",
+    "write_json",
+]

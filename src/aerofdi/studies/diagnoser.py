@@ -11,6 +11,7 @@ runs over whole recordings as `aerofdi diagnose` and its streaming form do (wind
 - fault reconstruction (§3.5): RMSE against the noise-free truth on faulty samples, of the raw reading
   and of the reconstructed signal (the PGNN prediction where the sensor is judged faulty).
 The recordings are those of `studies.diagnoser.split` (data/interim); writes diagnoser_evaluation.{json,md}.
+An empty split (a rig folder without holdout/) gives no rows: no fault types, false alarms or sensors.
 """
 
 from __future__ import annotations
@@ -88,6 +89,8 @@ def evaluate_recording(diagnoser, frame: pd.DataFrame, name: str) -> dict:
 
 def summarise(results: list[dict]) -> dict:
     """Delay median and 90th percentile per fault type, misses, false alarms per hour, reconstruction RMSE."""
+    if not results:  # nothing diagnosed: no row, rather than a fault type with 0 faults and a NaN delay
+        return {"detection": {}, "false_alarms_per_hour": {}, "reconstruction": {}}
     delays = pd.DataFrame([d for r in results for d in r["delays"]], columns=["sensor", "kind", "delay_s"])
     alarms = pd.DataFrame(
         [a for r in results for a in r["alarms"]], columns=["sensor", "context", "alarms", "hours"]
@@ -124,8 +127,11 @@ def summarise(results: list[dict]) -> dict:
 
 
 def markdown(summary: dict) -> str:
+    title = f"# The diagnoser on whole {summary['split']} recordings (`dvc repro studies/dvc.yaml:diagnoser`)"
+    if not summary["recordings"]:
+        return f"{title}\n\nThe {summary['split']} split has no recordings: nothing to score.\n"
     lines = [
-        f"# The diagnoser on whole {summary['split']} recordings (`dvc repro studies/dvc.yaml:diagnoser`)",
+        title,
         "",
         f"{summary['recordings']} recordings, windows every `diagnoser.stride` samples, as `aerofdi diagnose` "
         "runs. Delay: fault onset to the end of the first window over the fault called its type.",

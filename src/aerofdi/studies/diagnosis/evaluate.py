@@ -67,14 +67,15 @@ def mirrored(train: Windows) -> Windows:
 
 
 def evaluate(method: Method, windows: Mapping[str, Windows], augment: bool = False) -> dict:
-    """Fit on the training windows (mirrored if `augment`, never for a detector), score every split."""
+    """Fit on the training windows (mirrored if `augment`, never for a detector), score every split that
+    has windows: an empty one (a rig folder without holdout/) is left out of the outcome, not scored 0."""
     if augment and not method.detector:
         windows = {**windows, "train": mirrored(windows["train"])}
     started = time.perf_counter()
     model = method.fit(windows)
     fit_time = time.perf_counter() - started
     splits, predict_time = {}, 0.0
-    for split in SCORED:
+    for split in (s for s in SCORED if len(windows[s].y)):
         started = time.perf_counter()
         predicted = method.predict(model, windows[split], split)
         predict_time += time.perf_counter() - started
@@ -89,6 +90,6 @@ def run_row(row: str, source: str, sensor: str, method: Method, augment: bool = 
     windows = load_windows(layout.windows_dir(source) / sensor)
     outcome = {"row": row, "sensor": sensor} | evaluate(method, windows, augment)
     atomic_write_text(layout.outcome_file(row, sensor), json.dumps(outcome, indent=1) + "\n")
-    test = outcome["splits"]["test"]
+    test = outcome["splits"].get("test", {"windows": 0})
     print(f"{row} {sensor}: {test['windows']} test windows, fitted in {outcome['fit_time_s']:.1f} s")
     return outcome

@@ -3,6 +3,7 @@
 Every row has the same shape: {metric: {split: {sensor: value, "mean": value}}} for the split metrics,
 `recall` as {split: {sensor: {class: value}}}, and {sensor: seconds} for the times. A value that
 cannot be computed (a class absent from a split) is null; means run over the sensors that have one.
+A split without windows (a rig folder without holdout/) is absent from every row, and says so in the tables.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ SPLIT_METRICS = (
 )
 TABLE6 = ("precision", "recall", "f1", "accuracy", "specificity")
 HEADLINE_SPLITS = ("test", "holdout")
+NO_WINDOWS = "No windows: the split is empty (a rig folder without holdout/ has no holdout split)."
 
 
 def _value(x: float) -> float | None:
@@ -65,20 +67,25 @@ def _mean(values) -> float | None:
     return float(np.mean(finite)) if finite else None
 
 
+def scored_splits(outcomes: Mapping[str, Mapping]) -> list[str]:
+    """The splits that some sensor's outcome scored: those with windows."""
+    return [split for split in SCORED if any(split in o["splits"] for o in outcomes.values())]
+
+
 def row_report(outcomes: Mapping[str, Mapping], sensors: Sequence[str]) -> dict:
     """One row of diagnosis_comparison.json from its per-sensor outcomes."""
     out: dict = {m: {} for m in SPLIT_METRICS}
     out["recall"] = {}
-    for split in SCORED:
-        per_sensor = {s: split_metrics(outcomes[s]["splits"][split]) for s in sensors}
+    for split in scored_splits(outcomes):
+        scored = {s: outcomes[s]["splits"].get(split) for s in sensors}
+        per_sensor = {s: split_metrics(scored[s]) if scored[s] else {} for s in sensors}
         for m in SPLIT_METRICS:
-            out[m][split] = {s: per_sensor[s][m] for s in sensors}
+            out[m][split] = {s: per_sensor[s].get(m) for s in sensors}
             out[m][split]["mean"] = _mean(out[m][split].values())
         out["recall"][split] = {
-            s: {
-                c: _value(r)
-                for c, r in per_class(outcomes[s]["splits"][split]["confusion"])["recall"].items()
-            }
+            s: {c: _value(r) for c, r in per_class(scored[s]["confusion"])["recall"].items()}
+            if scored[s]
+            else None
             for s in sensors
         }
     ordered = {m: out[m] for m in ("balanced_accuracy", "total_accuracy", "recall", *SPLIT_METRICS[2:])}
@@ -95,7 +102,7 @@ def flat_metrics(name: str, row: Mapping) -> dict[str, float]:
             flat |= {f"{method}_{s}/{split}/{m}": v for s, v in values.items() if s != "mean"}
     for split, sensors in row["recall"].items():
         for s, classes in sensors.items():
-            flat |= {f"{method}_{s}/{split}/recall_{c}": v for c, v in classes.items()}
+            flat |= {f"{method}_{s}/{split}/recall_{c}": v for c, v in (classes or {}).items()}
     for t in ("fit_time_s", "predict_time_s"):
         flat |= {f"{method}_{s}/{t}": v for s, v in row[t].items()}
     return {k: v for k, v in flat.items() if v is not None}
@@ -117,8 +124,11 @@ def per_class_tables(outcomes: Mapping[str, Mapping], sensors: Sequence[str]) ->
     """The analogue of Table 6: one row's per-class figures per sensor, on test and holdout."""
     lines = []
     for split in HEADLINE_SPLITS:
+        if split not in scored_splits(outcomes):
+            lines += [f"### {split}", "", NO_WINDOWS, ""]
+            continue
         body = []
-        for s in sensors:
+        for s in (s for s in sensors if split in outcomes[s]["splits"]):
             table = per_class(outcomes[s]["splits"][split]["confusion"])
             for c in CLASSES:
                 r = table.loc[c]
@@ -132,6 +142,9 @@ def totals_tables(report: Mapping[str, Mapping], sensors: Sequence[str]) -> list
     lines = []
     for m in ("balanced_accuracy", "total_accuracy"):
         for split in HEADLINE_SPLITS:
+            if not any(split in row[m] for row in report.values()):
+                lines += [f"### {m.replace('_', ' ')}, {split}", "", NO_WINDOWS, ""]
+                continue
             body = [
                 [name, *(_cell(row[m][split][s]) for s in [*sensors, "mean"])] for name, row in report.items()
             ]
@@ -143,7 +156,9 @@ def alarm_table(report: Mapping[str, Mapping]) -> list[str]:
     """False-alarm rates (mean over sensors) per row and split, healthy vs spill-over recordings, and times."""
     body = []
     for name, row in report.items():
-        cells = [_cell(row[m][split]["mean"]) for split in HEADLINE_SPLITS for m in SPLIT_METRICS[2:]]
+        cells = [
+            _cell(row[m].get(split, {}).get("mean")) for split in HEADLINE_SPLITS for m in SPLIT_METRICS[2:]
+        ]
         body.append(
             [
                 name,
@@ -168,11 +183,16 @@ def alarm_table(report: Mapping[str, Mapping]) -> list[str]:
 def confusion_lines(outcomes: Mapping[str, Mapping[str, Mapping]], sensors: Sequence[str]) -> list[str]:
     """The three largest confusions of every row and sensor on test and holdout."""
 
-    def cells(cm) -> str:
-        return ", ".join(f"{t}→{p} ({n})" for t, p, n in main_confusions(np.asarray(cm))) or "none"
+    def cells(scored: Mapping | None) -> str:
+        if scored is None:
+            return "no windows"
+        return (
+            ", ".join(f"{t}→{p} ({n})" for t, p, n in main_confusions(np.asarray(scored["confusion"])))
+            or "none"
+        )
 
     body = [
-        [name, s, *(cells(rows[s]["splits"][split]["confusion"]) for split in HEADLINE_SPLITS)]
+        [name, s, *(cells(rows[s]["splits"].get(split)) for split in HEADLINE_SPLITS)]
         for name, rows in outcomes.items()
         for s in sensors
     ]
@@ -215,12 +235,15 @@ def summary_table(report: Mapping[str, Mapping]) -> str:
     """The stage's closing table: mean balanced accuracy, normal recall and fit time of every row."""
 
     def normal_recall(row, split) -> float | None:
-        return _mean(row["recall"][split][s]["normal"] for s in row["recall"][split])
+        return _mean(r["normal"] for r in row["recall"].get(split, {}).values() if r)
+
+    def ba(row, split) -> float | None:
+        return row["balanced_accuracy"].get(split, {}).get("mean")
 
     head = f"{'row':<16}{'test BA':>9}{'holdout BA':>12}{'holdout normal':>16}{'fit s':>8}"
     lines = [head] + [
-        f"{name:<16}{_cell(row['balanced_accuracy']['test']['mean']):>9}"
-        f"{_cell(row['balanced_accuracy']['holdout']['mean']):>12}{_cell(normal_recall(row, 'holdout')):>16}"
+        f"{name:<16}{_cell(ba(row, 'test')):>9}"
+        f"{_cell(ba(row, 'holdout')):>12}{_cell(normal_recall(row, 'holdout')):>16}"
         f"{sum(row['fit_time_s'].values()):>8.0f}"
         for name, row in report.items()
     ]
