@@ -149,3 +149,12 @@ def test_the_retrain_gate_refuses_an_empty_holdout_and_says_what_to_do(rig_repo,
             _gate(Summary(Path("incoming")), params, Path("data/raw/rig"), print)
     finally:
         mlflow.set_tracking_uri(None)  # `connect` set it: left, it would outrank the next test's store
+
+
+@pytest.mark.slow
+def test_the_diagnosis_timing_runs_over_the_test_split_of_a_rig_without_a_holdout(rig_repo, monkeypatch):
+    from aerofdi.bench.diagnosis import diagnosis_speed
+
+    monkeypatch.chdir(rig_repo)
+    speed = diagnosis_speed(rig_repo, hours=(0.01,))
+    assert speed["0.01h"]["samples"] == round(0.01 * 3600 * 40) and speed["0.01h"]["real_time_factor"] > 0

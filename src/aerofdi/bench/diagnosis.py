@@ -1,9 +1,10 @@
 """Diagnosis speed: hours of 40 Hz recording end to end, per step, against the models' arithmetic floor.
 
-The recording is the holdout recordings laid end to end on one time base (real engine data, not a
-synthetic signal) and repeated to the length asked for. Each step of `Diagnoser.diagnose` is timed.
-The floor is the trained models' floating-point operations per sample (LSTM gates, the CNNs' convolutions
-and fully connected layers, counted from their shapes) at the machine's float32 matrix-product rate.
+The recording is the holdout recordings (a rig without a holdout: the test split's) laid end to end
+on one time base (real engine data, not a synthetic signal) and repeated to the length asked for. Each
+step of `Diagnoser.diagnose` is timed. The floor is the trained models' floating-point operations per
+sample (LSTM gates, the CNNs' convolutions and fully connected layers, counted from their shapes) at the
+machine's float32 matrix-product rate.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from aerofdi import paths
 from aerofdi.channels import SAMPLE_RATE_HZ
 
 HOURS = (1 / 6, 1.0, 10.0)
@@ -75,6 +77,15 @@ def matmul_gflops(size: int = 1024, repeats: int = 20) -> float:
     return 2 * size**3 / best / 1e9
 
 
+def recordings_to_time(root: Path) -> pd.DataFrame:
+    """The held-out recordings the timing runs over: the holdout, or the test split of a rig without one."""
+    for split in ("holdout", "test"):
+        frame = pd.read_parquet(root / paths.split_file(paths.INTERIM, split))
+        if len(frame):
+            return frame
+    raise ValueError(f"{root / paths.INTERIM}: no holdout or test recordings to time the diagnosis on")
+
+
 def _timed_hour(diagnoser, holdout: pd.DataFrame, hours: float = 1.0) -> dict:
     """One diagnosis of `hours` of recording: wall seconds, real-time factor, seconds per step."""
     frame = long_recording(holdout, hours)
@@ -94,7 +105,6 @@ def diagnosis_speed(root: Path, hours=HOURS) -> dict:
     """Seconds per step for each length, the real-time factor, and the distance from the FLOP floor."""
     import torch
 
-    from aerofdi import paths
     from aerofdi.channels import SENSORS
     from aerofdi.config import load_params
     from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
@@ -106,7 +116,7 @@ def diagnosis_speed(root: Path, hours=HOURS) -> dict:
         params.residuals, params.diagnoser, params.predictor.predict, params.contract
     )
     diagnoser = load_diagnoser(root / paths.MODELS, settings)
-    holdout = pd.read_parquet(root / paths.split_file(paths.INTERIM, "holdout"))
+    holdout = recordings_to_time(root)
     s, p = diagnoser.settings, diagnoser.settings.predict
     per_sample = predictor_flops_per_sample(diagnoser.predictor, p.chunk, p.warmup)
     per_sample_cnn = sum(cnn_flops_per_sample(diagnoser.cnns[x], s.stride) for x in SENSORS)
