@@ -406,6 +406,35 @@ def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
     assert report["diagnosis"]["every_core"]["1h"]["samples"] == 144_000  # the goal's hour, on every core
 
 
+def test_a_tiny_benchmark_scores_the_champion_on_a_blind_campaign_and_tags_its_version(repo):
+    import mlflow
+
+    refused = sh(repo, "aerofdi", "benchmark", "--seed", "20231", check=False)
+    assert refused.returncode != 0 and "rig.seed" in refused.stderr  # a pipeline seed is never a campaign's
+    args = ["--seed", "777", "--healthy-hours", "0.1", "--events", "1", "--unknown-events", "1"]
+    sh(repo, "aerofdi", "benchmark", *args, "--resamples", "50")
+    report = json.loads((repo / "reports/benchmark.json").read_text())
+    assert report["seed"] == 777 and report["model"]["version"] == 1
+    assert report["events"] >= 6 * 7 + 6 * 2 and set(report["per_type"]) >= {"stuck", "noise_burst"}
+    assert report["healthy_sensor_hours"] > 6 * 0.1
+    assert report["provenance"]["campaign_md5"].endswith(".dir")
+    for key in ("detection_rate", "isolation_accuracy", "kappa", "false_alarms_per_sensor_hour"):
+        assert key in report["headline"]
+    assert "## Per sensor" in (repo / "reports/benchmark.md").read_text()
+    client = mlflow.MlflowClient(f"sqlite:///{repo / 'mlflow.db'}")
+    tags = client.get_model_version("aerofdi-diagnoser", "1").tags
+    runs = client.search_runs(
+        [client.get_experiment_by_name("aerofdi").experiment_id], "tags.`aerofdi.kind` = 'benchmark'"
+    )
+    assert len(runs) == 1 and tags["benchmark/run_id"] == runs[0].info.run_id
+    assert float(tags["benchmark/false_alarms_per_sensor_hour"]) == pytest.approx(
+        report["headline"]["false_alarms_per_sensor_hour"]["value"], rel=1e-3
+    )
+    before = (repo / "data/benchmark/seed-777/truth.csv").stat().st_mtime_ns
+    sh(repo, "aerofdi", "benchmark", *args, "--resamples", "50", "--no-track")
+    assert (repo / "data/benchmark/seed-777/truth.csv").stat().st_mtime_ns == before  # the campaign is reused
+
+
 def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
     from aerofdi.physics.model_file import save_linear_model
     from aerofdi.physics.virtual import virtual_linear_model

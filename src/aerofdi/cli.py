@@ -198,6 +198,31 @@ def study(
     raise typer.Exit(subprocess.run([sys.executable, "-m", "dvc", "repro", target]).returncode)
 
 
+def _open_diagnoser(command: str, model: str | None, params_file: Path, threads: int | None):
+    """The diagnoser `--model` names (default: the champion of --params' registered model) and its URI."""
+    import torch
+
+    from aerofdi.config import TrackingParams, load_params
+    from aerofdi.diagnoser.files import DiagnoserFileError, settings_from_params
+    from aerofdi.diagnoser.pyfunc import CHAMPION, open_diagnoser
+
+    if threads:
+        torch.set_num_threads(threads)
+    params = load_params(params_file) if params_file.is_file() else None
+    settings, name = None, TrackingParams.model_fields["registered_model"].default
+    if params:
+        settings = settings_from_params(
+            params.residuals, params.diagnoser, params.predictor.predict, params.contract
+        )
+        name = params.tracking.registered_model
+    uri = model or f"models:/{name}@{CHAMPION}"
+    try:
+        return open_diagnoser(uri, settings), uri
+    except (DiagnoserFileError, ValueError) as error:
+        typer.echo(f"aerofdi {command}: {error}", err=True)
+        raise typer.Exit(1) from None
+
+
 @app.command()
 def diagnose(
     files: list[Path] = typer.Argument(
@@ -220,30 +245,12 @@ def diagnose(
     ),
 ) -> None:
     """Diagnose recordings: the fault intervals per sensor, a per-window CSV and a figure per recording."""
-    import torch
-
     from aerofdi.atomic import atomic_write
-    from aerofdi.config import TrackingParams, load_params
     from aerofdi.data.contract import ContractError
     from aerofdi.data.recordings import read_recording
-    from aerofdi.diagnoser.files import DiagnoserFileError, settings_from_params
-    from aerofdi.diagnoser.pyfunc import CHAMPION, open_diagnoser
     from aerofdi.diagnoser.report import format_intervals, plot_diagnosis
 
-    if threads:
-        torch.set_num_threads(threads)
-    params = load_params(params_file) if params_file.is_file() else None
-    settings, name = None, TrackingParams.model_fields["registered_model"].default
-    if params:
-        settings = settings_from_params(
-            params.residuals, params.diagnoser, params.predictor.predict, params.contract
-        )
-        name = params.tracking.registered_model
-    try:
-        diagnoser = open_diagnoser(model or f"models:/{name}@{CHAMPION}", settings)
-    except (DiagnoserFileError, ValueError) as error:
-        typer.echo(f"aerofdi diagnose: {error}", err=True)
-        raise typer.Exit(1) from None
+    diagnoser, _ = _open_diagnoser("diagnose", model, params_file, threads)
     failed = 0
     for path in files:
         try:
@@ -259,6 +266,62 @@ def diagnose(
     if failed:
         typer.echo(f"{failed} of {len(files)} files could not be diagnosed", err=True)
         raise typer.Exit(1)
+
+
+@app.command()
+def benchmark(
+    seed: int = typer.Option(..., help="The campaign's seed: one no pipeline stage uses (checked)."),
+    model: str | None = typer.Option(
+        None, help="As `aerofdi diagnose --model` takes it; default the registered champion."
+    ),
+    healthy_hours: float = typer.Option(30.0, min=0, help="Hours of healthy recordings in the campaign."),
+    events: int = typer.Option(10, min=1, help="Events per (sensor, fault type)."),
+    unknown_events: int = typer.Option(10, min=0, help="Events per (sensor, kind no model was trained on)."),
+    out_dir: Path = typer.Option(paths.REPORTS, help="Folder for benchmark.json, .md and the figures."),
+    data_dir: Path = typer.Option(
+        paths.BENCHMARK_CAMPAIGNS, help="Where the campaign is generated (reused)."
+    ),
+    params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml of the rig and models."),
+    resamples: int = typer.Option(1000, min=1, help="Bootstrap resamples of whole recordings."),
+    track: bool = typer.Option(True, help="Log an MLflow run and tag the model version with the headline."),
+    threads: int | None = typer.Option(None, min=1, help="torch CPU threads."),
+) -> None:
+    """A blind campaign of the rig, diagnosed whole and scored as an operator meets it."""
+    from aerofdi.benchmark import run
+    from aerofdi.benchmark.campaign import CampaignParams
+    from aerofdi.config import load_params
+
+    params = load_params(params_file)
+    campaign = CampaignParams(
+        seed=seed, healthy_hours=healthy_hours, events_per_combo=events, unknown_events=unknown_events
+    )
+    try:
+        folder = run.campaign_folder(data_dir, campaign, params, _every("generated", 32))
+    except ValueError as error:
+        raise typer.BadParameter(str(error), param_hint="--seed") from error
+    diagnoser, uri = _open_diagnoser("benchmark", model, params_file, threads)
+    summary, scored = run.benchmark(
+        diagnoser, folder, run.registered_version(uri), seed, _every("diagnosed", 32), resamples
+    )
+    provenance = run.write_reports(summary, scored, folder, out_dir)
+    h = summary["headline"]
+    typer.echo(
+        f"benchmark seed {seed}: {summary['events']} events, {summary['healthy_sensor_hours']:.0f} healthy "
+        f"sensor-hours; detection {h['detection_rate']['value']}, isolation "
+        f"{h['isolation_accuracy']['value']}, false alarms per sensor-hour "
+        f"{h['false_alarms_per_sensor_hour']['value']:.3f} (upper 95 % "
+        f"{h['false_alarms_per_sensor_hour']['upper95']:.3f}); {out_dir / 'benchmark.md'}"
+    )
+    if track:
+        run.track(summary, provenance, out_dir, params.tracking.experiment)
+
+
+def _every(what: str, step: int):
+    def progress(done: int, total: int) -> None:
+        if done == total or done % step == 0:
+            typer.echo(f"{what} {done}/{total} recordings")
+
+    return progress
 
 
 @app.command()

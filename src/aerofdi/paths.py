@@ -33,6 +33,7 @@ WORK = Path(".aerofdi")  # git-ignored scratch that no stage outputs: locks, che
 RETRAIN_LOCK = WORK / "retrain.lock"  # one retrain at a time
 PREDICTOR_CHECKPOINTS = WORK / "checkpoints" / "predictor"  # Lightning's, with absolute paths inside
 DIAGNOSIS = REPORTS / "diagnosis"  # `aerofdi diagnose` output: per-window CSV and a figure per recording
+BENCHMARK_CAMPAIGNS = Path("data/benchmark")  # `aerofdi benchmark`'s blind campaigns, one folder per seed
 
 
 def cnn_dir(sensor: str, models: Path = MODELS) -> Path:

@@ -7,6 +7,13 @@ random pulses, `periodic` a sine up to 10 Hz. A `stuck` reading is held: it free
 the first sample of the interval, noise included, and stays there without noise (`hold_reading`). The
 virtual rig applies the overlay inside the closed loop (the controller reads the faulty value); on
 recorded data it is applied open-loop.
+
+Two more kinds, `UNTRAINED_KINDS`, are injected only by the blind benchmark campaign, never in
+training: `noise_burst`, extra white noise of rms `amplitude` relative to the reading (interference, a
+broken shield or ground, a loose connector's contact noise), and `intermittent`, an intermittent contact
+(fretting connector, cracked joint, chafed lead): the reading jumps by `sign * amplitude` of itself for
+random dropouts of 0.2-1 s and returns between them. Both are relative overlays drawn in advance, so the
+closed-loop simulator applies them as it does the trained kinds.
 """
 
 from __future__ import annotations
@@ -17,6 +24,11 @@ import numpy as np
 
 from aerofdi.channels import FAULT_TYPES, NORMAL, SENSORS
 from aerofdi.config import ContractParams, FaultParams
+
+# Kinds no model is trained on (FAULT_TYPES are the trained classes): the benchmark's unknown faults.
+UNTRAINED_KINDS: tuple[str, ...] = ("noise_burst", "intermittent")
+INTERMITTENT_ON_S = (0.2, 1.0)  # a dropout lasts this long, uniform
+INTERMITTENT_OFF_S = (0.5, 3.0)  # and the contact holds this long between dropouts
 
 
 @dataclass(frozen=True)
@@ -30,10 +42,10 @@ class FaultEvent:
     amplitude: float = 0.0  # relative to the reading; unused for short and open circuit and stuck
     sign: int = 1
     frequency_hz: float = 0.0  # periodic only
-    seed: int = 0  # spike positions and periodic phase
+    seed: int = 0  # spike positions, periodic phase, burst noise and dropouts
 
     def __post_init__(self) -> None:
-        if self.sensor not in SENSORS or self.kind not in FAULT_TYPES:
+        if self.sensor not in SENSORS or self.kind not in FAULT_TYPES + UNTRAINED_KINDS:
             raise ValueError(f"unknown fault {self.kind!r} on {self.sensor!r}")
 
     @property
@@ -122,7 +134,22 @@ def fault_overlay(
             overlay.relative[inside, j] = event.sign * event.amplitude * wave
         elif event.kind == "stuck":
             overlay.held[inside, j] = True
+        elif event.kind == "noise_burst":
+            overlay.relative[inside, j] = event.amplitude * rng.standard_normal(elapsed.size)
+        elif event.kind == "intermittent":
+            dropped = _dropouts(elapsed, rng)
+            overlay.relative[inside, j] = np.where(dropped, event.sign * event.amplitude, 0.0)
     return overlay
+
+
+def _dropouts(elapsed: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Where an intermittent contact is open: alternating dropouts and holds, from a dropout at onset."""
+    edges, t, dropped = [], 0.0, True
+    while t <= (elapsed[-1] if elapsed.size else 0.0):
+        edges.append(t)
+        t += rng.uniform(*(INTERMITTENT_ON_S if dropped else INTERMITTENT_OFF_S))
+        dropped = not dropped
+    return np.searchsorted(edges, elapsed, side="right") % 2 == 1
 
 
 def apply_overlay(reading: np.ndarray, relative: np.ndarray, pinned: np.ndarray) -> np.ndarray:

@@ -1,0 +1,139 @@
+"""The benchmark's reports: `benchmark.md` (tables a reader takes in at a glance) and two figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from aerofdi.channels import SENSORS
+
+FIGURE_FILES = ("benchmark_detection.png", "benchmark_delays.png")
+
+
+def _pct(entry) -> str:
+    if entry is None:
+        return "–"
+    value = entry.get("value") if isinstance(entry, dict) else entry
+    if value is None:
+        return "–"
+    text = f"{100 * value:.1f} %"
+    ci = entry.get("ci95") if isinstance(entry, dict) else None
+    return f"{text} [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]" if ci and None not in ci else text
+
+
+def _num(value, digits: int = 2) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def markdown(summary: dict, provenance: dict) -> str:
+    """The report: provenance, headline, per sensor, per type, detectable amplitude, reconstruction."""
+    h = summary["headline"]
+    fa = h["false_alarms_per_sensor_hour"]
+    lines = [
+        "# Benchmark: a blind campaign diagnosed whole",
+        "",
+        f"Model: `{summary['model'].get('uri')}` (version {summary['model'].get('version', '–')}). "
+        f"Campaign seed {summary['seed']}; {summary['events']} events; "
+        f"{summary['healthy_sensor_hours']:.1f} healthy sensor-hours. "
+        f"Commit {provenance['git.commit'][:10]} (tree {'dirty' if provenance['git.dirty'] == 'true' else 'clean'}), "
+        f"campaign md5 {provenance['campaign_md5']}.",
+        "",
+        "The headline counts events of amplitude ≥ 2 % and every circuit and stuck event; 95 % intervals "
+        "resample whole recordings. The benchmark reports; no setting is chosen on it.",
+        "",
+        "| | value |",
+        "|---|---|",
+        f"| detection rate | {_pct(h['detection_rate'])} |",
+        f"| isolation accuracy | {_pct(h['isolation_accuracy'])} |",
+        f"| Cohen's kappa | {_num(h['kappa'].get('value'))} |",
+        f"| false alarms per sensor-hour | {_num(fa.get('value'), 3)} (upper 95 % {_num(fa.get('upper95'), 3)}) |",
+        f"| untrained kinds reported unknown | {_pct(h.get('unknown_reported'))} |",
+        "",
+        "## Per sensor",
+        "",
+        "| sensor | detection | isolation | false alarms / h (upper 95 %) |",
+        "|---|---|---|---|",
+    ]
+    for s in SENSORS:
+        row = summary["per_sensor"].get(s, {})
+        alarms = row.get("false_alarms_per_hour", {})
+        lines.append(
+            f"| {s} | {_pct(row.get('detection_rate'))} | {_pct(row.get('isolation_accuracy'))} | "
+            f"{_num(alarms.get('value'), 3)} ({_num(alarms.get('upper95'), 3)}) |"
+        )
+    lines += [
+        "",
+        "## Per fault type",
+        "",
+        "| type | detection | isolation | delay median (s) | delay p90 (s) |",
+    ]
+    lines.append("|---|---|---|---|---|")
+    for kind, row in summary["per_type"].items():
+        delay = row.get("delay_s", {})
+        lines.append(
+            f"| {kind} | {_pct(row.get('detection_rate'))} | {_pct(row.get('isolation_accuracy'))} | "
+            f"{_num(delay.get('median'), 1)} | {_num(delay.get('p90'), 1)} |"
+        )
+    lines += ["", "## Per amplitude band (sized faults)", "", "| band | events | detection | isolation |"]
+    lines.append("|---|---|---|---|")
+    for band, row in summary.get("per_band", {}).items():
+        lines.append(
+            f"| {band} | {row.get('events', 0)} | {_pct(row.get('detection_rate'))} | "
+            f"{_pct(row.get('isolation_accuracy'))} |"
+        )
+    lines += ["", "## Amplitude detected in 50 % / 90 % of events", ""]
+    kinds = sorted({k for per in summary["detectable_amplitude"].values() for k in per})
+    lines += ["| sensor | " + " | ".join(kinds) + " |", "|---" * (len(kinds) + 1) + "|"]
+    for s, per in summary["detectable_amplitude"].items():
+        cells = [
+            f"{_num(None if per.get(k, {}).get('p50') is None else 100 * per[k]['p50'], 2)} / "
+            f"{_num(None if per.get(k, {}).get('p90') is None else 100 * per[k]['p90'], 2)} %"
+            for k in kinds
+        ]
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    lines += ["", "## Reconstruction on faulty samples (RMSE against the truth, physical units)", ""]
+    lines += ["| sensor | reconstructed | physics only | faulty reading |", "|---|---|---|---|"]
+    for s, row in summary.get("reconstruction", {}).items():
+        lines.append(f"| {s} | {row['reconstructed']:.4g} | {row['physics']:.4g} | {row['reading']:.4g} |")
+    return "\n".join(lines) + "\n"
+
+
+def figures(events: pd.DataFrame, out_dir: Path) -> list[Path]:
+    """Detection against amplitude per fault type, and the distribution of delays."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sized = events[events["amplitude"].abs() > 0]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    edges = np.geomspace(max(sized["amplitude"].abs().min(), 1e-4), sized["amplitude"].abs().max() * 1.001, 8)
+    for kind, part in sized.groupby("kind"):
+        which = np.digitize(part["amplitude"].abs(), edges) - 1
+        rate = [
+            part["detected"][which == b].mean() if (which == b).any() else np.nan
+            for b in range(len(edges) - 1)
+        ]
+        ax.plot(np.sqrt(edges[:-1] * edges[1:]) * 100, rate, marker="o", label=kind)
+    ax.set(xscale="log", xlabel="amplitude (% of reading)", ylabel="detected", ylim=(-0.05, 1.05))
+    ax.legend(fontsize=8)
+    ax.set_title("Detection against amplitude")
+    amplitude = out_dir / FIGURE_FILES[0]
+    fig.tight_layout()
+    fig.savefig(amplitude, dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    delays = events.dropna(subset=["delay_s"])
+    kinds = sorted(delays["kind"].unique())
+    if kinds:
+        ax.boxplot([delays.loc[delays["kind"] == k, "delay_s"] for k in kinds], tick_labels=kinds, vert=True)
+    ax.set(ylabel="delay (s)", title="Detection delay per fault type")
+    ax.tick_params(axis="x", labelrotation=30)
+    delay = out_dir / FIGURE_FILES[1]
+    fig.tight_layout()
+    fig.savefig(delay, dpi=110)
+    plt.close(fig)
+    return [amplitude, delay]

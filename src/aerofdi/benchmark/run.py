@@ -1,0 +1,219 @@
+"""`aerofdi benchmark`: a blind campaign diagnosed whole, recording by recording, as `aerofdi diagnose` does,
+and scored as an operator meets it (`benchmark.scoring`).
+
+The campaign is generated once per (seed, campaign settings) under `data/benchmark/seed-<N>/` and reused
+when asked again with the same settings. The benchmark reports; it never chooses: no default in
+params.yaml is picked on it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from aerofdi.benchmark.campaign import RECORDINGS, CampaignParams, check_seed, write_campaign
+from aerofdi.benchmark.report import FIGURE_FILES
+from aerofdi.benchmark.scoring import score
+from aerofdi.channels import SENSORS, physics_column, true_column
+from aerofdi.classifier.windows import residual_column
+from aerofdi.config import Params
+from aerofdi.diagnoser.core import Diagnoser
+from aerofdi.physics.predict import predict_recordings as predict_physics
+
+REPORT_FILES = ("benchmark.json", "benchmark.md", "benchmark_events.csv")
+DRIFT_VISIBLE_K = 2.0  # drift delay also counted from when its deviation reaches k x the healthy spread
+
+
+def campaign_folder(root: Path, campaign: CampaignParams, params: Params, progress=None) -> Path:
+    """The campaign's folder, generated unless one with the same settings is there."""
+    check_seed(campaign.seed, params)
+    folder = Path(root) / f"seed-{campaign.seed}"
+    saved = folder / "campaign.json"
+    if not (saved.is_file() and CampaignParams.model_validate_json(saved.read_text()) == campaign):
+        write_campaign(params, campaign, folder, progress)
+    return folder
+
+
+@dataclass
+class CampaignDiagnosis:
+    """What the scoring needs of the diagnosed campaign, gathered recording by recording (a campaign's
+    samples would not fit in memory): intervals, healthy residual spread, levels and reconstruction."""
+
+    intervals: pd.DataFrame  # what the diagnoser reported, with a recording column
+    residual_spread: dict[str, float]  # per sensor, normalised, over the healthy recordings
+    event_level: pd.Series  # per truth row: the mean true reading of its sensor during the event
+    reconstruction: dict[str, dict[str, float]]  # per sensor: RMSE against the truth on faulty samples
+
+
+ESTIMATES = ("reconstructed", "physics", "reading")  # scored against the truth on faulty samples
+
+
+def diagnose_campaign(
+    diagnoser: Diagnoser,
+    folder: Path,
+    truth: pd.DataFrame,
+    progress: Callable[[int, int], None] | None = None,
+) -> CampaignDiagnosis:
+    """Every recording diagnosed whole, as `aerofdi diagnose` does, and the physics-only prediction beside."""
+    from aerofdi.data.recordings import read_recording
+
+    recordings = pd.read_csv(folder / "recordings.csv")
+    healthy = set(recordings.loc[recordings["healthy"], "recording"])
+    intervals, level = [], pd.Series(np.nan, index=truth.index)
+    moments = {s: np.zeros(3) for s in SENSORS}  # n, sum, sum of squares of healthy residuals
+    squares = {s: dict.fromkeys((*ESTIMATES, "samples"), 0.0) for s in SENSORS}
+    events = truth.groupby("recording").groups
+    for i, name in enumerate(recordings["recording"]):
+        frame = read_recording(folder / RECORDINGS / f"{name}.parquet")
+        diagnosis = diagnoser.diagnose(frame, name=name)
+        intervals.append(diagnosis.intervals.assign(recording=name))
+        time, samples = diagnosis.samples["time"].to_numpy(), diagnosis.samples
+        if name in healthy:
+            for s in SENSORS:
+                r = samples[residual_column(s)].to_numpy(float)
+                moments[s] += (r.size, r.sum(), (r**2).sum())
+        if name in events:
+            physics = predict_physics(diagnoser.linear_model, diagnoser.check(frame, name))
+            for row in events[name]:
+                event = truth.loc[row]
+                s, inside = event["sensor"], (time >= event["onset_s"]) & (time < event["end_s"])
+                true = frame[true_column(s)].to_numpy(float)[inside]
+                level[row] = true.mean()
+                estimates = {
+                    "reconstructed": samples[f"reconstructed_{s}"].to_numpy(float)[inside],
+                    "physics": physics[physics_column(s)].to_numpy(float)[inside],
+                    "reading": samples[s].to_numpy(float)[inside],
+                }
+                for estimate, values in estimates.items():
+                    squares[s][estimate] += float(((values - true) ** 2).sum())
+                squares[s]["samples"] += float(inside.sum())
+        if progress:
+            progress(i + 1, len(recordings))
+    spread = {s: _std(*m) for s, m in moments.items()}
+    rmse = {
+        s: {e: float(np.sqrt(sq[e] / sq["samples"])) for e in ESTIMATES} | {"samples": int(sq["samples"])}
+        for s, sq in squares.items()
+        if sq["samples"]
+    }
+    return CampaignDiagnosis(pd.concat(intervals, ignore_index=True), spread, level, rmse)
+
+
+def _std(n: float, total: float, squares: float) -> float:
+    return float(np.sqrt(max(squares / n - (total / n) ** 2, 0.0))) if n else float("nan")
+
+
+def drift_visible(truth: pd.DataFrame, diagnosed: CampaignDiagnosis, scaler_std: dict) -> pd.Series:
+    """For each drift event, when its deviation first reaches DRIFT_VISIBLE_K x the sensor's healthy
+    residual spread (normalised, as the residuals are); NaN if it never does."""
+    out = pd.Series(np.nan, index=truth.index)
+    for i, event in truth[truth["kind"] == "drift"].iterrows():
+        s = event["sensor"]
+        deviation = abs(event["amplitude"]) * abs(diagnosed.event_level[i]) / scaler_std[s]  # at the end
+        needed = DRIFT_VISIBLE_K * diagnosed.residual_spread[s] / max(deviation, 1e-12)
+        if needed <= 1.0:
+            out[i] = event["onset_s"] + needed * (event["end_s"] - event["onset_s"])
+    return out
+
+
+def benchmark(
+    diagnoser: Diagnoser, folder: Path, model: dict, seed: int, progress=None, resamples: int = 1000
+) -> tuple[dict, pd.DataFrame]:
+    """The benchmark's summary (issue 14's JSON shape) and its per-event table."""
+    truth = pd.read_csv(folder / "truth.csv")
+    recordings = pd.read_csv(folder / "recordings.csv")
+    diagnosed = diagnose_campaign(diagnoser, folder, truth, progress)
+    truth["drift_visible_s"] = drift_visible(truth, diagnosed, diagnoser.scaler.std)
+    durations = dict(zip(recordings["recording"], recordings["duration_s"]))
+    scores = score(truth, diagnosed.intervals, durations, resamples=resamples, seed=seed)
+    summary = {"model": model, "seed": seed} | scores.summary
+    summary["reconstruction"] = diagnosed.reconstruction
+    summary["healthy_residual_spread"] = diagnosed.residual_spread
+    return summary, scores.events
+
+
+def summary_json(summary: dict) -> str:
+    return json.dumps(summary, indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
+def registered_version(model: str) -> dict:
+    """The registry entry behind `models:/name@alias` or `models:/name/version` (else just the URI)."""
+    info: dict = {"uri": model}
+    if not model.startswith("models:/"):
+        return info
+    from mlflow.tracking import MlflowClient
+
+    from aerofdi.tracking import tracking_uri
+
+    name, _, ref = model.removeprefix("models:/").partition("@")
+    client = MlflowClient(tracking_uri())
+    if ref:
+        version = client.get_model_version_by_alias(name, ref)
+    else:
+        name, _, number = name.partition("/")
+        version = client.get_model_version(name, number)
+    return info | {"name": name, "version": int(version.version), "run_id": version.run_id}
+
+
+def write_reports(summary: dict, events: pd.DataFrame, folder: Path, out_dir: Path) -> dict:
+    """benchmark.json, benchmark.md, the per-event CSV and the figures, atomically; returns the provenance."""
+    from aerofdi.atomic import atomic_write, atomic_write_text
+    from aerofdi.tracking import git_state, input_md5
+
+    provenance = git_state() | {"campaign_md5": input_md5(folder)[folder.as_posix()]}
+    summary = summary | {"provenance": provenance}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    from aerofdi.benchmark.report import figures, markdown
+
+    json_file, md_file, events_file = REPORT_FILES
+    atomic_write_text(out_dir / json_file, summary_json(summary))
+    atomic_write_text(out_dir / md_file, markdown(summary, provenance))
+    with atomic_write(out_dir / events_file) as temp:
+        events.to_csv(temp, index=False)
+    figures(events, out_dir)  # beside the reports: reports/figures/ belongs to the pipeline
+    return provenance
+
+
+def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> str:
+    """An MLflow run with the headline and the reports, linked to the model version, whose tags get the
+    headline too; returns the run id."""
+    from aerofdi.tracking import KIND_TAG, connect
+
+    client, experiment_id = connect(experiment)
+    h = summary["headline"]
+    model = summary["model"]
+    tags = {
+        KIND_TAG: "benchmark",
+        "mlflow.runName": f"benchmark-seed-{summary['seed']}",
+        "model.uri": model["uri"],
+    }
+    tags |= {f"git.{k.removeprefix('git.')}": v for k, v in provenance.items() if k.startswith("git.")}
+    if "version" in model:
+        tags |= {"model.name": model["name"], "model.version": str(model["version"])}
+    run = client.create_run(experiment_id, tags=tags)
+    run_id = run.info.run_id
+    headline = {
+        "benchmark/detection_rate": h["detection_rate"].get("value"),
+        "benchmark/isolation_accuracy": h["isolation_accuracy"].get("value"),
+        "benchmark/kappa": h["kappa"].get("value"),
+        "benchmark/false_alarms_per_sensor_hour": h["false_alarms_per_sensor_hour"].get("value"),
+        "benchmark/false_alarms_per_sensor_hour_upper95": h["false_alarms_per_sensor_hour"].get("upper95"),
+    }
+    for key, value in headline.items():
+        if value is not None:
+            client.log_metric(run_id, key, float(value))
+    client.log_param(run_id, "benchmark.seed", summary["seed"])
+    client.log_param(run_id, "benchmark.campaign_md5", provenance["campaign_md5"])
+    for name in (*REPORT_FILES, *FIGURE_FILES):
+        client.log_artifact(run_id, str(out_dir / name))
+    client.set_terminated(run_id)
+    if "version" in model:
+        for key, value in headline.items():
+            if value is not None:
+                client.set_model_version_tag(model["name"], str(model["version"]), key, f"{value:.4g}")
+        client.set_model_version_tag(model["name"], str(model["version"]), "benchmark/run_id", run_id)
+    return run_id
