@@ -156,5 +156,5 @@ def test_the_diagnosis_timing_runs_over_the_test_split_of_a_rig_without_a_holdou
     from aerofdi.bench.diagnosis import diagnosis_speed
 
     monkeypatch.chdir(rig_repo)
-    speed = diagnosis_speed(rig_repo, hours=(0.01,))
-    assert speed["0.01h"]["samples"] == round(0.01 * 3600 * 40) and speed["0.01h"]["real_time_factor"] > 0
+    timed = diagnosis_speed(rig_repo, hours=(0.01,))["lengths"]["0.01h"]
+    assert timed["samples"] == round(0.01 * 3600 * 40) and timed["real_time_factor"] > 0
