@@ -277,7 +277,8 @@ def test_predictor_study_reports_every_variant_and_size_under_the_stage_metric_n
     assert trained["train_healthy_samples"]["mean"] == 800 < full["train_healthy_samples"]["mean"]
     assert report["full"]["physics"]["test/rmse_true_norm"]["std"] == 0.0
     stage = json.loads((studied / "reports/metrics/predictor.json").read_text())
-    assert {f"pgnn/{k}" for k in trained} >= set(stage)  # one name per quantity: the stage's
+    predictor_keys = {k for k in stage if k.startswith("pgnn/")}  # beside them, the physics reference's
+    assert {f"pgnn/{k}" for k in trained} >= predictor_keys  # one name per quantity: the stage's
     assert (studied / "reports/figures/predictor_study/test_recording.png").stat().st_size > 0
     assert "| 800 | pgnn_lstm |" in (studied / "reports/predictor_comparison.md").read_text()
 

@@ -344,10 +344,12 @@ def report(clone: Path) -> dict:
 def test_the_first_retrain_takes_in_the_batch_and_promotes_the_first_model(repo):
     clone, first, out = repo
     batch = f"{date.today().isoformat()}-1"
-    assert f"58 in {first}: 58 taken in as batch {batch}" in out.stdout
-    assert len(find_recordings(clone / "data/raw/rig/batches" / batch)) == 58
+    taken, holdout = len(find_recordings(first)), len(find_recordings(clone / "data/raw/rig/holdout"))
+    assert taken > 40 and holdout > 10  # the tiny scenario's, every sensor and fault type in each split
+    assert f"{taken} in {first}: {taken} taken in as batch {batch}" in out.stdout
+    assert len(find_recordings(clone / "data/raw/rig/batches" / batch)) == taken
     tracked = yaml.safe_load((clone / "data/raw/rig.dvc").read_text())["outs"][0]
-    assert tracked["nfiles"] == 58 + 19 + 1  # the batch, the holdout set and intake.json
+    assert tracked["nfiles"] == taken + holdout + 1  # the batch, the holdout set and intake.json
     assert "register" in out.stdout.split("stages:", 1)[1].splitlines()[0]
     reg = registry(clone)
     assert reg["aliases"] == {"champion": "1", "challenger": "1"}
@@ -356,8 +358,8 @@ def test_the_first_retrain_takes_in_the_batch_and_promotes_the_first_model(repo)
     decision = report(clone)
     assert decision["decision"] == "promoted" and decision["champion"] is None and decision["batch"] == batch
     assert set(decision["scores"]) == {"holdout", "batch"} and decision["recordings"] == {
-        "holdout": 19,
-        "batch": 58,
+        "holdout": holdout,
+        "batch": taken,
     }
     (run,) = reg["retrain_runs"]
     assert run.data.tags["aerofdi.gate.decision"] == "promoted"
@@ -452,7 +454,7 @@ def gone_within(seconds: float, group: int) -> None:
 def test_a_retrain_killed_midway_is_followed_by_one_that_completes_commits_and_pushes(repo, tmp_path):
     import signal
 
-    clone, _, _ = repo
+    clone, first, _ = repo
     incoming = simulate(clone, tmp_path / "week2", 4, seed=33)
     set_params(
         clone, retrain__tolerance=1.0, retrain__sensor_tolerance=1.0
@@ -489,7 +491,8 @@ def test_a_retrain_killed_midway_is_followed_by_one_that_completes_commits_and_p
     assert reg["versions"]["2"]["aerofdi.gate.champion"] == "1"
     assert report(clone)["batch"] == batch and report(clone)["recordings"]["batch"] == 4
     tracked = yaml.safe_load((clone / "data/raw/rig.dvc").read_text())["outs"][0]
-    assert tracked["nfiles"] == 58 + 4 + 19 + 1  # no leftover tracked
+    holdout = len(find_recordings(clone / "data/raw/rig/holdout"))
+    assert tracked["nfiles"] == len(find_recordings(first)) + 4 + holdout + 1  # no leftover tracked
     message = sh(clone, "git", "log", "-1", "--format=%B").stdout
     assert message.startswith(f"retrain, batch {batch}: aerofdi-diagnoser v2 promoted to champion")
     committed = sh(clone, "git", "show", "--name-only", "--format=", "HEAD").stdout.split()
