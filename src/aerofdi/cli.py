@@ -307,8 +307,8 @@ def benchmark(
     h = summary["headline"]
     typer.echo(
         f"benchmark seed {seed}: {summary['events']} events, {summary['healthy_sensor_hours']:.0f} healthy "
-        f"sensor-hours; detection {h['detection_rate']['value']}, isolation "
-        f"{h['isolation_accuracy']['value']}, false alarms per sensor-hour "
+        f"sensor-hours; detection {h['detection_rate']['value']:.1%}, isolation "
+        f"{h['isolation_accuracy']['value']:.1%}, false alarms per sensor-hour "
         f"{h['false_alarms_per_sensor_hour']['value']:.3f} (upper 95 % "
         f"{h['false_alarms_per_sensor_hour']['upper95']:.3f}); {out_dir / 'benchmark.md'}"
     )

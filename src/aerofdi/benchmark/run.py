@@ -16,14 +16,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.benchmark.campaign import RECORDINGS, CampaignParams, check_seed, write_campaign
-from aerofdi.benchmark.report import FIGURE_FILES
+from aerofdi.benchmark.report import FIGURE_FILES, figures, markdown
 from aerofdi.benchmark.scoring import score
 from aerofdi.channels import SENSORS, physics_column, true_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.config import Params
 from aerofdi.diagnoser.core import Diagnoser
 from aerofdi.physics.predict import predict_recordings as predict_physics
+from aerofdi.tracking import git_state, input_md5
 
 REPORT_FILES = ("benchmark.json", "benchmark.md", "benchmark_events.csv")
 DRIFT_VISIBLE_K = 2.0  # drift delay also counted from when its deviation reaches k x the healthy spread
@@ -161,14 +163,9 @@ def registered_version(model: str) -> dict:
 
 def write_reports(summary: dict, events: pd.DataFrame, folder: Path, out_dir: Path) -> dict:
     """benchmark.json, benchmark.md, the per-event CSV and the figures, atomically; returns the provenance."""
-    from aerofdi.atomic import atomic_write, atomic_write_text
-    from aerofdi.tracking import git_state, input_md5
-
     provenance = git_state() | {"campaign_md5": input_md5(folder)[folder.as_posix()]}
     summary = summary | {"provenance": provenance}
     out_dir.mkdir(parents=True, exist_ok=True)
-    from aerofdi.benchmark.report import figures, markdown
-
     json_file, md_file, events_file = REPORT_FILES
     atomic_write_text(out_dir / json_file, summary_json(summary))
     atomic_write_text(out_dir / md_file, markdown(summary, provenance))
@@ -191,7 +188,7 @@ def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> st
         "mlflow.runName": f"benchmark-seed-{summary['seed']}",
         "model.uri": model["uri"],
     }
-    tags |= {f"git.{k.removeprefix('git.')}": v for k, v in provenance.items() if k.startswith("git.")}
+    tags |= {k: v for k, v in provenance.items() if k.startswith("git.")}
     if "version" in model:
         tags |= {"model.name": model["name"], "model.version": str(model["version"])}
     run = client.create_run(experiment_id, tags=tags)
