@@ -319,9 +319,79 @@ stages:
             cache: false
             x: step
             y: val/balanced_accuracy
+  calibrate:
+    cmd: python -m aerofdi.stages.calibrate
+    deps:
+      - data/interim
+      - models/scaler.json
+      - models/linear_model.yaml
+      - models/predictor
+      - models/cnn/N1
+      - models/cnn/N2
+      - models/cnn/P31
+      - models/cnn/P6
+      - models/cnn/T25
+      - models/cnn/PH
+      - src/aerofdi/__init__.py
+      - src/aerofdi/atomic.py
+      - src/aerofdi/benchmark/__init__.py
+      - src/aerofdi/benchmark/scoring.py
+      - src/aerofdi/channels.py
+      - src/aerofdi/classifier/__init__.py
+      - src/aerofdi/classifier/cnn.py
+      - src/aerofdi/classifier/features.py
+      - src/aerofdi/classifier/metrics.py
+      - src/aerofdi/classifier/params.py
+      - src/aerofdi/classifier/reconstruction.py
+      - src/aerofdi/classifier/windows.py
+      - src/aerofdi/config.py
+      - src/aerofdi/data/__init__.py
+      - src/aerofdi/data/contract.py
+      - src/aerofdi/data/normalise.py
+      - src/aerofdi/diagnoser/__init__.py
+      - src/aerofdi/diagnoser/core.py
+      - src/aerofdi/diagnoser/files.py
+      - src/aerofdi/diagnoser/monitor.py
+      - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/paths.py
+      - src/aerofdi/physics/__init__.py
+      - src/aerofdi/physics/linear_model.py
+      - src/aerofdi/physics/model_file.py
+      - src/aerofdi/physics/predict.py
+      - src/aerofdi/physics/simulation.py
+      - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/data.py
+      - src/aerofdi/predictor/loss.py
+      - src/aerofdi/predictor/metrics.py
+      - src/aerofdi/predictor/model.py
+      - src/aerofdi/predictor/params.py
+      - src/aerofdi/predictor/predict.py
+      - src/aerofdi/predictor/train.py
+      - src/aerofdi/retrain/__init__.py
+      - src/aerofdi/retrain/params.py
+      - src/aerofdi/rig/__init__.py
+      - src/aerofdi/rig/params.py
+      - src/aerofdi/schema.py
+      - src/aerofdi/stages/__init__.py
+      - src/aerofdi/stages/calibrate.py
+      - src/aerofdi/studies/__init__.py
+      - src/aerofdi/studies/params.py
+      - src/aerofdi/tracking.py
+    params:
+      - contract
+      - diagnoser
+      - predictor.predict
+      - residuals
+      - tracking.experiment
+    outs:
+      - models/monitor.json
+    metrics:
+      - reports/metrics/calibrate.json:
+          cache: false
   register:
     cmd: python -m aerofdi.stages.register
     deps:
+      - models/monitor.json
       - models/scaler.json
       - models/linear_model.yaml
       - models/predictor
@@ -349,6 +419,7 @@ stages:
       - src/aerofdi/diagnoser/core.py
       - src/aerofdi/diagnoser/files.py
       - src/aerofdi/diagnoser/model_code.py
+      - src/aerofdi/diagnoser/monitor.py
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/diagnoser/pyfunc.py
       - src/aerofdi/paths.py

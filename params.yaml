@@ -141,6 +141,17 @@ classifier:
 # The registered diagnoser (stage `register`, `aerofdi diagnose`, `mlflow models serve`).
 diagnoser:
   stride: 40                 # samples between window starts: 1 s, so a fed second completes one window
+  monitor:                   # windows and readings to alarms (stage `calibrate` fits it on validation)
+    raise_windows: 3         # windows in a row over the sensor's threshold (fault probability) raise an alarm
+    clear_windows: 5         # windows in a row under it clear it
+    pinned_samples: 3        # samples at an end of the measuring range: a short or open circuit
+    range_margin: 0.002      # of the range's span: how near an end counts as at it
+    false_alarm_budget: 0.1  # per sensor-hour of healthy validation: the lowest threshold within it is taken
+    thresholds: [0.5, 0.9, 0.99, 0.999, 0.9999, 0.99999]   # fault probabilities calibration chooses from
+    frozen_margin: 2.0       # equal readings in a row beyond this x the longest healthy run: stuck
+    min_frozen_samples: 8
+    grace_s: 2.0             # after a labelled fault's end, an alarm is still that fault's
+    unknown_rate: 0.05       # share of validation's fault events whose type is weak enough to be "unknown"
 
 tracking:
   experiment: aerofdi        # the MLflow experiment every run of the project goes to

@@ -596,6 +596,8 @@ stages:
       - models/cnn
       - src/aerofdi/__init__.py
       - src/aerofdi/atomic.py
+      - src/aerofdi/benchmark/__init__.py
+      - src/aerofdi/benchmark/scoring.py
       - src/aerofdi/channels.py
       - src/aerofdi/classifier/__init__.py
       - src/aerofdi/classifier/cnn.py
@@ -611,6 +613,7 @@ stages:
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/core.py
       - src/aerofdi/diagnoser/files.py
+      - src/aerofdi/diagnoser/monitor.py
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py

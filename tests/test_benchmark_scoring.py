@@ -16,6 +16,7 @@ from aerofdi.benchmark.scoring import (
     false_alarms,
     headline,
     healthy_hours,
+    labelled_truth,
     match_events,
     poisson_rate,
     score,
@@ -330,3 +331,15 @@ def test_a_campaign_scores_to_json_and_every_event_is_one_row():
     assert result.summary["detectable_amplitude"]["N1"]["stuck"] == {"p50": None, "p90": None}
     matched = len(told) - len(result.alarms)
     assert matched >= result.events["detected"].sum()  # every detection rests on a matched interval
+
+
+def test_the_truth_of_labelled_recordings_is_their_runs_of_fault_labels():
+    labels = {f"fault_{s}": ["normal"] * 10 for s in SENSORS}
+    labels["fault_N1"] = ["normal"] * 2 + ["bias"] * 3 + ["normal"] + ["drift"] * 4
+    frame = pd.DataFrame({"time": np.arange(10) * 0.5} | labels)
+    truth, durations = labelled_truth({"a": frame, "b": frame.assign(fault_N1="normal")})
+    assert truth[["recording", "sensor", "kind", "onset_s", "end_s"]].values.tolist() == [
+        ["a", "N1", "bias", 1.0, 2.5],
+        ["a", "N1", "drift", 3.0, 5.0],
+    ]
+    assert durations.to_dict() == {"a": 5.0, "b": 5.0}

@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import json
+import tempfile
 
 import numpy as np
 import pandas as pd
 import pytest
 import torch
+from scipy.special import softmax
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, true_column
 from aerofdi.classifier.cnn import (
     LeNet1d,
     ModelFileError,
     class_weights,
+    fit_temperature,
     load_cnn,
     predict_cnn,
     predict_series,
@@ -25,19 +28,20 @@ from aerofdi.classifier.injection import inject_faults
 from aerofdi.classifier.metrics import (
     balanced_accuracy,
     confusion_matrix,
+    expected_calibration_error,
     macro_averages,
     main_confusions,
     metrics_dict,
     per_class,
+    reliability,
     row_normalised,
     total_accuracy,
 )
 from aerofdi.classifier.params import ClassifierParams, CNNParams, ResidualParams, SVMParams
 from aerofdi.classifier.plots import plot_confusion, plot_pca, plot_tsne
 from aerofdi.classifier.reconstruction import (
-    fault_intervals,
     reconstruction_rmse,
-    sample_decisions,
+    vote_shares,
 )
 from aerofdi.classifier.svm import fit_svm
 from aerofdi.classifier.windows import (
@@ -434,14 +438,13 @@ def test_svm_learns_the_tiny_windows():
 # --- decisions and reconstruction ----------------------------------------------------------------
 
 
-def test_window_decisions_become_sample_intervals():
-    table = pd.DataFrame({"recording": "r", "start": [0, 10, 20, 30]})
-    predicted = np.array([IDX["normal"], IDX["bias"], IDX["bias"], IDX["normal"]])
-    decisions = sample_decisions(table, predicted, window=10, lengths={"r": 45})
-    cls, share = decisions["r"]
-    assert (cls[40:] == -1).all() and (share[10:30] == 1.0).all()
-    intervals = fault_intervals(decisions)
-    assert intervals[["kind", "start", "end"]].values.tolist() == [["bias", 10, 30]]
+def test_each_sample_takes_the_mean_probabilities_of_the_windows_over_it():
+    probabilities = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])
+    shares = vote_shares(np.array([0, 10, 20]), window=15, n=40, probabilities=probabilities)
+    assert shares[:10].tolist() == [[1.0, 0.0]] * 10  # one window
+    assert shares[10:15].tolist() == [[0.5, 0.5]] * 5  # two: (1, 0) and (0, 1)
+    assert shares[20:25].tolist() == [[0.25, 0.75]] * 5
+    assert shares[35:].tolist() == [[0.0, 0.0]] * 5  # no window
 
 
 def test_reconstruction_replaces_diagnosed_samples_with_the_prediction():
@@ -458,3 +461,39 @@ def test_reconstruction_replaces_diagnosed_samples_with_the_prediction():
     late[3] = False  # the first faulty sample missed: sqrt((4 + 3 x 0.01) / 4)
     _, missed = reconstruction_rmse(measured, predicted, truth, late, faulty=diagnosed)
     assert missed["rmse_reconstructed"] == pytest.approx(np.sqrt((4 + 3 * 0.01) / 4))
+
+
+# --- calibrated confidence ---------------------------------------------------------------------------
+
+
+def test_the_calibration_error_is_the_gap_between_confidence_and_accuracy():
+    y = np.array([0, 0, 0, 1])
+    sure = np.array([[1.0, 0.0]] * 4)  # always sure, right 3 times in 4
+    assert expected_calibration_error(y, sure) == pytest.approx(0.25)
+    honest = np.array([[0.75, 0.25]] * 4)
+    assert expected_calibration_error(y, honest) == pytest.approx(0.0)
+    assert reliability(y, honest)[["windows", "accuracy"]].values.tolist() == [[4, 0.75]]
+
+
+def test_the_temperature_fitted_on_validation_undoes_overconfidence():
+    torch.manual_seed(0)
+    net = cnn(window=64, features=False)
+    with torch.no_grad():
+        net.head[3].weight.mul_(30.0)  # sharp logits
+    X = np.random.default_rng(1).standard_normal((4000, 1, 64)).astype(np.float32)
+    p_sharp = predict_cnn(net, X)[1]
+    truth = softmax(np.log(np.maximum(p_sharp, 1e-30)) / 4.0, axis=1)  # the true odds: temperature 4
+    rng = np.random.default_rng(2)
+    y = np.array([rng.choice(len(CLASSES), p=row / row.sum()) for row in truth])
+    before = expected_calibration_error(y, p_sharp)
+    assert fit_temperature(net, X[:2000], y[:2000]) == pytest.approx(4.0, rel=0.15)
+    classes, p = predict_cnn(net, X[2000:])
+    assert (classes == p_sharp[2000:].argmax(axis=1)).all()  # the classes stay
+    assert expected_calibration_error(y[2000:], p) < before / 3
+    assert float(load_after_save(net).temperature) == pytest.approx(float(net.temperature))
+
+
+def load_after_save(net: LeNet1d) -> LeNet1d:
+    with tempfile.TemporaryDirectory() as folder:
+        save_cnn(net, folder)
+        return load_cnn(folder)

@@ -30,6 +30,7 @@ from aerofdi.config import TrackingParams
 from aerofdi.data.contract import ContractError, validate_recording
 from aerofdi.diagnoser.core import PROBABILITIES, Diagnoser, DiagnoserSettings, Diagnosis
 from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_diagnoser
+from aerofdi.diagnoser.monitor import Monitor, SensorCalibration
 from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.diagnoser.pyfunc import log_diagnoser
 from aerofdi.diagnoser.streaming import StreamingDiagnoser
@@ -41,7 +42,7 @@ from test_predictor import hand_model, one_thread, recording, scaler_of  # noqa:
 
 WINDOW, STRIDE = 80, 20  # 2 s windows every 0.5 s: small, and the streamed chunks of 1 s are not a multiple
 SAMPLES = 1013  # the last window is off the stride grid and the last predictor chunk is partial
-BIAS_ROWS = slice(400, 600)  # N1 reads 10 standard deviations high here
+BIAS_ROWS = slice(400, 600)  # N1 reads 6 standard deviations high here (inside its measuring range)
 MODEL = "aerofdi-diagnoser"
 runner = CliRunner()
 
@@ -57,7 +58,7 @@ def mean_threshold_cnn(threshold: float = 3.0) -> LeNet1d:
         first.weight[0, -2] = 1.0  # the window's mean, appended to the flattened features
         first.bias[0] = -threshold
         last.weight[CLASS_INDEX["bias"], 0] = 20.0
-        last.bias[CLASS_INDEX[NORMAL]] = 1.0
+        last.bias[CLASS_INDEX[NORMAL]] = 5.0  # p_normal 0.95 on a healthy window
     return net.eval()
 
 
@@ -70,7 +71,7 @@ def rig() -> pd.DataFrame:
 @pytest.fixture(scope="module")
 def faulty(rig) -> pd.DataFrame:
     frame = rig.copy()
-    frame.loc[frame.index[BIAS_ROWS], "N1"] += 10 * frame["N1"].std()
+    frame.loc[frame.index[BIAS_ROWS], "N1"] += 6 * frame["N1"].std()
     return frame
 
 
@@ -87,7 +88,21 @@ def diagnoser(rig, params) -> Diagnoser:
         predict=PredictParams(chunk=100, warmup=30, batch_chunks=4),
     )
     cnns = {s: mean_threshold_cnn() for s in SENSORS}
-    return Diagnoser(scaler_of(rig), hand_model(), predictor, cnns, settings)
+    return Diagnoser(scaler_of(rig), hand_model(), predictor, cnns, settings, hand_monitor())
+
+
+def hand_monitor(threshold: float = 0.5) -> Monitor:
+    """Two windows over `threshold` raise an alarm and two under it clear it; 20 equal readings are stuck."""
+    calibration = SensorCalibration(
+        threshold=threshold, frozen_samples=20, healthy_hours=0.0, false_alarms=0, longest_repeat=0
+    )
+    return Monitor(
+        raise_windows=2,
+        clear_windows=2,
+        pinned_samples=3,
+        range_margin=0.002,
+        sensors=dict.fromkeys(SENSORS, calibration),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +141,6 @@ def test_windows_of_every_sensor_cover_every_sample_and_the_last_ends_at_the_rec
         assert covered.min() >= 1
         assert mine["end"].max() == SAMPLES and (mine["end"] - mine["start"] == WINDOW).all()
         assert set(mine["start"].iloc[:-1] % STRIDE) == {0}
-        assert (diagnosis.samples[f"class_{sensor}"] != "undecided").all()
     np.testing.assert_allclose(diagnosis.windows[PROBABILITIES].sum(axis=1), 1.0, rtol=1e-5)
 
 
@@ -171,7 +185,7 @@ def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_
     with pytest.raises(ContractError, match="outside plausible"):
         validate_recording(implausible.drop(columns="fault_N1"), "rig.csv", params.contract)
     samples = diagnoser.diagnose(implausible, "rig.csv").samples
-    assert (samples["class_N1"][550:650] == "bias").all()
+    assert (samples["class_N1"][500:701] == "open_circuit").all()  # beyond the range's 12,000: pinned
 
 
 # --- streaming -----------------------------------------------------------------------------------------
@@ -406,7 +420,8 @@ def test_mlflow_models_serve_answers_a_recording_like_the_diagnoser(registered, 
 
 
 def test_detection_delay_is_onset_to_the_first_window_over_the_fault_that_names_its_type():
-    from aerofdi.studies.diagnoser import detection_delays, fault_events
+    from aerofdi.benchmark.scoring import fault_events
+    from aerofdi.studies.diagnoser import detection_delays
 
     labels = np.array(["normal"] * 100 + ["bias"] * 50 + ["normal"] * 50 + ["spike"] * 20 + ["normal"] * 30)
     frame = pd.DataFrame({fault_column("N1"): labels})

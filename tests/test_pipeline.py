@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 import yaml
 
+from aerofdi.benchmark.scoring import fault_events
 from aerofdi.config import SPLITS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,6 +133,26 @@ def test_predictor_residuals_and_one_cnn_per_sensor(repo):
         assert 0 <= metrics[f"cnn_{sensor}/test/balanced_accuracy"] <= 1
 
 
+def test_the_monitor_is_calibrated_on_the_validation_recordings(repo):
+    from aerofdi.config import load_params
+    from aerofdi.diagnoser.monitor import Monitor
+
+    monitor = Monitor.model_validate_json((repo / "models/monitor.json").read_text())
+    rules = load_params(repo / "params.yaml").diagnoser.monitor
+    metrics = json.loads((repo / "reports/metrics/calibrate.json").read_text())
+    interim = pd.read_parquet(repo / "data/interim/val.parquet")
+    for sensor, calibration in monitor.sensors.items():
+        assert calibration.threshold in rules.thresholds
+        assert calibration.frozen_samples >= rules.min_frozen_samples
+        hours = (interim[f"fault_{sensor}"] == "normal").sum() / 40 / 3600
+        assert 0 < calibration.healthy_hours <= hours
+        assert metrics[f"calibrate/{sensor}/threshold"] == calibration.threshold
+    assert metrics["calibrate/val/events"] == sum(
+        len(fault_events(r, s)) for _, r in interim.groupby("recording") for s in monitor.sensors
+    )
+    assert 0 <= metrics["calibrate/val/detection"] <= 1
+
+
 def test_every_stage_is_one_mlflow_run_under_the_execution(repo):
     import mlflow
 
@@ -141,9 +162,12 @@ def test_every_stage_is_one_mlflow_run_under_the_execution(repo):
     parents = [r for r in runs if r.data.tags.get("aerofdi.kind") == "execution"]
     stages = [r for r in runs if r.data.tags.get("aerofdi.kind") == "stage"]
     assert len(parents) == 1
-    assert {r.data.tags["aerofdi.stage"] for r in stages} == {"physics", "train_predictor", "register"} | {
-        f"cnn_{s}" for s in ("N1", "N2", "P31", "P6", "T25", "PH")
-    }
+    assert {r.data.tags["aerofdi.stage"] for r in stages} == {
+        "physics",
+        "train_predictor",
+        "calibrate",
+        "register",
+    } | {f"cnn_{s}" for s in ("N1", "N2", "P31", "P6", "T25", "PH")}
     assert all(r.data.tags["mlflow.parentRunId"] == parents[0].info.run_id for r in stages)
     physics = next(r for r in stages if r.data.tags["aerofdi.stage"] == "physics")
     assert "physics/test/rmse_N1" in physics.data.metrics

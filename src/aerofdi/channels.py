@@ -44,6 +44,7 @@ FAULT_TYPES: tuple[str, ...] = (
     "stuck",
 )
 CLASSES: tuple[str, ...] = FAULT_TYPES + (NORMAL,)
+UNKNOWN = "unknown"  # what the diagnoser reports of a fault like none of its classes
 
 SAMPLE_RATE_HZ = 40.0
 

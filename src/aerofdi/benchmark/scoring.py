@@ -19,9 +19,8 @@ import numpy as np
 import pandas as pd
 from scipy.stats import chi2
 
-from aerofdi.channels import FAULT_TYPES, SENSORS
+from aerofdi.channels import FAULT_TYPES, NORMAL, SENSORS, UNKNOWN, fault_column
 
-UNKNOWN = "unknown"  # what a diagnoser reports for a fault outside its classes
 MISSED = "missed"  # the reported category of an event no interval overlaps
 UNSIZED = ("short_circuit", "open_circuit", "stuck")  # kinds without an amplitude: always in the headline
 GRACE_S = 2.0  # seconds after an event's end that an interval still counts as its detection
@@ -42,6 +41,30 @@ class Scores:
     summary: dict  # issue 14's JSON shape; floats, None where a figure cannot be had
     events: pd.DataFrame  # the truth plus expected, reported, detected, isolated, delays, headline, band
     alarms: pd.DataFrame  # the reported intervals that overlap none of their sensor's events
+
+
+def fault_events(frame: pd.DataFrame, sensor: str) -> list[tuple[str, int, int]]:
+    """(type, first row, end row) of each labelled fault run of `sensor` in one recording."""
+    labels = frame[fault_column(sensor)].to_numpy(str)
+    change = np.flatnonzero(labels[1:] != labels[:-1]) + 1
+    starts, ends = np.r_[0, change], np.r_[change, len(labels)]
+    return [(labels[a], int(a), int(b)) for a, b in zip(starts, ends, strict=True) if labels[a] != NORMAL]
+
+
+def labelled_truth(recordings: Mapping[str, pd.DataFrame]) -> tuple[pd.DataFrame, pd.Series]:
+    """The truth table of labelled recordings (amplitudes unknown: NaN) and each one's duration in seconds.
+
+    Each recording's `time` must run from 0, as the campaign's do (the healthy time starts there).
+    """
+    rows, durations = [], {}
+    for name, frame in recordings.items():
+        time = frame["time"].to_numpy(float)
+        step = float(np.median(np.diff(time))) if len(time) > 1 else 0.0
+        durations[name] = time[-1] + step
+        for sensor in SENSORS:
+            for kind, a, b in fault_events(frame, sensor):
+                rows.append([name, sensor, kind, np.nan, time[a], time[b - 1] + step])
+    return pd.DataFrame(rows, columns=TRUTH_COLUMNS), pd.Series(durations, dtype=float)
 
 
 def _checked(frame: pd.DataFrame, columns: Sequence[str], what: str) -> pd.DataFrame:

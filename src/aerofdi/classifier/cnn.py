@@ -25,6 +25,7 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 import torch
+from scipy.optimize import minimize_scalar
 from torch import nn
 from torch.utils.data import DataLoader, TensorDataset
 
@@ -35,7 +36,8 @@ from aerofdi.classifier.params import ClassifierParams, CNNParams
 
 WEIGHTS_FILE = "cnn.pt"
 HPARAMS_FILE = "cnn.json"
-FORMAT = "aerofdi-cnn/3"  # 3: eight classes (stuck), the roughness feature; 2: the cnn section whole
+# 4: the temperature; 3: eight classes (stuck), the roughness feature; 2: the cnn section whole
+FORMAT = "aerofdi-cnn/4"
 EPS = 1e-6
 
 
@@ -72,6 +74,8 @@ class LeNet1d(nn.Module):
             self.register_buffer("feature_scales", torch.ones(2))  # healthy spread and noise
             self.register_buffer("feature_mean", torch.zeros(len(FEATURES)))
             self.register_buffer("feature_std", torch.ones(len(FEATURES)))
+        # Divides the logits when predicting (not in training): set on validation by `fit_temperature`.
+        self.register_buffer("temperature", torch.ones(()))
         self.head = nn.Sequential(
             nn.Linear(channels * length + extra, params.hidden),
             nn.ReLU(),
@@ -281,12 +285,14 @@ def train_cnn(
     net = module.net.cpu().eval()
     if tracker.best_state is not None:
         net.load_state_dict(tracker.best_state)
+    fit_temperature(net, X_val, y_val)
     history = {
         "checks": tracker.checks,
         "best_step": tracker.best_step,
         "val/balanced_accuracy_best": tracker.best_score if tracker.checks else None,
         "steps": trainer.global_step,
         "class_weights": dict(zip(CLASSES, weights.tolist())),
+        "temperature": float(net.temperature),
     }
     save_cnn(net, out_dir)
     (out_dir / "history.json").write_text(json.dumps(history, indent=2) + "\n")
@@ -294,11 +300,35 @@ def train_cnn(
 
 
 @torch.no_grad()
-def predict_cnn(net: nn.Module, X: np.ndarray, batch_size: int = 1024) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted class index and the softmax probabilities (n, n_classes) of each window."""
+def fit_temperature(net: LeNet1d, X_val: np.ndarray, y_val: np.ndarray) -> float:
+    """The temperature that minimises the validation windows' negative log-likelihood (1 without any).
+
+    Dividing the logits by one number keeps every window's class and makes its probabilities mean
+    what they say on validation (Guo et al. 2017); log-probabilities stand in for the logits, since a
+    softmax ignores a shift per window.
+    """
+    net.temperature.fill_(1.0)
+    if not len(y_val):
+        return 1.0
+    log_p = torch.log(torch.as_tensor(predict_cnn(net, X_val)[1], dtype=torch.float64).clamp_min(1e-30))
+    target = torch.as_tensor(np.asarray(y_val), dtype=torch.int64)
+
+    def nll(log_t: float) -> float:
+        return float(torch.nn.functional.cross_entropy(log_p / np.exp(log_t), target))
+
+    best = minimize_scalar(nll, bounds=(np.log(0.05), np.log(20.0)), method="bounded").x
+    net.temperature.fill_(float(np.exp(best)))
+    return float(net.temperature)
+
+
+@torch.no_grad()
+def predict_cnn(net: LeNet1d, X: np.ndarray, batch_size: int = 1024) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted class index and the softmax probabilities (n, n_classes) of each window, at its temperature."""
     net.eval()
     probs = [
-        torch.softmax(net(torch.as_tensor(X[i : i + batch_size], dtype=torch.float32)), dim=1)
+        torch.softmax(
+            net(torch.as_tensor(X[i : i + batch_size], dtype=torch.float32)) / net.temperature, dim=1
+        )
         for i in range(0, len(X), batch_size)
     ]
     p = torch.cat(probs).numpy() if probs else np.empty((0, len(CLASSES)), np.float32)
@@ -348,7 +378,7 @@ def predict_series(
                 h[b : b + batch_size] += (
                     torch.cat(net.extras(cut[:, None, :]), dim=1) @ fc.weight[:, convolved_inputs:].T
                 )
-        p[mine] = torch.softmax(rest(h), dim=1).numpy()
+        p[mine] = torch.softmax(rest(h) / net.temperature, dim=1).numpy()
     return p.argmax(axis=1), p
 
 

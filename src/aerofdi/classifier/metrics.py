@@ -102,3 +102,25 @@ def metrics_dict(cm: np.ndarray, prefix: str) -> dict[str, float]:
         for metric in ("precision", "recall", "f1", "accuracy", "specificity"):
             out[f"{prefix}/{metric}_{name}"] = float(row[metric])
     return out
+
+
+def reliability(y_true: np.ndarray, probabilities: np.ndarray, bins: int = 15) -> pd.DataFrame:
+    """Windows binned by confidence (the top class's probability): per bin its count, mean confidence
+    and accuracy. Empty bins are left out."""
+    confidence = probabilities.max(axis=1)
+    correct = probabilities.argmax(axis=1) == np.asarray(y_true)
+    which = np.minimum((confidence * bins).astype(int), bins - 1)
+    table = pd.DataFrame({"bin": which, "confidence": confidence, "accuracy": correct.astype(float)})
+    out = table.groupby("bin").agg(
+        windows=("confidence", "size"), confidence=("confidence", "mean"), accuracy=("accuracy", "mean")
+    )
+    return out.reset_index()
+
+
+def expected_calibration_error(y_true: np.ndarray, probabilities: np.ndarray, bins: int = 15) -> float:
+    """The windows' mean gap between confidence and accuracy, bin by bin (Naeini et al. 2015); NaN if none."""
+    table = reliability(y_true, probabilities, bins)
+    if table.empty:
+        return float("nan")
+    gap = (table["confidence"] - table["accuracy"]).abs()
+    return float((gap * table["windows"]).sum() / table["windows"].sum())

@@ -1,4 +1,5 @@
-"""Figures of the diagnosis: the confusion matrix, and 2-D PCA / t-SNE maps of residual windows."""
+"""Figures of the diagnosis: the confusion matrix, the reliability diagram, and 2-D PCA / t-SNE maps of
+residual windows."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 from sklearn.decomposition import PCA
 from sklearn.manifold import TSNE
 from threadpoolctl import threadpool_limits
@@ -42,6 +44,21 @@ def plot_confusion(cm: np.ndarray, path: str | Path, title: str = "", classes=CL
     ax.set_ylabel("true")
     ax.set_title(title)
     fig.colorbar(image, ax=ax, fraction=0.046, label="share of the true class")
+    return save_figure(fig, path)
+
+
+def plot_reliability(tables: dict[str, pd.DataFrame], path: str | Path, title: str = "") -> Path:
+    """Accuracy against confidence per bin (`metrics.reliability`), one line per labelled table."""
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--", label="calibrated")
+    for label, table in tables.items():
+        ax.plot(table["confidence"], table["accuracy"], marker="o", ms=3, label=label)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("confidence (top class probability)")
+    ax.set_ylabel("accuracy")
+    ax.set_title(title)
+    ax.legend(loc="upper left", frameon=False)
     return save_figure(fig, path)
 
 

@@ -1,8 +1,7 @@
 """From window decisions to samples, and fault reconstruction (paper §3.5).
 
-Window -> sample: each sample takes the class with the largest summed vote (softmax probabilities,
-or one vote per window) over the windows that cover it; its confidence is that class's share of the
-votes. Runs of one fault class become fault intervals. Samples no window covers stay undecided (-1).
+Window -> sample: each sample's class probabilities are the mean over the windows that cover it
+(the diagnoser's confidence outside its events; the events themselves are the monitor's).
 Reconstruction: where a sensor is diagnosed faulty, its reading is replaced by the predictor's
 prediction, and the RMSE against the healthy truth over the faulty samples is compared with the raw
 faulty reading's.
@@ -10,72 +9,30 @@ faulty reading's.
 
 from __future__ import annotations
 
-import itertools
-from collections.abc import Mapping
-
 import numpy as np
-import pandas as pd
-
-from aerofdi.channels import CLASSES, NORMAL
-
-UNDECIDED = -1
 
 
-def sample_decisions(
-    table: pd.DataFrame,
-    predicted: np.ndarray,
-    window: int,
-    lengths: Mapping[str, int],
-    probabilities: np.ndarray | None = None,
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per recording: the class index (UNDECIDED where uncovered) and confidence of each sample.
-
-    Args:
-        table: the windows' table (recording, start), row-aligned with `predicted`.
-        lengths: samples per recording.
-    """
-    n_classes = len(CLASSES)
-    votes = probabilities if probabilities is not None else np.eye(n_classes)[np.asarray(predicted, int)]
-    out = {}
-    for recording, n in lengths.items():
-        mine = np.flatnonzero(table["recording"].to_numpy() == recording)
-        starts = table["start"].to_numpy(np.int64)[mine]
-        ends = np.minimum(starts + window, n)
-        # the votes change only where a window starts or ends: sum them per stretch between such edges
-        edges = np.unique(np.r_[0, starts, ends, n])
-        first, past = np.searchsorted(edges, starts), np.searchsorted(edges, ends)
-        delta = np.column_stack(
-            [
-                np.bincount(first, votes[mine, c], len(edges)) - np.bincount(past, votes[mine, c], len(edges))
-                for c in range(n_classes)
-            ]
-        )
-        total = np.cumsum(delta, axis=0)[:-1]  # stretch i: samples edges[i] .. edges[i + 1] - 1
-        covered = total.sum(axis=1) > 1e-12
-        cls = np.where(covered, total.argmax(axis=1), UNDECIDED)
-        share = np.divide(total.max(axis=1), total.sum(axis=1), out=np.zeros(len(total)), where=covered)
-        out[recording] = (np.repeat(cls, np.diff(edges)), np.repeat(share, np.diff(edges)))
-    return out
+def _vote_totals(starts: np.ndarray, window: int, n: int, votes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The stretches between window edges and each one's summed votes per class."""
+    ends = np.minimum(starts + window, n)
+    # the votes change only where a window starts or ends: sum them per stretch between such edges
+    edges = np.unique(np.r_[0, starts, ends, n])
+    first, past = np.searchsorted(edges, starts), np.searchsorted(edges, ends)
+    delta = np.column_stack(
+        [
+            np.bincount(first, votes[:, c], len(edges)) - np.bincount(past, votes[:, c], len(edges))
+            for c in range(votes.shape[1])
+        ]
+    )
+    return edges, np.cumsum(delta, axis=0)[:-1]  # stretch i: samples edges[i] .. edges[i + 1] - 1
 
 
-def fault_intervals(decisions: Mapping[str, tuple[np.ndarray, np.ndarray]]) -> pd.DataFrame:
-    """Runs of one fault class: recording, kind, start, end (samples, end exclusive), mean confidence."""
-    normal = CLASSES.index(NORMAL)
-    rows = []
-    for recording, (cls, share) in decisions.items():
-        edges = np.flatnonzero(np.diff(np.r_[-2, cls, -2]))
-        for a, b in itertools.pairwise(edges):
-            if cls[a] not in (normal, UNDECIDED):
-                rows.append(
-                    {
-                        "recording": recording,
-                        "kind": CLASSES[cls[a]],
-                        "start": int(a),
-                        "end": int(b),
-                        "confidence": float(share[a:b].mean()),
-                    }
-                )
-    return pd.DataFrame(rows, columns=["recording", "kind", "start", "end", "confidence"])
+def vote_shares(starts: np.ndarray, window: int, n: int, probabilities: np.ndarray) -> np.ndarray:
+    """(n, classes): each sample's mean class probabilities over the windows that cover it (0 uncovered)."""
+    edges, total = _vote_totals(starts, window, n, probabilities)
+    count = total.sum(axis=1, keepdims=True)
+    mean = np.divide(total, count, out=np.zeros_like(total), where=count > 1e-12)
+    return np.repeat(mean, np.diff(edges), axis=0)
 
 
 def reconstruct(measured: np.ndarray, predicted: np.ndarray, diagnosed: np.ndarray) -> np.ndarray:

@@ -4,8 +4,9 @@ It chains the trained parts as the pipeline does: the linear model's physics pre
 predictor on the normalised inputs and physics (in chunks with warm-up, `predictor.predict`), residual =
 normalised reading - prediction (Eq. 15), and each sensor's CNN on residual windows. Windows start every
 `stride` samples from the first, and one more ends at the last sample, so every sample is covered.
-Each sample takes the soft vote of the windows over it (`diagnosis.reconstruction`); where a sensor is
-judged faulty its reconstructed signal is the prediction in physical units, elsewhere the reading.
+The monitor (`diagnoser.monitor`, calibrated on validation) turns each sensor's windows and reading into
+events, the fault intervals; a sample inside one takes its kind, and there the reconstructed signal is
+the prediction in physical units, elsewhere the reading.
 
 A recording's structure is checked as the rig-data contract says (columns, types, time base), but never
 its plausibility: an implausible reading is what the diagnoser is there to find. Fault labels are ignored.
@@ -18,6 +19,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -35,11 +37,12 @@ from aerofdi.channels import (
     prediction_column,
 )
 from aerofdi.classifier.cnn import predict_series
-from aerofdi.classifier.reconstruction import UNDECIDED, fault_intervals, reconstruct, sample_decisions
+from aerofdi.classifier.reconstruction import reconstruct, vote_shares
 from aerofdi.classifier.windows import CLASS_INDEX, residual_column, residual_frame, stream_starts
 from aerofdi.config import ContractParams
 from aerofdi.data.contract import ContractError, Problem, validate_recording
 from aerofdi.data.normalise import Scaler
+from aerofdi.diagnoser.monitor import Monitor, SensorTrack, sensor_events
 from aerofdi.physics.linear_model import LinearEngineModel
 from aerofdi.physics.predict import predict_recordings as predict_physics
 from aerofdi.predictor.params import PredictParams
@@ -51,9 +54,6 @@ WINDOW_COLUMNS = ["sensor", "start", "end", "start_time", "end_time", "class", *
 INTERVAL_COLUMNS = ["sensor", "kind", "start", "end", "start_time", "end_time", "confidence", "detected_at"]
 NORMAL_INDEX = CLASS_INDEX[NORMAL]
 READ = ["recording", "time", *INPUTS, *AMBIENT, *SENSORS]  # what the diagnosis reads of a recording
-SAMPLE_CLASSES = np.asarray(
-    [*CLASSES, "undecided"], dtype=object
-)  # index UNDECIDED (-1): no window covers it
 
 
 class DiagnoserSettings(Strict):
@@ -73,6 +73,15 @@ class Diagnosis:
     samples: pd.DataFrame  # one row per sample: time; per sensor the reading, pred_, residual_, class_,
     #                        confidence_ and reconstructed_ columns
     intervals: pd.DataFrame  # one row per fault interval: INTERVAL_COLUMNS
+
+
+class Scored(NamedTuple):
+    """A recording as far as the windows' classes: what the monitor then reads (`Diagnoser.assemble`)."""
+
+    checked: pd.DataFrame  # the recording's channels, float64
+    predicted: pd.DataFrame  # the predictor's output, normalised
+    residuals: pd.DataFrame  # residual_* per sensor, normalised
+    windows: pd.DataFrame  # WINDOW_COLUMNS
 
 
 def sample_columns(sensor: str) -> list[str]:
@@ -96,6 +105,7 @@ class Diagnoser:
     predictor: nn.Module
     cnns: Mapping[str, nn.Module]
     settings: DiagnoserSettings
+    monitor: Monitor | None = None  # calibrated on validation; without it the diagnoser gives windows only
 
     def check(self, frame: pd.DataFrame, name: str) -> pd.DataFrame:
         """The recording with float64 channels; a ContractError naming file, column and row if it is malformed."""
@@ -165,6 +175,11 @@ class Diagnoser:
     ) -> Diagnosis:
         """The whole recording at once; `timings`, when given, receives the seconds of each step (the benchmark)."""
         clock = _Clock(timings)
+        return clock("assemble", self.assemble, *self.scored(frame, name, clock))
+
+    def scored(self, frame: pd.DataFrame, name: str = "recording", clock: _Clock | None = None) -> Scored:
+        """The checked recording, its predictions, residuals and classified windows: all before the monitor."""
+        clock = clock or _Clock(None)
         checked = clock("check", self.check, frame, name)
         physics = clock("physics", predict_physics, self.linear_model, checked)
         normalised = clock("normalise", self.normalised, checked, physics)
@@ -173,43 +188,58 @@ class Diagnoser:
             "predictor", predict_recordings, self.predictor, normalised, p.chunk, p.warmup, p.batch_chunks
         )
         residuals = clock("residuals", self.residuals, normalised, predicted)
-        windows = clock("cnns", self.classify, residuals, cover_end=True)
-        return clock("assemble", self.assemble, checked, predicted, residuals, windows)
+        return Scored(checked, predicted, residuals, clock("cnns", self.classify, residuals, cover_end=True))
+
+    @staticmethod
+    def tracks_of(scored: Scored) -> dict[str, SensorTrack]:
+        """Per sensor, what the monitor reads of a scored recording: its classified windows and its reading."""
+        windows = scored.windows
+        return {
+            s: SensorTrack.of(windows[windows["sensor"] == s], scored.checked[s].to_numpy(float))
+            for s in SENSORS
+        }
 
     def assemble(
         self, checked: pd.DataFrame, predicted: pd.DataFrame, residuals: pd.DataFrame, windows: pd.DataFrame
     ) -> Diagnosis:
-        """Windows to samples: each sample's class and confidence, the reconstruction and the intervals."""
-        name, n = str(checked["recording"].iat[0]), len(checked)
+        """Windows to events (the monitor) and samples: each sample's class and confidence, the reconstruction."""
+        if self.monitor is None:
+            raise ValueError(
+                "this diagnoser has no calibrated monitor (models/monitor.json): it gives windows only"
+            )
+        n = len(checked)
         time = checked["time"].to_numpy(float)
         physical = self.scaler.to_physical(predicted)
         samples, intervals, ordered = {"time": time}, [], []
         for sensor in SENSORS:
             mine = windows[windows["sensor"] == sensor].sort_values("start", kind="stable")
             ordered.append(mine)
-            mine = mine.assign(recording=name)
-            decisions = sample_decisions(
-                mine,
-                mine["class"].map(CLASS_INDEX).to_numpy(),
-                self.settings.window,
-                {name: n},
-                mine[PROBABILITIES].to_numpy(),
-            )
-            cls, share = decisions[name]
             reading = checked[sensor].to_numpy(float)
+            events = sensor_events(
+                SensorTrack.of(mine, reading),
+                self.settings.contract.sensor_range[sensor],
+                self.monitor.sensors[sensor],
+                self.monitor,
+            )
+            kind, confidence = _sample_events(events, mine, self.settings.window, n)
             prediction = physical[prediction_column(sensor)].to_numpy(float)
-            faulty = (cls != NORMAL_INDEX) & (cls != UNDECIDED)
             values = [
                 reading,
                 prediction,
                 residuals[residual_column(sensor)].to_numpy(float),
-                SAMPLE_CLASSES[cls],
-                share,
-                reconstruct(reading, prediction, faulty),
+                kind,
+                confidence,
+                reconstruct(reading, prediction, kind != NORMAL),
             ]
             samples |= dict(zip(sample_columns(sensor), values))
+            start, end = events["start"].to_numpy(int), events["end"].to_numpy(int)
             intervals.append(
-                _timed_intervals(fault_intervals(decisions), mine, time, sensor, self.settings.window)
+                events.assign(
+                    sensor=sensor,
+                    start_time=time[start],
+                    end_time=time[end - 1],
+                    detected_at=time[events["known"].to_numpy(int)],
+                )
             )
         return Diagnosis(
             windows=pd.concat(ordered, ignore_index=True),
@@ -233,28 +263,15 @@ class _Clock:
         return result
 
 
-def _timed_intervals(
-    found: pd.DataFrame, windows: pd.DataFrame, time: np.ndarray, sensor: str, window: int
-) -> pd.DataFrame:
-    """Intervals with their times and first detection: the end of the first window of that kind over them.
-
-    That is when a streaming run has the decision. A sample's class is the soft vote, so an interval
-    can lack such a window; its detection time is then NaN. `windows` are sorted by start, and all
-    have the same length, so the first window of a kind over an interval is the first to end.
-    """
-    starts, ends = windows["start"].to_numpy(np.int64), windows["end_time"].to_numpy(float)
-    kinds, detected = windows["class"].to_numpy(), np.full(len(found), np.nan)
-    for kind in found["kind"].unique():
-        of_kind, rows = np.flatnonzero(kinds == kind), np.flatnonzero(found["kind"].to_numpy() == kind)
-        first = np.searchsorted(
-            starts[of_kind], found["start"].to_numpy(np.int64)[rows] - window, side="right"
-        )
-        past = np.searchsorted(starts[of_kind], found["end"].to_numpy(np.int64)[rows], side="left")
-        over = first < past  # windows with start in (interval start - window, interval end) overlap it
-        detected[rows[over]] = ends[of_kind[first[over]]]
-    return found.assign(
-        sensor=sensor,
-        start_time=time[found["start"].to_numpy(int)],
-        end_time=time[found["end"].to_numpy(int) - 1],
-        detected_at=detected,
-    )
+def _sample_events(
+    events: pd.DataFrame, windows: pd.DataFrame, window: int, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each sample's class (its event's kind, else normal) and confidence (the event's; elsewhere the
+    mean normal probability of the windows over it)."""
+    shares = vote_shares(windows["start"].to_numpy(np.int64), window, n, windows[PROBABILITIES].to_numpy())
+    kind = np.full(n, NORMAL, dtype=object)
+    confidence = shares[:, NORMAL_INDEX].copy()
+    for event in events.itertuples(index=False):
+        kind[event.start : event.end] = event.kind
+        confidence[event.start : event.end] = event.confidence
+    return kind, confidence

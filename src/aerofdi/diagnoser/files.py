@@ -5,6 +5,7 @@
     linear_model.yaml       aerofdi-linear-model/1
     predictor/              predictor.pt (state_dict) + predictor.json
     cnn/<sensor>/           cnn.pt (state_dict) + cnn.json
+    monitor.json            aerofdi-monitor/1: the event rules calibrated on validation (stage `calibrate`)
 
 The pipeline's models/ folder has no diagnoser.json: its settings come from params.yaml
 (`settings_from_params`). Weights load with `torch.load(weights_only=True)`, so a folder cannot run
@@ -23,8 +24,9 @@ from aerofdi.classifier.params import ResidualParams
 from aerofdi.config import ContractParams
 from aerofdi.data.normalise import Scaler
 from aerofdi.diagnoser.core import Diagnoser, DiagnoserSettings
+from aerofdi.diagnoser.monitor import Monitor
 from aerofdi.diagnoser.params import DiagnoserParams
-from aerofdi.paths import LINEAR_MODEL_FILE, PREDICTOR_DIR, SCALER_FILE, cnn_dir
+from aerofdi.paths import LINEAR_MODEL_FILE, MONITOR_FILE, PREDICTOR_DIR, SCALER_FILE, cnn_dir
 from aerofdi.physics.model_file import load_linear_model, save_linear_model
 from aerofdi.predictor.model import load_predictor, save_predictor
 from aerofdi.predictor.params import PredictParams
@@ -56,6 +58,8 @@ def save_diagnoser(diagnoser: Diagnoser, folder: Path) -> Path:
     save_predictor(diagnoser.predictor, folder / PREDICTOR_DIR / WEIGHTS, folder / PREDICTOR_DIR / HPARAMS)
     for sensor in SENSORS:
         save_cnn(diagnoser.cnns[sensor], cnn_dir(sensor, folder))
+    if diagnoser.monitor is not None:
+        (folder / MONITOR_FILE).write_text(diagnoser.monitor.model_dump_json(indent=2) + "\n")
     manifest = {
         "format": FORMAT,
         "classes": list(CLASSES),
@@ -66,8 +70,12 @@ def save_diagnoser(diagnoser: Diagnoser, folder: Path) -> Path:
     return folder
 
 
-def load_diagnoser(folder: Path, settings: DiagnoserSettings | None = None) -> Diagnoser:
-    """Load a diagnoser folder; `settings` are needed (and used) only where it has no diagnoser.json."""
+def load_diagnoser(
+    folder: Path, settings: DiagnoserSettings | None = None, monitor: bool = True
+) -> Diagnoser:
+    """Load a diagnoser folder; `settings` are needed (and used) only where it has no diagnoser.json.
+
+    `monitor=False` loads it without its monitor, for the stage that calibrates one: windows only."""
     folder = Path(folder)
     if not folder.is_dir():
         raise DiagnoserFileError(f"{folder}: no such model folder")
@@ -92,7 +100,12 @@ def load_diagnoser(folder: Path, settings: DiagnoserSettings | None = None) -> D
                 f"{cnn_dir(sensor, folder) / HPARAMS_FILE}: a CNN for windows of {arch['window']} samples and "
                 f"{arch['n_classes']} classes; the diagnoser needs {settings.window} and {len(CLASSES)}"
             )
-    return Diagnoser(scaler, linear_model, predictor, cnns, settings)
+    calibrated = _guarded(folder / MONITOR_FILE, _read_monitor, folder / MONITOR_FILE) if monitor else None
+    return Diagnoser(scaler, linear_model, predictor, cnns, settings, calibrated)
+
+
+def _read_monitor(path: Path) -> Monitor:
+    return Monitor.model_validate_json(path.read_text())
 
 
 def _read_settings(path: Path) -> DiagnoserSettings:

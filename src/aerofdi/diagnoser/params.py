@@ -1,4 +1,5 @@
-"""Typed `diagnoser:` section of params.yaml: how the registered diagnoser windows a new recording."""
+"""Typed `diagnoser:` section of params.yaml: how the registered diagnoser windows a new recording and
+how its monitor raises and clears alarms (`diagnoser.monitor`)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,23 @@ from pydantic import Field
 from aerofdi.schema import Strict
 
 
+class MonitorParams(Strict):
+    """The event rules, and what calibration on validation may choose from (`diagnoser.monitor`)."""
+
+    raise_windows: int = Field(default=3, ge=1)  # windows over the threshold in a row that raise an alarm
+    clear_windows: int = Field(default=5, ge=1)  # windows under it in a row that clear it
+    pinned_samples: int = Field(default=3, ge=1)  # samples at an end of the measuring range: a circuit fault
+    range_margin: float = Field(default=0.002, ge=0.0, lt=0.5)  # of the span: how near an end counts as at it
+    false_alarm_budget: float = Field(default=0.1, gt=0.0)  # per sensor-hour of healthy validation time
+    thresholds: list[float] = Field(default=[0.5, 0.9, 0.99, 0.999, 0.9999, 0.99999], min_length=1)
+    frozen_margin: float = Field(default=2.0, ge=1.0)  # x the longest run of equal healthy readings
+    min_frozen_samples: int = Field(default=8, ge=2)
+    grace_s: float = Field(default=2.0, ge=0.0)  # after a labelled fault, an alarm is still that fault's
+    unknown_rate: float = Field(default=0.05, ge=0.0, lt=1.0)  # of validation's fault events, called unknown
+
+
 class DiagnoserParams(Strict):
     """Windows start every `stride` samples (the window length is the classifiers' `residuals.window`)."""
 
     stride: int = Field(default=40, ge=1)  # 1 s at 40 Hz: a fed second completes one window
+    monitor: MonitorParams = MonitorParams()

@@ -11,11 +11,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from aerofdi.atomic import atomic_write
-from aerofdi.channels import FAULT_TYPES, SENSORS, UNITS, prediction_column
+from aerofdi.channels import FAULT_TYPES, SENSORS, UNITS, UNKNOWN, prediction_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.diagnoser.core import Diagnosis
 
-COLOURS = dict(zip(FAULT_TYPES, plt.get_cmap("tab10").colors[1:]))
+COLOURS = dict(zip((*FAULT_TYPES, UNKNOWN), plt.get_cmap("tab10").colors[1:]))
 
 
 def format_intervals(diagnosis: Diagnosis, name: str) -> str:
@@ -52,7 +52,7 @@ def plot_diagnosis(diagnosis: Diagnosis, path: Path, title: str = "") -> Path:
             for ax in (left, right):
                 ax.axvspan(row.start_time, row.end_time, color=COLOURS[row.kind], alpha=0.3, lw=0)
             shown.add(row.kind)
-    kinds = [k for k in FAULT_TYPES if k in shown]
+    kinds = [k for k in COLOURS if k in shown]
     patches = [plt.Rectangle((0, 0), 1, 1, color=COLOURS[k], alpha=0.3) for k in kinds]
     fig.suptitle(title)
     fig.legend(

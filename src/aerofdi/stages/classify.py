@@ -8,13 +8,20 @@ import sys
 import mlflow
 import numpy as np
 import pandas as pd
+from scipy.special import softmax
 
 from aerofdi import paths
 from aerofdi.channels import CLASSES, SENSORS
 from aerofdi.classifier.augment import augment_signs
 from aerofdi.classifier.cnn import predict_cnn, train_cnn
-from aerofdi.classifier.metrics import confusion_matrix, main_confusions, metrics_dict
-from aerofdi.classifier.plots import plot_confusion
+from aerofdi.classifier.metrics import (
+    confusion_matrix,
+    expected_calibration_error,
+    main_confusions,
+    metrics_dict,
+    reliability,
+)
+from aerofdi.classifier.plots import plot_confusion, plot_reliability
 from aerofdi.classifier.windows import class_counts, healthy_spread, sensor_windows
 from aerofdi.config import SPLITS, load_params
 from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json
@@ -72,19 +79,27 @@ def score(net, windows: dict, sensor: str, figure_dir) -> tuple[dict, dict, list
         w = windows[split]
         if not len(w.y):
             continue
-        predicted, _ = predict_cnn(net, w.X)
+        predicted, p = predict_cnn(net, w.X)
         cm = confusion_matrix(w.y, predicted, len(CLASSES))
         metrics |= metrics_dict(cm, f"{stage}/{split}")
+        raw = softmax(np.log(np.maximum(p, 1e-30)) * float(net.temperature), axis=1)  # at temperature 1
+        metrics[f"{stage}/{split}/ece"] = expected_calibration_error(w.y, p)
+        metrics[f"{stage}/{split}/ece_uncalibrated"] = expected_calibration_error(w.y, raw)
         confusions[split] = {"matrix": cm.tolist(), "main": main_confusions(cm)}
         plot_confusion(cm, figure_dir / f"confusion_{split}.png", f"{sensor} CNN, {split}")
         if split == "test":
-            plot_rows = [{"actual": CLASSES[a], "predicted": CLASSES[p]} for a, p in zip(w.y, predicted)]
+            tables = {
+                "temperature 1": reliability(w.y, raw),
+                f"calibrated ({float(net.temperature):.2f})": reliability(w.y, p),
+            }
+            plot_reliability(tables, figure_dir / "reliability_test.png", f"{sensor} CNN, test windows")
+            plot_rows = [{"actual": CLASSES[a], "predicted": CLASSES[c]} for a, c in zip(w.y, predicted)]
     return metrics, confusions, plot_rows
 
 
 def _headline(stage: str, metrics: dict) -> dict:
     """The figures `dvc metrics show` and `dvc exp show` put in columns."""
-    keep = ("balanced_accuracy", "total_accuracy", "recall_normal")
+    keep = ("balanced_accuracy", "total_accuracy", "recall_normal", "ece")
     return {k: v for k, v in metrics.items() if k.rsplit("/", 1)[-1] in keep}
 
 

@@ -23,6 +23,7 @@ import pandas as pd
 
 from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
+from aerofdi.benchmark.scoring import fault_events
 from aerofdi.channels import (
     FAULT_TYPES,
     NORMAL,
@@ -37,14 +38,6 @@ from aerofdi.config import load_params
 from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
 
 REPORT = paths.REPORTS / "diagnoser_evaluation"  # .json and .md
-
-
-def fault_events(frame: pd.DataFrame, sensor: str) -> list[tuple[str, int, int]]:
-    """(type, first row, end row) of each labelled fault run of `sensor` in one recording."""
-    labels = frame[fault_column(sensor)].to_numpy(str)
-    change = np.flatnonzero(labels[1:] != labels[:-1]) + 1
-    starts, ends = np.r_[0, change], np.r_[change, len(labels)]
-    return [(labels[a], int(a), int(b)) for a, b in zip(starts, ends) if labels[a] != NORMAL]
 
 
 def detection_delays(windows: pd.DataFrame, events, time: np.ndarray) -> list[tuple[str, float]]:
@@ -74,7 +67,7 @@ def evaluate_recording(diagnoser, frame: pd.DataFrame, name: str) -> dict:
             continue
         if true_column(sensor) in frame:
             called = samples[f"class_{sensor}"].to_numpy(str)
-            diagnosed = (called != NORMAL) & (called != "undecided")
+            diagnosed = called != NORMAL
             faulty = frame[fault_column(sensor)].to_numpy(str) != NORMAL
             _, rmse = reconstruction_rmse(
                 samples[sensor],

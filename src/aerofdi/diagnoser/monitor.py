@@ -1,0 +1,341 @@
+"""The monitor: a sensor's window decisions and its reading turned into alarms an operator can leave on.
+
+One window's class is not an alarm: a CNN that sees 12.5 s of one residual is wrong now and then, and
+confidently so. The monitor keeps, per sensor, an event with an onset, a raise and a clear rule and a
+type decided on the event's whole course (issue 16):
+- raise: `raise_windows` consecutive windows (one per stride) whose fault probability, 1 - p_normal,
+  reaches the sensor's threshold. The onset is the last stride of the first of them, the samples it took
+  in that the window before it had not; the alarm is known at the end of the `raise_windows`-th;
+- clear: `clear_windows` consecutive windows under the threshold. The event ends one stride after the
+  start of its last window over it (a fault stays in view for a window after it ends);
+- type: the fault class with the largest probability summed over the event's windows (normal left out);
+  its confidence is that class's mean probability over them. Where that class's share of the summed
+  fault probability is under the sensor's `unknown_below`, the windows agree on no trained type and the
+  event is `unknown`: reported on its sensor, not forced into the nearest type;
+- fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
+  range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
+  span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
+  window event, the two are one event of the fast path's type.
+The thresholds, `frozen_samples` and `unknown_below` are calibrated per sensor on validation (`calibrate`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from pydantic import Field
+
+from aerofdi.channels import CLASSES, NORMAL, SENSORS, UNKNOWN
+from aerofdi.diagnoser.params import MonitorParams
+from aerofdi.schema import Interval, Strict
+
+FORMAT = "aerofdi-monitor/1"
+FAULT_CLASSES = [c for c in CLASSES if c != NORMAL]
+FAULT_PROBABILITIES = [f"p_{c}" for c in FAULT_CLASSES]
+# samples (end exclusive; known: the sample the alarm is raised at); share: the type's share of the fault
+# probability over the event's windows (1 for the fast paths)
+EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share"]
+
+
+class SensorCalibration(Strict):
+    """One sensor's calibrated rules, with what they were calibrated on."""
+
+    threshold: float = Field(gt=0.0, le=1.0)  # fault probability that makes a window count
+    frozen_samples: int = Field(ge=2)  # equal readings in a row that make the sensor stuck
+    healthy_hours: float = Field(ge=0.0)  # validation time outside the sensor's labelled faults
+    false_alarms: int = Field(ge=0)  # alarms in that time at the threshold
+    longest_repeat: int = Field(ge=0)  # the longest run of equal healthy readings seen
+    unknown_below: float = Field(default=0.0, ge=0.0, le=1.0)  # type share under which an event is unknown
+
+
+class Monitor(Strict):
+    """The calibrated monitor (models/monitor.json)."""
+
+    format: Literal["aerofdi-monitor/1"] = FORMAT
+    raise_windows: int = Field(ge=1)
+    clear_windows: int = Field(ge=1)
+    pinned_samples: int = Field(ge=1)
+    range_margin: float = Field(ge=0.0, lt=0.5)
+    sensors: dict[str, SensorCalibration]
+
+    def model_post_init(self, _) -> None:
+        missing = set(SENSORS) - set(self.sensors)
+        if missing:
+            raise ValueError(f"monitor: no calibration for {sorted(missing)}")
+
+
+@dataclass(frozen=True)
+class SensorTrack:
+    """What the monitor reads of one sensor: its windows in time order and its reading."""
+
+    starts: np.ndarray  # first sample of each window
+    ends: np.ndarray  # one past its last sample
+    probabilities: np.ndarray  # (windows, classes) in CLASSES order
+    reading: np.ndarray  # physical units, one per sample
+
+    @classmethod
+    def of(cls, windows: pd.DataFrame, reading: np.ndarray) -> SensorTrack:
+        """From one sensor's rows of the windows table (WINDOW_COLUMNS)."""
+        ordered = windows.sort_values("start", kind="stable")
+        return cls(
+            ordered["start"].to_numpy(np.int64),
+            ordered["end"].to_numpy(np.int64),
+            ordered[[f"p_{c}" for c in CLASSES]].to_numpy(float),
+            np.asarray(reading, float),
+        )
+
+    @property
+    def fault_probability(self) -> np.ndarray:
+        return 1.0 - self.probabilities[:, CLASSES.index(NORMAL)]
+
+
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and (exclusive) ends of the runs of True."""
+    edges = np.flatnonzero(np.diff(np.r_[False, mask, False].astype(np.int8)))
+    return edges[::2], edges[1::2]
+
+
+def alarm_spans(over: np.ndarray, raise_windows: int, clear_windows: int) -> list[tuple[int, int, int]]:
+    """(first, raised, last) window of each alarm, from which windows are over the threshold.
+
+    An alarm is raised by `raise_windows` windows over it in a row and cleared by `clear_windows` under
+    it in a row: a shorter gap keeps it, and shorter runs while clear raise nothing.
+    """
+    spans, current = [], None
+    for a, b in zip(*_runs(np.asarray(over, bool)), strict=True):
+        if current is not None and a - current[2] - 1 < clear_windows:
+            current[2] = b - 1
+            continue
+        if current is not None:
+            spans.append(tuple(current))
+            current = None
+        if b - a >= raise_windows:
+            current = [a, a + raise_windows - 1, b - 1]
+    if current is not None:
+        spans.append(tuple(current))
+    return spans
+
+
+def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.DataFrame:
+    """The alarms the windows raise (EVENT_COLUMNS)."""
+    spans = alarm_spans(track.fault_probability >= threshold, monitor.raise_windows, monitor.clear_windows)
+    rows = []
+    for first, raised, last in spans:
+        stride = (
+            track.ends[first] - track.ends[first - 1]
+            if first > 0
+            else track.ends[first] - track.starts[first]
+        )
+        onset = int(max(track.starts[first], track.ends[first] - stride))
+        faults = track.probabilities[first : last + 1][:, [CLASSES.index(c) for c in FAULT_CLASSES]]
+        summed = faults.sum(axis=0)
+        best = int(summed.argmax())
+        rows.append(
+            {
+                "kind": FAULT_CLASSES[best],
+                "start": onset,
+                "end": int(max(track.starts[last] + stride, onset + 1)),
+                "confidence": float(faults[:, best].mean()),
+                "known": int(track.ends[raised] - 1),
+                "share": float(summed[best] / max(summed.sum(), 1e-12)),
+            }
+        )
+    return pd.DataFrame(rows, columns=EVENT_COLUMNS)
+
+
+def pinned_events(reading: np.ndarray, span: Interval, monitor: Monitor) -> pd.DataFrame:
+    """Circuit faults: the reading at an end of its measuring range for `pinned_samples` samples or more."""
+    margin = monitor.range_margin * (span.max - span.min)
+    rows = []
+    for kind, at_end in (
+        ("short_circuit", reading <= span.min + margin),
+        ("open_circuit", reading >= span.max - margin),
+    ):
+        for a, b in zip(*_runs(at_end), strict=True):
+            if b - a >= monitor.pinned_samples:
+                rows.append(
+                    {
+                        "kind": kind,
+                        "start": int(a),
+                        "end": int(b),
+                        "confidence": 1.0,
+                        "known": int(a + monitor.pinned_samples - 1),
+                        "share": 1.0,
+                    }
+                )
+    return pd.DataFrame(rows, columns=EVENT_COLUMNS)
+
+
+def repeats(reading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and ends of the runs of exactly equal readings (every sample is in one)."""
+    edges = np.r_[0, np.flatnonzero(np.diff(reading) != 0) + 1, len(reading)]
+    return edges[:-1], edges[1:]
+
+
+def frozen_events(reading: np.ndarray, span: Interval, frozen_samples: int, monitor: Monitor) -> pd.DataFrame:
+    """Stuck: `frozen_samples` equal readings in a row or more, away from the range's ends (a pinned
+    reading is a circuit fault)."""
+    margin = monitor.range_margin * (span.max - span.min)
+    starts, ends = repeats(reading)
+    keep = (
+        (ends - starts >= frozen_samples)
+        & (reading[starts] > span.min + margin)
+        & (reading[starts] < span.max - margin)
+    )
+    return pd.DataFrame(
+        {
+            "kind": "stuck",
+            "start": starts[keep],
+            "end": ends[keep],
+            "confidence": 1.0,
+            "known": starts[keep] + frozen_samples - 1,
+            "share": 1.0,
+        },
+        columns=EVENT_COLUMNS,
+    )
+
+
+def merged(fast: pd.DataFrame, windowed: pd.DataFrame) -> pd.DataFrame:
+    """The window events, each fast-path event absorbing those it overlaps (its type, their union)."""
+    if fast.empty:
+        return windowed.reset_index(drop=True)
+    fast = fast.sort_values("start", kind="stable").reset_index(drop=True)
+    taken = np.zeros(len(windowed), bool)
+    rows = []
+    for event in fast.itertuples(index=False):
+        over = (
+            (windowed["start"].to_numpy() < event.end) & (windowed["end"].to_numpy() > event.start) & ~taken
+        )
+        taken |= over
+        rows.append(
+            {
+                "kind": event.kind,
+                "start": int(min([event.start, *windowed["start"][over]])),
+                "end": int(max([event.end, *windowed["end"][over]])),
+                "confidence": event.confidence,
+                "known": int(min([event.known, *windowed["known"][over]])),
+                "share": event.share,
+            }
+        )
+    events = pd.concat([pd.DataFrame(rows, columns=EVENT_COLUMNS), windowed[~taken]], ignore_index=True)
+    return events.sort_values("start", kind="stable").reset_index(drop=True)
+
+
+def sensor_events(
+    track: SensorTrack, span: Interval, calibration: SensorCalibration, monitor: Monitor
+) -> pd.DataFrame:
+    """Every event of one sensor (EVENT_COLUMNS), in order of onset."""
+    fast = pd.concat(
+        [
+            pinned_events(track.reading, span, monitor),
+            frozen_events(track.reading, span, calibration.frozen_samples, monitor),
+        ],
+        ignore_index=True,
+    )
+    events = merged(fast, window_events(track, calibration.threshold, monitor))
+    return events.assign(kind=events["kind"].where(events["share"] >= calibration.unknown_below, UNKNOWN))
+
+
+def calibrate(
+    tracks: Sequence[dict[str, SensorTrack]],
+    healthy: Sequence[dict[str, np.ndarray]],
+    ranges: dict[str, Interval],
+    params: MonitorParams,
+    sample_rate_hz: float,
+) -> Monitor:
+    """Per sensor, the lowest threshold whose alarms in healthy validation time keep within the budget.
+
+    `tracks` and `healthy` (True where the sensor's label is normal) hold one dict per validation
+    recording. An alarm is false when it overlaps none of the sensor's labelled faults, each extended
+    by `grace_s` after its end; that extension is not healthy time either. `frozen_samples` is
+    `frozen_margin` times the longest run of equal healthy readings (at least `min_frozen_samples`),
+    fixed before the thresholds, since a stuck alarm is an alarm too. Where no threshold keeps within the
+    budget the highest is taken, and its false alarms say so. `unknown_below` is then the `unknown_rate`
+    quantile (the lower value) of the type shares of the events that overlap labelled faults: so many of
+    the trained kinds' events on validation may be called unknown, and none where there are none.
+    """
+    grace = round(params.grace_s * sample_rate_hz)
+    base = Monitor(
+        raise_windows=params.raise_windows,
+        clear_windows=params.clear_windows,
+        pinned_samples=params.pinned_samples,
+        range_margin=params.range_margin,
+        sensors={
+            s: SensorCalibration(
+                threshold=1.0, frozen_samples=2, healthy_hours=0, false_alarms=0, longest_repeat=0
+            )
+            for s in SENSORS
+        },
+    )
+    calibrated = {}
+    for sensor in SENSORS:
+        clean = [_clean(h[sensor], grace) for h in healthy]
+        hours = sum(int(c.sum()) for c in clean) / sample_rate_hz / 3600.0
+        longest = max(
+            (_longest_repeat(t[sensor].reading, c) for t, c in zip(tracks, clean, strict=True)), default=0
+        )
+        frozen = max(params.min_frozen_samples, math.ceil(params.frozen_margin * longest))
+        allowed = math.floor(params.false_alarm_budget * hours)
+        choice = None
+        for threshold in sorted(params.thresholds):
+            calibration = SensorCalibration(
+                threshold=threshold,
+                frozen_samples=frozen,
+                healthy_hours=hours,
+                false_alarms=0,
+                longest_repeat=longest,
+            )
+            count = sum(
+                _false(sensor_events(t[sensor], ranges[sensor], calibration, base), h[sensor], grace)
+                for t, h in zip(tracks, healthy, strict=True)
+            )
+            choice = calibration.model_copy(update={"false_alarms": count})
+            if count <= allowed:
+                break
+        shares = np.concatenate(
+            [
+                _fault_shares(sensor_events(t[sensor], ranges[sensor], choice, base), h[sensor])
+                for t, h in zip(tracks, healthy, strict=True)
+            ]
+        )
+        unknown = float(np.quantile(shares, params.unknown_rate, method="lower")) if len(shares) else 0.0
+        calibrated[sensor] = choice.model_copy(update={"unknown_below": unknown})
+    return base.model_copy(update={"sensors": calibrated})
+
+
+def _clean(healthy: np.ndarray, grace: int) -> np.ndarray:
+    """Healthy samples that are not within `grace` samples after a labelled fault."""
+    faulty = ~np.asarray(healthy, bool)
+    after = np.convolve(faulty.astype(np.int64), np.ones(grace + 1, np.int64))[: len(faulty)] > 0
+    return ~after
+
+
+def _wholly(clean: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Whether each span [start, end) lies wholly in clean samples."""
+    count = np.r_[0, np.cumsum(clean)]
+    return count[ends] - count[starts] == ends - starts
+
+
+def _longest_repeat(reading: np.ndarray, clean: np.ndarray) -> int:
+    """The longest run of equal readings wholly in clean samples."""
+    starts, ends = repeats(reading)
+    inside = _wholly(clean, starts, ends)
+    return int((ends - starts)[inside].max()) if inside.any() else 0
+
+
+def _fault_shares(events: pd.DataFrame, healthy: np.ndarray) -> np.ndarray:
+    """The type shares of the events that overlap a labelled fault of the sensor."""
+    faulty = np.r_[0, np.cumsum(~np.asarray(healthy, bool))]
+    spans = events[["start", "end"]].to_numpy(np.int64)
+    return events["share"].to_numpy(float)[faulty[spans[:, 1]] > faulty[spans[:, 0]]]
+
+
+def _false(events: pd.DataFrame, healthy: np.ndarray, grace: int) -> int:
+    """Events that touch no labelled fault of the sensor (nor its grace after)."""
+    spans = events[["start", "end"]].to_numpy(np.int64)
+    return int(_wholly(_clean(healthy, grace), spans[:, 0], spans[:, 1]).sum())

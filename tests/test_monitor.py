@@ -1,0 +1,198 @@
+"""The monitor: persistence, the fast paths on the reading, and calibration on validation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aerofdi.channels import CLASSES, NORMAL, SENSORS
+from aerofdi.diagnoser.monitor import (
+    Monitor,
+    SensorCalibration,
+    SensorTrack,
+    alarm_spans,
+    calibrate,
+    frozen_events,
+    pinned_events,
+    sensor_events,
+)
+from aerofdi.diagnoser.params import MonitorParams
+from aerofdi.schema import Interval
+
+WINDOW, STRIDE = 100, 10
+SPAN = Interval(min=0.0, max=1000.0)
+
+
+def monitor(raise_windows: int = 3, clear_windows: int = 2) -> Monitor:
+    calibration = SensorCalibration(
+        threshold=0.5, frozen_samples=20, healthy_hours=0.0, false_alarms=0, longest_repeat=0
+    )
+    return Monitor(
+        raise_windows=raise_windows,
+        clear_windows=clear_windows,
+        pinned_samples=3,
+        range_margin=0.002,
+        sensors=dict.fromkeys(SENSORS, calibration),
+    )
+
+
+def track(
+    fault_probability: np.ndarray, reading: np.ndarray | None = None, kind: str = "bias"
+) -> SensorTrack:
+    """Windows every STRIDE samples; the fault probability all on `kind`."""
+    starts = np.arange(len(fault_probability)) * STRIDE
+    probabilities = np.zeros((len(starts), len(CLASSES)))
+    probabilities[:, CLASSES.index(kind)] = fault_probability
+    probabilities[:, CLASSES.index(NORMAL)] = 1.0 - fault_probability
+    n = starts[-1] + WINDOW
+    noisy = np.random.default_rng(0).normal(500.0, 5.0, n)
+    return SensorTrack(starts, starts + WINDOW, probabilities, noisy if reading is None else reading)
+
+
+def test_an_alarm_is_raised_by_consecutive_windows_and_cleared_by_consecutive_quiet_ones():
+    over = np.array([1, 1, 0, 1, 1, 1, 0, 1, 1, 0, 0, 1, 0, 0, 1, 1, 1], bool)
+    # two windows do not raise; three do (3..5), a gap of one keeps it (7, 8), two clear it;
+    # the lone 11 raises nothing, the last three raise again, open at the end
+    assert alarm_spans(over, raise_windows=3, clear_windows=2) == [(3, 5, 8), (14, 16, 16)]
+    assert alarm_spans(over, raise_windows=1, clear_windows=3) == [(0, 0, 16)]  # no gap of three
+    assert alarm_spans(np.zeros(5, bool), 1, 1) == []
+
+
+def test_a_window_event_has_its_onset_raise_end_type_and_confidence():
+    p = np.zeros(40)
+    p[10:20] = 0.9
+    events = sensor_events(track(p), SPAN, monitor().sensors["N1"], monitor())
+    (event,) = events.itertuples(index=False)
+    assert event.kind == "bias" and event.confidence == pytest.approx(0.9)
+    assert event.start == 10 * STRIDE + WINDOW - STRIDE  # the new samples of the first window over it
+    assert event.known == 12 * STRIDE + WINDOW - 1  # the end of the third window over it
+    assert event.end == 19 * STRIDE + STRIDE  # a stride past the start of the last window over it
+    one = p.copy()
+    one[11:20] = 0.0  # a single confident window is no alarm
+    assert sensor_events(track(one), SPAN, monitor().sensors["N1"], monitor()).empty
+
+
+def test_the_type_is_decided_over_the_whole_event():
+    p = np.zeros(40)
+    p[10:20] = 0.9
+    t = track(p)
+    drift, bias = CLASSES.index("drift"), CLASSES.index("bias")
+    t.probabilities[10:13, [drift, bias]] = [0.6, 0.3]  # it looks like a drift at the raise only
+    (event,) = sensor_events(t, SPAN, monitor().sensors["N1"], monitor()).itertuples(index=False)
+    assert event.kind == "bias"
+
+
+def test_a_pinned_reading_is_a_circuit_fault_within_the_pinned_samples():
+    reading = np.random.default_rng(1).normal(500.0, 5.0, 300)
+    reading[100:150] = SPAN.min
+    reading[200:201] = SPAN.max  # one sample at the end of the range is not a circuit fault
+    reading[250:260] = SPAN.max - 1.0  # within the margin (0.2 % of 1000)
+    events = pinned_events(reading, SPAN, monitor())
+    assert events[["kind", "start", "end", "known"]].values.tolist() == [
+        ["short_circuit", 100, 150, 102],
+        ["open_circuit", 250, 260, 252],
+    ]
+
+
+def test_a_frozen_reading_is_stuck_but_a_pinned_one_is_not():
+    reading = np.random.default_rng(2).normal(500.0, 5.0, 300)
+    reading[100:160] = reading[100]
+    reading[200:219] = reading[200]  # 19 equal readings: one short of stuck
+    reading[250:300] = SPAN.min
+    events = frozen_events(reading, SPAN, 20, monitor())
+    assert events[["kind", "start", "end", "known"]].values.tolist() == [["stuck", 100, 160, 119]]
+
+
+def test_a_fast_path_event_absorbs_the_window_event_it_overlaps():
+    p = np.zeros(40)
+    p[10:20] = 0.95
+    reading = np.random.default_rng(3).normal(500.0, 5.0, 39 * STRIDE + WINDOW)
+    reading[150:195] = SPAN.max  # the window event: samples 190 to 200
+    events = sensor_events(track(p, reading, kind="spike"), SPAN, monitor().sensors["N1"], monitor())
+    (event,) = events.itertuples(index=False)
+    assert event.kind == "open_circuit" and event.known == 152
+    assert event.start == 150 and event.end == 200  # the window event's end
+    assert event.confidence == 1.0
+
+
+def validation(rng: np.random.Generator, spikes: int) -> tuple[dict, dict]:
+    """One hour of healthy windows (every 1 s), `spikes` bursts of four at 0.95 among them, and a labelled
+    fault whose alarm is not a false one."""
+    n = 3600
+    p = np.full(n, 0.2)
+    for at in rng.choice(np.arange(100, n - 600, 20), spikes, replace=False):
+        p[at : at + 4] = 0.95
+    p[n - 400 : n - 300] = 0.999  # the labelled fault
+    starts = np.arange(n) * 40
+    probabilities = np.zeros((n, len(CLASSES)))
+    probabilities[:, CLASSES.index("bias")] = p
+    probabilities[:, CLASSES.index(NORMAL)] = 1 - p
+    reading = rng.normal(500.0, 5.0, starts[-1] + 500)
+    reading[1000:1006] = reading[1000]  # the longest healthy repeat: 6
+    healthy = np.ones(len(reading), bool)
+    healthy[(n - 400) * 40 + 500 - 40 : (n - 300) * 40] = False
+    t = SensorTrack(starts, starts + 500, probabilities, reading)
+    return dict.fromkeys(SENSORS, t), dict.fromkeys(SENSORS, healthy)
+
+
+def test_calibration_takes_the_lowest_threshold_within_the_false_alarm_budget():
+    tracks, healthy = validation(np.random.default_rng(4), spikes=5)
+    params = MonitorParams(thresholds=[0.5, 0.99, 0.9999], false_alarm_budget=1.0, frozen_margin=2.0)
+    ranges = dict.fromkeys(SENSORS, SPAN)
+    (two_hours,) = [calibrate([tracks, tracks], [healthy, healthy], ranges, params, 40.0)]
+    n1 = two_hours.sensors["N1"]
+    # 0.5 counts the 10 bursts in two hours (budget 2); 0.99 none, and still sees the labelled fault
+    assert (n1.threshold, n1.false_alarms) == (0.99, 0)
+    outside = len(healthy["N1"]) - (~healthy["N1"]).sum() - 80  # and the 2-s grace after the fault
+    assert n1.healthy_hours == pytest.approx(2 * outside / 40 / 3600)
+    assert (n1.longest_repeat, n1.frozen_samples) == (6, 12)
+    generous = calibrate(
+        [tracks], [healthy], ranges, params.model_copy(update={"false_alarm_budget": 6.0}), 40.0
+    )
+    assert (generous.sensors["N1"].threshold, generous.sensors["N1"].false_alarms) == (0.5, 5)
+
+
+def test_calibration_says_so_when_no_threshold_keeps_within_the_budget():
+    tracks, healthy = validation(np.random.default_rng(5), spikes=5)
+    params = MonitorParams(thresholds=[0.5, 0.9], false_alarm_budget=0.1)
+    chosen = calibrate([tracks], [healthy], dict.fromkeys(SENSORS, SPAN), params, 40.0).sensors["P31"]
+    assert (chosen.threshold, chosen.false_alarms) == (0.9, 5)
+
+
+def test_a_monitor_without_every_sensor_is_refused():
+    with pytest.raises(ValueError, match="no calibration for"):
+        Monitor(
+            raise_windows=1,
+            clear_windows=1,
+            pinned_samples=1,
+            range_margin=0.0,
+            sensors={"N1": monitor().sensors["N1"]},
+        )
+
+
+def test_an_event_the_windows_agree_on_no_trained_type_for_is_unknown():
+    p = np.zeros(40)
+    p[10:20] = 0.9
+    t = track(p)
+    spike, periodic, bias = CLASSES.index("spike"), CLASSES.index("periodic"), CLASSES.index("bias")
+    t.probabilities[10:20, [spike, periodic, bias]] = [0.35, 0.3, 0.25]  # torn between three types
+    calibration = monitor().sensors["N1"].model_copy(update={"unknown_below": 0.5})
+    (event,) = sensor_events(t, SPAN, calibration, monitor()).itertuples(index=False)
+    assert event.kind == "unknown" and event.share == pytest.approx(0.35 / 0.9)
+    sure = track(p)  # all on bias: share 1
+    assert sensor_events(sure, SPAN, calibration, monitor())["kind"].tolist() == ["bias"]
+
+
+def test_calibration_lets_the_unknown_rate_of_validation_fault_events_be_unknown():
+    tracks, healthy = validation(np.random.default_rng(6), spikes=0)
+    params = MonitorParams(thresholds=[0.99], unknown_rate=0.05)
+    chosen = calibrate([tracks], [healthy], dict.fromkeys(SENSORS, SPAN), params, 40.0).sensors["T25"]
+    assert chosen.unknown_below == pytest.approx(1.0)  # the one fault event's share: all on bias
+    none = calibrate(
+        [tracks],
+        [dict.fromkeys(SENSORS, np.ones_like(healthy["T25"]))],
+        dict.fromkeys(SENSORS, SPAN),
+        params,
+        40.0,
+    )
+    assert none.sensors["T25"].unknown_below == 0.0  # no labelled fault: nothing is unknown
