@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from dataclasses import replace
 from pathlib import Path
 
 import mlflow
@@ -152,6 +153,29 @@ def test_reconstruction_replaces_exactly_the_samples_diagnosed_faulty_with_the_p
     np.testing.assert_array_equal(samples["reconstructed_N1"][~faulty_rows], faulty["N1"][~faulty_rows])
     for sensor in SENSORS[1:]:  # healthy sensors keep their readings
         np.testing.assert_array_equal(samples[f"reconstructed_{sensor}"], faulty[sensor])
+
+
+def test_two_simultaneous_faults_are_two_events(diagnoser, faulty):
+    both = faulty.copy()
+    both.loc[both.index[BIAS_ROWS], "P6"] += 6 * both["P6"].std()
+    intervals = diagnoser.diagnose(both, "both").intervals
+    assert intervals[["sensor", "kind"]].values.tolist() == [["N1", "bias"], ["P6", "bias"]]
+
+
+def test_while_a_spool_speed_is_pinned_the_engine_moving_off_its_model_raises_no_alarm_elsewhere(
+    diagnoser, rig
+):
+    """An N2 open circuit in closed loop: the controller cuts fuel and P31 moves far from its model."""
+    spilled = rig.copy()
+    spilled.loc[400:600, "N2"] = 16000.0  # pinned at the measuring range's maximum
+    spilled.loc[420:700, "P31"] += 6 * rig["P31"].std()  # the engine's response, from 0.5 s after
+    masking = diagnoser.monitor.model_copy(update={"loop_sensors": ["N1", "N2"], "settle_samples": 400})
+    intervals = replace(diagnoser, monitor=masking).diagnose(spilled, "spilled").intervals
+    assert intervals[["sensor", "kind"]].values.tolist() == [["N2", "open_circuit"]]
+    (n2,) = intervals.itertuples(index=False)
+    assert n2.start == 400 and n2.detected_at == rig["time"].iat[400 + 2]  # the third pinned sample
+    alone = diagnoser.diagnose(spilled, "spilled").intervals  # without masking P31 raises its own
+    assert sorted(alone["sensor"]) == ["N2", "P31"]
 
 
 def test_a_fault_interval_has_its_type_confidence_and_first_detection(diagnosis):

@@ -14,6 +14,7 @@ from aerofdi.diagnoser.monitor import (
     calibrate,
     frozen_events,
     pinned_events,
+    recording_events,
     sensor_events,
 )
 from aerofdi.diagnoser.params import MonitorParams
@@ -196,3 +197,35 @@ def test_calibration_lets_the_unknown_rate_of_validation_fault_events_be_unknown
         40.0,
     )
     assert none.sensors["T25"].unknown_below == 0.0  # no labelled fault: nothing is unknown
+
+
+def test_while_a_loop_sensor_is_pinned_and_as_it_settles_no_other_sensor_raises_an_alarm():
+    p = np.zeros(40)
+    p[10:20] = 0.95  # the window event: samples 190 to 200
+    other = track(p)
+    rules = monitor().model_copy(update={"loop_sensors": ["N2"], "settle_samples": 50})
+    quiet = track(np.zeros(40))
+    for pinned_from, raised in ((100, True), (150, False), (195, True)):
+        reading = quiet.reading.copy()
+        reading[pinned_from : pinned_from + 30] = SPAN.max  # N2 open circuit, 30 samples
+        tracks = dict.fromkeys(SENSORS, quiet) | {
+            "N2": SensorTrack(quiet.starts, quiet.ends, quiet.probabilities, reading),
+            "P31": other,
+        }
+        events = recording_events(tracks, dict.fromkeys(SENSORS, SPAN), rules)
+        assert events["N2"]["kind"].tolist() == ["open_circuit"]
+        # masked 100-180 (settled before P31 started at 190), 150-230 (inside), 195-275 (P31 started first)
+        assert (len(events["P31"]) == 1) == raised
+    unmasked = recording_events(
+        tracks, dict.fromkeys(SENSORS, SPAN), rules.model_copy(update={"loop_sensors": []})
+    )
+    assert len(unmasked["P31"]) == 1
+
+
+def test_windows_alone_never_call_a_sensor_stuck_or_a_circuit_fault():
+    p = np.zeros(40)
+    p[10:20] = 0.9
+    calibration = monitor().sensors["N1"].model_copy(update={"unknown_below": 0.5})
+    for kind in ("stuck", "short_circuit"):  # the reading is neither frozen nor pinned
+        (event,) = sensor_events(track(p, kind=kind), SPAN, calibration, monitor()).itertuples(index=False)
+        assert event.kind == "unknown" and event.share == 0.0

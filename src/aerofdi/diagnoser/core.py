@@ -42,7 +42,7 @@ from aerofdi.classifier.windows import CLASS_INDEX, residual_column, residual_fr
 from aerofdi.config import ContractParams
 from aerofdi.data.contract import ContractError, Problem, validate_recording
 from aerofdi.data.normalise import Scaler
-from aerofdi.diagnoser.monitor import Monitor, SensorTrack, sensor_events
+from aerofdi.diagnoser.monitor import Monitor, SensorTrack, recording_events
 from aerofdi.physics.linear_model import LinearEngineModel
 from aerofdi.physics.predict import predict_recordings as predict_physics
 from aerofdi.predictor.params import PredictParams
@@ -210,17 +210,14 @@ class Diagnoser:
         n = len(checked)
         time = checked["time"].to_numpy(float)
         physical = self.scaler.to_physical(predicted)
+        tracks = self.tracks_of(Scored(checked, predicted, residuals, windows))
+        found = recording_events(tracks, self.settings.contract.sensor_range, self.monitor)
         samples, intervals, ordered = {"time": time}, [], []
         for sensor in SENSORS:
             mine = windows[windows["sensor"] == sensor].sort_values("start", kind="stable")
             ordered.append(mine)
             reading = checked[sensor].to_numpy(float)
-            events = sensor_events(
-                SensorTrack.of(mine, reading),
-                self.settings.contract.sensor_range[sensor],
-                self.monitor.sensors[sensor],
-                self.monitor,
-            )
+            events = found[sensor]
             kind, confidence = _sample_events(events, mine, self.settings.window, n)
             prediction = physical[prediction_column(sensor)].to_numpy(float)
             values = [

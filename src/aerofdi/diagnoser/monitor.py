@@ -8,14 +8,17 @@ type decided on the event's whole course (issue 16):
   in that the window before it had not; the alarm is known at the end of the `raise_windows`-th;
 - clear: `clear_windows` consecutive windows under the threshold. The event ends one stride after the
   start of its last window over it (a fault stays in view for a window after it ends);
-- type: the fault class with the largest probability summed over the event's windows (normal left out);
-  its confidence is that class's mean probability over them. Where that class's share of the summed
-  fault probability is under the sensor's `unknown_below`, the windows agree on no trained type and the
-  event is `unknown`: reported on its sensor, not forced into the nearest type;
+- type: of bias, spike, drift and periodic, the one with the largest probability summed over the
+  event's windows; its confidence is that class's mean probability over them. Where that class's share
+  of the summed fault probability (all fault classes) is under the sensor's `unknown_below`, the windows
+  agree on no type the reading allows and the event is `unknown`: reported on its sensor, not forced
+  into the nearest type. Circuit faults and stuck are the reading's to decide (below);
 - fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
-  window event, the two are one event of the fast path's type.
+  window event, the two are one event of the fast path's type;
+- isolation across sensors: while a sensor the controller reads (`loop_sensors`) is pinned or frozen,
+  and for `settle_samples` after, no other sensor raises an alarm (`loop_masks`).
 The thresholds, `frozen_samples` and `unknown_below` are calibrated per sensor on validation (`calibrate`).
 """
 
@@ -36,7 +39,10 @@ from aerofdi.schema import Interval, Strict
 
 FORMAT = "aerofdi-monitor/1"
 FAULT_CLASSES = [c for c in CLASSES if c != NORMAL]
-FAULT_PROBABILITIES = [f"p_{c}" for c in FAULT_CLASSES]
+# What the reading itself decides (pinned at a range end, frozen): never a window's type, since a reading
+# that is not pinned or frozen is no circuit fault and not stuck, whatever its residual looks like.
+READING_KINDS = ("short_circuit", "open_circuit", "stuck")
+WINDOW_KINDS = [c for c in FAULT_CLASSES if c not in READING_KINDS]
 # samples (end exclusive; known: the sample the alarm is raised at); share: the type's share of the fault
 # probability over the event's windows (1 for the fast paths)
 EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share"]
@@ -61,12 +67,17 @@ class Monitor(Strict):
     clear_windows: int = Field(ge=1)
     pinned_samples: int = Field(ge=1)
     range_margin: float = Field(ge=0.0, lt=0.5)
+    loop_sensors: list[str] = []  # the sensors the controller reads: their pinned or frozen readings mask
+    settle_samples: int = Field(default=0, ge=0)  # how long after such a fault its masking lasts
     sensors: dict[str, SensorCalibration]
 
     def model_post_init(self, _) -> None:
         missing = set(SENSORS) - set(self.sensors)
         if missing:
             raise ValueError(f"monitor: no calibration for {sorted(missing)}")
+        strange = set(self.loop_sensors) - set(SENSORS)
+        if strange:
+            raise ValueError(f"monitor: loop sensors {sorted(strange)} are not the rig's")
 
 
 @dataclass(frozen=True)
@@ -134,7 +145,7 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
         onset = int(max(track.starts[first], track.ends[first] - stride))
         faults = track.probabilities[first : last + 1][:, [CLASSES.index(c) for c in FAULT_CLASSES]]
         summed = faults.sum(axis=0)
-        best = int(summed.argmax())
+        best = max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])
         rows.append(
             {
                 "kind": FAULT_CLASSES[best],
@@ -226,19 +237,60 @@ def merged(fast: pd.DataFrame, windowed: pd.DataFrame) -> pd.DataFrame:
     return events.sort_values("start", kind="stable").reset_index(drop=True)
 
 
-def sensor_events(
-    track: SensorTrack, span: Interval, calibration: SensorCalibration, monitor: Monitor
-) -> pd.DataFrame:
-    """Every event of one sensor (EVENT_COLUMNS), in order of onset."""
-    fast = pd.concat(
+def fast_events(track: SensorTrack, span: Interval, frozen_samples: int, monitor: Monitor) -> pd.DataFrame:
+    """The reading's own events: pinned (short and open circuit) and frozen (stuck)."""
+    return pd.concat(
         [
             pinned_events(track.reading, span, monitor),
-            frozen_events(track.reading, span, calibration.frozen_samples, monitor),
+            frozen_events(track.reading, span, frozen_samples, monitor),
         ],
         ignore_index=True,
     )
+
+
+def loop_masks(
+    tracks: dict[str, SensorTrack], ranges: dict[str, Interval], monitor: Monitor
+) -> dict[str, np.ndarray]:
+    """Per sensor, the samples where another sensor's fault has taken the engine off its model.
+
+    A pinned or frozen reading of a sensor the controller reads (`loop_sensors`) is certain, and the
+    controller acts on it: the engine runs where the model was never fitted, and every other residual
+    moves. An alarm of another sensor raised then, or within `settle_samples` after, is that fault's
+    consequence (alarm suppression by root cause, as ISA-18.2 has it), not a fault of its own. The cost:
+    a second, independent fault that starts in that time goes unreported until it outlasts it.
+    """
+    n = len(next(iter(tracks.values())).reading)
+    masks = {s: np.zeros(n, bool) for s in tracks}
+    for loop in monitor.loop_sensors:
+        events = fast_events(tracks[loop], ranges[loop], monitor.sensors[loop].frozen_samples, monitor)
+        for start, end in events[["start", "end"]].to_numpy(np.int64):
+            for sensor, mask in masks.items():
+                if sensor != loop:
+                    mask[start : end + monitor.settle_samples] = True
+    return masks
+
+
+def sensor_events(
+    track: SensorTrack,
+    span: Interval,
+    calibration: SensorCalibration,
+    monitor: Monitor,
+    mask: np.ndarray | None = None,
+) -> pd.DataFrame:
+    """Every event of one sensor (EVENT_COLUMNS), in order of onset; none that starts inside `mask`."""
+    fast = fast_events(track, span, calibration.frozen_samples, monitor)
     events = merged(fast, window_events(track, calibration.threshold, monitor))
+    if mask is not None and len(events):
+        events = events[~mask[events["start"].to_numpy(np.int64)]].reset_index(drop=True)
     return events.assign(kind=events["kind"].where(events["share"] >= calibration.unknown_below, UNKNOWN))
+
+
+def recording_events(
+    tracks: dict[str, SensorTrack], ranges: dict[str, Interval], monitor: Monitor
+) -> dict[str, pd.DataFrame]:
+    """Every sensor's events in one recording, those that a loop sensor's fault explains left out."""
+    masks = loop_masks(tracks, ranges, monitor)
+    return {s: sensor_events(tracks[s], ranges[s], monitor.sensors[s], monitor, masks[s]) for s in tracks}
 
 
 def calibrate(
@@ -254,57 +306,60 @@ def calibrate(
     recording. An alarm is false when it overlaps none of the sensor's labelled faults, each extended
     by `grace_s` after its end; that extension is not healthy time either. `frozen_samples` is
     `frozen_margin` times the longest run of equal healthy readings (at least `min_frozen_samples`),
-    fixed before the thresholds, since a stuck alarm is an alarm too. Where no threshold keeps within the
-    budget the highest is taken, and its false alarms say so. `unknown_below` is then the `unknown_rate`
-    quantile (the lower value) of the type shares of the events that overlap labelled faults: so many of
-    the trained kinds' events on validation may be called unknown, and none where there are none.
+    fixed first: a stuck alarm is an alarm too, and the loop sensors' pinned and frozen readings decide
+    what is masked (`loop_masks`). Where no threshold keeps within the budget the highest is taken, and
+    its false alarms say so. `unknown_below` is then the `unknown_rate` quantile (the lower value) of the
+    type shares of the window events that overlap labelled faults (and no pinned or frozen reading): so
+    many of the trained kinds' events on validation may be called unknown, and none where there are none.
     """
     grace = round(params.grace_s * sample_rate_hz)
+    clean = [{s: _clean(h[s], grace) for s in SENSORS} for h in healthy]
+    frozen, longest = {}, {}
+    for sensor in SENSORS:
+        longest[sensor] = max(
+            (_longest_repeat(t[sensor].reading, c[sensor]) for t, c in zip(tracks, clean, strict=True)),
+            default=0,
+        )
+        frozen[sensor] = max(params.min_frozen_samples, math.ceil(params.frozen_margin * longest[sensor]))
     base = Monitor(
         raise_windows=params.raise_windows,
         clear_windows=params.clear_windows,
         pinned_samples=params.pinned_samples,
         range_margin=params.range_margin,
+        loop_sensors=params.loop_sensors,
+        settle_samples=round(params.settle_s * sample_rate_hz),
         sensors={
             s: SensorCalibration(
-                threshold=1.0, frozen_samples=2, healthy_hours=0, false_alarms=0, longest_repeat=0
+                threshold=1.0,
+                frozen_samples=frozen[s],
+                healthy_hours=sum(int(c[s].sum()) for c in clean) / sample_rate_hz / 3600.0,
+                false_alarms=0,
+                longest_repeat=longest[s],
             )
             for s in SENSORS
         },
     )
+    masks = [loop_masks(t, ranges, base) for t in tracks]
     calibrated = {}
     for sensor in SENSORS:
-        clean = [_clean(h[sensor], grace) for h in healthy]
-        hours = sum(int(c.sum()) for c in clean) / sample_rate_hz / 3600.0
-        longest = max(
-            (_longest_repeat(t[sensor].reading, c) for t, c in zip(tracks, clean, strict=True)), default=0
-        )
-        frozen = max(params.min_frozen_samples, math.ceil(params.frozen_margin * longest))
-        allowed = math.floor(params.false_alarm_budget * hours)
-        choice = None
+        allowed = math.floor(params.false_alarm_budget * base.sensors[sensor].healthy_hours)
         for threshold in sorted(params.thresholds):
-            calibration = SensorCalibration(
-                threshold=threshold,
-                frozen_samples=frozen,
-                healthy_hours=hours,
-                false_alarms=0,
-                longest_repeat=longest,
-            )
-            count = sum(
-                _false(sensor_events(t[sensor], ranges[sensor], calibration, base), h[sensor], grace)
-                for t, h in zip(tracks, healthy, strict=True)
-            )
-            choice = calibration.model_copy(update={"false_alarms": count})
+            choice = base.sensors[sensor].model_copy(update={"threshold": threshold})
+            events = [
+                sensor_events(t[sensor], ranges[sensor], choice, base, m[sensor])
+                for t, m in zip(tracks, masks, strict=True)
+            ]
+            count = sum(_false(e, h[sensor], grace) for e, h in zip(events, healthy, strict=True))
             if count <= allowed:
                 break
         shares = np.concatenate(
             [
-                _fault_shares(sensor_events(t[sensor], ranges[sensor], choice, base), h[sensor])
+                _fault_shares(t[sensor], ranges[sensor], choice, base, h[sensor])
                 for t, h in zip(tracks, healthy, strict=True)
             ]
         )
         unknown = float(np.quantile(shares, params.unknown_rate, method="lower")) if len(shares) else 0.0
-        calibrated[sensor] = choice.model_copy(update={"unknown_below": unknown})
+        calibrated[sensor] = choice.model_copy(update={"false_alarms": count, "unknown_below": unknown})
     return base.model_copy(update={"sensors": calibrated})
 
 
@@ -328,11 +383,21 @@ def _longest_repeat(reading: np.ndarray, clean: np.ndarray) -> int:
     return int((ends - starts)[inside].max()) if inside.any() else 0
 
 
-def _fault_shares(events: pd.DataFrame, healthy: np.ndarray) -> np.ndarray:
-    """The type shares of the events that overlap a labelled fault of the sensor."""
+def _fault_shares(
+    track: SensorTrack, span: Interval, calibration: SensorCalibration, monitor: Monitor, healthy: np.ndarray
+) -> np.ndarray:
+    """The type shares of the window events that overlap a labelled fault of the sensor and no fast-path
+    event (a pinned or frozen reading decides the type itself)."""
+    windowed = window_events(track, calibration.threshold, monitor)
+    fast = fast_events(track, span, calibration.frozen_samples, monitor)
+    spans = windowed[["start", "end"]].to_numpy(np.int64)
     faulty = np.r_[0, np.cumsum(~np.asarray(healthy, bool))]
-    spans = events[["start", "end"]].to_numpy(np.int64)
-    return events["share"].to_numpy(float)[faulty[spans[:, 1]] > faulty[spans[:, 0]]]
+    covered = np.zeros(len(track.reading) + 1, np.int64)
+    for start, end in fast[["start", "end"]].to_numpy(np.int64):
+        covered[start:end] = 1
+    overlapped = np.r_[0, np.cumsum(covered[:-1])]
+    keep = (faulty[spans[:, 1]] > faulty[spans[:, 0]]) & (overlapped[spans[:, 1]] == overlapped[spans[:, 0]])
+    return windowed["share"].to_numpy(float)[keep]
 
 
 def _false(events: pd.DataFrame, healthy: np.ndarray, grace: int) -> int:
