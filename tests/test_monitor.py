@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS
@@ -16,6 +17,7 @@ from aerofdi.diagnoser.monitor import (
     pinned_events,
     recording_events,
     sensor_events,
+    unmasked,
 )
 from aerofdi.diagnoser.params import MonitorParams
 from aerofdi.schema import Interval
@@ -205,7 +207,7 @@ def test_while_a_loop_sensor_is_pinned_and_as_it_settles_no_other_sensor_raises_
     other = track(p)
     rules = monitor().model_copy(update={"loop_sensors": ["N2"], "settle_samples": 50})
     quiet = track(np.zeros(40))
-    for pinned_from, raised in ((100, True), (150, False), (195, True)):
+    for pinned_from, raised in ((100, True), (150, False), (195, True)):  # P31's alarm: samples 190-200
         reading = quiet.reading.copy()
         reading[pinned_from : pinned_from + 30] = SPAN.max  # N2 open circuit, 30 samples
         tracks = dict.fromkeys(SENSORS, quiet) | {
@@ -229,3 +231,22 @@ def test_windows_alone_never_call_a_sensor_stuck_or_a_circuit_fault():
     for kind in ("stuck", "short_circuit"):  # the reading is neither frozen nor pinned
         (event,) = sensor_events(track(p, kind=kind), SPAN, calibration, monitor()).itertuples(index=False)
         assert event.kind == "unknown" and event.share == 0.0
+
+
+def test_an_alarm_that_outlasts_the_masking_is_told_when_it_ends():
+    events = pd.DataFrame(
+        {
+            "kind": "bias",
+            "start": [10, 40, 90],
+            "end": [30, 80, 95],
+            "confidence": 0.9,
+            "known": [12, 45, 92],
+            "share": 1.0,
+        }
+    )
+    mask = np.zeros(100, bool)
+    mask[20:60] = True
+    mask[88:97] = True
+    told = unmasked(events, mask)
+    # the first began before the masking, the second is told at its end, the third ends inside it
+    assert told[["start", "end", "known"]].values.tolist() == [[10, 30, 12], [60, 80, 60]]

@@ -255,9 +255,10 @@ def loop_masks(
 
     A pinned or frozen reading of a sensor the controller reads (`loop_sensors`) is certain, and the
     controller acts on it: the engine runs where the model was never fitted, and every other residual
-    moves. An alarm of another sensor raised then, or within `settle_samples` after, is that fault's
+    moves. An alarm of another sensor then, or within `settle_samples` after, is that fault's
     consequence (alarm suppression by root cause, as ISA-18.2 has it), not a fault of its own. The cost:
-    a second, independent fault that starts in that time goes unreported until it outlasts it.
+    a second, independent fault that starts in that time is told only when the masking ends, and only if
+    it lasts beyond (`unmasked`).
     """
     n = len(next(iter(tracks.values())).reading)
     masks = {s: np.zeros(n, bool) for s in tracks}
@@ -277,12 +278,24 @@ def sensor_events(
     monitor: Monitor,
     mask: np.ndarray | None = None,
 ) -> pd.DataFrame:
-    """Every event of one sensor (EVENT_COLUMNS), in order of onset; none that starts inside `mask`."""
+    """Every event of one sensor (EVENT_COLUMNS), in order of onset, as told outside `mask`."""
     fast = fast_events(track, span, calibration.frozen_samples, monitor)
     events = merged(fast, window_events(track, calibration.threshold, monitor))
     if mask is not None and len(events):
-        events = events[~mask[events["start"].to_numpy(np.int64)]].reset_index(drop=True)
+        events = unmasked(events, mask)
     return events.assign(kind=events["kind"].where(events["share"] >= calibration.unknown_below, UNKNOWN))
+
+
+def unmasked(events: pd.DataFrame, mask: np.ndarray) -> pd.DataFrame:
+    """The events as told once `mask` is over: one that starts inside it starts (and is known) where it
+    ends, and one that ends inside it too is gone."""
+    start, end = events["start"].to_numpy(np.int64), events["end"].to_numpy(np.int64)
+    clear = np.r_[np.flatnonzero(~mask), len(mask)]  # unmasked samples, then the recording's end
+    later = clear[np.searchsorted(clear, start)]  # the first unmasked sample from each start on
+    kept = later < end
+    return events.assign(start=later, known=np.maximum(events["known"].to_numpy(np.int64), later))[
+        kept
+    ].reset_index(drop=True)
 
 
 def recording_events(
