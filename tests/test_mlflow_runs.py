@@ -67,7 +67,9 @@ def test_the_experiment_is_of_the_kind_the_ui_opens_on_training_runs(store):
 
 def test_every_stage_run_lists_the_data_it_read_with_the_md5_that_dvc_lock_has(repro, store):
     _, _, parent, stages = store
-    assert set(stages) == {"physics", "train_predictor", "register"} | {f"cnn_{s}" for s in SENSORS}
+    assert set(stages) == {"physics", "train_predictor", "calibrate", "register"} | {
+        f"cnn_{s}" for s in SENSORS
+    }
     for name, run in stages.items():
         lock = lock_md5(repro[0], dvc_stage(name))
         data = {path for path in lock if not path.startswith("src/")} - {"data/raw"}  # raw: a YAML model only

@@ -23,7 +23,13 @@ def main() -> None:
         params.residuals, params.diagnoser, params.predictor.predict, params.contract
     )
     diagnoser = load_diagnoser(paths.MODELS, settings)
-    models = [paths.SCALER, paths.LINEAR_MODEL, paths.PREDICTOR, *(paths.cnn_dir(s) for s in SENSORS)]
+    models = [
+        paths.SCALER,
+        paths.LINEAR_MODEL,
+        paths.PREDICTOR,
+        *(paths.cnn_dir(s) for s in SENSORS),
+        paths.MONITOR,
+    ]
     sections = {"diagnoser": params.diagnoser, "tracking": params.tracking}
     with tracked("register", sections, models, params.tracking.experiment) as mlflow_run:
         description, tags = version_metadata(mlflow_run.info.run_id, [p.as_posix() for p in models])
