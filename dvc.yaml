@@ -190,6 +190,7 @@ stages:
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/model.py
+      - src/aerofdi/predictor/module.py
       - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/plots.py
       - src/aerofdi/predictor/predict.py
@@ -235,16 +236,11 @@ stages:
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/paths.py
-      - src/aerofdi/physics/__init__.py
-      - src/aerofdi/physics/linear_model.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/data.py
-      - src/aerofdi/predictor/loss.py
-      - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/model.py
       - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/predict.py
-      - src/aerofdi/predictor/train.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
       - src/aerofdi/rig/__init__.py
@@ -280,6 +276,7 @@ stages:
         - src/aerofdi/classifier/metrics.py
         - src/aerofdi/classifier/params.py
         - src/aerofdi/classifier/plots.py
+        - src/aerofdi/classifier/training.py
         - src/aerofdi/classifier/windows.py
         - src/aerofdi/config.py
         - src/aerofdi/diagnoser/__init__.py
@@ -340,7 +337,6 @@ stages:
       - src/aerofdi/classifier/__init__.py
       - src/aerofdi/classifier/cnn.py
       - src/aerofdi/classifier/features.py
-      - src/aerofdi/classifier/metrics.py
       - src/aerofdi/classifier/params.py
       - src/aerofdi/classifier/reconstruction.py
       - src/aerofdi/classifier/windows.py
@@ -361,12 +357,9 @@ stages:
       - src/aerofdi/physics/simulation.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/data.py
-      - src/aerofdi/predictor/loss.py
-      - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/model.py
       - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/predict.py
-      - src/aerofdi/predictor/train.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
       - src/aerofdi/rig/__init__.py
@@ -407,7 +400,6 @@ stages:
       - src/aerofdi/classifier/__init__.py
       - src/aerofdi/classifier/cnn.py
       - src/aerofdi/classifier/features.py
-      - src/aerofdi/classifier/metrics.py
       - src/aerofdi/classifier/params.py
       - src/aerofdi/classifier/reconstruction.py
       - src/aerofdi/classifier/windows.py
@@ -430,12 +422,9 @@ stages:
       - src/aerofdi/physics/simulation.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/data.py
-      - src/aerofdi/predictor/loss.py
-      - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/model.py
       - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/predict.py
-      - src/aerofdi/predictor/train.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
       - src/aerofdi/rig/__init__.py

@@ -40,6 +40,7 @@ stages:
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/model.py
+      - src/aerofdi/predictor/module.py
       - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/plots.py
       - src/aerofdi/predictor/predict.py
@@ -205,6 +206,7 @@ stages:
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/model.py
+      - src/aerofdi/predictor/module.py
       - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/plots.py
       - src/aerofdi/predictor/predict.py
@@ -306,6 +308,7 @@ stages:
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/model.py
+      - src/aerofdi/predictor/module.py
       - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/predict.py
       - src/aerofdi/predictor/train.py
@@ -383,6 +386,7 @@ stages:
       - src/aerofdi/classifier/features.py
       - src/aerofdi/classifier/metrics.py
       - src/aerofdi/classifier/params.py
+      - src/aerofdi/classifier/training.py
       - src/aerofdi/classifier/windows.py
       - src/aerofdi/config.py
       - src/aerofdi/diagnoser/__init__.py
@@ -461,6 +465,7 @@ stages:
       - src/aerofdi/classifier/__init__.py
       - src/aerofdi/classifier/augment.py
       - src/aerofdi/classifier/features.py
+      - src/aerofdi/classifier/forest.py
       - src/aerofdi/classifier/metrics.py
       - src/aerofdi/classifier/params.py
       - src/aerofdi/classifier/windows.py
@@ -602,7 +607,6 @@ stages:
       - src/aerofdi/classifier/__init__.py
       - src/aerofdi/classifier/cnn.py
       - src/aerofdi/classifier/features.py
-      - src/aerofdi/classifier/metrics.py
       - src/aerofdi/classifier/params.py
       - src/aerofdi/classifier/reconstruction.py
       - src/aerofdi/classifier/windows.py
@@ -623,12 +627,9 @@ stages:
       - src/aerofdi/physics/simulation.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/data.py
-      - src/aerofdi/predictor/loss.py
-      - src/aerofdi/predictor/metrics.py
       - src/aerofdi/predictor/model.py
       - src/aerofdi/predictor/params.py
       - src/aerofdi/predictor/predict.py
-      - src/aerofdi/predictor/train.py
       - src/aerofdi/retrain/__init__.py
       - src/aerofdi/retrain/params.py
       - src/aerofdi/rig/__init__.py
@@ -637,6 +638,7 @@ stages:
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnoser.py
       - src/aerofdi/studies/params.py
+      - src/aerofdi/tracking.py
     params:
       - contract
       - diagnoser

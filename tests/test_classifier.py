@@ -12,18 +12,7 @@ import torch
 from scipy.special import softmax
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, true_column
-from aerofdi.classifier.cnn import (
-    LeNet1d,
-    ModelFileError,
-    class_weights,
-    fit_temperature,
-    load_cnn,
-    predict_cnn,
-    predict_series,
-    save_cnn,
-    train_cnn,
-    weighted_cross_entropy,
-)
+from aerofdi.classifier.cnn import LeNet1d, ModelFileError, load_cnn, predict_cnn, predict_series, save_cnn
 from aerofdi.classifier.injection import inject_faults
 from aerofdi.classifier.metrics import (
     balanced_accuracy,
@@ -44,6 +33,7 @@ from aerofdi.classifier.reconstruction import (
     vote_shares,
 )
 from aerofdi.classifier.svm import fit_svm
+from aerofdi.classifier.training import class_weights, fit_temperature, train_cnn, weighted_cross_entropy
 from aerofdi.classifier.windows import (
     class_counts,
     drift_deviation,

@@ -35,7 +35,7 @@ from aerofdi.diagnoser.monitor import Monitor, SensorCalibration
 from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.diagnoser.pyfunc import log_diagnoser
 from aerofdi.diagnoser.streaming import StreamingDiagnoser
-from aerofdi.predictor.model import PredictorModule
+from aerofdi.predictor.model import Predictor
 from aerofdi.predictor.params import PredictorParams, PredictParams
 from aerofdi.stages import register
 from conftest import ROOT
@@ -81,7 +81,7 @@ def diagnoser(rig, params) -> Diagnoser:
     """The hand-made engine model, an untrained small LSTM and a mean-threshold CNN per sensor."""
     torch.manual_seed(0)
     network = {"hidden": [8, 4], "dropout": [0.0, 0.0], "fc": 4}
-    predictor = PredictorModule(PredictorParams(variant="lstm_hybrid", network=network)).eval()
+    predictor = Predictor(PredictorParams(variant="lstm_hybrid", network=network)).eval()
     settings = DiagnoserSettings(
         window=WINDOW,
         stride=STRIDE,
@@ -383,6 +383,25 @@ def test_diagnose_takes_a_local_folder_and_names_a_missing_model(store, folder, 
     unknown = runner.invoke(app, ["diagnose", str(path), "--model", "models:/no-such-model@champion"])
     assert unknown.exit_code == 1 and "models:/no-such-model@champion" in unknown.output
     assert "Traceback" not in missing.output + unknown.output
+
+
+def test_diagnosing_a_local_folder_loads_neither_lightning_mlflow_scikit_learn_nor_python_control(
+    folder, faulty, tmp_path
+):
+    """Each of them takes 0.5-2 s to import on this machine, at every `aerofdi diagnose` a test engineer runs."""
+    path = tmp_path / "bench.parquet"
+    faulty.to_parquet(path)
+    script = (
+        "import sys\n"
+        "from aerofdi.cli import app\n"
+        f"args = ['diagnose', {str(path)!r}, '--model', {str(folder)!r}, '--out', {str(tmp_path)!r}]\n"
+        "try:\n    app(args)\nexcept SystemExit as end:\n    assert not end.code, end.code\n"
+        "print(sorted({m.split('.')[0] for m in sys.modules} & {'lightning', 'mlflow', 'sklearn', 'control'}))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "bench.png").is_file()
+    assert result.stdout.strip().splitlines()[-1] == "[]"
 
 
 def test_diagnose_defaults_to_the_champion_of_the_registered_model_params_names(store, faulty, tmp_path):

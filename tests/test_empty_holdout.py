@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aerofdi.classifier.features import FEATURES, fit_rf, window_features
+from aerofdi.classifier.features import FEATURES, window_features
+from aerofdi.classifier.forest import fit_rf
 from aerofdi.classifier.svm import fit_svm
 from aerofdi.studies.diagnoser import markdown, summarise
 from aerofdi.studies.diagnosis.evaluate import Method, evaluate

@@ -33,7 +33,6 @@ from aerofdi.physics.linear_model import LinearEngineModel, OperatingPoint
 from aerofdi.physics.simulation import simulate
 from aerofdi.predictor.data import (
     FEATURES,
-    PredictorDataModule,
     WindowDataset,
     load_split,
     probe_batch,
@@ -52,10 +51,11 @@ from aerofdi.predictor.loss import (
     window_gains,
 )
 from aerofdi.predictor.metrics import physics_rmse_metrics, rmse_metrics
-from aerofdi.predictor.model import PredictorFileError, PredictorModule, load_predictor
+from aerofdi.predictor.model import HPARAMS, WEIGHTS, Predictor, PredictorFileError, load_predictor
+from aerofdi.predictor.module import PredictorDataModule, PredictorModule
 from aerofdi.predictor.params import PAPER_PRIORS, VARIANTS, PredictorParams, Prior, resolve
 from aerofdi.predictor.predict import PREDICTIONS, predict_features, predict_recordings
-from aerofdi.predictor.train import HPARAMS, TIMINGS, WEIGHTS, build_trainer, train_predictor
+from aerofdi.predictor.train import TIMINGS, build_trainer, train_predictor
 
 DT = 1.0 / SAMPLE_RATE_HZ
 U0 = np.array([14.0, 446.0, -9.0, -15.0])
@@ -288,7 +288,11 @@ def test_the_paper_variant_forces_the_papers_priors_and_the_baselines_drop_the_p
 def test_the_module_trains_what_the_variant_resolves_and_keeps_the_section_whole():
     table = gain_table(hand_model(), unit_scaler()).to_dict()
     data = PredictorModule(PredictorParams(variant="lstm_data"), table)
-    assert data.resolved.w_phy == 0.0 and data.priors == [] and data.columns.tolist() == [6, 7, 8, 9, 10, 11]
+    assert (
+        data.resolved.w_phy == 0.0
+        and data.priors == []
+        and data.predictor.columns.tolist() == [6, 7, 8, 9, 10, 11]
+    )
     assert data.hparams["params"]["loss"]["w_phy"] == 1.0  # the section as set; the setup says 0
     paper = PredictorModule(PredictorParams(variant="pgnn_lstm_paper", loss={"w_phy": 0.1}), table)
     assert paper.resolved.w_phy == 1.0 and len(paper.priors) == len(PAPER_PRIORS)
@@ -299,7 +303,7 @@ def test_the_module_trains_what_the_variant_resolves_and_keeps_the_section_whole
 
 
 def test_default_network_is_table_3():
-    net = PredictorModule(PredictorParams(), gain_table(hand_model(), unit_scaler()).to_dict()).net
+    net = Predictor(PredictorParams()).net
     shapes = [(m.input_size, m.hidden_size) for m in net.layers]
     assert shapes == [(12, 128), (128, 64)] and net.rates == [0.2, 0.1]  # Table 3's, with T2 and P2
     assert (net.fc.out_features, net.out.out_features) == (50, 6)
@@ -309,11 +313,11 @@ def test_the_pgnns_are_residual_and_start_as_the_physics_model_while_the_paper_v
     table = gain_table(hand_model(), unit_scaler()).to_dict()
     x = probe_inputs(batch=4, steps=30)
     for variant in ("pgnn_lstm", "pgnn_dnn"):
-        module = PredictorModule(PredictorParams(variant=variant), table).eval()
+        module = Predictor(PredictorParams(variant=variant), table).eval()
         assert resolve(module.params).residual and resolve(module.params).consistency == "unlabelled"
         assert torch.equal(module(x), x[..., :6])  # exactly the physics prediction before training
     for variant in ("pgnn_lstm_paper", "lstm_hybrid", "lstm_data"):
-        module = PredictorModule(PredictorParams(variant=variant), table).eval()
+        module = Predictor(PredictorParams(variant=variant), table).eval()
         assert not resolve(module.params).residual
         assert not torch.allclose(module(x), x[..., :6], atol=1e-2)
 
@@ -325,7 +329,7 @@ def test_the_physics_deviation_counts_only_unscored_samples_for_the_residual_for
     batch = {"x": x, "y": y, "healthy": healthy, "valid": torch.ones(2, 10)}
     residual = PredictorModule(tiny(), table)
     with torch.no_grad():
-        residual.net.out.bias.fill_(0.5)  # a correction of 0.5 everywhere
+        residual.predictor.net.out.bias.fill_(0.5)  # a correction of 0.5 everywhere
     _, terms, _ = residual.loss_terms(batch, with_mono=False)
     assert terms["phy"].item() == 0.0  # every sample is scored by the MSE: no pull to the physics
     healthy[0, :5] = 0.0  # a fault: those samples' readings are not trusted
@@ -374,7 +378,9 @@ def test_each_variant_builds_and_trains_one_fast_dev_run_step(rig, tmp_path, var
     assert {"train/loss", "train/mse", "train/phy", "val/rmse", "val/loss"} <= set(metrics)
     if resolve(params).mono:
         assert {"train/mono", "train/lambda"} <= set(metrics)
-    assert module.net.layers[0].__class__.__name__ == ("Linear" if variant == "pgnn_dnn" else "LSTM")
+    assert module.predictor.net.layers[0].__class__.__name__ == (
+        "Linear" if variant == "pgnn_dnn" else "LSTM"
+    )
 
 
 class StepRecorder(Logger):

@@ -14,7 +14,8 @@ from typer.testing import CliRunner
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, prediction_column
 from aerofdi.classifier.augment import augment_signs
 from aerofdi.classifier.cnn import predict_cnn
-from aerofdi.classifier.features import FEATURES, fit_rf, window_features
+from aerofdi.classifier.features import FEATURES, window_features
+from aerofdi.classifier.forest import fit_rf
 from aerofdi.classifier.params import RFParams
 from aerofdi.classifier.residuals import residual_frames
 from aerofdi.classifier.windows import residual_column

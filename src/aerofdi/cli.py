@@ -203,8 +203,8 @@ def _open_diagnoser(command: str, model: str | None, params_file: Path, threads:
     import torch
 
     from aerofdi.config import TrackingParams, load_params
-    from aerofdi.diagnoser.files import DiagnoserFileError, settings_from_params
-    from aerofdi.diagnoser.pyfunc import CHAMPION, open_diagnoser
+    from aerofdi.diagnoser.files import DiagnoserFileError, open_diagnoser, settings_from_params
+    from aerofdi.tracking import CHAMPION
 
     if threads:
         torch.set_num_threads(threads)

@@ -25,6 +25,9 @@ from pydantic import BaseModel
 
 from aerofdi.atomic import file_md5
 
+# The registered diagnoser's aliases: the version in service and the one that waits for the gate.
+CHALLENGER, CHAMPION = "challenger", "champion"
+
 KIND_TAG = "aerofdi.kind"
 EXECUTION_TAG = "aerofdi.execution"
 MD5_TAG = "aerofdi.md5"  # a logged model's folder, as dvc.lock has it: `register` finds the model by it

@@ -21,9 +21,8 @@ def predictor_training(root: Path, steps: int = 100, repeats: int = 2) -> dict:
     from aerofdi.config import load_params
     from aerofdi.data.normalise import Scaler
     from aerofdi.physics.model_file import load_linear_model
-    from aerofdi.predictor.data import PredictorDataModule
     from aerofdi.predictor.loss import gain_table
-    from aerofdi.predictor.model import PredictorModule
+    from aerofdi.predictor.module import PredictorDataModule, PredictorModule
 
     params = load_params(root / paths.PARAMS).predictor.model_copy(update={"variant": "pgnn_lstm"})
     if params.trainer.threads:

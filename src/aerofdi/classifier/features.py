@@ -1,4 +1,4 @@
-"""Handcrafted features of residual windows and the random-forest reference diagnoser on them.
+"""Handcrafted features of residual windows (the CNN's features head; `classifier.forest` fits a forest on them).
 
 Each feature answers one fault's question: the level (bias, circuits), the spread and the extremes,
 the shape of the distribution (spikes make it heavy-tailed), the trend (drift), the share of samples
@@ -15,12 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from sklearn.base import BaseEstimator, TransformerMixin
-from sklearn.ensemble import RandomForestClassifier
-from sklearn.pipeline import Pipeline, make_pipeline
 
 from aerofdi.channels import CLASSES, NORMAL, SAMPLE_RATE_HZ
-from aerofdi.classifier.params import RFParams
 
 FEATURES: tuple[str, ...] = (
     "mean",
@@ -135,31 +131,3 @@ def healthy_scales(X: np.ndarray, y: np.ndarray | None = None) -> tuple[float, f
     normal = x if y is None else x[np.asarray(y) == CLASSES.index(NORMAL)]
     healthy = normal if len(normal) else x  # no normal window: the training windows' own scale
     return float(healthy.std()), float(median_deviation(healthy).std())
-
-
-class WindowFeatures(TransformerMixin, BaseEstimator):
-    """window_features with the spread and noise measured on the normal training windows at fit."""
-
-    def __init__(self, k: float = 3.0, sample_rate: float = SAMPLE_RATE_HZ):
-        self.k = k
-        self.sample_rate = sample_rate
-
-    def fit(self, X, y=None):
-        self.spread_, self.noise_ = healthy_scales(X, y)
-        return self
-
-    def transform(self, X):
-        return window_features(X, self.spread_, self.noise_, self.k, self.sample_rate)
-
-
-def fit_rf(X: np.ndarray, y: np.ndarray, params: RFParams, outlier_k: float, seed: int = 0) -> Pipeline:
-    """Features + a random forest with balanced class weights, on one core, seeded."""
-    forest = RandomForestClassifier(
-        n_estimators=params.n_estimators,
-        max_depth=params.max_depth,
-        min_samples_leaf=params.min_samples_leaf,
-        class_weight="balanced",
-        n_jobs=1,
-        random_state=seed,
-    )
-    return make_pipeline(WindowFeatures(outlier_k), forest).fit(np.asarray(X), np.asarray(y))

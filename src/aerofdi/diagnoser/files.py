@@ -28,9 +28,8 @@ from aerofdi.diagnoser.monitor import Monitor
 from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.paths import LINEAR_MODEL_FILE, MONITOR_FILE, PREDICTOR_DIR, SCALER_FILE, cnn_dir
 from aerofdi.physics.model_file import load_linear_model, save_linear_model
-from aerofdi.predictor.model import load_predictor, save_predictor
+from aerofdi.predictor.model import HPARAMS, WEIGHTS, load_predictor, save_predictor
 from aerofdi.predictor.params import PredictParams
-from aerofdi.predictor.train import HPARAMS, WEIGHTS
 
 FORMAT = "aerofdi-diagnoser/1"
 SETTINGS_FILE = "diagnoser.json"
@@ -102,6 +101,37 @@ def load_diagnoser(
             )
     calibrated = _guarded(folder / MONITOR_FILE, _read_monitor, folder / MONITOR_FILE) if monitor else None
     return Diagnoser(scaler, linear_model, predictor, cnns, settings, calibrated)
+
+
+def open_diagnoser(model: str, settings: DiagnoserSettings | None = None) -> Diagnoser:
+    """The diagnoser behind `model`: a diagnoser or models/ folder, an MLflow model folder, or a model URI.
+
+    A registered model (`models:/name@alias`) is read from the project's tracking store
+    (`aerofdi.tracking.tracking_uri`). Whatever fails is a DiagnoserFileError naming the model. MLflow is
+    imported only for an MLflow model: a plain folder opens in torch's import time alone.
+    """
+    from aerofdi.tracking import tracking_uri
+
+    folder = Path(model)
+    if folder.is_dir() and not (folder / "MLmodel").is_file():
+        return load_diagnoser(folder, settings)
+    if not folder.is_dir() and ":/" not in model:
+        raise DiagnoserFileError(f"{model}: no such model folder, nor a model URI (models:/name@alias)")
+    import mlflow
+
+    if not folder.is_dir():
+        uri = tracking_uri()
+        store = Path(uri.removeprefix("sqlite:///")) if uri.startswith("sqlite:///") else None
+        if store is not None and not store.is_file():
+            raise DiagnoserFileError(f"{model}: no MLflow store at {store} (the `register` stage makes one)")
+        mlflow.set_tracking_uri(uri)
+    try:
+        return mlflow.pyfunc.load_model(model).unwrap_python_model().diagnoser
+    except DiagnoserFileError:
+        raise
+    except Exception as error:  # MLflow raises its own and the loaders' errors alike
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise DiagnoserFileError(f"{model}: cannot load the model: {reason}") from error
 
 
 def _read_monitor(path: Path) -> Monitor:

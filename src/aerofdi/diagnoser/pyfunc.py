@@ -31,17 +31,16 @@ from mlflow.types.schema import ColSpec, ParamSchema, ParamSpec, Schema
 import aerofdi
 from aerofdi.channels import AMBIENT, SENSORS, fault_column
 from aerofdi.data.contract import REQUIRED
-from aerofdi.diagnoser.core import PROBABILITIES, Diagnoser, DiagnoserSettings
-from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_diagnoser
+from aerofdi.diagnoser.core import PROBABILITIES, Diagnoser
+from aerofdi.diagnoser.files import load_diagnoser, save_diagnoser
+from aerofdi.tracking import CHALLENGER, CHAMPION
 
 ARTIFACT = "diagnoser"
 MODEL_CODE = Path(__file__).with_name("model_code.py")
 OUTPUTS = ("windows", "samples", "intervals")
-CHALLENGER, CHAMPION = "challenger", "champion"
 # Distributions the diagnoser imports at run time (aerofdi itself travels as code).
 RUNTIME = (
     "torch",
-    "lightning",
     "mlflow",
     "numpy",
     "pandas",
@@ -139,32 +138,3 @@ def log_diagnoser(
         "model_uri": f"models:/{registered_model}/{version_}",
         "logged_model_uri": info.model_uri,
     }
-
-
-def open_diagnoser(model: str, settings: DiagnoserSettings | None = None) -> Diagnoser:
-    """The diagnoser behind `model`: a diagnoser or models/ folder, an MLflow model folder, or a model URI.
-
-    A registered model (`models:/name@alias`) is read from the project's tracking store
-    (`aerofdi.tracking.tracking_uri`). Whatever fails is a DiagnoserFileError naming the model.
-    """
-    from aerofdi.tracking import tracking_uri
-
-    folder = Path(model)
-    if folder.is_dir():
-        if not (folder / "MLmodel").is_file():
-            return load_diagnoser(folder, settings)
-    elif ":/" in model:
-        uri = tracking_uri()
-        store = Path(uri.removeprefix("sqlite:///")) if uri.startswith("sqlite:///") else None
-        if store is not None and not store.is_file():
-            raise DiagnoserFileError(f"{model}: no MLflow store at {store} (the `register` stage makes one)")
-        mlflow.set_tracking_uri(uri)
-    else:
-        raise DiagnoserFileError(f"{model}: no such model folder, nor a model URI (models:/name@alias)")
-    try:
-        return mlflow.pyfunc.load_model(model).unwrap_python_model().diagnoser
-    except DiagnoserFileError:
-        raise
-    except Exception as error:  # MLflow raises its own and the loaders' errors alike
-        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise DiagnoserFileError(f"{model}: cannot load the model: {reason}") from error

@@ -8,14 +8,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 import scipy.linalg
-import scipy.optimize
-import scipy.signal
 
 from aerofdi.channels import INPUTS, SENSORS
+
+if TYPE_CHECKING:
+    import control
 
 FORMAT = "aerofdi-linear-model/1"
 POINT_KEYS: tuple[str, ...] = ("u0", "y0", "x0", "A", "B", "C", "D")
@@ -154,5 +155,10 @@ def steady_state_gain(point: OperatingPoint, dt: float) -> np.ndarray:
 
 
 def to_control(point: OperatingPoint, dt: float) -> control.StateSpace:
-    """The point as a python-control system in deviation variables: u - u0 in, y - y0 out."""
+    """The point as a python-control system in deviation variables: u - u0 in, y - y0 out.
+
+    python-control loads here, not with the module: a diagnosis simulates without it, and starts sooner.
+    """
+    import control
+
     return control.ss(point.A, point.B, point.C, point.D, dt, inputs=list(INPUTS), outputs=list(SENSORS))

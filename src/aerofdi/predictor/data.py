@@ -1,4 +1,4 @@
-"""The predictor's data: hybrid inputs per sample (Eq. 7), training windows, and the Lightning DataModule.
+"""The predictor's data: hybrid inputs per sample (Eq. 7) and its windows (`predictor.module` feeds Lightning).
 
 Every sample carries the full hybrid feature row `FEATURES` = [phys_N1 .. phys_PH, LM, D8, A1, A2, T2, P2]
 in normalised units; a variant's network reads the columns it needs (`input_columns`), so the monotonicity
@@ -20,11 +20,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import lightning as L
 import numpy as np
 import pandas as pd
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import Dataset
 
 from aerofdi.channels import (
     AMBIENT,
@@ -38,7 +37,6 @@ from aerofdi.channels import (
 )
 from aerofdi.data.normalise import Scaler
 from aerofdi.paths import split_file
-from aerofdi.predictor.params import WindowParams
 
 FEATURES: tuple[str, ...] = tuple(physics_column(s) for s in SENSORS) + INPUTS + AMBIENT
 PHYSICS_SLICE = slice(0, len(SENSORS))  # where the physics predictions sit in a feature row
@@ -234,45 +232,3 @@ class WithFreeWindows(Dataset):
 
     def __getitem__(self, i: int) -> dict:
         return self.supervised[i % len(self.supervised)] | {"free": self.free[i % len(self.free)]}
-
-
-class PredictorDataModule(L.LightningDataModule):
-    """Training windows (shuffled, with stride) and validation windows (each sample scored once) of two frames.
-
-    `free`, when given, is the frame whose windows feed the label-free loss terms (the whole training
-    split beside a capped `train`).
-    """
-
-    def __init__(
-        self, train: pd.DataFrame, val: pd.DataFrame, window: WindowParams, free: pd.DataFrame | None = None
-    ):
-        super().__init__()
-        self.window = window
-        self.train_arrays, self.val_arrays = split_arrays(train), split_arrays(val)
-        self.free_arrays = split_arrays(free) if free is not None else None
-        if not self.train_arrays.healthy.any():
-            raise ValueError("the training split has no sample with every sensor normal")
-        if not len(self.val_arrays.x):
-            raise ValueError("the validation split is empty: the checkpoint kept is chosen on it")
-
-    @classmethod
-    def from_dirs(
-        cls, data_dir: Path, physics_dir: Path, scaler: Scaler, window: WindowParams
-    ) -> PredictorDataModule:
-        return cls(*(load_split(data_dir, physics_dir, s, scaler) for s in ("train", "val")), window)
-
-    def setup(self, stage: str | None = None) -> None:
-        w = self.window
-        self.train_set = WindowDataset(self.train_arrays, w.length, w.stride, w.burn_in)
-        if self.free_arrays is not None:
-            self.train_set = WithFreeWindows(
-                self.train_set, WindowDataset(self.free_arrays, w.length, w.stride, w.burn_in)
-            )
-        self.val_set = WindowDataset(self.val_arrays, w.length, w.length - w.burn_in, w.burn_in)
-
-    def train_dataloader(self) -> DataLoader:
-        # In memory and a slice per item: worker processes would cost more than they save on 2 cores.
-        return DataLoader(self.train_set, batch_size=self.window.batch_size, shuffle=True, num_workers=0)
-
-    def val_dataloader(self) -> DataLoader:
-        return DataLoader(self.val_set, batch_size=self.window.val_batch_size, shuffle=False, num_workers=0)

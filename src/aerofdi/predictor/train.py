@@ -25,7 +25,6 @@ from aerofdi.channels import healthy_mask
 from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel
 from aerofdi.predictor.data import (
-    PredictorDataModule,
     load_split,
     probe_batch,
     split_arrays,
@@ -33,12 +32,11 @@ from aerofdi.predictor.data import (
 )
 from aerofdi.predictor.loss import GainTable, check_priors, gain_table
 from aerofdi.predictor.metrics import inconsistency_metrics, rmse_metrics
-from aerofdi.predictor.model import PredictorModule, save_predictor
+from aerofdi.predictor.model import HPARAMS, WEIGHTS, Predictor, save_predictor
+from aerofdi.predictor.module import PredictorDataModule, PredictorModule
 from aerofdi.predictor.params import PredictorParams, resolve
 from aerofdi.predictor.predict import predict_recordings
 
-WEIGHTS = "predictor.pt"
-HPARAMS = "predictor.json"
 # Wall-clock figures among the metrics: they differ between identical runs, so they go to MLflow only.
 TIMINGS = ("train_time_s", "predict_time_s", "predict_samples_per_s")
 EVAL_SPLITS = ("val", "test")
@@ -147,9 +145,9 @@ def train_predictor(
         module.load_state_dict(initial_state)
     elif best:
         module.load_state_dict(torch.load(best, map_location="cpu", weights_only=True)["state_dict"])
-    module = module.cpu().eval()
-    save_predictor(module, out_dir / WEIGHTS, out_dir / HPARAMS)
-    metrics = evaluate(module, {s: frames[s] for s in EVAL_SPLITS}, scaler, params, table)
+    predictor = module.predictor.cpu().eval()
+    save_predictor(predictor, out_dir / WEIGHTS, out_dir / HPARAMS)
+    metrics = evaluate(predictor, {s: frames[s] for s in EVAL_SPLITS}, scaler, params, table)
     return {
         "train_time_s": train_time,
         "train_healthy_samples": float(healthy_mask(frames["train"]).sum()),
@@ -162,16 +160,16 @@ def train_predictor(
 
 
 def evaluate(
-    module: PredictorModule, frames: dict, scaler: Scaler, params: PredictorParams, table: GainTable
+    predictor: Predictor, frames: dict, scaler: Scaler, params: PredictorParams, table: GainTable
 ) -> dict[str, float]:
     """RMSE and inconsistency (the params' priors, dropout off) per split; prediction time of the last split."""
     p, metrics = params.predict, {}
-    module.eval()
+    predictor.eval()
     for split, frame in frames.items():
         if not len(frame):
             continue
         started = time.perf_counter()
-        predictions = predict_recordings(module, frame, p.chunk, p.warmup, p.batch_chunks)
+        predictions = predict_recordings(predictor, frame, p.chunk, p.warmup, p.batch_chunks)
         elapsed = time.perf_counter() - started
         metrics["predict_time_s"], metrics["predict_samples_per_s"] = elapsed, len(frame) / elapsed
         metrics |= rmse_metrics(frame, predictions, scaler, split)
@@ -180,7 +178,7 @@ def evaluate(
         probes = probe_batch(arrays, w.length, w.burn_in, m.probe_windows)
         # The independent check: other windows (offset by half a window) and another probe.
         check = probe_batch(arrays, w.length, w.burn_in, m.probe_windows, offset=w.length // 2)
-        net = lambda v: module(v, dropout=False)  # noqa: E731
+        net = lambda v: predictor(v, dropout=False)  # noqa: E731
         metrics |= inconsistency_metrics(net, probes, table, params.priors, m.levels, m.span, split)
         checked = inconsistency_metrics(net, check, table, params.priors, m.check_levels, m.check_span, split)
         metrics |= {f"{key}_check": value for key, value in checked.items()}

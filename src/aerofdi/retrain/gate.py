@@ -25,6 +25,7 @@ from aerofdi import paths
 from aerofdi.channels import SENSORS
 from aerofdi.retrain.params import RetrainParams
 from aerofdi.retrain.score import headline, score, sensor_metric
+from aerofdi.tracking import CHAMPION
 
 GATE = "aerofdi.gate"
 DECISION, REASON, AGAINST, BATCH, RUN = (
@@ -85,8 +86,6 @@ def compared_version(client, name: str, version: str) -> str | None:
     """
     from mlflow.exceptions import MlflowException
 
-    from aerofdi.diagnoser.pyfunc import CHAMPION
-
     against = client.get_model_version(name, version).tags.get(AGAINST)
     if against is None:
         try:
@@ -108,7 +107,7 @@ def run_gate(
     """Score both versions on every set, then decide on the holdout; the gate's part of the report."""
     import torch
 
-    from aerofdi.diagnoser.pyfunc import open_diagnoser
+    from aerofdi.diagnoser.files import open_diagnoser
 
     torch.set_num_threads(1)  # the small networks gain nothing from more threads, and lose much under load
     scores: dict[str, dict] = {set_name: {} for set_name in sets}
@@ -143,7 +142,6 @@ def record(report: dict, client, experiment: str) -> str:
     """Write the decision everywhere it is kept, the decision tag last; the MLflow run's id."""
     import mlflow
 
-    from aerofdi.diagnoser.pyfunc import CHAMPION
     from aerofdi.stages import log_metrics, write_json
     from aerofdi.tracking import KIND_TAG, connect, git_state
 

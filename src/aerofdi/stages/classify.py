@@ -13,7 +13,7 @@ from scipy.special import softmax
 from aerofdi import paths
 from aerofdi.channels import CLASSES, SENSORS
 from aerofdi.classifier.augment import augment_signs
-from aerofdi.classifier.cnn import predict_cnn, train_cnn
+from aerofdi.classifier.cnn import predict_cnn
 from aerofdi.classifier.metrics import (
     confusion_matrix,
     expected_calibration_error,
@@ -22,6 +22,7 @@ from aerofdi.classifier.metrics import (
     reliability,
 )
 from aerofdi.classifier.plots import plot_confusion, plot_reliability
+from aerofdi.classifier.training import train_cnn
 from aerofdi.classifier.windows import class_counts, healthy_spread, sensor_windows
 from aerofdi.config import SPLITS, load_params
 from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json

@@ -16,9 +16,8 @@ from aerofdi.classifier.residuals import residual_frames
 from aerofdi.config import SPLITS, load_params
 from aerofdi.data.normalise import Scaler
 from aerofdi.predictor.data import load_split
-from aerofdi.predictor.model import PredictorFileError, load_predictor
+from aerofdi.predictor.model import HPARAMS, WEIGHTS, PredictorFileError, load_predictor
 from aerofdi.predictor.predict import predict_recordings
-from aerofdi.predictor.train import HPARAMS, WEIGHTS
 from aerofdi.stages import atomic_dir, run
 
 

@@ -26,10 +26,9 @@ FIGURES = paths.FIGURES / "predictor"
 def plot_test_recording(params, scaler: Scaler, test, path) -> None:
     """The trained predictor and the physics model on one healthy test recording (the paper's Fig. 10)."""
     from aerofdi.predictor.metrics import physics_predictions
-    from aerofdi.predictor.model import load_predictor
+    from aerofdi.predictor.model import HPARAMS, WEIGHTS, load_predictor
     from aerofdi.predictor.plots import example_recording, plot_predictions
     from aerofdi.predictor.predict import predict_recordings
-    from aerofdi.predictor.train import HPARAMS, WEIGHTS
 
     frame = example_recording(test)
     module = load_predictor(paths.PREDICTOR / WEIGHTS, paths.PREDICTOR / HPARAMS)

@@ -21,11 +21,11 @@ from aerofdi.config import load_params
 from aerofdi.data.normalise import Scaler
 from aerofdi.physics.model_file import load_linear_model
 from aerofdi.predictor.data import load_split
-from aerofdi.predictor.model import load_predictor
+from aerofdi.predictor.model import HPARAMS, WEIGHTS, load_predictor
 from aerofdi.predictor.params import PredictorParams
 from aerofdi.predictor.plots import example_recording
 from aerofdi.predictor.predict import predict_recordings
-from aerofdi.predictor.train import HPARAMS, WEIGHTS, train_predictor
+from aerofdi.predictor.train import train_predictor
 from aerofdi.studies import layout
 from aerofdi.studies.scores import write_outcome
 from aerofdi.studies.tracking import child_run

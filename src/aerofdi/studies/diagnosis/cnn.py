@@ -8,8 +8,9 @@ from collections.abc import Mapping
 import typer
 
 from aerofdi import paths
-from aerofdi.classifier.cnn import predict_cnn, train_cnn
+from aerofdi.classifier.cnn import predict_cnn
 from aerofdi.classifier.params import ClassifierParams
+from aerofdi.classifier.training import train_cnn
 from aerofdi.classifier.windows import Windows
 from aerofdi.config import load_params
 from aerofdi.studies.diagnosis.evaluate import Method, run_row

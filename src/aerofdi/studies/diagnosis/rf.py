@@ -6,7 +6,7 @@ import numpy as np
 import typer
 
 from aerofdi import paths
-from aerofdi.classifier.features import fit_rf
+from aerofdi.classifier.forest import fit_rf
 from aerofdi.config import load_params
 from aerofdi.studies.diagnosis.evaluate import Method, run_row
 

@@ -32,9 +32,9 @@ from aerofdi.studies.params import REFERENCE, Source
 def lstm_predictions(frames: dict[str, pd.DataFrame], scaler: Scaler, predictor: PredictorParams) -> dict:
     """The data-only LSTM, trained with the pipeline's predictor settings, on every split."""
     from aerofdi.physics.model_file import load_linear_model
-    from aerofdi.predictor.model import load_predictor
+    from aerofdi.predictor.model import HPARAMS, WEIGHTS, load_predictor
     from aerofdi.predictor.predict import predict_recordings
-    from aerofdi.predictor.train import HPARAMS, WEIGHTS, train_predictor
+    from aerofdi.predictor.train import train_predictor
 
     lstm = PredictorParams.model_validate(predictor.model_dump() | {"variant": "lstm_data"})
     with tempfile.TemporaryDirectory(prefix="aerofdi-study-lstm-") as work:
