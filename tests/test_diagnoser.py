@@ -225,6 +225,8 @@ def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_
         windows = stream.feed(faulty.iloc[first : first + chunk])
         before, fed = fed, min(fed + chunk, SAMPLES)
         assert ((windows["end"] > before) & (windows["end"] <= fed)).all()  # no earlier, no later
+        p = diagnoser.settings.predict  # the work per chunk: the rows one prediction reads, not the past
+        assert stream.retained_rows <= p.warmup + p.chunk + chunk < SAMPLES
         emitted.append(windows)
     result = stream.close()
     assert sum(len(w) for w in emitted) == len(result.windows) - len(SENSORS)  # close adds the end window

@@ -24,7 +24,8 @@ from aerofdi.studies.diagnosis.report import (
     summary_table,
 )
 from aerofdi.studies.diagnosis.windows import cut_windows, reference_windows
-from test_pipeline import set_params, sh
+from shell import sh
+from test_pipeline import set_params
 from test_study_diagnosis import SMALL, frames, small_params  # noqa: F401 (fixtures)
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -20,7 +20,7 @@ from aerofdi.physics.linear_model import (
     to_control,
 )
 from aerofdi.physics.model_file import load_linear_model, save_linear_model
-from aerofdi.physics.simulation import simulate, simulate_batch
+from aerofdi.physics.simulation import simulate, simulate_batch, simulate_from
 
 DT = 1.0 / SAMPLE_RATE_HZ
 U0 = np.array([10.0, 440.0, -10.0, -15.0])
@@ -253,6 +253,30 @@ def test_batch_simulation_equals_one_recording_at_a_time():
     got = simulate_batch(single_model(), u, DT)
     for r in range(3):
         np.testing.assert_array_equal(got[r], simulate(single_model(), u[r], DT))
+
+
+def jordan_model() -> LinearEngineModel:
+    """A defective A (a Jordan block): simulated by the plain recursion, not the modal form."""
+    jordan = np.array([[-1.0, 1, 0, 0], [0, -1.0, 1, 0], [0, 0, -1.0, 0], [0, 0, 0, -3.0]])
+    return LinearEngineModel((dataclasses.replace(random_point(), A=jordan),), dt=0.0)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [single_model, jordan_model, scheduled_model, lambda: scheduled_model("n_hp")],
+    ids=["single_point", "defective", "input_scheduled", "state_scheduled"],
+)
+def test_a_recording_simulated_in_pieces_from_each_end_state_equals_it_simulated_whole(make):
+    model = make()
+    u = random_inputs(3000) + [1.0, 0, 0, 0]  # across the scheduled model's points
+    whole, whole_end = simulate_from(model, u, DT)
+    pieces, state = [], None
+    for first, last in [(0, 1), (1, 41), (41, 1700), (1700, 1700), (1700, 3000)]:  # one sample, none
+        y, state = simulate_from(model, u[first:last], DT, state)
+        pieces.append(y)
+    scale = np.abs(whole - whole[0]).max()
+    np.testing.assert_allclose(np.concatenate(pieces), whole, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(state, whole_end, rtol=1e-9)
 
 
 # ---------------------------------------------------------------- scheduling

@@ -7,27 +7,21 @@ from __future__ import annotations
 import json
 import re
 import statistics
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
-from aerofdi.bench.pipeline import scratch_clone
 from aerofdi.channels import SENSORS
-from test_pipeline import sh
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def repro(tmp_path_factory) -> tuple[Path, str]:
-    """A scratch clone with the tiny profile after one `dvc repro`, and that command's whole output."""
-    clone = scratch_clone(ROOT, tmp_path_factory.mktemp("clone"))
-    sh(clone, "aerofdi", "profile", "profiles/tiny.yaml")
-    out = sh(clone, sys.executable, "-m", "dvc", "repro")
-    return clone, out.stdout + out.stderr
+def repro(tiny_pipeline) -> tuple[Path, str]:
+    """A scratch clone with the tiny profile after one `dvc repro`, and that command's whole output (read only)."""
+    return tiny_pipeline
 
 
 @pytest.fixture(scope="module")

@@ -18,18 +18,10 @@ import yaml
 
 from aerofdi.benchmark.scoring import fault_events
 from aerofdi.config import SPLITS
+from shell import copy_repo, sh
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
-
-
-def sh(cwd: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    env["DVC_NO_ANALYTICS"] = "1"
-    result = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True)
-    if check and result.returncode != 0:
-        raise AssertionError(f"{args} failed:\n{result.stdout}\n{result.stderr}")
-    return result
 
 
 def set_params(repo: Path, **sections) -> None:
@@ -50,18 +42,9 @@ def tree_md5(folder: Path) -> str:
 
 
 @pytest.fixture(scope="module")
-def repo(tmp_path_factory) -> Path:
-    """A scratch clone of the working tree with the tiny profile, after one `dvc repro`."""
-    clone = tmp_path_factory.mktemp("clone")
-    files = sh(ROOT, "git", "ls-files", "-co", "--exclude-standard").stdout.split()
-    for name in files:
-        if (ROOT / name).is_file():
-            (clone / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(ROOT / name, clone / name)
-    sh(clone, "git", "init", "-q")
-    sh(clone, "aerofdi", "profile", "profiles/tiny.yaml")
-    sh(clone, sys.executable, "-m", "dvc", "repro")
-    return clone
+def repo(tiny_pipeline, tmp_path_factory) -> Path:
+    """A scratch clone of the working tree with the tiny profile, after one `dvc repro` (the module's own copy)."""
+    return copy_repo(tiny_pipeline[0], tmp_path_factory.mktemp("repo") / "clone")
 
 
 def test_repro_writes_splits_scaler_and_physics_metrics(repo):
@@ -429,6 +412,12 @@ def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
     assert set(lengths["0.04h"]["steps_s"]) >= {"physics", "predictor", "cnns"}
     assert report["diagnosis"]["flops_per_sample_predictor"] > 0
     assert report["diagnosis"]["every_core"]["1h"]["samples"] == 144_000  # the goal's hour, on every core
+    streaming = report["diagnosis"]["streaming_1s_chunk"]
+    assert set(streaming) == {"0.02h", "0.04h"} and all(row["median_ms"] > 0 for row in streaming.values())
+    predict = yaml.safe_load((repo / "params.yaml").read_text())["predictor"]["predict"]
+    assert all(
+        row["retained_rows"] <= predict["warmup"] + predict["chunk"] + 40 for row in streaming.values()
+    )
 
 
 def test_a_tiny_benchmark_scores_the_champion_on_a_blind_campaign_and_tags_its_version(repo):

@@ -17,7 +17,8 @@ import pytest
 import yaml
 
 from aerofdi.stages import GIT_RESTORED, RESTORE_COMMANDS
-from test_pipeline import repo, set_params, sh  # noqa: F401 (repo: the tiny profile after `dvc repro`)
+from shell import sh
+from test_pipeline import repo, set_params  # noqa: F401 (repo: the tiny profile after `dvc repro`)
 
 ROOT = Path(__file__).resolve().parents[1]
 RESTORED = ("data", "models", "reports")  # the outputs, DVC-cached and git-tracked, and the rig files

@@ -25,8 +25,9 @@ from aerofdi.retrain.gate import decide
 from aerofdi.retrain.lock import RetrainLocked, lock_holder, retrain_lock
 from aerofdi.retrain.params import RetrainParams
 from aerofdi.retrain.score import headline, recording_confusions, sensor_metric, window_truth
+from shell import sh
 from test_contract import rig_frame
-from test_pipeline import set_params, sh, tree_md5
+from test_pipeline import set_params, tree_md5
 
 ROOT = Path(__file__).resolve().parents[1]
 TOLERANCES = RetrainParams(tolerance=0.02, sensor_tolerance=0.05)

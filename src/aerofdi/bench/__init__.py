@@ -97,6 +97,9 @@ def format_table(report: dict) -> str:
         f"{'diagnosis of 1h, ' + str(core['threads']) + ' threads (s / x real time)':48s} "
         f"{core['1h']['wall_s']:>7.2f} / {core['1h']['real_time_factor']:>5.0f}"
     )
+    for history, row in d["streaming_1s_chunk"].items():
+        label = f"streaming a 1-s chunk after {history} (median / p90 ms)"
+        lines.append(f"{label:48s} {row['median_ms']:>7.1f} / {row['p90_ms']:>5.1f}")
     lines.append(f"{'  FLOP floor of 1h at the matmul rate (s)':48s} {d['hour_floor_s']:>14.3f}")
     lines.append(f"{'  matmul rate (GFLOP/s)':48s} {d['matmul_gflops']:>14.1f}")
     lines.append(

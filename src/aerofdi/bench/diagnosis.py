@@ -101,6 +101,44 @@ def _timed_hour(diagnoser, holdout: pd.DataFrame, hours: float = 1.0) -> dict:
     }
 
 
+def streaming_chunk_ms(
+    diagnoser,
+    holdout: pd.DataFrame,
+    history_hours=HOURS,
+    chunk_s: float = 1.0,
+    chunks: int = 60,
+) -> dict:
+    """Milliseconds per streamed chunk of `chunk_s` after each length of history: median and p90 of `chunks`.
+
+    The history goes in 10-minute chunks (a chunk's cost does not depend on how the past came in); the
+    timed chunks follow it on the same time base.
+    """
+    from aerofdi.diagnoser.streaming import StreamingDiagnoser
+
+    per_chunk = round(chunk_s * SAMPLE_RATE_HZ)
+    frame = long_recording(holdout, max(history_hours) + chunks * chunk_s / 3600 * len(history_hours))
+    stream, fed, result = StreamingDiagnoser(diagnoser, "bench"), 0, {}
+    for hours in sorted(history_hours):
+        target = round(hours * 3600 * SAMPLE_RATE_HZ)
+        while fed < target:
+            step = min(round(600 * SAMPLE_RATE_HZ), target - fed)
+            stream.feed(frame.iloc[fed : fed + step])
+            fed += step
+        seconds = []
+        for _ in range(chunks):
+            start = time.perf_counter()
+            stream.feed(frame.iloc[fed : fed + per_chunk])
+            seconds.append(time.perf_counter() - start)
+            fed += per_chunk
+        ms = 1000 * np.array(seconds)
+        result[f"{hours:g}h"] = {
+            "median_ms": round(float(np.median(ms)), 2),
+            "p90_ms": round(float(np.percentile(ms, 90)), 2),
+            "retained_rows": stream.retained_rows,
+        }
+    return result
+
+
 def diagnosis_speed(root: Path, hours=HOURS) -> dict:
     """Seconds per step for each length, the real-time factor, and the distance from the FLOP floor."""
     import torch
@@ -127,11 +165,13 @@ def diagnosis_speed(root: Path, hours=HOURS) -> dict:
     torch.set_num_threads(cores)  # the hour again with every core, as `aerofdi diagnose` runs by default
     every_core = _timed_hour(diagnoser, holdout)
     torch.set_num_threads(threads)
+    streaming = streaming_chunk_ms(diagnoser, holdout, hours)
     longest = lengths[f"{max(hours):g}h"]  # the steadiest rates
     n, per_hour = longest["samples"], 3600 * SAMPLE_RATE_HZ
     return {
         "lengths": lengths,
         "every_core": {"threads": cores, "1h": every_core},
+        "streaming_1s_chunk": streaming,
         "flops_per_sample_predictor": round(per_sample),
         "flops_per_sample_cnns": round(per_sample_cnn),
         "matmul_gflops": round(gflops, 1),

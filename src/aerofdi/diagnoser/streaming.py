@@ -7,10 +7,11 @@ Latency: a window's decision comes with the chunk that brings its last sample, s
 Why the results equal the batch run's: the predictor's output at a sample depends only on the rows of its
 chunk (`predictor.predict`: chunks of `chunk` samples, each run from `warmup` samples before it) up to that
 sample, because the recurrent network is causal; so each fed sample is predicted from the same rows as in
-the batch run, and the predictor reruns at most `warmup + chunk` samples per fed chunk. The linear model's
-state depends on the whole past and the simulator does not expose it, so the physics is simulated again
-over the recording so far at each chunk: about 1.9e6 samples/s for the default 3-point model (5e6 for
-one point), some 75 ms of the 0.17 s a 1-s chunk takes after an hour.
+the batch run, and the predictor reruns at most `warmup + chunk` samples per fed chunk. The linear model
+runs on from the state the last chunk left it in (`physics.simulation.simulate_from`), equal to the
+batch run's simulation up to float rounding. So a chunk costs the same after ten hours as after ten
+seconds: the stream keeps only the rows the next prediction reads (`retained_rows`) besides the parts
+`close()` assembles.
 """
 
 from __future__ import annotations
@@ -18,11 +19,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from aerofdi.channels import SAMPLE_RATE_HZ
+from aerofdi.channels import INPUTS, SAMPLE_RATE_HZ, SENSORS, physics_column
 from aerofdi.data.contract import ContractError, Problem
 from aerofdi.diagnoser.core import WINDOW_COLUMNS, Diagnoser, Diagnosis
 from aerofdi.physics.linear_model import discretise
-from aerofdi.physics.predict import predict_recordings as predict_physics
+from aerofdi.physics.simulation import simulate_from
 from aerofdi.predictor.data import FEATURES, window_rows
 from aerofdi.predictor.predict import PREDICTIONS, predict_features
 
@@ -37,13 +38,21 @@ class StreamingDiagnoser:
         self.diagnoser, self.name = diagnoser, name
         # Discretised once, not at every chunk: the batch run discretises the same way.
         self._physics = discretise(diagnoser.linear_model, 1.0 / SAMPLE_RATE_HZ)
+        self._state = None  # the physics model's state after the last checked row (None: not started)
         self._pending: list[pd.DataFrame] = []  # rows received but not yet checked (a check needs two rows)
         self._last_row = pd.DataFrame()  # the last row checked, as received
-        self._checked = pd.DataFrame()  # every checked row so far: the physics runs over them all
+        self._checked: list[pd.DataFrame] = []  # every checked row, in parts: assembled once, at close
+        self._rows = 0  # rows checked so far
+        self._tail = pd.DataFrame()  # the normalised rows the next prediction reads (its chunk and warm-up)
         self._predicted: list[pd.DataFrame] = []
         self._residuals: list[pd.DataFrame] = []
         self._windows: list[pd.DataFrame] = []
         self._next_start = 0  # the first window on the stride grid not yet decided
+
+    @property
+    def retained_rows(self) -> int:
+        """Rows kept to predict the next chunk from: at most `warmup + chunk` plus the last chunk fed."""
+        return len(self._tail)
 
     def feed(self, chunk: pd.DataFrame) -> pd.DataFrame:
         """Check, predict and classify the next rows; the windows they complete (WINDOW_COLUMNS)."""
@@ -51,16 +60,22 @@ class StreamingDiagnoser:
         settings = self.diagnoser.settings
         if checked is None:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
-        done = len(self._checked)
-        self._checked = pd.concat([self._checked, checked], ignore_index=True)
+        done, n = self._rows, self._rows + len(checked)
+        self._checked.append(checked)
+        self._rows = n
+        physics, self._state = simulate_from(
+            self._physics, checked[list(INPUTS)].to_numpy(), 1.0 / SAMPLE_RATE_HZ, self._state
+        )
+        normalised = self.diagnoser.normalised(
+            checked, pd.DataFrame(physics, columns=[physics_column(s) for s in SENSORS])
+        )
         p = settings.predict
         first = max(0, done - done % p.chunk - p.warmup)  # the first row a new prediction reads
-        physics = predict_physics(self._physics, self._checked).iloc[first:]
-        normalised = self.diagnoser.normalised(self._checked.iloc[first:], physics)
-        predicted = self._predict(normalised, first, done)
+        self._tail = pd.concat([self._tail, normalised], ignore_index=True).iloc[first - n :]
+        predicted = self._predict(self._tail, first, done)
         self._predicted.append(predicted)
-        self._residuals.append(self.diagnoser.residuals(normalised.iloc[done - first :], predicted))
-        if len(self._checked) - settings.window < self._next_start:
+        self._residuals.append(self.diagnoser.residuals(normalised, predicted))
+        if n - settings.window < self._next_start:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
         windows = self.diagnoser.classify(self._residuals_from(self._next_start), offset=self._next_start)
         self._next_start = int(windows["start"].max()) + settings.stride
@@ -69,13 +84,13 @@ class StreamingDiagnoser:
 
     def close(self) -> Diagnosis:
         """The window that ends at the last sample, then the whole recording's Diagnosis."""
-        n = len(self._checked)
+        n = self._rows
         self.diagnoser.check_length(n, self.name)
         end = n - self.diagnoser.settings.window
         if end % self.diagnoser.settings.stride:  # off the grid: the batch run's last window
             self._windows.append(self.diagnoser.classify(self._residuals_from(end), offset=end))
         return self.diagnoser.assemble(
-            self._checked,
+            pd.concat(self._checked, ignore_index=True),
             pd.concat(self._predicted, ignore_index=True),
             pd.concat(self._residuals, ignore_index=True),
             pd.concat(self._windows, ignore_index=True),
@@ -92,7 +107,7 @@ class StreamingDiagnoser:
         try:
             checked = self.diagnoser.check_structure(pd.concat([before, raw], ignore_index=True), self.name)
         except ContractError as error:  # the bad rows are dropped: corrected rows may follow
-            self._pending, shift = [], len(self._checked) - len(before)
+            self._pending, shift = [], self._rows - len(before)
             raise ContractError(
                 [
                     Problem(p.file, p.reason, p.column, None if p.row is None else p.row + shift)
@@ -120,7 +135,7 @@ class StreamingDiagnoser:
 
     def _residuals_from(self, start: int) -> pd.DataFrame:
         """The residuals of samples [start, n), from the last parts only."""
-        parts, first = [], len(self._checked)
+        parts, first = [], self._rows
         for part in reversed(self._residuals):
             if first <= start:
                 break

@@ -32,17 +32,36 @@ def simulate(
     like x0) or, by default, at the model's equilibrium for u[0], so a recording that starts steady starts
     without a transient. A continuous model is discretised with zero-order hold first.
     """
+    return simulate_from(model, u, dt, x_init)[0]
+
+
+def simulate_from(
+    model: LinearEngineModel, u: np.ndarray, dt: float, x_init: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """`simulate`, and the state (n,) after the last sample, from which the next samples go on.
+
+    A recording simulated in pieces, each from the state the one before ended in, equals it simulated
+    whole up to float rounding: what a stream needs, at a cost per piece that does not grow with the past.
+    """
     u = np.asarray(u, dtype=float)
     if u.ndim != 2:
         raise LinearModelError(f"u: shape {u.shape}, expected (T, {len(INPUTS)})")
     x = None if x_init is None else np.asarray(x_init, dtype=float)[None]
-    return simulate_batch(model, u[None], dt, x)[0]
+    y, x_end = _simulate_states(model, u[None], dt, x)
+    return y[0], x_end[0]
 
 
 def simulate_batch(
     model: LinearEngineModel, u: np.ndarray, dt: float, x_init: np.ndarray | None = None
 ) -> np.ndarray:
     """`simulate` for R equal-length recordings at once: u (R, T, 4), x_init (R, n) or (n,) -> (R, T, 6)."""
+    return _simulate_states(model, u, dt, x_init)[0]
+
+
+def _simulate_states(
+    model: LinearEngineModel, u: np.ndarray, dt: float, x_init: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """simulate_batch's outputs and the states (R, n) after the last sample."""
     u = np.asarray(u, dtype=float)
     if u.ndim != 3 or u.shape[2] != len(INPUTS):
         raise LinearModelError(f"u: shape {u.shape}, expected (R, T, {len(INPUTS)}) in order {list(INPUTS)}")
@@ -54,14 +73,18 @@ def simulate_batch(
             raise LinearModelError(f"x_init: shape {x_init.shape}, expected ({model.n_states},) or (R, n)")
         x_init = np.broadcast_to(x_init, (u.shape[0], model.n_states))
     if u.shape[1] == 0:
-        return np.empty((u.shape[0], 0, len(SENSORS)))
+        if x_init is None:
+            raise LinearModelError("u: no samples, and no x_init to start from")
+        return np.empty((u.shape[0], 0, len(SENSORS))), x_init.copy()
     model = discretise(model, dt)
     if len(model.points) == 1:
         return _simulate_point(model.points[0], u, x_init)
     return _simulate_scheduled(model, u, x_init)
 
 
-def _simulate_point(p: OperatingPoint, u: np.ndarray, x_init: np.ndarray | None) -> np.ndarray:
+def _simulate_point(
+    p: OperatingPoint, u: np.ndarray, x_init: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
     """Modal form: A = V diag(lam) V^-1, so each mode is a first-order IIR filter that lfilter runs in C.
 
     A complex pair runs as one complex filter (its twin is the conjugate). Time is cut into chunks that
@@ -110,10 +133,14 @@ def _simulate_point(p: OperatingPoint, u: np.ndarray, x_init: np.ndarray | None)
             re[...], im[...] = zc.real, zc.imag
         np.matmul(b.transpose(0, 2, 1), out_map.T, out=y[:, start:stop])
     y += p.y0
-    return y
+    # The filters' states are the modes after the last sample; a pair's twin adds the conjugate.
+    x_end = p.x0 + z_real[..., 0] @ vec[:, :n_real].real.T + 2 * (z_pair[..., 0] @ vec[:, n_real:].T).real
+    return y, x_end
 
 
-def _simulate_recursion(p: OperatingPoint, u: np.ndarray, x_init: np.ndarray | None) -> np.ndarray:
+def _simulate_recursion(
+    p: OperatingPoint, u: np.ndarray, x_init: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
     """The plain state recursion, for an A that is not diagonalisable. About 7e5 samples/s."""
     du = u - p.u0
     if x_init is None:
@@ -126,7 +153,7 @@ def _simulate_recursion(p: OperatingPoint, u: np.ndarray, x_init: np.ndarray | N
     for k in range(u.shape[1]):
         states[:, k] = e
         e = e @ a_t + b_du[:, k]
-    return p.y0 + states @ p.C.T + du @ p.D.T
+    return p.y0 + states @ p.C.T + du @ p.D.T, p.x0 + e
 
 
 def _segment(values: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -184,7 +211,9 @@ def _affine_scan(a: np.ndarray, c: np.ndarray, x: np.ndarray) -> tuple[np.ndarra
     return states.reshape(r, blocks * length, n, 1)[:, :t], x
 
 
-def _simulate_scheduled(model: LinearEngineModel, u: np.ndarray, x_init: np.ndarray | None) -> np.ndarray:
+def _simulate_scheduled(
+    model: LinearEngineModel, u: np.ndarray, x_init: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
     """Linear-parameter-varying recursion over the discrete points blended by the scheduling variable s.
 
     x[k+1] = x0(s) + A(s)(x[k] - x0(s)) + B(s)(u[k] - u0(s))
@@ -209,10 +238,12 @@ def _simulate_scheduled(model: LinearEngineModel, u: np.ndarray, x_init: np.ndar
         out = (mat @ v)[..., 0]
         y[:, k] = y0 + out[:, n:]
         x = x0 + out[:, :n]
-    return y
+    return y, x
 
 
-def _simulate_input_scheduled(model: LinearEngineModel, u: np.ndarray, x: np.ndarray, col: int) -> np.ndarray:
+def _simulate_input_scheduled(
+    model: LinearEngineModel, u: np.ndarray, x: np.ndarray, col: int
+) -> tuple[np.ndarray, np.ndarray]:
     """`_simulate_scheduled` when an input schedules: every blend is a weighted sum over the points.
 
     Each sample's weights on the points (two neighbours, linear in s) are known before the run, so
@@ -242,7 +273,7 @@ def _simulate_input_scheduled(model: LinearEngineModel, u: np.ndarray, x: np.nda
         y[:, start : start + chunk] = w @ Y0 + sum(
             w[..., p, None] * (dx @ C[p].T + du @ D[p].T) for p in range(len(points))
         )
-    return y
+    return y, x[..., 0]
 
 
 def _scheduled_equilibrium(model: LinearEngineModel, u_first: np.ndarray, blend, kind: str, col: int):

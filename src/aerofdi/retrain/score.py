@@ -8,8 +8,9 @@ drift-measurability rule of training is not applied (it needs a model's residual
 face the same early, still tiny drift windows.
 
 The metrics are named as the pipeline names them, with the scored set in the split's place: a sensor's
-is the `classify` stage's `cnn_N1/holdout/balanced_accuracy` (here over the diagnoser's windows of whole
-recordings, not the stage's residual windows), the mean over sensors `diagnoser/holdout/balanced_accuracy`.
+is `cnn_N1/holdout/balanced_accuracy`, as the `classify` stage names `cnn_N1/test/balanced_accuracy` (here
+over the diagnoser's windows of whole recordings, not the stage's residual windows; the stage itself never
+scores the holdout), the mean over sensors `diagnoser/holdout/balanced_accuracy`.
 """
 
 from __future__ import annotations

@@ -1,4 +1,8 @@
-"""Stage `classify@<sensor>`: train one sensor's CNN on its residual windows and score every split."""
+"""Stage `classify@<sensor>`: train one sensor's CNN on its residual windows and score validation and test.
+
+The frozen holdout is neither scored nor logged here: it is kept for the retraining gate, which judges
+whole recordings, so that no choice made while looking at training runs can lean on it.
+"""
 
 from __future__ import annotations
 
@@ -24,20 +28,21 @@ from aerofdi.classifier.metrics import (
 from aerofdi.classifier.plots import plot_confusion, plot_reliability
 from aerofdi.classifier.training import train_cnn
 from aerofdi.classifier.windows import class_counts, healthy_spread, sensor_windows
-from aerofdi.config import SPLITS, load_params
+from aerofdi.config import load_params
 from aerofdi.stages import atomic_dir, log_metrics, run, tracked, write_json
 from aerofdi.tracking import log_headline, log_model_folder
 
-SCORED = ("val", "test", "holdout")
+SCORED = ("val", "test")
+READ = ("train", *SCORED)  # the splits the stage reads: never the holdout
 
 
 def main(sensor: str) -> None:
     if sensor not in SENSORS:
         raise ValueError(f"unknown sensor {sensor!r}: one of {', '.join(SENSORS)}")
     params = load_params(paths.PARAMS)
-    frames = {s: pd.read_parquet(paths.split_file(paths.RESIDUALS, s)) for s in SPLITS}
+    frames = {s: pd.read_parquet(paths.split_file(paths.RESIDUALS, s)) for s in READ}
     spread = healthy_spread(frames["train"], sensor, params.residuals)
-    windows = {s: sensor_windows(frames[s], sensor, params.residuals, spread) for s in SPLITS}
+    windows = {s: sensor_windows(frames[s], sensor, params.residuals, spread) for s in READ}
     stage = f"cnn_{sensor}"
     sections = {"residuals": params.residuals, "classifier": params.classifier}
     with tracked(stage, sections, [paths.RESIDUALS], params.tracking.experiment):
@@ -53,7 +58,7 @@ def main(sensor: str) -> None:
         for check in history["checks"]:  # training curves, the optimiser step as the step
             curve = {f"{stage}/{k}": v for k, v in check.items() if k != "step" and v is not None}
             log_metrics(curve, step=check["step"])
-        for split in SPLITS:
+        for split in READ:
             report["class_balance"][split] = class_counts(windows[split].y) | windows[split].excluded
         with atomic_dir(paths.FIGURES / stage) as figure_dir:
             metrics, report["confusions"], plot_rows = score(net, windows, sensor, figure_dir)
@@ -73,7 +78,7 @@ def main(sensor: str) -> None:
 
 
 def score(net, windows: dict, sensor: str, figure_dir) -> tuple[dict, dict, list[dict]]:
-    """Metrics, confusion matrices and plots of every scored split; test windows as (actual, predicted)."""
+    """Metrics, confusion matrices and plots of validation and test; test windows as (actual, predicted)."""
     stage = f"cnn_{sensor}"
     metrics, confusions, plot_rows = {}, {}, []
     for split in SCORED:

@@ -94,7 +94,7 @@ def row_report(outcomes: Mapping[str, Mapping], sensors: Sequence[str]) -> dict:
 
 def flat_metrics(name: str, row: Mapping) -> dict[str, float]:
     """A row's figures under the pipeline's metric names, for the row's own MLflow run: the pgnn_cnn row's
-    `cnn_N1/holdout/balanced_accuracy` is the quantity the classify@N1 stage logs under that name."""
+    `cnn_N1/test/balanced_accuracy` is the quantity the classify@N1 stage logs under that name."""
     method = DETECTOR if name == DETECTOR else name.rsplit("_", 1)[1]
     flat = {}
     for m in SPLIT_METRICS:
