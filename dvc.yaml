@@ -260,6 +260,9 @@ stages:
       - residuals.injection
     outs:
       - data/residuals
+    metrics:
+      - reports/metrics/residuals.json:
+          cache: false
   classify:
     foreach: [N1, N2, P31, P6, T25, PH]
     do:

@@ -111,6 +111,7 @@ residuals:
     mode: auto               # auto: inject when no recording carries a fault label; off: never
     per_recording: 2         # faults per recording, in disjoint time slots
     warmup_s: 20             # no fault before this
+    top_up: 2                # labelled rigs: events per (sensor, type) in train and val, injected where fewer
     seed: 41
 
 # One classifier per sensor: the CNN (PGNN-CNN).

@@ -12,6 +12,7 @@ residuals:
   window: 200
   stride: 25
   normal_stride: 100
+  injection: {top_up: 1}     # one event per (sensor, type) and split here: no copies, a minute kept
 classifier:
   max_steps: 40
   val_every: 20

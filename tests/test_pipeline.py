@@ -64,6 +64,11 @@ def test_repro_writes_splits_scaler_and_physics_metrics(repo):
     assert set(metrics) == set(SPLITS)
     assert metrics["test"]["N1"]["rmse"] > 0
     assert (repo / "models/linear_model.yaml").read_text().startswith("format: aerofdi-linear-model/1")
+    events = json.loads((repo / "reports/metrics/residuals.json").read_text())  # the tiny rig: one of each
+    assert {
+        e["recorded"] for split in ("train", "val") for s in events[split].values() for e in s.values()
+    } == {1}
+    assert not any(e["injected"] for s in events["train"].values() for e in s.values())  # top_up 1: none
 
 
 def test_no_recording_is_in_two_splits(repo):

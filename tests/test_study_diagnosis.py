@@ -11,13 +11,13 @@ import pytest
 from pydantic import ValidationError
 from typer.testing import CliRunner
 
-from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, prediction_column
+from aerofdi.channels import CLASSES, FAULT_TYPES, NORMAL, SENSORS, fault_column, prediction_column
 from aerofdi.classifier.augment import augment_signs
 from aerofdi.classifier.cnn import predict_cnn
 from aerofdi.classifier.features import FEATURES, window_features
 from aerofdi.classifier.forest import fit_rf
 from aerofdi.classifier.params import RFParams
-from aerofdi.classifier.residuals import residual_frames
+from aerofdi.classifier.residuals import event_counts, residual_frames
 from aerofdi.classifier.windows import residual_column
 from aerofdi.cli import app
 from aerofdi.data.normalise import CHANNELS, Scaler
@@ -294,30 +294,37 @@ def test_cli_refuses_an_unknown_study_before_running_dvc():
     assert result.exit_code == 2 and "diagnosys" in result.output
 
 
-def test_every_predictors_residuals_carry_the_same_injected_faults(params):
-    nominal = {"N1": 9000, "N2": 12000, "P31": 1500, "P6": 300, "T25": 400, "PH": 300}
-    scaler = Scaler(
-        {c: float(nominal.get(c, 1)) for c in CHANNELS}, {c: nominal.get(c, 1) * 0.05 for c in CHANNELS}
+NOMINAL = {"N1": 9000, "N2": 12000, "P31": 1500, "P6": 300, "T25": 400, "PH": 300}
+SCALER = Scaler(
+    {c: float(NOMINAL.get(c, 1)) for c in CHANNELS}, {c: NOMINAL.get(c, 1) * 0.05 for c in CHANNELS}
+)
+
+
+def normalised_recording(name: str, rng, fault: tuple[str, str] | None = None, n: int = 4000) -> pd.DataFrame:
+    """A processed recording (normalised noise readings); `fault` (sensor, type) labelled over samples 1600-2400."""
+    frame = pd.DataFrame(
+        {"recording": name, "time": np.arange(n) / 40.0}
+        | {s: 0.01 * rng.standard_normal(n) for s in SENSORS}
+        | {fault_column(s): NORMAL for s in SENSORS}
     )
-    rng = np.random.default_rng(0)
-    frames = {
-        split: pd.DataFrame(
-            {"recording": f"{split}-0", "time": np.arange(4000) / 40.0}
-            | {s: 0.01 * rng.standard_normal(4000) for s in SENSORS}
-            | {fault_column(s): NORMAL for s in SENSORS}
-        )
-        for split in ("val", "test")
+    if fault:
+        frame.loc[1600:2399, fault_column(fault[0])] = fault[1]
+    return frame
+
+
+def flat_predictions(frames: dict[str, pd.DataFrame], level: float) -> dict[str, pd.DataFrame]:
+    return {
+        k: f[["recording", "time"]].assign(**{prediction_column(s): level for s in SENSORS})
+        for k, f in frames.items()
     }
 
-    def predicted(level: float) -> dict[str, pd.DataFrame]:
-        return {
-            k: f[["recording", "time"]].assign(**{prediction_column(s): level for s in SENSORS})
-            for k, f in frames.items()
-        }
 
+def test_every_predictors_residuals_carry_the_same_injected_faults(params):
+    rng = np.random.default_rng(0)
+    frames = {split: normalised_recording(f"{split}-0", rng) for split in ("val", "test")}
     sections = (params.residuals.injection, params.faults, params.contract)
-    a, events = residual_frames(frames, predicted(0.0), *sections, scaler, prediction_column)
-    b, _ = residual_frames(frames, predicted(0.1), *sections, scaler, prediction_column)
+    a, events = residual_frames(frames, flat_predictions(frames, 0.0), *sections, SCALER, prediction_column)
+    b, _ = residual_frames(frames, flat_predictions(frames, 0.1), *sections, SCALER, prediction_column)
     assert [e["split"].iloc[0] for e in events] == ["val", "test"] and len(events[0]) == 2
     for split in frames:
         labels = [fault_column(s) for s in SENSORS]
@@ -325,3 +332,48 @@ def test_every_predictors_residuals_carry_the_same_injected_faults(params):
         assert (a[split][labels] != NORMAL).to_numpy().any()
         diff = a[split][residual_column("N1")] - b[split][residual_column("N1")]
         assert np.allclose(diff, 0.1)
+
+
+def test_a_sparsely_labelled_rig_is_topped_up_with_injected_faults_in_copies_of_its_healthy_recordings(
+    params,
+):
+    rng = np.random.default_rng(1)
+    frames = {
+        "train": [
+            normalised_recording("t-bias", rng, ("N1", "bias")),
+            *(normalised_recording(f"t-h{i}", rng) for i in range(2)),
+        ],
+        "val": [normalised_recording(f"v-sc{i}", rng, ("PH", "short_circuit")) for i in range(2)]
+        + [normalised_recording("v-h0", rng)],
+        "test": [normalised_recording("x-drift", rng, ("P6", "drift"))],
+    }
+    frames = {split: pd.concat(parts, ignore_index=True) for split, parts in frames.items()}
+    sections = (params.faults, params.contract)
+
+    def topped(frames, top_up):
+        injection = params.residuals.injection.model_copy(update={"top_up": top_up})
+        return residual_frames(
+            frames, flat_predictions(frames, 0.0), injection, *sections, SCALER, prediction_column
+        )
+
+    out, events = topped(frames, 2)
+    pairs = [(s, k) for s in SENSORS for k in FAULT_TYPES]
+    for split, recorded in (("train", {("N1", "bias"): 1}), ("val", {("PH", "short_circuit"): 2})):
+        counts = event_counts(out[split])
+        assert all(
+            counts[s][k] == 2 for s, k in pairs
+        )  # each (sensor, type): its recorded events, then injected
+        injected = pd.concat(events).query("split == @split").groupby(["sensor", "kind"]).size()
+        assert injected.sum() == 2 * len(pairs) - sum(recorded.values())
+        assert all(injected.get(pair, 0) == 2 - recorded.get(pair, 0) for pair in pairs)
+        copies = set(out[split]["recording"]) - set(frames[split]["recording"])
+        assert {c.split("~")[0] for c in copies} == {
+            r for r in frames[split]["recording"].unique() if "-h" in r
+        }
+    untouched, _ = topped(frames, 0)  # the recorded recordings stay as they were, test and holdout whole
+    for split in frames:
+        mine = out[split][out[split]["recording"].isin(frames[split]["recording"])]
+        pd.testing.assert_frame_equal(mine, untouched[split])
+    assert len(out["test"]) == len(frames["test"])
+    with pytest.raises(ValueError, match="val: .*no healthy recording"):  # nothing to copy: said, not guessed
+        topped({"val": frames["val"].query("recording != 'v-h0'").reset_index(drop=True)}, 2)

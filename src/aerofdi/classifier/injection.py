@@ -12,6 +12,7 @@ included): `reading - truth` is then exactly the injected deviation.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
@@ -54,17 +55,22 @@ def inject_faults(
     per_recording: int = 2,
     kinds=FAULT_TYPES,
     warmup_s: float = 0.0,
+    pairs: Sequence[tuple[str, str]] | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Inject faults into unlabeled recordings (physical units); returns the faulty frame and the events.
 
     The frame needs `recording`, `time` and every sensor column; its labels, if any, must all be normal.
     Events: one row per fault (recording plus the FaultEvent fields); labels are the injector's own.
+    `pairs`, when given, are the (sensor, type) faults to deal, in order, one per slot (a top-up), instead
+    of the balanced deck of every pair of `sensors` and `kinds`; slots after the last stay healthy.
     """
     missing = {"recording", "time", *SENSORS} - set(frame.columns)
     if missing:
         raise ValueError(f"frame lacks columns {sorted(missing)}")
     if has_fault_labels(frame):
         raise ValueError("frame already carries fault labels: inject only into unlabeled recordings")
+    if pairs is not None:
+        sensors, kinds = sorted({s for s, _ in pairs}), sorted({k for _, k in pairs})
     unknown = set(sensors) - set(SENSORS) | set(kinds) - set(FAULT_TYPES)
     if unknown:
         raise ValueError(f"unknown sensors or fault types: {sorted(unknown)}")
@@ -74,7 +80,7 @@ def inject_faults(
             out[true_column(s)] = out[s].astype(float)
         out[fault_column(s)] = NORMAL
     groups = list(out.groupby("recording", sort=False).indices.items())
-    dealt = itertools.cycle(_deck(list(sensors), list(kinds), rng))
+    dealt = iter(pairs) if pairs is not None else itertools.cycle(_deck(list(sensors), list(kinds), rng))
     rows = []
     readings = out[list(SENSORS)].to_numpy(float, copy=True)
     labels = out[[fault_column(s) for s in SENSORS]].to_numpy(object, copy=True)
@@ -82,7 +88,10 @@ def inject_faults(
         time = out["time"].to_numpy(float)[idx]
         mine: list[FaultEvent] = []
         for lo, hi in _slots(time, per_recording, warmup_s):
-            sensor, kind = next(dealt)
+            pair = next(dealt, None)
+            if pair is None:
+                break
+            sensor, kind = pair
             duration = min(fault_params.duration_s.draw(rng), hi - lo)
             onset = float(rng.uniform(lo, hi - duration))
             sign = int(rng.choice([-1, 1]))

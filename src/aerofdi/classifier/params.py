@@ -10,11 +10,15 @@ from aerofdi.schema import Strict
 
 
 class InjectionParams(Strict):
-    """Open-loop injection into recordings that carry no fault labels (real rig data, all normal)."""
+    """Open-loop injection: into recordings that carry no fault labels (real rig data, all normal), and to
+    top up a labelled rig's missing (sensor, type) events."""
 
     mode: Literal["auto", "off"] = "auto"  # auto: inject only when no recording has a fault label
     per_recording: int = Field(default=2, ge=1)  # faults per recording, in disjoint time slots
     warmup_s: float = Field(default=20.0, ge=0)  # no fault before this, from each recording's start
+    # Labelled rigs: a (sensor, type) with fewer events than this in train or val gets injected ones, in
+    # copies of the split's healthy recordings (0: never).
+    top_up: int = Field(default=2, ge=0)
     seed: int = 41
 
 

@@ -1,6 +1,8 @@
 """Stage `residuals`: r = y − ŷ per sensor (Eq. 15) for every recording of every split, from the predictor.
 
-Rig data without fault labels gets faults injected open-loop first (see aerofdi.classifier.residuals).
+Rig data without fault labels gets faults injected open-loop first, and a labelled rig's train and val
+splits are topped up where a (sensor, type) has too few events (see aerofdi.classifier.residuals);
+`reports/metrics/residuals.json` counts the events recorded and injected.
 """
 
 from __future__ import annotations
@@ -11,14 +13,14 @@ import pandas as pd
 import torch
 
 from aerofdi import paths
-from aerofdi.channels import prediction_column
-from aerofdi.classifier.residuals import residual_frames
+from aerofdi.channels import FAULT_TYPES, SENSORS, prediction_column
+from aerofdi.classifier.residuals import event_counts, residual_frames
 from aerofdi.config import SPLITS, load_params
 from aerofdi.data.normalise import Scaler
 from aerofdi.predictor.data import load_split
 from aerofdi.predictor.model import HPARAMS, WEIGHTS, PredictorFileError, load_predictor
 from aerofdi.predictor.predict import predict_recordings
-from aerofdi.stages import atomic_dir, run
+from aerofdi.stages import atomic_dir, run, write_json
 
 
 def main() -> None:
@@ -48,9 +50,25 @@ def main() -> None:
             (out / "injected_faults.json").write_text(
                 json.dumps(pd.concat(events).to_dict(orient="records"), indent=1) + "\n"
             )
+    injected = pd.concat(events) if events else pd.DataFrame(columns=["split", "sensor", "kind"])
+    write_json(paths.METRICS / "residuals.json", event_report(frames, injected))
     print(
-        f"residuals: {sum(len(f) for f in frames.values())} samples" + (", faults injected" if events else "")
+        f"residuals: {sum(len(f) for f in frames.values())} samples"
+        + (f", {len(injected)} fault events injected" if len(injected) else "")
     )
+
+
+def event_report(frames: dict[str, pd.DataFrame], injected: pd.DataFrame) -> dict:
+    """Per split, sensor and fault type: the events the recordings carry and those injected."""
+    report = {}
+    for split, frame in frames.items():
+        recorded = event_counts(frame)
+        added = injected[injected["split"] == split].groupby(["sensor", "kind"]).size()
+        report[split] = {
+            s: {k: {"recorded": recorded[s][k], "injected": int(added.get((s, k), 0))} for k in FAULT_TYPES}
+            for s in SENSORS
+        }
+    return report
 
 
 if __name__ == "__main__":
