@@ -34,6 +34,7 @@ from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_dia
 from aerofdi.diagnoser.monitor import Monitor, SensorCalibration
 from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.diagnoser.pyfunc import log_diagnoser
+from aerofdi.diagnoser.report import envelope
 from aerofdi.diagnoser.streaming import StreamingDiagnoser
 from aerofdi.predictor.model import Predictor
 from aerofdi.predictor.params import PredictorParams, PredictParams
@@ -373,6 +374,16 @@ def test_diagnose_prints_intervals_writes_windows_and_a_figure_and_fails_on_a_ba
     assert failed.exit_code == 1
     assert f"{bad}: column T25: missing required column" in failed.output
     assert "1 of 2 files could not be diagnosed" in failed.output and "Traceback" not in failed.output
+
+
+def test_the_figure_draws_each_line_as_its_envelope_so_no_spike_is_lost():
+    time = np.arange(100_000) / 40.0
+    values = np.sin(time / 50.0)
+    values[31_337] = 9.0  # one spike among 100,000 samples
+    t, v = envelope(time, values, bins=500)
+    assert len(v) == 1000 and np.all(np.diff(t) >= 0)  # two points a bin, in time order
+    assert v.max() == 9.0 and v.min() == values.min()
+    assert np.array_equal(envelope(time[:800], values[:800], bins=500)[1], values[:800])  # few: as they are
 
 
 def test_diagnose_takes_a_local_folder_and_names_a_missing_model(store, folder, faulty, tmp_path):

@@ -16,6 +16,21 @@ from aerofdi.classifier.windows import residual_column
 from aerofdi.diagnoser.core import Diagnosis
 
 COLOURS = dict(zip((*FAULT_TYPES, UNKNOWN), plt.get_cmap("tab10").colors[1:]))
+FIGURE_COLUMNS = 1000  # envelope bins per line: about the pixels of one axis at the figure's size and dpi
+
+
+def envelope(
+    time: np.ndarray, values: np.ndarray, bins: int = FIGURE_COLUMNS
+) -> tuple[np.ndarray, np.ndarray]:
+    """The line as drawn: each bin's minimum and maximum, in time order, where the samples outnumber the
+    pixels. Every spike and step stays visible, and a long recording draws as fast as a short one."""
+    n = len(values)
+    if n <= 2 * bins:
+        return time, values
+    edges = np.linspace(0, n, bins + 1).astype(int)
+    low, high = np.minimum.reduceat(values, edges[:-1]), np.maximum.reduceat(values, edges[:-1])
+    at_low, at_high = time[edges[:-1]], time[edges[1:] - 1]
+    return np.column_stack([at_low, at_high]).ravel(), np.column_stack([low, high]).ravel()
 
 
 def format_intervals(diagnosis: Diagnosis, name: str) -> str:
@@ -43,9 +58,9 @@ def plot_diagnosis(diagnosis: Diagnosis, path: Path, title: str = "") -> Path:
     fig, axes = plt.subplots(len(SENSORS), 2, figsize=(14, 2.1 * len(SENSORS)), sharex=True, squeeze=False)
     shown = set()
     for (left, right), sensor in zip(axes, SENSORS):
-        left.plot(time, samples[sensor], lw=0.6, color="0.35", label="reading")
-        left.plot(time, samples[prediction_column(sensor)], lw=0.8, color="tab:blue", label="PGNN prediction")
-        right.plot(time, samples[residual_column(sensor)], lw=0.6, color="0.35")
+        left.plot(*envelope(time, samples[sensor].to_numpy()), lw=0.6, color="0.35", label="reading")
+        left.plot(*envelope(time, samples[prediction_column(sensor)].to_numpy()), lw=0.8, color="tab:blue")
+        right.plot(*envelope(time, samples[residual_column(sensor)].to_numpy()), lw=0.6, color="0.35")
         left.set_ylabel(f"{sensor} [{UNITS[sensor]}]")
         right.set_ylabel(f"{sensor} residual [z]")
         for row in diagnosis.intervals[diagnosis.intervals["sensor"] == sensor].itertuples(index=False):
@@ -65,7 +80,9 @@ def plot_diagnosis(diagnosis: Diagnosis, path: Path, title: str = "") -> Path:
     )
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.subplots_adjust(
+        left=0.06, right=0.99, bottom=0.05, top=0.93, wspace=0.18, hspace=0.12
+    )  # tight_layout: 0.6 s
     path = Path(path)
     with atomic_write(path) as temp:
         fig.savefig(temp, dpi=110, format="png")
