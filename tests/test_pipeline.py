@@ -483,8 +483,11 @@ def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
     assert "Running stage 'physics'" in out
     manifest = json.loads((repo / "data/interim/manifest.json").read_text())
     assert {m["recording"] for m in manifest} == {f"rig-011-{i:04d}" for i in range(10)}
-    assert "faults injected" in out
+    assert "fault events injected" in out
     assert (repo / "data/residuals/injected_faults.json").exists()
+    events = json.loads((repo / "reports/metrics/residuals.json").read_text())["train"]
+    assert not any(e["recorded"] for s in events.values() for e in s.values())  # no labels: all injected
+    assert sum(e["injected"] for s in events.values() for e in s.values()) > 0
     model = yaml.safe_load((repo / "models/linear_model.yaml").read_text())
     assert model["schedule"] == "LM" and len(model["points"]) == 2
     before = tree_md5(repo / "data/interim")

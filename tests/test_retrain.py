@@ -63,10 +63,11 @@ def test_a_metric_the_challenger_lost_counts_as_a_drop_and_one_the_champion_lack
     assert decide(scores(0.60), scores(0.60, T25=math.nan), TOLERANCES).promote
 
 
-def test_the_gate_names_a_sensors_holdout_score_as_the_classify_stage_does():
+def test_the_gate_names_a_sensors_holdout_score_as_the_classify_stage_names_its_test_score():
     for sensor in SENSORS:
         written = json.loads((ROOT / f"reports/metrics/cnn_{sensor}.json").read_text())
-        assert sensor_metric(sensor, "holdout") in written
+        assert sensor_metric(sensor, "test") in written
+        assert sensor_metric(sensor, "holdout") not in written  # the stage never scores the holdout
 
 
 # Scoring windows against labels
