@@ -224,6 +224,8 @@ stages:
       - models/predictor
       - src/aerofdi/__init__.py
       - src/aerofdi/atomic.py
+      - src/aerofdi/benchmark/__init__.py
+      - src/aerofdi/benchmark/scoring.py
       - src/aerofdi/channels.py
       - src/aerofdi/classifier/__init__.py
       - src/aerofdi/classifier/injection.py

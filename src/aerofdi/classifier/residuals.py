@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 import pandas as pd
 
+from aerofdi.benchmark.scoring import fault_events
 from aerofdi.channels import FAULT_TYPES, NORMAL, SENSORS, fault_column
 from aerofdi.classifier.injection import has_fault_labels, inject_faults
 from aerofdi.classifier.params import InjectionParams
@@ -21,21 +22,17 @@ from aerofdi.classifier.windows import residual_frame
 from aerofdi.config import SPLITS, ContractParams, FaultParams
 from aerofdi.data.normalise import Scaler
 
-TOPPED_UP = (
-    "train",
-    "val",
-)  # the splits a model learns from and is chosen on; test and holdout stay as recorded
+# The splits a model learns from and is chosen on; test and holdout stay as recorded.
+TOPPED_UP = ("train", "val")
 COPY_MARK = "~top-up-"  # a topped-up copy is `<recording>~top-up-<k>`
 
 
 def event_counts(frame: pd.DataFrame) -> dict[str, dict[str, int]]:
-    """Labelled fault events per sensor and type: runs of one label within a recording."""
+    """Labelled fault events per sensor and type, as the benchmark counts them (`fault_events`)."""
     counts = {s: dict.fromkeys(FAULT_TYPES, 0) for s in SENSORS}
     for _, recording in frame.groupby("recording", sort=False):
         for sensor in SENSORS:
-            labels = recording[fault_column(sensor)].to_numpy(str)
-            starts = np.flatnonzero((labels != NORMAL) & np.r_[True, labels[1:] != labels[:-1]])
-            for kind in labels[starts]:
+            for kind, _, _ in fault_events(recording, sensor):
                 counts[sensor][kind] += 1
     return counts
 
