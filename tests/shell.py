@@ -26,3 +26,11 @@ def copy_repo(source: Path, target: Path) -> Path:
     """
     shutil.copytree(source, target, symlinks=True)
     return target
+
+
+_BOX = str.maketrans("", "", "│╭╮╰╯─")
+
+
+def words(text: str) -> str:
+    """`text` as one line of words, without the box that typer draws around an error."""
+    return " ".join(text.translate(_BOX).split())

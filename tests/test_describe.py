@@ -28,15 +28,7 @@ from aerofdi.data.recordings import (
 from aerofdi.rig.faults import FaultEvent
 from aerofdi.rig.scenario import RecordingPlan, simulate_scenario
 from conftest import ROOT
-
-
-def another_engine(frame):
-    """The virtual rig's recording as an engine of other ranges would read it: more speed, PH and A2 higher."""
-    out = frame.copy()
-    out[list(SENSORS)] *= 1.4
-    out["PH"] += 350.0  # about 650 to 760 kPa, over the virtual rig's plausible 580
-    out["A2"] += 40.0  # up to about 39 deg, over its plausible 20
-    return out
+from engines import another_engine
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,6 @@
 """A rig folder without holdout/ (an empty holdout split): every study finishes and reports the split as absent,
-and the retrain gate, which decides on the holdout, refuses with what to do."""
+the benchmark injects its campaign into the rig's later healthy recordings, and a retrain, whose gate decides
+on the holdout, refuses at once with what to do."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from aerofdi.channels import SENSORS
 from aerofdi.classifier.features import FEATURES, window_features
 from aerofdi.classifier.forest import fit_rf
 from aerofdi.classifier.svm import fit_svm
@@ -24,8 +26,8 @@ from aerofdi.studies.diagnosis.report import (
     summary_table,
 )
 from aerofdi.studies.diagnosis.windows import cut_windows, reference_windows
-from shell import sh
-from test_pipeline import set_params
+from shell import sh, words
+from test_pipeline import set_params, tree_md5
 from test_study_diagnosis import SMALL, frames, small_params  # noqa: F401 (fixtures)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -154,9 +156,56 @@ def test_the_retrain_gate_refuses_an_empty_holdout_and_says_what_to_do(rig_repo,
 
 
 @pytest.mark.slow
+def test_a_retrain_and_its_dry_run_refuse_at_once_taking_nothing_in(rig_repo):
+    simulate = ["--recordings", "2", "--duration", "60", "--faults", "0", "--seed", "41"]
+    sh(rig_repo, "aerofdi", "simulate", "--out", "incoming", *simulate)
+    before = tree_md5(rig_repo / "data/raw/rig")
+    for dry_run in (["--dry-run"], []):
+        refused = sh(rig_repo, "aerofdi", "retrain", "--incoming", "incoming", *dry_run, check=False)
+        assert refused.returncode == 1, refused.stdout
+        said = words(refused.stderr)
+        assert "no holdout recordings to gate on: put a frozen set in data/raw/rig/holdout/" in said
+        assert "pipeline" not in refused.stdout  # refused before the intake and `dvc repro`
+    assert tree_md5(rig_repo / "data/raw/rig") == before and not (rig_repo / "data/raw/rig.dvc").exists()
+
+
+@pytest.mark.slow
 def test_the_diagnosis_timing_runs_over_the_test_split_of_a_rig_without_a_holdout(rig_repo, monkeypatch):
     from aerofdi.bench.diagnosis import diagnosis_speed
 
     monkeypatch.chdir(rig_repo)
     timed = diagnosis_speed(rig_repo, hours=(0.01,))["lengths"]["0.01h"]
     assert timed["samples"] == round(0.01 * 3600 * 40) and timed["real_time_factor"] > 0
+
+
+@pytest.mark.slow
+def test_the_benchmark_of_a_rig_folder_injects_its_events_into_the_rigs_later_healthy_recordings(rig_repo):
+    import pandas as pd
+
+    from aerofdi.benchmark.campaign import KINDS
+
+    args = ["benchmark", "--seed", "777", "--events", "1", "--unknown-events", "1", "--model", "models"]
+    args += ["--resamples", "50", "--no-track", "--out-dir", "reports/rig_benchmark"]
+    refused = sh(rig_repo, "aerofdi", *args, check=False)  # the virtual rig's campaign: another engine
+    assert refused.returncode != 0
+    assert "--recordings: ingest.source is data/raw/rig" in words(refused.stderr)
+    later = rig_repo / "later_week"  # outside data/raw: the pipeline never reads it
+    simulate = ["--recordings", "3", "--duration", "60", "--faults", "0", "--seed", "31"]
+    sh(rig_repo, "aerofdi", "simulate", "--out", str(later), *simulate)
+    seen = sorted((rig_repo / "data/raw/rig").glob("*.parquet"))[0]
+    shutil.copyfile(seen, later / seen.name)
+    refused = sh(rig_repo, "aerofdi", *args, "--recordings", "later_week", check=False)
+    assert refused.returncode != 0
+    assert f"the same file as data/raw/rig/{seen.name}, which the pipeline reads" in words(refused.stderr)
+    (later / seen.name).unlink()
+
+    sh(rig_repo, "aerofdi", *args, "--recordings", "later_week")
+    campaign = rig_repo / "data/benchmark/later_week-seed-777"
+    truth, recordings = (pd.read_csv(campaign / f) for f in ("truth.csv", "recordings.csv"))
+    assert set(truth.kind) == set(KINDS) and not truth.spill_over.any()
+    assert sorted(recordings.source[recordings.healthy]) == [f"rig-031-{i:04d}" for i in range(3)]
+    report = json.loads((rig_repo / "reports/rig_benchmark/benchmark.json").read_text())
+    assert report["events"] == len(truth)
+    sensor_hours = recordings.duration_s * len(SENSORS) / 3600
+    assert sensor_hours[recordings.healthy].sum() <= report["healthy_sensor_hours"] < sensor_hours.sum()
+    assert 0 <= report["headline"]["detection_rate"]["value"] <= 1

@@ -18,6 +18,7 @@ import yaml
 
 from aerofdi.benchmark.scoring import fault_events
 from aerofdi.config import SPLITS
+from engines import another_engine, another_engine_model
 from shell import copy_repo, sh
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -454,7 +455,9 @@ def test_a_tiny_benchmark_scores_the_champion_on_a_blind_campaign_and_tags_its_v
     assert (repo / "data/benchmark/seed-777/truth.csv").stat().st_mtime_ns == before  # the campaign is reused
 
 
-def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
+def test_another_engines_rig_folder_and_linear_model_run_the_pipeline_after_describe(repo):
+    """Issue 18's target: another engine's files and model, `aerofdi describe DIR --params params.yaml`,
+    then the two settings `ingest.source` and `physics.model`."""
     from aerofdi.physics.model_file import save_linear_model
     from aerofdi.physics.virtual import virtual_linear_model
 
@@ -477,7 +480,14 @@ def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
         "--seed",
         "11",
     )
-    save_linear_model(virtual_linear_model([48.0, 57.0]), repo / "data/raw/bench_b_model.yaml")
+    for path in bench.glob("*.csv"):
+        another_engine(pd.read_csv(path)).to_csv(path, index=False)
+    model = another_engine_model(virtual_linear_model([48.0, 57.0]))
+    save_linear_model(model, repo / "data/raw/bench_b_model.yaml")
+    refused = sh(repo, "aerofdi", "validate", str(bench), check=False)
+    assert refused.returncode == 1 and "set by contract.plausible.PH" in refused.stdout  # the virtual rig's
+    sh(repo, "aerofdi", "describe", str(bench), "--params", "params.yaml")
+    sh(repo, "aerofdi", "validate", str(bench))
     set_params(repo, ingest__source="data/raw/bench_b", physics__model="data/raw/bench_b_model.yaml")
     out = sh(repo, sys.executable, "-m", "dvc", "repro").stdout
     assert "Running stage 'physics'" in out
@@ -490,6 +500,11 @@ def test_rig_folder_with_its_own_yaml_model_runs_the_same_pipeline(repo):
     assert sum(e["injected"] for s in events.values() for e in s.values()) > 0
     model = yaml.safe_load((repo / "models/linear_model.yaml").read_text())
     assert model["schedule"] == "LM" and len(model["points"]) == 2
+    predictor = json.loads((repo / "reports/metrics/predictor.json").read_text())
+    scored = next(s for s in ("test", "val") if s in {m["split"] for m in manifest})
+    assert predictor[f"physics/{scored}/rmse_true_norm_PH"] < 1.0  # the engine's own model: PH 350 kPa up
+    diagnosed = sh(repo, "aerofdi", "diagnose", str(bench / "rig-011-0002.csv"), "--model", "models")
+    assert "rig-011-0002.csv" in diagnosed.stdout
     before = tree_md5(repo / "data/interim")
 
     # A bad file fails ingestion with the file, column and row, and the cache gives the data back.

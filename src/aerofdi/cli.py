@@ -274,7 +274,16 @@ def benchmark(
     model: str | None = typer.Option(
         None, help="As `aerofdi diagnose --model` takes it; default the registered champion."
     ),
-    healthy_hours: float = typer.Option(30.0, min=0, help="Hours of healthy recordings in the campaign."),
+    recordings: Path | None = typer.Option(
+        None,
+        exists=True,
+        file_okay=False,
+        help="Healthy recordings of the rig that the pipeline never read: the campaign's events are "
+        "injected into them (a rig folder as ingest.source needs it). Default: the virtual rig simulates it.",
+    ),
+    healthy_hours: float | None = typer.Option(
+        None, min=0, help="Hours of healthy recordings the virtual rig simulates [default: 30]."
+    ),
     events: int = typer.Option(10, min=1, help="Events per (sensor, fault type)."),
     unknown_events: int = typer.Option(10, min=0, help="Events per (sensor, kind no model was trained on)."),
     out_dir: Path = typer.Option(paths.REPORTS, help="Folder for benchmark.json, .md and the figures."),
@@ -289,14 +298,36 @@ def benchmark(
     """A blind campaign of the rig, diagnosed whole and scored as an operator meets it."""
     from aerofdi.benchmark import run
     from aerofdi.benchmark.campaign import CampaignParams
+    from aerofdi.benchmark.injected import CampaignSourceError
     from aerofdi.config import load_params
 
     params = load_params(params_file)
+    if recordings is None and params.ingest.source != "virtual":
+        raise typer.BadParameter(
+            f"ingest.source is {params.ingest.source}: a campaign of the virtual rig would score another "
+            "engine than the models learnt. Give a folder of this rig's healthy recordings that the pipeline "
+            "never read (a later test week): the benchmark injects its events into them.",
+            param_hint="--recordings",
+        )
+    if recordings is not None and healthy_hours is not None:
+        raise typer.BadParameter(
+            "a rig campaign's healthy running is its recordings, each scored once unchanged: "
+            "--healthy-hours is for the virtual rig's",
+            param_hint="--healthy-hours",
+        )
+    if recordings is not None:
+        healthy_hours = 0.0  # none simulated
     campaign = CampaignParams(
-        seed=seed, healthy_hours=healthy_hours, events_per_combo=events, unknown_events=unknown_events
+        seed=seed,
+        events_per_combo=events,
+        unknown_events=unknown_events,
+        source=None if recordings is None else recordings.as_posix(),
+        **({} if healthy_hours is None else {"healthy_hours": healthy_hours}),
     )
     try:
         folder = run.campaign_folder(data_dir, campaign, params, _every("generated", 32))
+    except CampaignSourceError as error:
+        raise typer.BadParameter(str(error), param_hint="--recordings") from error
     except ValueError as error:
         raise typer.BadParameter(str(error), param_hint="--seed") from error
     diagnoser, uri = _open_diagnoser("benchmark", model, params_file, threads)

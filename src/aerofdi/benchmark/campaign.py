@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -66,9 +67,13 @@ class CampaignParams(Strict):
     events_per_combo: int = Field(default=10, ge=1)  # per (sensor, fault type)
     unknown_events: int = Field(default=10, ge=0)  # per (sensor, untrained kind)
     amplitude: Interval = Interval(min=0.0025, max=0.05)  # relative, log-uniform, below training's too
-    healthy_hours: float = Field(default=30.0, ge=0)  # of healthy recordings
+    healthy_hours: float = Field(default=30.0, ge=0)  # of simulated healthy recordings (0 for a rig's)
     campaign_hours: Interval = Interval(min=400.0, max=600.0)  # running hours a recording starts at
     two_sensor_share: float = Field(default=0.15, ge=0, lt=1)  # of the faulty recordings
+    # A folder of the rig's healthy recordings to inject into (`injected.py`), and its md5 as DVC computes
+    # it; None: the virtual rig simulates the campaign. A rig campaign's healthy running is its recordings.
+    source: str | None = None
+    source_md5: str | None = None
 
     @model_validator(mode="after")
     def _positive_amplitudes(self) -> CampaignParams:
@@ -128,14 +133,30 @@ def event_size(campaign: CampaignParams, sensor: str, kind: str, index: int) -> 
     return _log_uniform(campaign, (_van_der_corput(index // 2 if signed else index) + rotation) % 1), sign
 
 
+def campaign_id(key: tuple[int, ...]) -> str:
+    """A recording's blind name, from its key."""
+    return "bench-" + hashlib.sha256(repr(key).encode()).hexdigest()[:8]
+
+
 def _recording(key: tuple[int, ...], rng, events: list[FaultEvent], campaign) -> RecordingPlan:
-    recording_id = "bench-" + hashlib.sha256(repr(key).encode()).hexdigest()[:8]
     hours = campaign.campaign_hours.draw(rng)
-    return RecordingPlan(recording_id, "", int(rng.integers(2**31)), events, hours)
+    return RecordingPlan(campaign_id(key), "", int(rng.integers(2**31)), events, hours)
 
 
-def _blocks(rig, faults, campaign, part: int, kinds: tuple[str, ...], blocks: int) -> list[RecordingPlan]:
-    """Block b gives each sensor every kind once, as event b of its (sensor, kind), in fault slots."""
+Items = list[tuple[str, str, int]]  # (sensor, kind, sign) of one recording, on different sensors
+MakePlan = Callable[[tuple[int, ...], Items, list[float]], RecordingPlan]  # key, items, amplitudes
+
+
+def block_plans(
+    campaign: CampaignParams,
+    part: int,
+    kinds: tuple[str, ...],
+    blocks: int,
+    per_recording: int,
+    make: MakePlan,
+) -> list[RecordingPlan]:
+    """Block b gives each sensor every kind once, as event b of its (sensor, kind), `per_recording` on a
+    recording; `make` places one recording's items in time, on the engine or into a rig recording."""
     plans = []
     for block in range(blocks):
         rng = np.random.default_rng((campaign.seed, part, block))
@@ -143,27 +164,26 @@ def _blocks(rig, faults, campaign, part: int, kinds: tuple[str, ...], blocks: in
         recordings = []
         for row in range(len(kinds)):
             items = [(str(s), str(order[s][row])) for s in rng.permutation(SENSORS)]
-            k = rig.faults_per_recording
-            recordings += [items[i : i + k] for i in range(0, len(items), k)]
+            recordings += [items[i : i + per_recording] for i in range(0, len(items), per_recording)]
         for place, items in enumerate(recordings):
-            key = (campaign.seed, part, block, place)
-            rng = np.random.default_rng(key)
             sizes = [event_size(campaign, sensor, kind, block) for sensor, kind in items]
-            placed = place_faults(rig, faults, [(*item, sign) for item, (_, sign) in zip(items, sizes)], rng)
-            events = [
-                replace(e, amplitude=a) if e.kind in SIZED_KINDS else e for e, (a, _) in zip(placed, sizes)
-            ]
-            plans.append(_recording(key, rng, events, campaign))
+            signed = [(*item, sign) for item, (_, sign) in zip(items, sizes)]
+            plans.append(make((campaign.seed, part, block, place), signed, [a for a, _ in sizes]))
     return plans
 
 
-def _two_sensor(rig: RigParams, faults: FaultParams, campaign, index: int) -> RecordingPlan:
+def sized(events: list[FaultEvent], amplitudes: list[float]) -> list[FaultEvent]:
+    """The events at the campaign's amplitudes, where their kind has one."""
+    return [replace(e, amplitude=a) if e.kind in SIZED_KINDS else e for e, a in zip(events, amplitudes)]
+
+
+def two_sensor_events(
+    rig: RigParams, faults: FaultParams, campaign: CampaignParams, rng: np.random.Generator
+) -> list[FaultEvent]:
     """Faults on two sensors at once: the second starts inside the first's first half.
 
     No N1 or N2 circuit or stuck fault here: those run alone, so that their spill-over is scored.
     """
-    key = (campaign.seed, TWO_SENSOR, index)
-    rng = np.random.default_rng(key)
     sensors = [str(s) for s in rng.choice(SENSORS, 2, replace=False)]
     span = rig.duration_s - rig.warmup_s - GAP_S
     durations = [min(faults.duration_s.draw(rng), span / 2) for _ in sensors]
@@ -177,15 +197,23 @@ def _two_sensor(rig: RigParams, faults: FaultParams, campaign, index: int) -> Re
         amplitude = _log_uniform(campaign, rng.random())
         event = draw_fault(sensor, kind, round(start, 3), round(duration, 3), sign, faults, rng)
         events.append(replace(event, amplitude=amplitude) if kind in SIZED_KINDS else event)
-    return _recording(key, rng, events, campaign)
+    return events
+
+
+def two_sensor_count(campaign: CampaignParams, faulty: int) -> int:
+    """Two-sensor recordings beside `faulty` others, so that they are `two_sensor_share` of all faulty ones."""
+    return round(campaign.two_sensor_share / (1 - campaign.two_sensor_share) * faulty)
 
 
 def _overlapping(events: list[FaultEvent]) -> bool:
     return any(a.onset_s < b.end_s and b.onset_s < a.end_s for i, a in enumerate(events) for b in events[:i])
 
 
-def truth_table(plans: list[RecordingPlan]) -> pd.DataFrame:
-    """One row per event; amplitude (relative, a magnitude beside its sign) NaN where a kind has none."""
+def truth_table(plans: list[RecordingPlan], closed_loop: bool = True) -> pd.DataFrame:
+    """One row per event; amplitude (relative, a magnitude beside its sign) NaN where a kind has none.
+
+    Injected open-loop (`closed_loop` False), no fault moves the engine, so none is spill-over.
+    """
     rows = [
         {
             "recording": plan.recording_id,
@@ -197,7 +225,7 @@ def truth_table(plans: list[RecordingPlan]) -> pd.DataFrame:
             "onset_s": e.onset_s,
             "end_s": round(e.end_s, 3),
             "frequency_hz": e.frequency_hz if e.kind == "periodic" else np.nan,
-            "spill_over": e.sensor in LOOP_SENSORS and e.kind in SPILL_KINDS,
+            "spill_over": closed_loop and e.sensor in LOOP_SENSORS and e.kind in SPILL_KINDS,
             "two_sensor": _overlapping(plan.faults),
             "hours": plan.hours,
         }
@@ -207,9 +235,12 @@ def truth_table(plans: list[RecordingPlan]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(TRUTH_COLUMNS))
 
 
-def recordings_table(plans: list[RecordingPlan], duration_s: float) -> pd.DataFrame:
-    """One row per recording: its running hours, length, and whether it is healthy or two-sensor."""
-    return pd.DataFrame(
+def recordings_table(
+    plans: list[RecordingPlan], duration_s: float | list[float], sources: list[str] | None = None
+) -> pd.DataFrame:
+    """One row per recording: its running hours, length, whether it is healthy or two-sensor, and (for a
+    campaign injected into a rig's recordings) the recording it was made from."""
+    table = pd.DataFrame(
         {
             "recording": [p.recording_id for p in plans],
             "hours": [p.hours for p in plans],
@@ -219,24 +250,37 @@ def recordings_table(plans: list[RecordingPlan], duration_s: float) -> pd.DataFr
             "events": [len(p.faults) for p in plans],
         }
     )
+    return table if sources is None else table.assign(source=sources)
 
 
 def plan_campaign(params: Params, campaign: CampaignParams) -> tuple[list[RecordingPlan], pd.DataFrame]:
     """Every recording of the campaign (ids `bench-<hash>`, no split) and the truth, one row per event."""
     check_seed(campaign.seed, params)
     rig, faults = campaign_rig(params.rig, campaign), params.faults
-    plans = _blocks(rig, faults, campaign, TRAINED, FAULT_TYPES, campaign.events_per_combo)
-    plans += _blocks(rig, faults, campaign, UNTRAINED, UNTRAINED_KINDS, campaign.unknown_events)
-    share = campaign.two_sensor_share
-    plans += [_two_sensor(rig, faults, campaign, i) for i in range(round(share / (1 - share) * len(plans)))]
+
+    def simulated(key: tuple[int, ...], items: Items, amplitudes: list[float]) -> RecordingPlan:
+        rng = np.random.default_rng(key)
+        return _recording(key, rng, sized(place_faults(rig, faults, items, rng), amplitudes), campaign)
+
+    k = rig.faults_per_recording
+    plans = block_plans(campaign, TRAINED, FAULT_TYPES, campaign.events_per_combo, k, simulated)
+    plans += block_plans(campaign, UNTRAINED, UNTRAINED_KINDS, campaign.unknown_events, k, simulated)
+    for i in range(two_sensor_count(campaign, len(plans))):
+        key = (campaign.seed, TWO_SENSOR, i)
+        rng = np.random.default_rng(key)
+        plans.append(_recording(key, rng, two_sensor_events(rig, faults, campaign, rng), campaign))
     healthy = math.ceil(round(campaign.healthy_hours * 3600 / rig.duration_s, 6))
     for i in range(healthy):
         key = (campaign.seed, HEALTHY, i)
         plans.append(_recording(key, np.random.default_rng(key), [], campaign))
+    check_unique(plans)
+    return plans, truth_table(plans)
+
+
+def check_unique(plans: list[RecordingPlan]) -> None:
     ids = [p.recording_id for p in plans]
     if len(set(ids)) != len(ids):
         raise ValueError("two recordings of the campaign drew the same id: choose another seed")
-    return plans, truth_table(plans)
 
 
 def write_campaign(params: Params, campaign: CampaignParams, out_dir: Path, progress=None) -> pd.DataFrame:

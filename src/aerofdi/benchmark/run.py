@@ -18,6 +18,7 @@ import pandas as pd
 
 from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.benchmark.campaign import RECORDINGS, CampaignParams, check_seed, write_campaign
+from aerofdi.benchmark.injected import write_injected
 from aerofdi.benchmark.report import FIGURE_FILES, figures, markdown
 from aerofdi.benchmark.scoring import score
 from aerofdi.channels import SENSORS, physics_column, true_column
@@ -32,12 +33,21 @@ DRIFT_VISIBLE_K = 2.0  # drift delay also counted from when its deviation reache
 
 
 def campaign_folder(root: Path, campaign: CampaignParams, params: Params, progress=None) -> Path:
-    """The campaign's folder, generated unless one with the same settings is there."""
+    """The campaign's folder, generated unless one with the same settings (and source files) is there:
+    `seed-<N>` of the virtual rig, `<source folder>-seed-<N>` of a rig's recordings."""
     check_seed(campaign.seed, params)
-    folder = Path(root) / f"seed-{campaign.seed}"
+    if campaign.source is None:
+        folder = Path(root) / f"seed-{campaign.seed}"
+    else:
+        source = Path(campaign.source)
+        campaign = campaign.model_copy(update={"source_md5": input_md5(source)[source.as_posix()]})
+        folder = Path(root) / f"{source.name}-seed-{campaign.seed}"
     saved = folder / "campaign.json"
     if not (saved.is_file() and CampaignParams.model_validate_json(saved.read_text()) == campaign):
-        write_campaign(params, campaign, folder, progress)
+        if campaign.source is None:
+            write_campaign(params, campaign, folder, progress)
+        else:
+            write_injected(params, campaign, Path(campaign.source), folder, progress)
     return folder
 
 

@@ -22,6 +22,7 @@ from aerofdi import paths
 from aerofdi.config import ContractParams, Params, load_params
 from aerofdi.data.contract import format_report
 from aerofdi.data.recordings import RECORDING_SUFFIXES, find_recordings, load_recording, recording_id
+from aerofdi.data.splits import HOLDOUT_FOLDER
 from aerofdi.retrain import RetrainError, vcs
 from aerofdi.retrain.gate import DECIDING, PROMOTED, Recordings, compared_version, decided, record, run_gate
 from aerofdi.retrain.intake import (
@@ -136,6 +137,7 @@ def retrain(incoming: Path, commit: bool = False, progress: Progress = print) ->
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # a log file, not a terminal
     params = load_params(paths.PARAMS)
     source = rig_source(params.ingest.source)
+    check_holdout(source, params)
     summary = Summary(incoming)
     with retrain_lock(paths.RETRAIN_LOCK) as stale:
         if stale:
@@ -210,10 +212,7 @@ def _decide(summary: Summary, params: Params, source: Path, progress: Progress) 
         return
     sets = {DECIDING: holdout_recordings()}
     if not sets[DECIDING]:
-        raise RetrainError(
-            f"no holdout recordings to gate on: put a frozen set in {source}/holdout/ "
-            "(or set ingest.split.holdout) and run the retrain again"
-        )
+        raise RetrainError(_no_holdout(source))
     if summary.batch:
         sets["batch"] = batch_recordings(source, summary.batch, params.contract)
     champion = compared_version(client, name, summary.version)
@@ -224,6 +223,21 @@ def _decide(summary: Summary, params: Params, source: Path, progress: Progress) 
         "stages_run": summary.stages,
     }
     record(summary.gate, client, params.tracking.experiment)
+
+
+def check_holdout(source: Path, params: Params) -> None:
+    """Refuse at once, before anything is taken in or run, a rig whose holdout split will be empty: no
+    `holdout/` folder of recordings, and no share of the others hashed into it."""
+    folder = source / HOLDOUT_FOLDER
+    if params.ingest.split.holdout == 0 and not (folder.is_dir() and find_recordings(folder)):
+        raise RetrainError(_no_holdout(source) + "; nothing was taken in and nothing ran")
+
+
+def _no_holdout(source: Path) -> str:
+    return (
+        f"no holdout recordings to gate on: put a frozen set in {source}/{HOLDOUT_FOLDER}/ "
+        "(or set ingest.split.holdout) and run the retrain again"
+    )
 
 
 def holdout_recordings() -> Recordings:
@@ -260,6 +274,7 @@ def preview(incoming: Path, progress: Progress = print) -> list[str]:
     """What a retrain would do now, changing nothing (no lock taken, no file written)."""
     params = load_params(paths.PARAMS)
     source = rig_source(params.ingest.source)
+    check_holdout(source, params)
     holder = lock_holder(paths.RETRAIN_LOCK)
     if holder is not None:
         return [
