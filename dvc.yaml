@@ -350,6 +350,7 @@ stages:
       - src/aerofdi/data/contract.py
       - src/aerofdi/data/normalise.py
       - src/aerofdi/diagnoser/__init__.py
+      - src/aerofdi/diagnoser/calibration.py
       - src/aerofdi/diagnoser/core.py
       - src/aerofdi/diagnoser/files.py
       - src/aerofdi/diagnoser/monitor.py

@@ -17,9 +17,10 @@ import pytest
 import yaml
 
 from aerofdi.benchmark.scoring import fault_events
+from aerofdi.channels import SENSORS
 from aerofdi.config import SPLITS
 from engines import another_engine, another_engine_model
-from shell import copy_repo, sh
+from shell import copy_repo, sh, words
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -426,14 +427,28 @@ def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
     )
 
 
-def test_a_tiny_benchmark_scores_the_champion_on_a_blind_campaign_and_tags_its_version(repo):
+def test_a_tiny_benchmark_scores_the_champion_and_its_references_on_a_blind_campaign_and_tags_its_version(
+    repo,
+):
     import mlflow
 
     refused = sh(repo, "aerofdi", "benchmark", "--seed", "20231", check=False)
     assert refused.returncode != 0 and "rig.seed" in refused.stderr  # a pipeline seed is never a campaign's
     args = ["--seed", "777", "--healthy-hours", "0.1", "--events", "1", "--unknown-events", "1"]
-    sh(repo, "aerofdi", "benchmark", *args, "--resamples", "50")
+    refused = sh(repo, "aerofdi", "benchmark", *args, "--rows", "physics_svm", check=False)
+    assert refused.returncode != 0 and "physics_svm: the rows are physics_rf, pgnn_rf" in words(
+        refused.stderr
+    )
+    sh(repo, "aerofdi", "benchmark", *args, "--resamples", "50", "--rows", "physics_rf,pgnn_rf")
     report = json.loads((repo / "reports/benchmark.json").read_text())
+    assert sorted(report["rows"]) == ["pgnn_rf", "physics_rf"] and report["campaign"]["seed"] == 777
+    for row in report["rows"].values():
+        assert set(row["headline"]) == set(report["headline"]) and set(row["per_sensor"]) == set(SENSORS)
+    # pgnn_rf reads the model's residuals, physics_rf those against the linear model alone
+    spread = {name: row["healthy_residual_spread"] for name, row in report["rows"].items()}
+    assert spread["pgnn_rf"] == pytest.approx(report["healthy_residual_spread"], rel=1e-6)
+    assert spread["physics_rf"] != pytest.approx(report["healthy_residual_spread"], rel=1e-3)
+    assert "| physics_rf |" in (repo / "reports/benchmark.md").read_text()
     assert report["seed"] == 777 and report["model"]["version"] == 1
     assert report["events"] >= 6 * 7 + 6 * 2 and set(report["per_type"]) >= {"stuck", "noise_burst"}
     assert report["healthy_sensor_hours"] > 6 * 0.1
@@ -449,6 +464,11 @@ def test_a_tiny_benchmark_scores_the_champion_on_a_blind_campaign_and_tags_its_v
     assert len(runs) == 1 and tags["benchmark/run_id"] == runs[0].info.run_id
     assert float(tags["benchmark/false_alarms_per_sensor_hour"]) == pytest.approx(
         report["headline"]["false_alarms_per_sensor_hour"]["value"], rel=1e-3
+    )
+    assert not [t for t in tags if "_rf/" in t]  # the version's tags are its own scores
+    logged = runs[0].data.metrics
+    assert logged["benchmark/pgnn_rf/kappa"] == pytest.approx(
+        report["rows"]["pgnn_rf"]["headline"]["kappa"]["value"]
     )
     before = (repo / "data/benchmark/seed-777/truth.csv").stat().st_mtime_ns
     sh(repo, "aerofdi", "benchmark", *args, "--resamples", "50", "--no-track")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import typer
@@ -286,6 +287,12 @@ def benchmark(
     ),
     events: int = typer.Option(10, min=1, help="Events per (sensor, fault type)."),
     unknown_events: int = typer.Option(10, min=0, help="Events per (sensor, kind no model was trained on)."),
+    rows: list[str] = typer.Option(
+        [],
+        "--rows",
+        help="Reference diagnosers scored beside the model (physics_rf, pgnn_rf; repeat or comma-separate): "
+        "fitted on this checkout's pipeline data, calibrated on its validation recordings.",
+    ),
     out_dir: Path = typer.Option(paths.REPORTS, help="Folder for benchmark.json, .md and the figures."),
     data_dir: Path = typer.Option(
         paths.BENCHMARK_CAMPAIGNS, help="Where the campaign is generated (reused)."
@@ -299,6 +306,7 @@ def benchmark(
     from aerofdi.benchmark import run
     from aerofdi.benchmark.campaign import CampaignParams
     from aerofdi.benchmark.injected import CampaignSourceError
+    from aerofdi.benchmark.rows import ROWS, reference_diagnoser
     from aerofdi.config import load_params
 
     params = load_params(params_file)
@@ -324,15 +332,28 @@ def benchmark(
         source=None if recordings is None else recordings.as_posix(),
         **({} if healthy_hours is None else {"healthy_hours": healthy_hours}),
     )
+    started = time.perf_counter()
     try:
         folder = run.campaign_folder(data_dir, campaign, params, _every("generated", 32))
     except CampaignSourceError as error:
         raise typer.BadParameter(str(error), param_hint="--recordings") from error
     except ValueError as error:
         raise typer.BadParameter(str(error), param_hint="--seed") from error
+    names = [name.strip() for value in rows for name in value.split(",") if name.strip()]
+    unknown = sorted(set(names) - set(ROWS))
+    if unknown:
+        raise typer.BadParameter(f"{', '.join(unknown)}: the rows are {', '.join(ROWS)}", param_hint="--rows")
+    typer.echo(f"campaign ready in {time.perf_counter() - started:.0f} s: {folder}")
     diagnoser, uri = _open_diagnoser("benchmark", model, params_file, threads)
+    references = {}
+    for name in dict.fromkeys(names):
+        typer.echo(f"fitting and calibrating the reference row {name}")
+        try:
+            references[name] = reference_diagnoser(name, diagnoser, params)
+        except FileNotFoundError as error:
+            raise typer.BadParameter(str(error), param_hint="--rows") from error
     summary, scored = run.benchmark(
-        diagnoser, folder, run.registered_version(uri), seed, _every("diagnosed", 32), resamples
+        diagnoser, folder, run.registered_version(uri), seed, _every("diagnosed", 32), resamples, references
     )
     provenance = run.write_reports(summary, scored, folder, out_dir)
     h = summary["headline"]

@@ -27,6 +27,37 @@ def _num(value, digits: int = 2) -> str:
     return "–" if value is None else f"{value:.{digits}f}"
 
 
+def _made_by(campaign: dict) -> str:
+    if campaign.get("source") is None:
+        return "simulated by the virtual rig"
+    return f"its events injected open-loop into the recordings of `{campaign['source']}` (no spill-over)"
+
+
+def _rows_table(summary: dict) -> list[str]:
+    """The model's headline beside each reference row's, scored on the same campaign by the same code."""
+    if not summary.get("rows"):
+        return []
+    lines = [
+        "## Against the reference diagnosers",
+        "",
+        "Each row is the model with the study's random forest as its window classifier (physics_rf: on "
+        "the physics residual), its monitor calibrated on validation as the model's was.",
+        "",
+        "| diagnoser | detection | isolation | kappa | false alarms / sensor-h (upper 95 %) | unknown reported |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, h in [("model", summary["headline"])] + [
+        (n, r["headline"]) for n, r in summary["rows"].items()
+    ]:
+        fa = h["false_alarms_per_sensor_hour"]
+        lines.append(
+            f"| {name} | {_pct(h['detection_rate'])} | {_pct(h['isolation_accuracy'])} | "
+            f"{_num(h['kappa'].get('value'))} | {_num(fa.get('value'), 3)} ({_num(fa.get('upper95'), 3)}) | "
+            f"{_pct(h.get('unknown_reported'))} |"
+        )
+    return [*lines, ""]
+
+
 def markdown(summary: dict, provenance: dict) -> str:
     """The report: provenance, headline, per sensor, per type, detectable amplitude, reconstruction."""
     h = summary["headline"]
@@ -35,7 +66,7 @@ def markdown(summary: dict, provenance: dict) -> str:
         "# Benchmark: a blind campaign diagnosed whole",
         "",
         f"Model: `{summary['model'].get('uri')}` (version {summary['model'].get('version', '–')}). "
-        f"Campaign seed {summary['seed']}; {summary['events']} events; "
+        f"Campaign seed {summary['seed']}, {_made_by(summary.get('campaign', {}))}; {summary['events']} events; "
         f"{summary['healthy_sensor_hours']:.1f} healthy sensor-hours. "
         f"Commit {provenance['git.commit'][:10]} (tree {'dirty' if provenance['git.dirty'] == 'true' else 'clean'}), "
         f"campaign md5 {provenance['campaign_md5']}.",
@@ -51,6 +82,7 @@ def markdown(summary: dict, provenance: dict) -> str:
         f"| false alarms per sensor-hour | {_num(fa.get('value'), 3)} (upper 95 % {_num(fa.get('upper95'), 3)}) |",
         f"| untrained kinds reported unknown | {_pct(h.get('unknown_reported'))} |",
         "",
+        *_rows_table(summary),
         "## Per sensor",
         "",
         "| sensor | detection | isolation | false alarms / h (upper 95 %) |",

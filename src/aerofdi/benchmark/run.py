@@ -9,7 +9,8 @@ params.yaml is picked on it.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -133,18 +134,50 @@ def drift_visible(truth: pd.DataFrame, diagnosed: CampaignDiagnosis, scaler_std:
 
 
 def benchmark(
-    diagnoser: Diagnoser, folder: Path, model: dict, seed: int, progress=None, resamples: int = 1000
+    diagnoser: Diagnoser,
+    folder: Path,
+    model: dict,
+    seed: int,
+    progress=None,
+    resamples: int = 1000,
+    rows: Mapping[str, Diagnoser] | None = None,
 ) -> tuple[dict, pd.DataFrame]:
-    """The benchmark's summary (issue 14's JSON shape) and its per-event table."""
+    """The benchmark's summary (issue 14's JSON shape) and its per-event table; each reference row's
+    diagnoser scored on the same campaign by the same code, under `rows`."""
+    started = time.perf_counter()
+    summary, events = _scored(diagnoser, folder, seed, progress, resamples)
+    seconds = {"model": time.perf_counter() - started}
+    summary = {"model": model, "seed": seed, "campaign": _campaign(folder)} | summary
+    for name, row in (rows or {}).items():
+        started = time.perf_counter()
+        scored = _scored(row, folder, seed, progress, resamples)[0]
+        summary.setdefault("rows", {})[name] = {k: v for k, v in scored.items() if k in ROW_KEYS}
+        seconds[name] = time.perf_counter() - started
+    return summary | {"diagnosis_seconds": seconds}, events
+
+
+ROW_KEYS = ("headline", "per_sensor", "per_type", "healthy_residual_spread")  # what a row reports
+
+
+def _campaign(folder: Path) -> dict:
+    """The campaign's settings, and where its recordings came from."""
+    campaign = json.loads((folder / "campaign.json").read_text())
+    return campaign | {"made_by": "the virtual rig" if campaign.get("source") is None else "injection"}
+
+
+def _scored(
+    diagnoser: Diagnoser, folder: Path, seed: int, progress, resamples: int
+) -> tuple[dict, pd.DataFrame]:
     truth = pd.read_csv(folder / "truth.csv")
     recordings = pd.read_csv(folder / "recordings.csv")
     diagnosed = diagnose_campaign(diagnoser, folder, truth, progress)
     truth["drift_visible_s"] = drift_visible(truth, diagnosed, diagnoser.scaler.std)
     durations = dict(zip(recordings["recording"], recordings["duration_s"]))
     scores = score(truth, diagnosed.intervals, durations, resamples=resamples, seed=seed)
-    summary = {"model": model, "seed": seed} | scores.summary
-    summary["reconstruction"] = diagnosed.reconstruction
-    summary["healthy_residual_spread"] = diagnosed.residual_spread
+    summary = scores.summary | {
+        "reconstruction": diagnosed.reconstruction,
+        "healthy_residual_spread": diagnosed.residual_spread,
+    }
     return summary, scores.events
 
 
@@ -185,17 +218,28 @@ def write_reports(summary: dict, events: pd.DataFrame, folder: Path, out_dir: Pa
     return provenance
 
 
+def _headline(h: dict) -> dict[str, float | None]:
+    """The headline as MLflow metrics."""
+    return {
+        "benchmark/detection_rate": h["detection_rate"].get("value"),
+        "benchmark/isolation_accuracy": h["isolation_accuracy"].get("value"),
+        "benchmark/kappa": h["kappa"].get("value"),
+        "benchmark/false_alarms_per_sensor_hour": h["false_alarms_per_sensor_hour"].get("value"),
+        "benchmark/false_alarms_per_sensor_hour_upper95": h["false_alarms_per_sensor_hour"].get("upper95"),
+    }
+
+
 def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> str:
     """An MLflow run with the headline and the reports, linked to the model version, whose tags get the
     headline too; returns the run id."""
     from aerofdi.tracking import KIND_TAG, connect
 
     client, experiment_id = connect(experiment)
-    h = summary["headline"]
     model = summary["model"]
     tags = {
         KIND_TAG: "benchmark",
         "mlflow.runName": f"benchmark-seed-{summary['seed']}",
+        "benchmark.made_by": summary["campaign"]["made_by"],
         "model.uri": model["uri"],
     }
     tags |= {k: v for k, v in provenance.items() if k.startswith("git.")}
@@ -203,14 +247,13 @@ def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> st
         tags |= {"model.name": model["name"], "model.version": str(model["version"])}
     run = client.create_run(experiment_id, tags=tags)
     run_id = run.info.run_id
-    headline = {
-        "benchmark/detection_rate": h["detection_rate"].get("value"),
-        "benchmark/isolation_accuracy": h["isolation_accuracy"].get("value"),
-        "benchmark/kappa": h["kappa"].get("value"),
-        "benchmark/false_alarms_per_sensor_hour": h["false_alarms_per_sensor_hour"].get("value"),
-        "benchmark/false_alarms_per_sensor_hour_upper95": h["false_alarms_per_sensor_hour"].get("upper95"),
-    }
-    for key, value in headline.items():
+    headline = _headline(summary["headline"])
+    metrics = dict(headline)  # and each reference row's, as benchmark/<row>/<metric>
+    for name, row in summary.get("rows", {}).items():
+        metrics |= {
+            k.replace("benchmark/", f"benchmark/{name}/"): v for k, v in _headline(row["headline"]).items()
+        }
+    for key, value in metrics.items():
         if value is not None:
             client.log_metric(run_id, key, float(value))
     client.log_param(run_id, "benchmark.seed", summary["seed"])

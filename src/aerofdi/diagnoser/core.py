@@ -151,10 +151,8 @@ class Diagnoser:
         parts = []
         for sensor in SENSORS:
             table = stream_starts(residuals, sensor, w, self.settings.stride, cover_end)
-            classes, probabilities = predict_series(
-                self.cnns[sensor],
-                residuals[residual_column(sensor)].to_numpy(),
-                table["row"].to_numpy(np.int64),
+            classes, probabilities = self.window_probabilities(
+                sensor, residuals[residual_column(sensor)].to_numpy(), table["row"].to_numpy(np.int64)
             )
             first = table["start"].to_numpy(int)
             part = pd.DataFrame(
@@ -169,6 +167,13 @@ class Diagnoser:
             )
             parts.append(pd.concat([part, pd.DataFrame(probabilities, columns=PROBABILITIES)], axis=1))
         return pd.concat(parts, ignore_index=True)[WINDOW_COLUMNS]
+
+    def window_probabilities(
+        self, sensor: str, series: np.ndarray, starts: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Class index and class probabilities of each window of `sensor`'s residual `series` that begins
+        at a row of `starts`: its CNN's (a reference row of the benchmark brings another classifier)."""
+        return predict_series(self.cnns[sensor], series, starts)
 
     def diagnose(
         self, frame: pd.DataFrame, name: str = "recording", timings: dict | None = None

@@ -1,0 +1,69 @@
+"""The monitor fitted on validation recordings, for the `calibrate` stage and for every diagnoser the
+benchmark compares (its reference rows are calibrated exactly as the registered diagnoser was).
+
+The diagnoser diagnoses each validation recording whole, as `aerofdi diagnose` would; per sensor the
+monitor takes the lowest threshold whose false alarms in healthy time keep within
+`diagnoser.monitor.false_alarm_budget` (`aerofdi.diagnoser.monitor.calibrate`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pandas as pd
+
+from aerofdi.benchmark.scoring import false_alarms, healthy_hours, labelled_truth, match_events
+from aerofdi.channels import NORMAL, SENSORS, fault_column
+from aerofdi.config import ContractParams
+from aerofdi.diagnoser.core import Diagnoser
+from aerofdi.diagnoser.monitor import calibrate
+from aerofdi.diagnoser.params import MonitorParams
+
+
+def split_recordings(frame: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """A split's recordings by name, each with its clock from 0, as a rig file of it would start."""
+    return {
+        str(name): recording.assign(time=recording["time"] - recording["time"].iat[0]).reset_index(drop=True)
+        for name, recording in frame.groupby("recording", sort=True)
+    }
+
+
+def calibrated(
+    diagnoser: Diagnoser,
+    recordings: dict[str, pd.DataFrame],
+    contract: ContractParams,
+    params: MonitorParams,
+) -> tuple[Diagnoser, pd.DataFrame]:
+    """The diagnoser with its monitor fitted on the labelled `recordings`, and the intervals it then
+    reports on them (a `recording` column added)."""
+    scored = {name: diagnoser.scored(recording, name) for name, recording in recordings.items()}
+    monitor = calibrate(
+        [diagnoser.tracks_of(parts) for parts in scored.values()],
+        [{s: (r[fault_column(s)] == NORMAL).to_numpy() for s in SENSORS} for r in recordings.values()],
+        contract.sensor_range,
+        params,
+        contract.sample_rate_hz,
+    )
+    monitored = replace(diagnoser, monitor=monitor)
+    intervals = pd.concat(
+        [monitored.assemble(*parts).intervals.assign(recording=name) for name, parts in scored.items()],
+        ignore_index=True,
+    )
+    return monitored, intervals
+
+
+def validation_scores(recordings: dict[str, pd.DataFrame], intervals: pd.DataFrame, grace_s: float) -> dict:
+    """What the calibrated monitor does on validation, event by event: every labelled event counts."""
+    truth, durations = labelled_truth(recordings)
+    events = match_events(truth, intervals, grace_s)
+    alarms = len(false_alarms(truth, intervals, grace_s))
+    hours = float(healthy_hours(truth, durations, grace_s)["hours"].sum())
+    return {
+        "calibrate/val/events": float(len(events)),
+        "calibrate/val/detection": float(events["detected"].mean()) if len(events) else float("nan"),
+        "calibrate/val/isolation": float(events["isolated"].mean()) if len(events) else float("nan"),
+        "calibrate/val/delay_median_s": float(events["delay_s"].median()) if len(events) else float("nan"),
+        "calibrate/val/false_alarms": float(alarms),
+        "calibrate/val/healthy_sensor_hours": hours,
+        "calibrate/val/false_alarms_per_sensor_hour": alarms / hours if hours else float("nan"),
+    }
