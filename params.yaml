@@ -161,10 +161,12 @@ tracking:
   registered_model: aerofdi-diagnoser   # every `register` adds a version (alias challenger; the first also champion)
 
 # `aerofdi retrain`'s gate (read by no stage): the challenger becomes champion only if, on the frozen
-# holdout recordings, neither the headline (balanced accuracy averaged over sensors) nor any sensor drops more.
+# holdout recordings diagnosed whole, its isolation (labelled events on the right sensor and type) drops at
+# most isolation_tolerance and its false alarms per healthy sensor-hour rise at most false_alarm_tolerance.
 retrain:
-  tolerance: 0.02
-  sensor_tolerance: 0.05
+  isolation_tolerance: 0.05
+  false_alarm_tolerance: 0.5
+  resamples: 1000            # whole holdout recordings resampled for the change's 95 % interval (reported)
 
 # The comparison studies (studies/dvc.yaml, `dvc repro studies/dvc.yaml`; no pipeline stage reads this).
 # Their grids expand studies/dvc.yaml's matrix stages: a training or a (row, sensor) each.

@@ -379,10 +379,11 @@ def test_a_param_makes_stale_only_the_study_stages_that_read_it(studied):
     set_params(studied, studies__svm=svm, classifier__max_steps=steps + 1)
     assert study_stages(studied) == {"diagnosis_cnn@pgnn-N1", "diagnosis_cnn@pgnn-N2", "diagnosis_report"}
     set_params(
-        studied, classifier__max_steps=steps, retrain__tolerance=0.5, rig__seed=1
+        studied, classifier__max_steps=steps, retrain__isolation_tolerance=0.5, rig__seed=1
     )  # no study reads them
     assert study_stages(studied) == set()
-    set_params(studied, retrain__tolerance=params["retrain"]["tolerance"], rig__seed=params["rig"]["seed"])
+    tolerance = params["retrain"]["isolation_tolerance"]
+    set_params(studied, retrain__isolation_tolerance=tolerance, rig__seed=params["rig"]["seed"])
 
 
 def test_another_machine_gathers_a_study_from_the_shared_run_cache_without_training(studied, tmp_path):

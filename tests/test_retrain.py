@@ -21,20 +21,29 @@ from aerofdi.channels import SENSORS, fault_column
 from aerofdi.data.contract import ContractError
 from aerofdi.data.recordings import find_recordings, read_recording, write_recording
 from aerofdi.retrain import RetrainError, intake
-from aerofdi.retrain.gate import decide
+from aerofdi.retrain.gate import decide, paired_interval
 from aerofdi.retrain.lock import RetrainLocked, lock_holder, retrain_lock
 from aerofdi.retrain.params import RetrainParams
-from aerofdi.retrain.score import headline, recording_confusions, sensor_metric, window_truth
+from aerofdi.retrain.score import (
+    FALSE_ALARMS,
+    ISOLATION,
+    event_counts,
+    operator_metric,
+    recording_confusions,
+    sensor_metric,
+    window_truth,
+)
 from shell import sh
 from test_contract import rig_frame
 from test_pipeline import set_params, tree_md5
 
 ROOT = Path(__file__).resolve().parents[1]
-TOLERANCES = RetrainParams(tolerance=0.02, sensor_tolerance=0.05)
+TOLERANCES = RetrainParams(isolation_tolerance=0.05, false_alarm_tolerance=0.5)
+ISOLATED, ALARMS = operator_metric(ISOLATION, "holdout"), operator_metric(FALSE_ALARMS, "holdout")
 
 
-def scores(mean: float, **sensors: float) -> dict[str, float]:
-    return {headline("holdout"): mean} | {sensor_metric(s, "holdout"): sensors.get(s, 0.5) for s in SENSORS}
+def scores(isolation: float, alarms: float = 1.0) -> dict[str, float]:
+    return {ISOLATED: isolation, ALARMS: alarms}
 
 
 # The gate's decision
@@ -44,23 +53,69 @@ def test_the_first_model_is_promoted():
     assert decide(scores(0.1), None, TOLERANCES).promote
 
 
-def test_a_challenger_within_the_tolerances_is_promoted_and_a_headline_drop_is_not():
-    champion = scores(0.60)
-    assert decide(scores(0.59, N1=0.46), champion, TOLERANCES).promote  # -0.01 headline, -0.04 N1
-    assert decide(scores(0.58), champion, TOLERANCES).promote  # exactly at the tolerance
-    rejected = decide(scores(0.57), champion, TOLERANCES)
-    assert not rejected.promote and "headline 0.600 -> 0.570" in rejected.reason
+def test_a_challenger_within_the_tolerances_is_promoted_and_an_isolation_drop_is_not():
+    champion = scores(0.80)
+    assert decide(scores(0.77, alarms=1.3), champion, TOLERANCES).promote
+    assert decide(scores(0.75), champion, TOLERANCES).promote  # exactly at the tolerance
+    rejected = decide(scores(0.74), champion, TOLERANCES)
+    assert not rejected.promote and "isolation 0.800 -> 0.740, worse by more than 0.05" in rejected.reason
 
 
-def test_one_sensor_dropping_beyond_its_tolerance_blocks_promotion_though_the_headline_rises():
-    decision = decide(scores(0.70, P6=0.40), scores(0.60, P6=0.50), TOLERANCES)
+def test_more_false_alarms_block_promotion_though_isolation_rises():
+    decision = decide(scores(0.95, alarms=2.0), scores(0.80, alarms=1.0), TOLERANCES)
     assert not decision.promote
-    assert "P6 0.500 -> 0.400" in decision.reason and "headline" not in decision.reason.split(": ", 1)[1]
+    assert "false alarms per sensor-hour 1.000 -> 2.000, worse by more than 0.5" in decision.reason
+    assert "isolation" not in decision.reason  # only what failed
 
 
-def test_a_metric_the_challenger_lost_counts_as_a_drop_and_one_the_champion_lacked_is_skipped():
-    assert not decide(scores(0.60, T25=math.nan), scores(0.60), TOLERANCES).promote
-    assert decide(scores(0.60), scores(0.60, T25=math.nan), TOLERANCES).promote
+def test_a_score_the_challenger_lost_counts_as_worse_and_one_the_champion_lacked_is_skipped():
+    assert not decide(scores(math.nan), scores(0.80), TOLERANCES).promote
+    assert decide(scores(0.80), scores(math.nan), TOLERANCES).promote
+
+
+def _counts(isolated: list[float], alarms: list[float]) -> pd.DataFrame:
+    n = len(isolated)
+    frame = {"events": [10.0] * n, "detected": [10.0] * n, "isolated": isolated, "alarms": alarms}
+    return pd.DataFrame(
+        frame | {"hours": [1.0] * n}, index=pd.Index([f"r{i}" for i in range(n)], name="recording")
+    )
+
+
+def test_the_change_interval_resamples_the_same_recordings_for_both_and_narrows_with_more():
+    same = _counts([8.0, 6.0, 9.0, 7.0], [0.0, 2.0, 1.0, 0.0])
+    assert paired_interval(same, same) == {ISOLATION: [0.0, 0.0], FALSE_ALARMS: [0.0, 0.0]}
+    rng = np.random.default_rng(0)
+    widths = []
+    for n in (8, 128):
+        champion = _counts(
+            list(rng.integers(5, 10, n).astype(float)), list(rng.poisson(1.0, n).astype(float))
+        )
+        better = champion.assign(isolated=np.minimum(champion["isolated"] + rng.integers(0, 3, n), 10.0))
+        lo, hi = paired_interval(champion, better)[ISOLATION]
+        assert lo <= 0.1 * (better.isolated.sum() - champion.isolated.sum()) / n <= hi  # the point change
+        assert lo >= 0  # never worse in any recording
+        widths.append(hi - lo)
+    assert widths[1] < widths[0] / 2
+
+
+def test_events_detected_isolated_and_false_alarms_are_counted_per_recording():
+    frame = pd.DataFrame({fault_column(s): "normal" for s in SENSORS} | {"time": np.arange(400) / 40.0})
+    frame.loc[100:199, fault_column("N1")] = "bias"
+    intervals = pd.DataFrame(
+        {
+            "sensor": ["N1", "P6"],
+            "kind": ["bias", "spike"],
+            "start_time": [3.0, 7.0],
+            "end_time": [4.0, 7.5],
+            "detected_at": [3.2, 7.1],
+            "confidence": 0.9,
+            "recording": "a",
+        }
+    )
+    counts = event_counts({"a": frame, "b": frame.assign(**{fault_column("N1"): "normal"})}, [intervals])
+    assert counts.loc["a", ["events", "detected", "isolated", "alarms"]].tolist() == [1, 1, 1, 1]
+    assert counts.loc["b", ["events", "alarms"]].tolist() == [0, 0]
+    assert counts.loc["b", "hours"] == pytest.approx(6 * 10.0 / 3600)
 
 
 def test_the_gate_names_a_sensors_holdout_score_as_the_classify_stage_names_its_test_score():
@@ -459,7 +514,7 @@ def test_a_retrain_killed_midway_is_followed_by_one_that_completes_commits_and_p
     clone, first, _ = repo
     incoming = simulate(clone, tmp_path / "week2", 4, seed=33)
     set_params(
-        clone, retrain__tolerance=1.0, retrain__sensor_tolerance=1.0
+        clone, retrain__isolation_tolerance=1.0, retrain__false_alarm_tolerance=1000.0
     )  # the tiny models' noise may not block
     sh(clone, sys.executable, "-m", "dvc", "remote", "add", "-d", "local", str(tmp_path / "remote"))
     killed = subprocess.Popen(
@@ -511,8 +566,8 @@ def test_a_worse_challenger_is_not_promoted(repo, tmp_path):
     set_params(
         clone,
         classifier__max_steps=1,
-        retrain__tolerance=defaults.tolerance,
-        retrain__sensor_tolerance=defaults.sensor_tolerance,
+        retrain__isolation_tolerance=defaults.isolation_tolerance,
+        retrain__false_alarm_tolerance=defaults.false_alarm_tolerance,
     )
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -524,6 +579,9 @@ def test_a_worse_challenger_is_not_promoted(repo, tmp_path):
     decision = report(clone)
     assert decision["decision"] == "rejected" and decision["champion"] == "2"
     holdout = decision["scores"]["holdout"]
-    drop = holdout["champion"][headline("holdout")] - holdout["challenger"][headline("holdout")]
-    assert drop > defaults.tolerance and "drops more than" in decision["reason"]
+    drop = holdout["champion"][ISOLATED] - holdout["challenger"][ISOLATED]
+    rise = holdout["challenger"][ALARMS] - holdout["champion"][ALARMS]
+    assert drop > defaults.isolation_tolerance or rise > defaults.false_alarm_tolerance
+    assert "worse by more than" in decision["reason"]
+    assert set(decision["change_ci95"]) == {ISOLATION, FALSE_ALARMS}
     assert "decision: aerofdi-diagnoser version 3 rejected" in out

@@ -1,9 +1,12 @@
 """The champion/challenger gate: promote the new model only if it is not worse on the frozen holdout.
 
-Both models are scored on the holdout recordings (`data/interim/holdout.parquet`, which neither trained
-on) and on the new batch. Only the holdout decides: the challenger trained on part of the batch, so its
-batch score flatters it; the batch scores show how the champion copes with the new data. The decision
-is `decide`, a pure function of the two holdout scores; the first model of the name is promoted.
+Both models diagnose the holdout recordings (`data/interim/holdout.parquet`, which neither trained on)
+and the new batch whole, as an operator runs them. Only the holdout decides: the challenger trained on
+part of the batch, so its batch score flatters it; the batch scores show how the champion copes with the
+new data. The decision is `decide`, a pure function of the two holdout scores (isolation and false alarms
+per sensor-hour); the first model of the name is promoted. Beside it, the change's 95 % interval from
+resampling the same whole recordings for both (`paired_interval`) says whether the holdout is large
+enough to resolve a change of the tolerance's size.
 
 A decision is recorded, in this order, in `reports/retrain.json`, in an MLflow run (tag
 `aerofdi.kind=retrain`), by moving the `champion` alias, and as tags of the challenger's version, the
@@ -19,12 +22,12 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from datetime import datetime, timezone
 
+import numpy as np
 import pandas as pd
 
 from aerofdi import paths
-from aerofdi.channels import SENSORS
 from aerofdi.retrain.params import RetrainParams
-from aerofdi.retrain.score import headline, score, sensor_metric
+from aerofdi.retrain.score import FALSE_ALARMS, ISOLATION, operator_metric, score
 from aerofdi.tracking import CHAMPION
 
 GATE = "aerofdi.gate"
@@ -50,27 +53,56 @@ class Decision:
 def decide(
     challenger: Mapping[str, float], champion: Mapping[str, float] | None, params: RetrainParams
 ) -> Decision:
-    """Promote unless the headline drops more than `tolerance` or a sensor more than `sensor_tolerance`.
+    """Promote unless isolation drops more than `isolation_tolerance` or false alarms per sensor-hour rise
+    more than `false_alarm_tolerance`.
 
-    A drop is champion - challenger; a metric the champion lacks (no windows) is not compared, one the
-    challenger lacks where the champion has it counts as a failure.
+    A score the champion lacks (no events, no healthy hours) is not compared; one the challenger lacks
+    where the champion has it counts as a failure.
     """
     if champion is None:
         return Decision(True, "first model: there is no champion to compare with")
-    limits = [(headline(DECIDING), "headline", params.tolerance)]
-    limits += [(sensor_metric(s, DECIDING), s, params.sensor_tolerance) for s in SENSORS]
-    failures = []
-    for key, label, tolerance in limits:
-        before, after = champion[key], challenger[key]
-        if math.isfinite(before) and not before - after <= tolerance + 1e-12:
-            failures.append(f"{label} {before:.3f} -> {after:.3f} drops more than {tolerance:g}")
-    if failures:
-        return Decision(False, f"{DECIDING}: " + "; ".join(failures))
-    return Decision(
-        True,
-        f"{DECIDING}: headline {champion[headline(DECIDING)]:.3f} -> {challenger[headline(DECIDING)]:.3f} within "
-        f"{params.tolerance:g}, no sensor drops more than {params.sensor_tolerance:g}",
+    isolation, alarms = operator_metric(ISOLATION, DECIDING), operator_metric(FALSE_ALARMS, DECIDING)
+    checks = [
+        (isolation, "isolation", champion[isolation] - challenger[isolation], params.isolation_tolerance),
+        (
+            alarms,
+            "false alarms per sensor-hour",
+            challenger[alarms] - champion[alarms],
+            params.false_alarm_tolerance,
+        ),
+    ]
+    failures, kept = [], []
+    for key, label, worse, tolerance in checks:
+        text = f"{label} {champion[key]:.3f} -> {challenger[key]:.3f}"
+        if math.isfinite(champion[key]) and not worse <= tolerance + 1e-12:
+            failures.append(f"{text}, worse by more than {tolerance:g}")
+        else:
+            kept.append(f"{text} within {tolerance:g}")
+    return Decision(not failures, f"{DECIDING}: " + "; ".join(failures or kept))
+
+
+def paired_interval(
+    champion: pd.DataFrame, challenger: pd.DataFrame, resamples: int = 1000, seed: int = 0
+) -> dict[str, list[float]]:
+    """The 95 % bootstrap interval of challenger - champion in isolation and false alarms per sensor-hour,
+    both models' counts summed over the same resampled whole recordings (`score.COUNTS` per recording)."""
+    challenger = challenger.loc[champion.index]
+    n = len(champion)
+    draws = (
+        np.random.default_rng(seed).multinomial(n, np.full(n, 1 / n), resamples) if n else np.zeros((0, 0))
     )
+    ratio = {ISOLATION: ("isolated", "events"), FALSE_ALARMS: ("alarms", "hours")}
+    out = {}
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for metric, (top, bottom) in ratio.items():
+            change = [
+                (draws @ t[top].to_numpy()) / (draws @ t[bottom].to_numpy()) for t in (challenger, champion)
+            ]
+            finite = (change[0] - change[1])[np.isfinite(change[0] - change[1])]
+            out[metric] = (
+                [float(v) for v in np.percentile(finite, [2.5, 97.5])] if finite.size else [math.nan] * 2
+            )
+    return out
 
 
 def decided(client, name: str, version: str) -> str | None:
@@ -111,6 +143,7 @@ def run_gate(
 
     torch.set_num_threads(1)  # the small networks gain nothing from more threads, and lose much under load
     scores: dict[str, dict] = {set_name: {} for set_name in sets}
+    counts: dict[tuple[str, str], pd.DataFrame] = {}
     for role, version in (("challenger", challenger), ("champion", champion)):
         if version is None:
             continue
@@ -122,9 +155,10 @@ def run_gate(
                 if done == n or done % 10 == 0:
                     progress(f"gate: {role} v{version} on the {set_name}: {done}/{n} recordings")  # noqa: B023 (called inside the loop)
 
-            scores[set_name][role] = score(diagnoser, recordings, set_name, step)
+            scored = score(diagnoser, recordings, set_name, step)
+            scores[set_name][role], counts[set_name, role] = scored.metrics, scored.counts
     decision = decide(scores[DECIDING]["challenger"], scores[DECIDING].get("champion"), params)
-    return {
+    report = {
         "model": name,
         "challenger": challenger,
         "champion": champion,
@@ -132,10 +166,23 @@ def run_gate(
         "recordings": {set_name: len(r) for set_name, r in sets.items()},
         "decision": decision.outcome,
         "reason": decision.reason,
-        "tolerance": params.tolerance,
-        "sensor_tolerance": params.sensor_tolerance,
+        "tolerance": {ISOLATION: params.isolation_tolerance, FALSE_ALARMS: params.false_alarm_tolerance},
         "decided_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
+    if champion is not None:
+        change = paired_interval(
+            counts[DECIDING, "champion"], counts[DECIDING, "challenger"], params.resamples
+        )
+        report["change_ci95"] = change
+        for metric, (lo, hi) in change.items():
+            if not (hi - lo) / 2 < report["tolerance"][metric]:
+                progress(
+                    f"gate: the holdout cannot resolve a change of {metric} the size of its tolerance "
+                    f"({report['tolerance'][metric]:g}): the change's 95 % interval is [{lo:.3f}, {hi:.3f}]; "
+                    "a larger holdout (rig.recordings_per_fault.holdout, rig.healthy_recordings.holdout, or "
+                    "more recordings in holdout/) narrows it"
+                )
+    return report
 
 
 def record(report: dict, client, experiment: str) -> str:
@@ -158,9 +205,7 @@ def record(report: dict, client, experiment: str) -> str:
     with mlflow.start_run(
         experiment_id=experiment_id, run_name=f"retrain · {batch or 'no new batch'}", tags=tags
     ) as run:
-        mlflow.log_params(
-            {"retrain.tolerance": report["tolerance"], "retrain.sensor_tolerance": report["sensor_tolerance"]}
-        )
+        mlflow.log_params({f"retrain.tolerance.{k}": v for k, v in report["tolerance"].items()})
         log_metrics(  # the pipeline's names, qualified by the model that scored them
             {
                 f"{role}/{key}": value

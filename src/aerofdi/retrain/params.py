@@ -8,11 +8,12 @@ from aerofdi.schema import Strict
 
 
 class RetrainParams(Strict):
-    """Tolerances of the champion/challenger gate, in balanced accuracy on the frozen holdout recordings.
+    """Tolerances of the champion/challenger gate, on operator-level scores of the frozen holdout
+    recordings diagnosed whole: the share of labelled events isolated (right sensor and type), and
+    false alarms per healthy sensor-hour, as the benchmark scores them."""
 
-    The headline is the mean over sensors of each sensor's holdout balanced accuracy (its classes
-    weighted equally, so a rare fault type counts as much as healthy windows).
-    """
-
-    tolerance: float = Field(default=0.02, ge=0, le=1)  # the headline may drop at most this
-    sensor_tolerance: float = Field(default=0.05, ge=0, le=1)  # no sensor may drop more than this
+    isolation_tolerance: float = Field(default=0.05, ge=0, le=1)  # isolation may drop at most this
+    false_alarm_tolerance: float = Field(
+        default=0.5, ge=0
+    )  # false alarms per sensor-hour may rise at most this
+    resamples: int = Field(default=1000, ge=1)  # of whole recordings, for the change's 95 % interval

@@ -86,13 +86,15 @@ class Summary:
 
 def _score_table(gate: dict) -> list[str]:
     champion = f"champion v{gate['champion']}" if gate["champion"] else "no champion"
-    lines = [f"  {'metric':36} {champion:>14} {'challenger v' + gate['challenger']:>15} {'change':>8}"]
+    lines = [f"  {'metric':44} {champion:>14} {'challenger v' + gate['challenger']:>15} {'change':>8}"]
     for set_name, roles in gate["scores"].items():
         for key in metric_names(set_name):
             after, before = roles["challenger"][key], roles.get("champion", {}).get(key)
             shown = "-" if before is None else f"{before:.3f}"
             change = "-" if before is None else f"{after - before:+.3f}"
-            lines.append(f"  {key:36} {shown:>14} {after:>15.3f} {change:>8}")
+            lines.append(f"  {key:44} {shown:>14} {after:>15.3f} {change:>8}")
+    for metric, (lo, hi) in gate.get("change_ci95", {}).items():
+        lines.append(f"  change of {metric} on the {DECIDING}, 95 % interval: [{lo:+.3f}, {hi:+.3f}]")
     return lines
 
 
@@ -314,8 +316,8 @@ def preview(incoming: Path, progress: Progress = print) -> list[str]:
 
 def _gate_preview(retrain: RetrainParams, fresh: bool) -> str:
     rule = (
-        f"promoting it only if the {DECIDING} headline drops at most {retrain.tolerance:g} "
-        f"and no sensor more than {retrain.sensor_tolerance:g}"
+        f"promoting it only if on the {DECIDING} its isolation drops at most {retrain.isolation_tolerance:g} "
+        f"and its false alarms per sensor-hour rise at most {retrain.false_alarm_tolerance:g}"
     )
     if fresh or not paths.REGISTERED.is_file():
         return f"would gate the new version against the champion, {rule}"
