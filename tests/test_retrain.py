@@ -422,6 +422,14 @@ def test_the_first_retrain_takes_in_the_batch_and_promotes_the_first_model(repo)
     assert run.data.tags["aerofdi.gate.decision"] == "promoted"
     assert 0 < run.data.metrics["challenger/diagnoser/holdout/balanced_accuracy"] <= 1
     assert 0 <= run.data.metrics["challenger/cnn_N1/holdout/balanced_accuracy"] <= 1  # the stage's name
+    holdout_scores = decision["scores"]["holdout"]["challenger"]
+    assert (
+        holdout_scores[operator_metric("events", "holdout")] > 0
+    )  # every labelled event, scored as an operator
+    assert (
+        0 <= run.data.metrics[f"challenger/{ISOLATED}"] <= 1 and run.data.metrics[f"challenger/{ALARMS}"] >= 0
+    )
+    assert "change_ci95" not in decision  # no champion to compare with
 
 
 @pytest.mark.slow

@@ -375,5 +375,8 @@ def test_a_sparsely_labelled_rig_is_topped_up_with_injected_faults_in_copies_of_
         mine = out[split][out[split]["recording"].isin(frames[split]["recording"])]
         pd.testing.assert_frame_equal(mine, untouched[split])
     assert len(out["test"]) == len(frames["test"])
-    with pytest.raises(ValueError, match="val: .*no healthy recording"):  # nothing to copy: said, not guessed
-        topped({"val": frames["val"].query("recording != 'v-h0'").reset_index(drop=True)}, 2)
+    sparse = {"val": frames["val"].query("recording != 'v-h0'").reset_index(drop=True)}
+    with pytest.warns(UserWarning, match="val: .* fault events short .*no healthy recording to copy"):
+        kept, injected = topped(sparse, 2)  # nothing to copy: said, and the split goes on as recorded
+    pd.testing.assert_frame_equal(kept["val"], topped(sparse, 0)[0]["val"])
+    assert not any(len(e) for e in injected)

@@ -220,7 +220,13 @@ def _open_diagnoser(command: str, model: str | None, params_file: Path, threads:
     try:
         return open_diagnoser(uri, settings), uri
     except (DiagnoserFileError, ValueError) as error:
-        typer.echo(f"aerofdi {command}: {error}", err=True)
+        hint = ""
+        if model is None and "not found" in str(error):  # a store that never saw this clone's `register`
+            hint = (
+                "\nThis MLflow store has no champion. On a fresh clone `dvc repro` skips `register` when the "
+                "models match dvc.lock: `dvc repro -f register` registers them here, or pass --model models."
+            )
+        typer.echo(f"aerofdi {command}: {error}{hint}", err=True)
         raise typer.Exit(1) from None
 
 

@@ -9,6 +9,7 @@ is seeded per split, so every predictor's residuals carry the same faults.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping
 
 import numpy as np
@@ -63,19 +64,22 @@ def top_up(
     `injection.top_up` events; its predictions likewise; the injected events.
 
     A copy repeats a recording wholly normal on every sensor, so its prediction is the original's and only
-    the injected faults are new; the recorded recordings stay as they were.
+    the injected faults are new; the recorded recordings stay as they were. A split without such a
+    recording is returned as it is, with a warning.
     """
     plan = _deficit_copies(event_counts(frame), injection.top_up, injection.per_recording)
     if not plan:
         return frame, predicted, pd.DataFrame()
     labels = [fault_column(s) for s in SENSORS]
     healthy = [r for r, g in frame.groupby("recording", sort=False) if (g[labels] == NORMAL).to_numpy().all()]
-    if not healthy:
-        raise ValueError(
-            f"{split}: {sum(map(len, plan))} fault events to inject (residuals.injection.top_up "
-            f"{injection.top_up} per sensor and type), but no healthy recording to copy: add one, "
-            "or set residuals.injection.top_up: 0"
+    if not healthy:  # a split drawn by hash can come out without one: go on with what it has, and say so
+        warnings.warn(
+            f"{split}: {sum(map(len, plan))} fault events short of residuals.injection.top_up "
+            f"{injection.top_up} per sensor and type, and no healthy recording to copy: the split stays as "
+            "recorded (a healthy recording in it would fill them)",
+            stacklevel=2,
         )
+        return frame, predicted, pd.DataFrame()
     rows = frame.groupby("recording", sort=False).indices
     copies, predictions, events = [], [], []
     for k, pairs in enumerate(plan):
