@@ -119,7 +119,8 @@ class _BestAndHistory(L.Callback):
 
 
 def _loader(X: np.ndarray, y: np.ndarray, batch_size: int, seed: int | None) -> DataLoader:
-    data = TensorDataset(torch.as_tensor(X, dtype=torch.float32), torch.as_tensor(y, dtype=torch.long))
+    # torch.tensor copies: the windows may be a read-only view of a memory-mapped file
+    data = TensorDataset(torch.tensor(X, dtype=torch.float32), torch.tensor(y, dtype=torch.long))
     if seed is None:
         return DataLoader(data, batch_size=batch_size, shuffle=False)
     return DataLoader(
@@ -207,7 +208,7 @@ def fit_temperature(net: LeNet1d, X_val: np.ndarray, y_val: np.ndarray) -> float
     if not len(y_val):
         return 1.0
     log_p = torch.log(torch.as_tensor(predict_cnn(net, X_val)[1], dtype=torch.float64).clamp_min(1e-30))
-    target = torch.as_tensor(np.asarray(y_val), dtype=torch.int64)
+    target = torch.tensor(np.asarray(y_val), dtype=torch.int64)  # a copy: y_val may be read-only
 
     def nll(log_t: float) -> float:
         return float(torch.nn.functional.cross_entropy(log_p / np.exp(log_t), target))
