@@ -189,6 +189,12 @@ def test_the_benchmark_of_a_rig_folder_injects_its_events_into_the_rigs_later_he
     refused = sh(rig_repo, "aerofdi", *args, check=False)  # the virtual rig's campaign: another engine
     assert refused.returncode != 0
     assert "--recordings: ingest.source is data/raw/rig" in words(refused.stderr)
+    # ... unless the folder holds the virtual rig's own recordings, as this one does
+    sh(rig_repo, "aerofdi", *args, "--virtual", "--healthy-hours", "0.02")
+    assert (
+        json.loads((rig_repo / "reports/rig_benchmark/benchmark.json").read_text())["campaign"]["source"]
+        is None
+    )
     later = rig_repo / "later_week"  # outside data/raw: the pipeline never reads it
     simulate = ["--recordings", "3", "--duration", "60", "--faults", "0", "--seed", "31"]
     sh(rig_repo, "aerofdi", "simulate", "--out", str(later), *simulate)

@@ -288,6 +288,12 @@ def benchmark(
         help="Healthy recordings of the rig that the pipeline never read: the campaign's events are "
         "injected into them (a rig folder as ingest.source needs it). Default: the virtual rig simulates it.",
     ),
+    virtual: bool = typer.Option(
+        False,
+        "--virtual",
+        help="Let the virtual rig simulate the campaign though ingest.source is a folder (one that holds "
+        "the virtual rig's own recordings).",
+    ),
     healthy_hours: float | None = typer.Option(
         None, min=0, help="Hours of healthy recordings the virtual rig simulates [default: 30]."
     ),
@@ -316,13 +322,16 @@ def benchmark(
     from aerofdi.config import load_params
 
     params = load_params(params_file)
-    if recordings is None and params.ingest.source != "virtual":
+    if recordings is None and params.ingest.source != "virtual" and not virtual:
         raise typer.BadParameter(
             f"ingest.source is {params.ingest.source}: a campaign of the virtual rig would score another "
             "engine than the models learnt. Give a folder of this rig's healthy recordings that the pipeline "
-            "never read (a later test week): the benchmark injects its events into them.",
+            "never read (a later test week): the benchmark injects its events into them. (If the folder "
+            "holds the virtual rig's own recordings, --virtual benchmarks on its campaign.)",
             param_hint="--recordings",
         )
+    if recordings is not None and virtual:
+        raise typer.BadParameter("--virtual simulates the campaign, --recordings injects it: give one")
     if recordings is not None and healthy_hours is not None:
         raise typer.BadParameter(
             "a rig campaign's healthy running is its recordings, each scored once unchanged: "
