@@ -27,9 +27,9 @@ from aerofdi.retrain.params import RetrainParams
 from aerofdi.retrain.score import (
     FALSE_ALARMS,
     ISOLATION,
-    event_counts,
     operator_metric,
     recording_confusions,
+    recording_counts,
     sensor_metric,
     window_truth,
 )
@@ -112,7 +112,7 @@ def test_events_detected_isolated_and_false_alarms_are_counted_per_recording():
             "recording": "a",
         }
     )
-    counts = event_counts({"a": frame, "b": frame.assign(**{fault_column("N1"): "normal"})}, [intervals])
+    counts = recording_counts({"a": frame, "b": frame.assign(**{fault_column("N1"): "normal"})}, [intervals])
     assert counts.loc["a", ["events", "detected", "isolated", "alarms"]].tolist() == [1, 1, 1, 1]
     assert counts.loc["b", ["events", "alarms"]].tolist() == [0, 0]
     assert counts.loc["b", "hours"] == pytest.approx(6 * 10.0 / 3600)

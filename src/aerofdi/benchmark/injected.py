@@ -75,20 +75,25 @@ class InjectedPlan:
 
 
 def source_recordings(folder: Path, params: Params) -> list[SourceRecording]:
-    """The folder's rig files, each checked: contract, no fault labels, not a file the pipeline read."""
-    from aerofdi.data.contract import format_report
-    from aerofdi.data.recordings import find_recordings, load_recording, recording_id, validate_files
+    """The folder's rig files, each checked: contract, no fault labels, not a file the pipeline read.
+
+    Each file is read once here (every contract problem of every file reported together) and once more
+    when its copies are written.
+    """
+    from aerofdi.data.contract import ContractError, format_report
+    from aerofdi.data.recordings import find_recordings, load_recording, recording_id
 
     files = find_recordings(folder)
     if not files:
         raise CampaignSourceError(f"{folder}: no rig files")
-    problems = validate_files(files, params.contract)
-    if any(problems.values()):
-        raise CampaignSourceError(format_report(problems))
     _check_unseen(files, params.ingest.source)
-    out = []
+    out, problems = [], {str(path): [] for path in files}
     for path in files:
-        frame = load_recording(path, params.contract)
+        try:
+            frame = load_recording(path, params.contract)
+        except ContractError as error:
+            problems[str(path)] = error.problems
+            continue
         if has_fault_labels(frame):
             raise CampaignSourceError(
                 f"{path}: labelled faults: a campaign is made of healthy recordings, the benchmark injects "
@@ -98,6 +103,8 @@ def source_recordings(folder: Path, params: Params) -> list[SourceRecording]:
         step = float(np.median(np.diff(time))) if time.size > 1 else 0.0  # the last sample's period too
         span = float(time[-1] - time[0]) + step
         out.append(SourceRecording(recording_id(path, folder), path, float(time[0]), span))
+    if any(problems.values()):
+        raise CampaignSourceError(format_report(problems))
     return out
 
 

@@ -160,9 +160,8 @@ ROW_KEYS = ("headline", "per_sensor", "per_type", "healthy_residual_spread")  # 
 
 
 def _campaign(folder: Path) -> dict:
-    """The campaign's settings, and where its recordings came from."""
-    campaign = json.loads((folder / "campaign.json").read_text())
-    return campaign | {"made_by": "the virtual rig" if campaign.get("source") is None else "injection"}
+    """The campaign's settings (its `source` None where the virtual rig simulated it)."""
+    return json.loads((folder / "campaign.json").read_text())
 
 
 def _scored(
@@ -239,7 +238,7 @@ def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> st
     tags = {
         KIND_TAG: "benchmark",
         "mlflow.runName": f"benchmark-seed-{summary['seed']}",
-        "benchmark.made_by": summary["campaign"]["made_by"],
+        "benchmark.source": summary["campaign"].get("source") or "virtual",
         "model.uri": model["uri"],
     }
     tags |= {k: v for k, v in provenance.items() if k.startswith("git.")}

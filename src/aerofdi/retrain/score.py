@@ -105,11 +105,11 @@ def score(
         clocked[name] = frame
         intervals.append(diagnosis.intervals.assign(recording=name))
         progress(done)
-    counts = event_counts(clocked, intervals)
+    counts = recording_counts(clocked, intervals)
     return SetScores(operator_metrics(counts, scored) | metrics(total, scored), counts)
 
 
-def event_counts(recordings: dict[str, pd.DataFrame], intervals: list[pd.DataFrame]) -> pd.DataFrame:
+def recording_counts(recordings: dict[str, pd.DataFrame], intervals: list[pd.DataFrame]) -> pd.DataFrame:
     """Per recording: its labelled events, those detected and isolated, false alarms, healthy sensor-hours."""
     from aerofdi.benchmark.scoring import false_alarms, healthy_hours, labelled_truth, match_events
 
