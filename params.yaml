@@ -152,7 +152,8 @@ diagnoser:
     frozen_margin: 2.0       # equal readings in a row beyond this x the longest healthy run: stuck
     min_frozen_samples: 8
     grace_s: 2.0             # after a labelled fault's end, an alarm is still that fault's
-    unknown_rate: 0.05       # share of validation's fault events whose type is weak enough to be "unknown"
+    unknown_rate: 0.05       # share of validation's fault events each unknown rule may call "unknown"
+    signature_events: 5      # correctly typed validation events (all sensors) a type's signature floor needs
     loop_sensors: [N1, N2]   # the sensors the rig's controller reads (the virtual rig's: both spool speeds)
     settle_s: 10.0           # while one is pinned or frozen and this long after, other sensors raise no alarm
 

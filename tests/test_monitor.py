@@ -17,7 +17,9 @@ from aerofdi.diagnoser.monitor import (
     pinned_events,
     recording_events,
     sensor_events,
+    signature,
     unmasked,
+    window_events,
 )
 from aerofdi.diagnoser.params import MonitorParams
 from aerofdi.schema import Interval
@@ -49,7 +51,8 @@ def track(
     probabilities[:, CLASSES.index(NORMAL)] = 1.0 - fault_probability
     n = starts[-1] + WINDOW
     noisy = np.random.default_rng(0).normal(500.0, 5.0, n)
-    return SensorTrack(starts, starts + WINDOW, probabilities, noisy if reading is None else reading)
+    reading = noisy if reading is None else reading
+    return SensorTrack(starts, starts + WINDOW, probabilities, reading, (reading - 500.0) / 5.0)
 
 
 def test_an_alarm_is_raised_by_consecutive_windows_and_cleared_by_consecutive_quiet_ones():
@@ -134,8 +137,9 @@ def validation(rng: np.random.Generator, spikes: int) -> tuple[dict, dict]:
     reading[1000:1006] = reading[1000]  # the longest healthy repeat: 6
     healthy = np.ones(len(reading), bool)
     healthy[(n - 400) * 40 + 500 - 40 : (n - 300) * 40] = False
-    t = SensorTrack(starts, starts + 500, probabilities, reading)
-    return dict.fromkeys(SENSORS, t), dict.fromkeys(SENSORS, healthy)
+    t = SensorTrack(starts, starts + 500, probabilities, reading, (reading - 500.0) / 5.0)
+    labels = np.where(healthy, NORMAL, "bias")
+    return dict.fromkeys(SENSORS, t), dict.fromkeys(SENSORS, labels)
 
 
 def test_calibration_takes_the_lowest_threshold_within_the_false_alarm_budget():
@@ -146,7 +150,7 @@ def test_calibration_takes_the_lowest_threshold_within_the_false_alarm_budget():
     n1 = two_hours.sensors["N1"]
     # 0.5 counts the 10 bursts in two hours (budget 2); 0.99 none, and still sees the labelled fault
     assert (n1.threshold, n1.false_alarms) == (0.99, 0)
-    outside = len(healthy["N1"]) - (~healthy["N1"]).sum() - 80  # and the 2-s grace after the fault
+    outside = (healthy["N1"] == NORMAL).sum() - 80  # and the 2-s grace after the fault
     assert n1.healthy_hours == pytest.approx(2 * outside / 40 / 3600)
     assert (n1.longest_repeat, n1.frozen_samples) == (6, 12)
     generous = calibrate(
@@ -193,7 +197,7 @@ def test_calibration_lets_the_unknown_rate_of_validation_fault_events_be_unknown
     assert chosen.unknown_below == pytest.approx(1.0)  # the one fault event's share: all on bias
     none = calibrate(
         [tracks],
-        [dict.fromkeys(SENSORS, np.ones_like(healthy["T25"]))],
+        [dict.fromkeys(SENSORS, np.full(healthy["T25"].shape, NORMAL))],
         dict.fromkeys(SENSORS, SPAN),
         params,
         40.0,
@@ -211,7 +215,7 @@ def test_while_a_loop_sensor_is_pinned_and_as_it_settles_no_other_sensor_raises_
         reading = quiet.reading.copy()
         reading[pinned_from : pinned_from + 30] = SPAN.max  # N2 open circuit, 30 samples
         tracks = dict.fromkeys(SENSORS, quiet) | {
-            "N2": SensorTrack(quiet.starts, quiet.ends, quiet.probabilities, reading),
+            "N2": SensorTrack(quiet.starts, quiet.ends, quiet.probabilities, reading, quiet.residual),
             "P31": other,
         }
         events = recording_events(tracks, dict.fromkeys(SENSORS, SPAN), rules)
@@ -242,6 +246,7 @@ def test_an_alarm_that_outlasts_the_masking_is_told_when_it_ends():
             "confidence": 0.9,
             "known": [12, 45, 92],
             "share": 1.0,
+            "signature": 1.0,
         }
     )
     mask = np.zeros(100, bool)
@@ -250,3 +255,75 @@ def test_an_alarm_that_outlasts_the_masking_is_told_when_it_ends():
     told = unmasked(events, mask)
     # the first began before the masking, the second is told at its end, the third ends inside it
     assert told[["start", "end", "known"]].values.tolist() == [[10, 30, 12], [60, 80, 60]]
+
+
+def overlays(n: int = 2000, size: float = 3.0) -> dict[str, np.ndarray]:
+    """What each window type and each untrained kind adds to unit noise, `size` times its rms."""
+    rng = np.random.default_rng(7)
+    t = np.arange(n) / 40.0
+    contact = (np.floor(t / 1.5) % 2 == 0) & (rng.random(n) < 1.0)  # open 1.5 s of every 3
+    return {
+        "bias": np.full(n, size),
+        "drift": size * np.arange(n) / n,
+        "spike": np.where(rng.random(n) < 0.03, 3 * size, 0.0),
+        "periodic": size * np.sin(2 * np.pi * 0.7 * t),
+        "noise_burst": size * rng.standard_normal(n),
+        "intermittent": np.where(contact, size, 0.0),
+    }
+
+
+def test_each_type_leaves_its_own_signature_and_the_untrained_kinds_none_of_the_ones_they_resemble():
+    noise = np.random.default_rng(8).standard_normal(2000)
+    added = overlays()
+    for kind in ("bias", "drift", "spike", "periodic"):
+        own = signature(kind, noise + added[kind])
+        assert own > signature(kind, noise) + 0.3, kind  # the fault's own pattern is what it scores
+        # a noise burst, the commonest untrained kind, scores no more than healthy noise does
+        assert signature(kind, noise + added["noise_burst"]) < own / 2, kind
+    assert signature("periodic", noise + added["intermittent"]) < signature(
+        "periodic", noise + added["periodic"]
+    )
+    assert np.isnan(signature("stuck", noise)) and np.isnan(signature("bias", noise[:8]))
+
+
+def test_an_event_whose_residual_lacks_its_types_signature_is_unknown():
+    p = np.zeros(40)
+    p[10:30] = 0.9  # the event: samples 190 to 300
+    rules = monitor().model_copy(update={"signature_floors": {"periodic": 0.3}})
+    calibration = rules.sensors["N1"]
+    base = track(p, kind="periodic")
+    noise = np.random.default_rng(9).standard_normal(base.reading.size)
+    event = (np.arange(noise.size) >= 190) & (np.arange(noise.size) < 300)
+    tone = 4.0 * np.sin(2 * np.pi * 2.0 * np.arange(noise.size) / 40.0)
+    for added, told in ((tone, "periodic"), (4.0 * noise[::-1], "unknown")):
+        residual = noise + np.where(event, added, 0.0)
+        told_as = SensorTrack(base.starts, base.ends, base.probabilities, base.reading, residual)
+        assert sensor_events(told_as, SPAN, calibration, rules)["kind"].tolist() == [told]
+    # a type without a floor is never unknown by its signature
+    assert sensor_events(track(p, kind="bias"), SPAN, calibration, rules)["kind"].tolist() == ["bias"]
+
+
+def test_calibration_sets_a_types_signature_floor_only_from_enough_correctly_typed_events():
+    tracks, labels = validation(np.random.default_rng(10), spikes=0)
+    fault = labels["N1"] != NORMAL
+    noise = np.random.default_rng(11).standard_normal(fault.size)
+    residual = noise + np.where(fault, 3.0, 0.0)  # a clean level where the bias is labelled
+    t = tracks["N1"]
+    typed = SensorTrack(t.starts, t.ends, t.probabilities, t.reading, residual)
+    params = MonitorParams(thresholds=[0.99], unknown_rate=0.0, signature_events=6)
+    ranges = dict.fromkeys(SENSORS, SPAN)
+    six = calibrate([dict.fromkeys(SENSORS, typed)], [labels], ranges, params, 40.0)
+    (event,) = window_events(typed, 0.99, six).itertuples(index=False)
+    assert six.signature_floors == {"bias": pytest.approx(event.signature)}  # the lowest of six, all alike
+    assert (
+        calibrate(
+            [dict.fromkeys(SENSORS, typed)],
+            [labels],
+            ranges,
+            params.model_copy(update={"signature_events": 7}),
+            40.0,
+        ).signature_floors
+        == {}
+    )
+    drift = {s: np.where(labels[s] == NORMAL, NORMAL, "drift") for s in SENSORS}  # called bias: not typed
+    assert calibrate([dict.fromkeys(SENSORS, typed)], [drift], ranges, params, 40.0).signature_floors == {}

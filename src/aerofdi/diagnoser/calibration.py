@@ -13,7 +13,7 @@ from dataclasses import replace
 import pandas as pd
 
 from aerofdi.benchmark.scoring import false_alarms, healthy_hours, labelled_truth, match_events
-from aerofdi.channels import NORMAL, SENSORS, fault_column
+from aerofdi.channels import SENSORS, fault_column
 from aerofdi.config import ContractParams
 from aerofdi.diagnoser.core import Diagnoser
 from aerofdi.diagnoser.monitor import calibrate
@@ -39,7 +39,7 @@ def calibrated(
     scored = {name: diagnoser.scored(recording, name) for name, recording in recordings.items()}
     monitor = calibrate(
         [diagnoser.tracks_of(parts) for parts in scored.values()],
-        [{s: (r[fault_column(s)] == NORMAL).to_numpy() for s in SENSORS} for r in recordings.values()],
+        [{s: r[fault_column(s)].to_numpy() for s in SENSORS} for r in recordings.values()],
         contract.sensor_range,
         params,
         contract.sample_rate_hz,

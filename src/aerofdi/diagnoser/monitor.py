@@ -9,17 +9,22 @@ type decided on the event's whole course (issue 16):
 - clear: `clear_windows` consecutive windows under the threshold. The event ends one stride after the
   start of its last window over it (a fault stays in view for a window after it ends);
 - type: of bias, spike, drift and periodic, the one with the largest probability summed over the
-  event's windows; its confidence is that class's mean probability over them. Where that class's share
-  of the summed fault probability (all fault classes) is under the sensor's `unknown_below`, the windows
-  agree on no type the reading allows and the event is `unknown`: reported on its sensor, not forced
-  into the nearest type. Circuit faults and stuck are the reading's to decide (below);
+  event's windows; its confidence is that class's mean probability over them. The event is `unknown`,
+  reported on its sensor rather than forced into the nearest type, where the windows agree on no type
+  the reading allows (that class's share of the summed fault probability, all fault classes, is under
+  the sensor's `unknown_below`), or where the residual over the event lacks the type's own signature
+  (`signature`: a bias is a level, a drift a ramp, a spike a few large samples, a periodic fault one
+  tone), scored under that type's `signature_floors`. A classifier trained on seven classes puts every
+  pattern in one of them, and confidently: the signature is what the type's overlay must leave in the
+  residual whatever the classifier says. Circuit faults and stuck are the reading's to decide (below);
 - fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
   window event, the two are one event of the fast path's type;
 - isolation across sensors: while a sensor the controller reads (`loop_sensors`) is pinned or frozen,
   and for `settle_samples` after, no other sensor raises an alarm (`loop_masks`).
-The thresholds, `frozen_samples` and `unknown_below` are calibrated per sensor on validation (`calibrate`).
+The thresholds, `frozen_samples` and `unknown_below` are calibrated per sensor on validation, the signature
+floors per type over all sensors (`calibrate`).
 """
 
 from __future__ import annotations
@@ -44,8 +49,9 @@ FAULT_CLASSES = [c for c in CLASSES if c != NORMAL]
 READING_KINDS = ("short_circuit", "open_circuit", "stuck")
 WINDOW_KINDS = [c for c in FAULT_CLASSES if c not in READING_KINDS]
 # samples (end exclusive; known: the sample the alarm is raised at); share: the type's share of the fault
-# probability over the event's windows (1 for the fast paths)
-EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share"]
+# probability over the event's windows (1 for the fast paths); signature: how much the residual over the
+# event looks like its type (`signature`; NaN for the fast paths)
+EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share", "signature"]
 
 
 class SensorCalibration(Strict):
@@ -70,6 +76,8 @@ class Monitor(Strict):
     loop_sensors: list[str] = []  # the sensors the controller reads: their pinned or frozen readings mask
     settle_samples: int = Field(default=0, ge=0)  # how long after such a fault its masking lasts
     sensors: dict[str, SensorCalibration]
+    # per window type, the signature under which an event of it is unknown (none: no such test)
+    signature_floors: dict[str, float] = {}
 
     def model_post_init(self, _) -> None:
         missing = set(SENSORS) - set(self.sensors)
@@ -78,19 +86,23 @@ class Monitor(Strict):
         strange = set(self.loop_sensors) - set(SENSORS)
         if strange:
             raise ValueError(f"monitor: loop sensors {sorted(strange)} are not the rig's")
+        untyped = set(self.signature_floors) - set(SIGNATURES)
+        if untyped:
+            raise ValueError(f"monitor: no signature for {sorted(untyped)}")
 
 
 @dataclass(frozen=True)
 class SensorTrack:
-    """What the monitor reads of one sensor: its windows in time order and its reading."""
+    """What the monitor reads of one sensor: its windows in time order, its reading and its residual."""
 
     starts: np.ndarray  # first sample of each window
     ends: np.ndarray  # one past its last sample
     probabilities: np.ndarray  # (windows, classes) in CLASSES order
     reading: np.ndarray  # physical units, one per sample
+    residual: np.ndarray  # normalised, one per sample
 
     @classmethod
-    def of(cls, windows: pd.DataFrame, reading: np.ndarray) -> SensorTrack:
+    def of(cls, windows: pd.DataFrame, reading: np.ndarray, residual: np.ndarray) -> SensorTrack:
         """From one sensor's rows of the windows table (WINDOW_COLUMNS)."""
         ordered = windows.sort_values("start", kind="stable")
         return cls(
@@ -98,6 +110,7 @@ class SensorTrack:
             ordered["end"].to_numpy(np.int64),
             ordered[[f"p_{c}" for c in CLASSES]].to_numpy(float),
             np.asarray(reading, float),
+            np.asarray(residual, float),
         )
 
     @property
@@ -109,6 +122,50 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Starts and (exclusive) ends of the runs of True."""
     edges = np.flatnonzero(np.diff(np.r_[False, mask, False].astype(np.int8)))
     return edges[::2], edges[1::2]
+
+
+def _level(r: np.ndarray) -> float:
+    """Bias: the share of the residual's mean square that a constant level explains."""
+    return float(r.mean() ** 2 / max(float(np.mean(r**2)), 1e-300))
+
+
+def _ramp(r: np.ndarray) -> float:
+    """Drift: the share of the residual's mean square that a straight line explains."""
+    t = np.arange(r.size, dtype=float)
+    design = np.column_stack([np.ones_like(t), t - t.mean()])
+    fitted = design @ np.linalg.lstsq(design, r, rcond=None)[0]
+    return float(1.0 - np.sum((r - fitted) ** 2) / max(float(np.sum(r**2)), 1e-300))
+
+
+def _peakedness(r: np.ndarray) -> float:
+    """Spike: the residual's excess kurtosis (0 for Gaussian noise, large for a few large samples)."""
+    d = r - r.mean()
+    m2 = float(np.mean(d**2))
+    return float(np.mean(d**4) / max(m2**2, 1e-300) - 3.0)
+
+
+TONE_BINS = 2  # either side of the peak: a Hann window spreads a tone between bins over about four
+
+
+def _tone(r: np.ndarray) -> float:
+    """Periodic: the share of the residual's power (mean removed, Hann window) at its strongest frequency."""
+    power = np.abs(np.fft.rfft((r - r.mean()) * np.hanning(r.size))[1:]) ** 2
+    peak = int(np.argmax(power))
+    return float(power[max(peak - TONE_BINS, 0) : peak + TONE_BINS + 1].sum() / max(power.sum(), 1e-300))
+
+
+SIGNATURES = {"bias": _level, "drift": _ramp, "spike": _peakedness, "periodic": _tone}
+MIN_SIGNATURE_SAMPLES = 16  # a shorter event is too short to tell a signature from noise
+
+
+def signature(kind: str, residual: np.ndarray) -> float:
+    """How much `residual` (over an event) looks like what a fault of `kind` adds to it; NaN where the
+    kind has no signature (the fast paths' kinds) or the event is too short to tell."""
+    score = SIGNATURES.get(kind)
+    r = np.asarray(residual, float)
+    if score is None or r.size < MIN_SIGNATURE_SAMPLES or not np.isfinite(r).all():
+        return float("nan")
+    return score(r)
 
 
 def alarm_spans(over: np.ndarray, raise_windows: int, clear_windows: int) -> list[tuple[int, int, int]]:
@@ -146,14 +203,16 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
         faults = track.probabilities[first : last + 1][:, [CLASSES.index(c) for c in FAULT_CLASSES]]
         summed = faults.sum(axis=0)
         best = max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])
+        end = int(max(track.starts[last] + stride, onset + 1))
         rows.append(
             {
                 "kind": FAULT_CLASSES[best],
                 "start": onset,
-                "end": int(max(track.starts[last] + stride, onset + 1)),
+                "end": end,
                 "confidence": float(faults[:, best].mean()),
                 "known": int(track.ends[raised] - 1),
                 "share": float(summed[best] / max(summed.sum(), 1e-12)),
+                "signature": signature(FAULT_CLASSES[best], track.residual[onset:end]),
             }
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
@@ -177,6 +236,7 @@ def pinned_events(reading: np.ndarray, span: Interval, monitor: Monitor) -> pd.D
                         "confidence": 1.0,
                         "known": int(a + monitor.pinned_samples - 1),
                         "share": 1.0,
+                        "signature": float("nan"),
                     }
                 )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
@@ -206,6 +266,7 @@ def frozen_events(reading: np.ndarray, span: Interval, frozen_samples: int, moni
             "confidence": 1.0,
             "known": starts[keep] + frozen_samples - 1,
             "share": 1.0,
+            "signature": float("nan"),
         },
         columns=EVENT_COLUMNS,
     )
@@ -231,6 +292,7 @@ def merged(fast: pd.DataFrame, windowed: pd.DataFrame) -> pd.DataFrame:
                 "confidence": event.confidence,
                 "known": int(min([event.known, *windowed["known"][over]])),
                 "share": event.share,
+                "signature": event.signature,
             }
         )
     events = pd.concat([pd.DataFrame(rows, columns=EVENT_COLUMNS), windowed[~taken]], ignore_index=True)
@@ -283,7 +345,15 @@ def sensor_events(
     events = merged(fast, window_events(track, calibration.threshold, monitor))
     if mask is not None and len(events):
         events = unmasked(events, mask)
-    return events.assign(kind=events["kind"].where(events["share"] >= calibration.unknown_below, UNKNOWN))
+    return events.assign(kind=events["kind"].where(~unknown(events, calibration, monitor), UNKNOWN))
+
+
+def unknown(events: pd.DataFrame, calibration: SensorCalibration, monitor: Monitor) -> np.ndarray:
+    """Which events are of no trained type: their windows agree on none, or the residual lacks the
+    signature of the one they chose."""
+    floor = events["kind"].map(monitor.signature_floors).to_numpy(float)  # NaN: a kind without a floor
+    lacking = events["signature"].to_numpy(float) < floor  # False against NaN either side
+    return (events["share"].to_numpy(float) < calibration.unknown_below) | lacking
 
 
 def unmasked(events: pd.DataFrame, mask: np.ndarray) -> pd.DataFrame:
@@ -308,24 +378,27 @@ def recording_events(
 
 def calibrate(
     tracks: Sequence[dict[str, SensorTrack]],
-    healthy: Sequence[dict[str, np.ndarray]],
+    labels: Sequence[dict[str, np.ndarray]],
     ranges: dict[str, Interval],
     params: MonitorParams,
     sample_rate_hz: float,
 ) -> Monitor:
     """Per sensor, the lowest threshold whose alarms in healthy validation time keep within the budget.
 
-    `tracks` and `healthy` (True where the sensor's label is normal) hold one dict per validation
+    `tracks` and `labels` (each sample's fault label, normal where healthy) hold one dict per validation
     recording. An alarm is false when it overlaps none of the sensor's labelled faults, each extended
     by `grace_s` after its end; that extension is not healthy time either. `frozen_samples` is
     `frozen_margin` times the longest run of equal healthy readings (at least `min_frozen_samples`),
     fixed first: a stuck alarm is an alarm too, and the loop sensors' pinned and frozen readings decide
     what is masked (`loop_masks`). Where no threshold keeps within the budget the highest is taken, and
-    its false alarms say so. `unknown_below` is then the `unknown_rate` quantile (the lower value) of the
-    type shares of the window events that overlap labelled faults (and no pinned or frozen reading): so
-    many of the trained kinds' events on validation may be called unknown, and none where there are none.
+    its false alarms say so. The unknown rules are then set from the window events that overlap labelled
+    faults (and no pinned or frozen reading), so that `unknown_rate` of them (the lower quantile) may be
+    called unknown by each, and none where there are none: `unknown_below` from their type shares, per
+    sensor; each type's signature floor from the signatures of those correctly typed, over all sensors
+    (the signatures have no units), where at least `signature_events` of them give one.
     """
     grace = round(params.grace_s * sample_rate_hz)
+    healthy = [{s: np.asarray(r[s]) == NORMAL for s in SENSORS} for r in labels]
     clean = [{s: _clean(h[s], grace) for s in SENSORS} for h in healthy]
     frozen, longest = {}, {}
     for sensor in SENSORS:
@@ -353,7 +426,7 @@ def calibrate(
         },
     )
     masks = [loop_masks(t, ranges, base) for t in tracks]
-    calibrated = {}
+    calibrated, typed = {}, []
     for sensor in SENSORS:
         allowed = math.floor(params.false_alarm_budget * base.sensors[sensor].healthy_hours)
         for threshold in sorted(params.thresholds):
@@ -365,15 +438,29 @@ def calibrate(
             count = sum(_false(e, h[sensor], grace) for e, h in zip(events, healthy, strict=True))
             if count <= allowed:
                 break
-        shares = np.concatenate(
+        labelled = pd.concat(
             [
-                _fault_shares(t[sensor], ranges[sensor], choice, base, h[sensor])
-                for t, h in zip(tracks, healthy, strict=True)
-            ]
+                _labelled_events(t[sensor], ranges[sensor], choice, base, r[sensor])
+                for t, r in zip(tracks, labels, strict=True)
+            ],
+            ignore_index=True,
         )
-        unknown = float(np.quantile(shares, params.unknown_rate, method="lower")) if len(shares) else 0.0
-        calibrated[sensor] = choice.model_copy(update={"false_alarms": count, "unknown_below": unknown})
-    return base.model_copy(update={"sensors": calibrated})
+        typed.append(labelled[labelled["kind"] == labelled["labelled"]])
+        calibrated[sensor] = choice.model_copy(
+            update={"false_alarms": count, "unknown_below": _lower(labelled["share"], params.unknown_rate)}
+        )
+    typed = pd.concat(typed, ignore_index=True).dropna(subset=["signature"])
+    floors = {
+        kind: _lower(events["signature"], params.unknown_rate)
+        for kind, events in typed.groupby("kind")
+        if len(events) >= params.signature_events
+    }
+    return base.model_copy(update={"sensors": calibrated, "signature_floors": floors})
+
+
+def _lower(values: pd.Series, rate: float) -> float:
+    """The `rate` quantile (the lower value) of `values`; 0 where there are none."""
+    return float(np.quantile(values.to_numpy(float), rate, method="lower")) if len(values) else 0.0
 
 
 def _clean(healthy: np.ndarray, grace: int) -> np.ndarray:
@@ -396,21 +483,26 @@ def _longest_repeat(reading: np.ndarray, clean: np.ndarray) -> int:
     return int((ends - starts)[inside].max()) if inside.any() else 0
 
 
-def _fault_shares(
-    track: SensorTrack, span: Interval, calibration: SensorCalibration, monitor: Monitor, healthy: np.ndarray
-) -> np.ndarray:
-    """The type shares of the window events that overlap a labelled fault of the sensor and no fast-path
-    event (a pinned or frozen reading decides the type itself)."""
+def _labelled_events(
+    track: SensorTrack, span: Interval, calibration: SensorCalibration, monitor: Monitor, labels: np.ndarray
+) -> pd.DataFrame:
+    """The window events that overlap a labelled fault of the sensor and no fast-path event (a pinned or
+    frozen reading decides the type itself), each with the label most of its faulty samples carry."""
     windowed = window_events(track, calibration.threshold, monitor)
     fast = fast_events(track, span, calibration.frozen_samples, monitor)
-    spans = windowed[["start", "end"]].to_numpy(np.int64)
-    faulty = np.r_[0, np.cumsum(~np.asarray(healthy, bool))]
-    covered = np.zeros(len(track.reading) + 1, np.int64)
+    labels = np.asarray(labels)
+    covered = np.zeros(len(track.reading), bool)
     for start, end in fast[["start", "end"]].to_numpy(np.int64):
-        covered[start:end] = 1
-    overlapped = np.r_[0, np.cumsum(covered[:-1])]
-    keep = (faulty[spans[:, 1]] > faulty[spans[:, 0]]) & (overlapped[spans[:, 1]] == overlapped[spans[:, 0]])
-    return windowed["share"].to_numpy(float)[keep]
+        covered[start:end] = True
+    kept = []
+    for start, end in windowed[["start", "end"]].to_numpy(np.int64):
+        faulty = labels[start:end][labels[start:end] != NORMAL]
+        if faulty.size and not covered[start:end].any():
+            kinds, counts = np.unique(faulty, return_counts=True)
+            kept.append(str(kinds[np.argmax(counts)]))
+        else:
+            kept.append(None)
+    return windowed.assign(labelled=kept).dropna(subset=["labelled"]).reset_index(drop=True)
 
 
 def _false(events: pd.DataFrame, healthy: np.ndarray, grace: int) -> int:

@@ -21,6 +21,9 @@ class MonitorParams(Strict):
     min_frozen_samples: int = Field(default=8, ge=2)
     grace_s: float = Field(default=2.0, ge=0.0)  # after a labelled fault, an alarm is still that fault's
     unknown_rate: float = Field(default=0.05, ge=0.0, lt=1.0)  # of validation's fault events, called unknown
+    signature_events: int = Field(
+        default=5, ge=1
+    )  # correctly typed validation events a signature floor needs
     loop_sensors: list[str] = ["N1", "N2"]  # what the rig's controller reads: its pinned/frozen faults mask
     settle_s: float = Field(default=10.0, ge=0.0)  # after such a fault, how long the masking lasts
 
