@@ -229,6 +229,7 @@ stages:
       - src/aerofdi/channels.py
       - src/aerofdi/classifier/__init__.py
       - src/aerofdi/classifier/injection.py
+      - src/aerofdi/classifier/metrics.py
       - src/aerofdi/classifier/params.py
       - src/aerofdi/classifier/residuals.py
       - src/aerofdi/classifier/windows.py
@@ -342,6 +343,7 @@ stages:
       - src/aerofdi/classifier/__init__.py
       - src/aerofdi/classifier/cnn.py
       - src/aerofdi/classifier/features.py
+      - src/aerofdi/classifier/metrics.py
       - src/aerofdi/classifier/params.py
       - src/aerofdi/classifier/reconstruction.py
       - src/aerofdi/classifier/windows.py

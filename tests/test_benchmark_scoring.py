@@ -11,6 +11,8 @@ import pytest
 from aerofdi.benchmark.scoring import (
     MISSED,
     UNKNOWN,
+    alarm_right,
+    calibration_error,
     cohen_kappa,
     detectable_amplitude,
     false_alarms,
@@ -343,3 +345,29 @@ def test_the_truth_of_labelled_recordings_is_their_runs_of_fault_labels():
         ["a", "N1", "drift", 3.0, 5.0],
     ]
     assert durations.to_dict() == {"a": 5.0, "b": 5.0}
+
+
+def test_an_alarm_is_right_where_its_type_is_there_and_an_unknown_where_any_fault_is():
+    truth = events({}, {"kind": "noise_burst", "sensor": "P6"})
+    said = reports(
+        {},  # the bias it names
+        {"kind": "drift"},  # a fault, but not a drift
+        {"kind": UNKNOWN},  # a fault of some kind: what unknown claims
+        {"kind": UNKNOWN, "start_time": 300.0, "end_time": 310.0},  # none there
+        {"kind": UNKNOWN, "sensor": "P6"},  # an untrained kind: unknown is its right type
+        {"kind": "spike", "sensor": "P6"},  # and a trained type is not
+        {"sensor": "P31"},  # a fault, but of another sensor
+    )
+    assert alarm_right(truth, said).tolist() == [True, False, True, False, True, False, False]
+
+
+def test_the_calibration_error_is_the_alarm_weighted_gap_between_confidence_and_accuracy():
+    right = np.r_[np.ones(8, bool), np.zeros(2, bool)]
+    calibrated = calibration_error(np.full(10, 0.8), right)
+    assert calibrated["ece"] == pytest.approx(0.0)
+    assert calibrated["bins"] == [{"lo": 0.8, "hi": 0.9, "alarms": 10, "confidence": 0.8, "accuracy": 0.8}]
+    sure = calibration_error(np.r_[np.ones(10), np.full(10, 0.25)], np.r_[right, np.zeros(10, bool)])
+    # half the alarms say 1 and are right 80 % of the time, half say 0.25 and never are
+    assert sure["ece"] == pytest.approx(0.5 * 0.2 + 0.5 * 0.25)
+    assert [b["alarms"] for b in sure["bins"]] == [10, 10] and (sure["alarms"], sure["right"]) == (20, 8)
+    assert calibration_error([], [])["ece"] is None

@@ -1,4 +1,4 @@
-"""The benchmark's reports: `benchmark.md` (tables a reader takes in at a glance) and two figures."""
+"""The benchmark's reports: `benchmark.md` (tables a reader takes in at a glance) and three figures."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pandas as pd
 
 from aerofdi.channels import SENSORS
 
-FIGURE_FILES = ("benchmark_detection.png", "benchmark_delays.png")
+FIGURE_FILES = ("benchmark_detection.png", "benchmark_delays.png", "benchmark_reliability.png")
 
 
 def _pct(entry) -> str:
@@ -43,19 +43,29 @@ def _rows_table(summary: dict) -> list[str]:
         "Each row is the model with the study's random forest as its window classifier (physics_rf: on "
         "the physics residual), its monitor calibrated on validation as the model's was.",
         "",
-        "| diagnoser | detection | isolation | kappa | false alarms / sensor-h (upper 95 %) | unknown reported |",
-        "|---|---|---|---|---|---|",
+        "| diagnoser | detection | isolation | kappa | false alarms / sensor-h (upper 95 %) | unknown reported "
+        "| confidence ECE |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for name, h in [("model", summary["headline"])] + [
-        (n, r["headline"]) for n, r in summary["rows"].items()
-    ]:
+    for name, scored in [("model", summary)] + list(summary["rows"].items()):
+        h = scored["headline"]
         fa = h["false_alarms_per_sensor_hour"]
         lines.append(
             f"| {name} | {_pct(h['detection_rate'])} | {_pct(h['isolation_accuracy'])} | "
             f"{_num(h['kappa'].get('value'))} | {_num(fa.get('value'), 3)} ({_num(fa.get('upper95'), 3)}) | "
-            f"{_pct(h.get('unknown_reported'))} |"
+            f"{_pct(h.get('unknown_reported'))} | {_num(scored.get('confidence', {}).get('ece'), 3)} |"
         )
     return [*lines, ""]
+
+
+def _confidence(confidence: dict) -> str:
+    """The ECE over every reported interval, and how many of them were right."""
+    if confidence.get("ece") is None:
+        return "–"
+    return (
+        f"{confidence['ece']:.3f} over {confidence['alarms']} alarms, {confidence['right']} right "
+        f"(`{FIGURE_FILES[2]}`)"
+    )
 
 
 def markdown(summary: dict, provenance: dict) -> str:
@@ -81,6 +91,7 @@ def markdown(summary: dict, provenance: dict) -> str:
         f"| Cohen's kappa | {_num(h['kappa'].get('value'))} |",
         f"| false alarms per sensor-hour | {_num(fa.get('value'), 3)} (upper 95 % {_num(fa.get('upper95'), 3)}) |",
         f"| untrained kinds reported unknown | {_pct(h.get('unknown_reported'))} |",
+        f"| expected calibration error of the confidence | {_confidence(summary.get('confidence', {}))} |",
         "",
         *_rows_table(summary),
         "## Per sensor",
@@ -132,8 +143,9 @@ def markdown(summary: dict, provenance: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figures(events: pd.DataFrame, out_dir: Path) -> list[Path]:
-    """Detection against amplitude per fault type, and the distribution of delays."""
+def figures(events: pd.DataFrame, out_dir: Path, reliability: list[dict]) -> list[Path]:
+    """Detection against amplitude per fault type, the distribution of delays, and the reliability of the
+    reported confidence (`reliability`: the bins of `scoring.calibration_error`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -168,4 +180,23 @@ def figures(events: pd.DataFrame, out_dir: Path) -> list[Path]:
     fig.tight_layout()
     fig.savefig(delay, dpi=110)
     plt.close(fig)
-    return [amplitude, delay]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(5, 6), sharex=True, height_ratios=(3, 1))
+    filled = [b for b in reliability if b["alarms"]]
+    top.plot([0, 1], [0, 1], color="grey", linestyle="--", linewidth=1, label="calibrated")
+    top.plot(
+        [b["confidence"] for b in filled], [b["accuracy"] for b in filled], marker="o", label="diagnoser"
+    )
+    top.set(
+        ylabel="share of alarms right", xlim=(0, 1), ylim=(-0.02, 1.02), title="Reliability of the confidence"
+    )
+    top.legend(fontsize=8)
+    widths = [0.9 * (b["hi"] - b["lo"]) for b in reliability]
+    bottom.bar(
+        [(b["lo"] + b["hi"]) / 2 for b in reliability], [b["alarms"] for b in reliability], width=widths
+    )
+    bottom.set(xlabel="reported confidence", ylabel="alarms", yscale="log")
+    curve = out_dir / FIGURE_FILES[2]
+    fig.tight_layout()
+    fig.savefig(curve, dpi=110)
+    plt.close(fig)
+    return [amplitude, delay, curve]

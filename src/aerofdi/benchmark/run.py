@@ -156,7 +156,13 @@ def benchmark(
     return summary | {"diagnosis_seconds": seconds}, events
 
 
-ROW_KEYS = ("headline", "per_sensor", "per_type", "healthy_residual_spread")  # what a row reports
+ROW_KEYS = (
+    "headline",
+    "confidence",
+    "per_sensor",
+    "per_type",
+    "healthy_residual_spread",
+)  # what a row reports
 
 
 def _campaign(folder: Path) -> dict:
@@ -213,13 +219,17 @@ def write_reports(summary: dict, events: pd.DataFrame, folder: Path, out_dir: Pa
     atomic_write_text(out_dir / md_file, markdown(summary, provenance))
     with atomic_write(out_dir / events_file) as temp:
         events.to_csv(temp, index=False)
-    figures(events, out_dir)  # beside the reports: reports/figures/ belongs to the pipeline
+    figures(
+        events, out_dir, summary["confidence"]["bins"]
+    )  # beside the reports: reports/figures/ belongs to the pipeline
     return provenance
 
 
-def _headline(h: dict) -> dict[str, float | None]:
-    """The headline as MLflow metrics."""
+def _headline(scored: dict) -> dict[str, float | None]:
+    """The headline (and the confidence's calibration error) as MLflow metrics."""
+    h = scored["headline"]
     return {
+        "benchmark/confidence_ece": scored.get("confidence", {}).get("ece"),
         "benchmark/detection_rate": h["detection_rate"].get("value"),
         "benchmark/isolation_accuracy": h["isolation_accuracy"].get("value"),
         "benchmark/kappa": h["kappa"].get("value"),
@@ -246,12 +256,10 @@ def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> st
         tags |= {"model.name": model["name"], "model.version": str(model["version"])}
     run = client.create_run(experiment_id, tags=tags)
     run_id = run.info.run_id
-    headline = _headline(summary["headline"])
+    headline = _headline(summary)
     metrics = dict(headline)  # and each reference row's, as benchmark/<row>/<metric>
     for name, row in summary.get("rows", {}).items():
-        metrics |= {
-            k.replace("benchmark/", f"benchmark/{name}/"): v for k, v in _headline(row["headline"]).items()
-        }
+        metrics |= {k.replace("benchmark/", f"benchmark/{name}/"): v for k, v in _headline(row).items()}
     for key, value in metrics.items():
         if value is not None:
             client.log_metric(run_id, key, float(value))

@@ -20,6 +20,7 @@ import pandas as pd
 from scipy.stats import chi2
 
 from aerofdi.channels import FAULT_TYPES, NORMAL, SENSORS, UNKNOWN, fault_column
+from aerofdi.classifier.metrics import calibration_gap, confidence_bins
 
 MISSED = "missed"  # the reported category of an event no interval overlaps
 UNSIZED = ("short_circuit", "open_circuit", "stuck")  # kinds without an amplitude: always in the headline
@@ -85,8 +86,9 @@ def _truth(truth: pd.DataFrame) -> pd.DataFrame:
     return truth.astype(dict.fromkeys(["amplitude", "onset_s", "end_s", "drift_visible_s"], float))
 
 
-def _overlaps(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float) -> pd.DataFrame:
-    """Every (event, interval) pair of one recording and sensor that overlaps [onset, end + grace_s).
+def overlaps(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float) -> pd.DataFrame:
+    """Every (event, interval) pair of one recording and sensor that overlaps [onset, end + grace_s):
+    the truth's columns with `event` (its row) and the interval's with `interval` (its row).
 
     `end_time` is an interval's last sample, so it overlaps an onset it ends on.
     """
@@ -110,7 +112,7 @@ def match_events(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float = 
     """
     truth = _truth(truth)
     first = (
-        _overlaps(truth, intervals, grace_s)
+        overlaps(truth, intervals, grace_s)
         .sort_values(["known_at", "start_time"], kind="stable")
         .drop_duplicates("event")
         .set_index("event")
@@ -135,8 +137,53 @@ def false_alarms(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float = 
 
     Healthy and faulty recordings alike: an interval on N2 while N1 is faulty is a false alarm on N2.
     """
-    matched = _overlaps(_truth(truth), intervals, grace_s)["interval"].unique()
+    matched = overlaps(_truth(truth), intervals, grace_s)["interval"].unique()
     return intervals.reset_index(drop=True).drop(index=matched)
+
+
+def alarm_right(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float = GRACE_S) -> np.ndarray:
+    """Per reported interval (in order), whether what it says is so: a fault of the type it names
+    overlaps it on its sensor, or, for `unknown`, any fault does (unknown claims only a fault of no
+    trained type). What a reported confidence is the probability of."""
+    truth = _truth(truth)
+    pairs = overlaps(truth, intervals, grace_s)
+    expected = truth["kind"].where(truth["kind"].isin(FAULT_TYPES), UNKNOWN).to_numpy(object)
+    said = pairs["kind"].to_numpy(object)
+    right = (said == UNKNOWN) | (said == expected[pairs["event"].to_numpy(int)])
+    found = np.zeros(len(intervals), bool)
+    found[pairs["interval"].to_numpy(int)[right]] = True
+    return found
+
+
+CONFIDENCE_BINS = 10
+
+
+def calibration_error(
+    confidence: Sequence[float], right: Sequence[bool], bins: int = CONFIDENCE_BINS
+) -> dict:
+    """Expected calibration error of the alarms' stated confidence against whether they were right, and
+    the reliability table (its non-empty bins: `lo`, `hi`, `alarms`, `confidence`, `accuracy`).
+
+    ECE = sum over equal-width confidence bins of (share of alarms in the bin) x |accuracy - mean
+    confidence| (Naeini et al. 2015, as the window classifiers' is); 0 for a calibrated diagnoser.
+    """
+    right = np.asarray(right, bool)
+    table = confidence_bins(np.asarray(confidence, float), right, bins)
+    return {
+        "ece": _num(calibration_gap(table)) if len(table) else None,
+        "alarms": int(right.size),
+        "right": int(right.sum()),
+        "bins": [
+            {
+                "lo": row.bin / bins,
+                "hi": (row.bin + 1) / bins,
+                "alarms": int(row.count),
+                "confidence": float(row.confidence),
+                "accuracy": float(row.accuracy),
+            }
+            for row in table.itertuples(index=False)
+        ],
+    }
 
 
 def healthy_hours(
@@ -209,7 +256,7 @@ def cohen_kappa(true: Sequence[str], reported: Sequence[str]) -> float:
     return float(_kappa(_confusion(true, reported, labels, np.zeros(len(true), int), 1))[0])
 
 
-def _pava(y: np.ndarray, weight: np.ndarray) -> np.ndarray:
+def pava(y: np.ndarray, weight: np.ndarray) -> np.ndarray:
     """Pool-adjacent-violators: the weighted least-squares non-decreasing fit of `y`."""
     level, total, size = [], [], []
     for value, w in zip(y, weight):
@@ -238,7 +285,7 @@ def detectable_amplitude(
     if len(frame) < min_events:
         return {"p50": None, "p90": None}
     tried = frame.groupby("a")["d"].agg(["mean", "size"])
-    x, fit = np.log(tried.index.to_numpy()), _pava(tried["mean"].to_numpy(), tried["size"].to_numpy())
+    x, fit = np.log(tried.index.to_numpy()), pava(tried["mean"].to_numpy(), tried["size"].to_numpy())
     found: dict[str, float | None] = {}
     for name, level in (("p50", 0.5), ("p90", 0.9)):
         i = int(np.argmax(fit >= level)) if (fit >= level).any() else -1
@@ -391,6 +438,7 @@ def score(
     )
     alarms, hours = false_alarms(truth, intervals, grace_s), healthy_hours(truth, durations_s, grace_s)
     top = events[events["headline"]]
+    right = alarm_right(truth, intervals, grace_s)
     summary = {
         "healthy_sensor_hours": float(hours["hours"].sum()),
         "events": len(events),
@@ -399,6 +447,7 @@ def score(
         "grace_s": grace_s,
         "bootstrap": {"resamples": resamples, "seed": seed, "recordings": int(hours["recording"].nunique())},
         "headline": headline(top, alarms, hours, resamples, seed),
+        "confidence": calibration_error(intervals["confidence"].to_numpy(float), right),
         "per_sensor": _per_sensor(top, alarms, hours),
         "per_type": {kind: rates(group) for kind, group in top.groupby("kind")},
         "per_sensor_type": {

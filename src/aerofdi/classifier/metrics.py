@@ -104,23 +104,34 @@ def metrics_dict(cm: np.ndarray, prefix: str) -> dict[str, float]:
     return out
 
 
-def reliability(y_true: np.ndarray, probabilities: np.ndarray, bins: int = 15) -> pd.DataFrame:
-    """Windows binned by confidence (the top class's probability): per bin its count, mean confidence
-    and accuracy. Empty bins are left out."""
-    confidence = probabilities.max(axis=1)
-    correct = probabilities.argmax(axis=1) == np.asarray(y_true)
+def confidence_bins(confidence: np.ndarray, correct: np.ndarray, bins: int = 15) -> pd.DataFrame:
+    """Outcomes binned by their stated confidence in equal-width bins (a confidence of 1 in the top one):
+    per bin its count, mean confidence and accuracy. Empty bins are left out."""
+    confidence = np.asarray(confidence, float)
     which = np.minimum((confidence * bins).astype(int), bins - 1)
-    table = pd.DataFrame({"bin": which, "confidence": confidence, "accuracy": correct.astype(float)})
+    table = pd.DataFrame({"bin": which, "confidence": confidence, "accuracy": np.asarray(correct, float)})
     out = table.groupby("bin").agg(
-        windows=("confidence", "size"), confidence=("confidence", "mean"), accuracy=("accuracy", "mean")
+        count=("confidence", "size"), confidence=("confidence", "mean"), accuracy=("accuracy", "mean")
     )
     return out.reset_index()
 
 
-def expected_calibration_error(y_true: np.ndarray, probabilities: np.ndarray, bins: int = 15) -> float:
-    """The windows' mean gap between confidence and accuracy, bin by bin (Naeini et al. 2015); NaN if none."""
-    table = reliability(y_true, probabilities, bins)
+def calibration_gap(table: pd.DataFrame) -> float:
+    """The count-weighted mean gap between confidence and accuracy over `confidence_bins`; NaN if none."""
     if table.empty:
         return float("nan")
     gap = (table["confidence"] - table["accuracy"]).abs()
-    return float((gap * table["windows"]).sum() / table["windows"].sum())
+    return float((gap * table["count"]).sum() / table["count"].sum())
+
+
+def reliability(y_true: np.ndarray, probabilities: np.ndarray, bins: int = 15) -> pd.DataFrame:
+    """Windows binned by confidence (the top class's probability): per bin its count, mean confidence
+    and accuracy. Empty bins are left out."""
+    correct = probabilities.argmax(axis=1) == np.asarray(y_true)
+    return confidence_bins(probabilities.max(axis=1), correct, bins).rename(columns={"count": "windows"})
+
+
+def expected_calibration_error(y_true: np.ndarray, probabilities: np.ndarray, bins: int = 15) -> float:
+    """The windows' mean gap between confidence and accuracy, bin by bin (Naeini et al. 2015); NaN if none."""
+    correct = probabilities.argmax(axis=1) == np.asarray(y_true)
+    return calibration_gap(confidence_bins(probabilities.max(axis=1), correct, bins))

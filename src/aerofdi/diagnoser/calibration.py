@@ -3,21 +3,33 @@ benchmark compares (its reference rows are calibrated exactly as the registered 
 
 The diagnoser diagnoses each validation recording whole, as `aerofdi diagnose` would; per sensor the
 monitor takes the lowest threshold whose false alarms in healthy time keep within
-`diagnoser.monitor.false_alarm_budget` (`aerofdi.diagnoser.monitor.calibrate`).
+`diagnoser.monitor.false_alarm_budget` (`aerofdi.diagnoser.monitor.calibrate`). Then the alarms it
+raises on validation, each right or not (`benchmark.scoring.alarm_right`), fit the maps from raw to
+calibrated confidence (`fit_confidence`).
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pandas as pd
 
-from aerofdi.benchmark.scoring import false_alarms, healthy_hours, labelled_truth, match_events
+from aerofdi.benchmark.scoring import (
+    alarm_right,
+    false_alarms,
+    healthy_hours,
+    labelled_truth,
+    match_events,
+    pava,
+)
 from aerofdi.channels import SENSORS, fault_column
 from aerofdi.config import ContractParams
 from aerofdi.diagnoser.core import Diagnoser
-from aerofdi.diagnoser.monitor import calibrate
+from aerofdi.diagnoser.monitor import ConfidenceMap, calibrate, confidence_group, with_confidence
 from aerofdi.diagnoser.params import MonitorParams
+
+MIN_CONFIDENCE_ALARMS = 10  # validation alarms a group's own map needs; fewer: the map over all alarms
 
 
 def split_recordings(frame: pd.DataFrame) -> dict[str, pd.DataFrame]:
@@ -35,7 +47,7 @@ def calibrated(
     params: MonitorParams,
 ) -> tuple[Diagnoser, pd.DataFrame]:
     """The diagnoser with its monitor fitted on the labelled `recordings`, and the intervals it then
-    reports on them (a `recording` column added)."""
+    reports on them (a `recording` column added, confidence calibrated)."""
     scored = {name: diagnoser.scored(recording, name) for name, recording in recordings.items()}
     monitor = calibrate(
         [diagnoser.tracks_of(parts) for parts in scored.values()],
@@ -49,7 +61,37 @@ def calibrated(
         [monitored.assemble(*parts).intervals.assign(recording=name) for name, parts in scored.items()],
         ignore_index=True,
     )
+    truth, _ = labelled_truth(recordings)
+    maps = fit_confidence(intervals, alarm_right(truth, intervals, params.grace_s))
+    monitored = replace(monitored, monitor=monitor.model_copy(update={"confidence": maps}))
+    intervals = with_confidence(intervals, monitored.monitor)
     return monitored, intervals
+
+
+def isotonic_map(raw: np.ndarray, right: np.ndarray) -> ConfidenceMap:
+    """The isotonic (monotone, least-squares) fit of outcomes on raw confidence, as knots."""
+    frame = pd.DataFrame({"raw": np.asarray(raw, float), "right": np.asarray(right, float)})
+    tried = frame.groupby("raw")["right"].agg(["mean", "size"])
+    fit = np.clip(pava(tried["mean"].to_numpy(), tried["size"].to_numpy()), 0.0, 1.0)
+    # The fit is flat between its steps: each step's first and last raw value are knots enough.
+    step = np.r_[True, fit[1:] != fit[:-1]]
+    keep = step | np.r_[step[1:], True]
+    return ConfidenceMap(raw=tried.index[keep].tolist(), probability=fit[keep].tolist(), alarms=len(frame))
+
+
+def fit_confidence(intervals: pd.DataFrame, right: np.ndarray) -> dict[str, ConfidenceMap]:
+    """Per confidence group with `MIN_CONFIDENCE_ALARMS` validation alarms or more, the map of its raw
+    confidence to the share of its alarms that were right, and over all alarms ("all"); none without any."""
+    if intervals.empty:
+        return {}
+    raw, right = intervals["confidence"].to_numpy(float), np.asarray(right, bool)
+    groups = intervals["kind"].map(confidence_group).to_numpy(object)
+    maps = {"all": isotonic_map(raw, right)}
+    for group in np.unique(groups):
+        inside = groups == group
+        if inside.sum() >= MIN_CONFIDENCE_ALARMS:
+            maps[str(group)] = isotonic_map(raw[inside], right[inside])
+    return maps
 
 
 def validation_scores(recordings: dict[str, pd.DataFrame], intervals: pd.DataFrame, grace_s: float) -> dict:

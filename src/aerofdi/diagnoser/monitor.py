@@ -22,7 +22,10 @@ type decided on the event's whole course (issue 16):
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
   window event, the two are one event of the fast path's type;
 - isolation across sensors: while a sensor the controller reads (`loop_sensors`) is pinned or frozen,
-  and for `settle_samples` after, no other sensor raises an alarm (`loop_masks`).
+  and for `settle_samples` after, no other sensor raises an alarm (`loop_masks`);
+- confidence: the probability that the alarm is right (its type, or for `unknown` a fault, is there),
+  mapped from the event's raw confidence by the isotonic fit of validation's outcomes (`confidence`);
+  a fast path, a window type and `unknown` are right at different rates, so each has its own map.
 The thresholds, `frozen_samples` and `unknown_below` are calibrated per sensor on validation, the signature
 floors per type over all sensors (`calibrate`).
 """
@@ -65,6 +68,32 @@ class SensorCalibration(Strict):
     unknown_below: float = Field(default=0.0, ge=0.0, le=1.0)  # type share under which an event is unknown
 
 
+class ConfidenceMap(Strict):
+    """A monotone map from an event's raw confidence to the probability it is right: piecewise linear
+    through the knots of an isotonic fit on validation, flat beyond them."""
+
+    raw: list[float] = Field(min_length=1)
+    probability: list[float] = Field(min_length=1)
+    alarms: int = Field(ge=1)  # validation alarms it was fitted on
+
+    def model_post_init(self, _) -> None:
+        if len(self.raw) != len(self.probability) or np.any(np.diff(self.raw) <= 0):
+            raise ValueError("confidence map: knots must pair up, raw confidence strictly increasing")
+        if (
+            np.any(np.diff(self.probability) < 0)
+            or not 0 <= min(self.probability) <= max(self.probability) <= 1
+        ):
+            raise ValueError("confidence map: probabilities must be non-decreasing within [0, 1]")
+
+    def __call__(self, raw: np.ndarray) -> np.ndarray:
+        return np.interp(np.asarray(raw, float), self.raw, self.probability)
+
+
+def confidence_group(kind: str) -> str:
+    """Which confidence map an event's kind takes: the reading's fast paths, unknown, or a window type."""
+    return "reading" if kind in READING_KINDS else UNKNOWN if kind == UNKNOWN else "window"
+
+
 class Monitor(Strict):
     """The calibrated monitor (models/monitor.json)."""
 
@@ -78,6 +107,8 @@ class Monitor(Strict):
     sensors: dict[str, SensorCalibration]
     # per window type, the signature under which an event of it is unknown (none: no such test)
     signature_floors: dict[str, float] = {}
+    # per confidence group, and "all" for a group validation had too few alarms of (none: raw confidence)
+    confidence: dict[str, ConfidenceMap] = {}
 
     def model_post_init(self, _) -> None:
         missing = set(SENSORS) - set(self.sensors)
@@ -373,7 +404,25 @@ def recording_events(
 ) -> dict[str, pd.DataFrame]:
     """Every sensor's events in one recording, those that a loop sensor's fault explains left out."""
     masks = loop_masks(tracks, ranges, monitor)
-    return {s: sensor_events(tracks[s], ranges[s], monitor.sensors[s], monitor, masks[s]) for s in tracks}
+    return {
+        s: with_confidence(
+            sensor_events(tracks[s], ranges[s], monitor.sensors[s], monitor, masks[s]), monitor
+        )
+        for s in tracks
+    }
+
+
+def with_confidence(events: pd.DataFrame, monitor: Monitor) -> pd.DataFrame:
+    """The events with their raw confidence mapped to the probability that they are right."""
+    if not monitor.confidence or events.empty:
+        return events
+    confidence = events["confidence"].to_numpy(float).copy()
+    groups = events["kind"].map(confidence_group).to_numpy(object)
+    for group in np.unique(groups):
+        mapping = monitor.confidence.get(group, monitor.confidence.get("all"))
+        if mapping is not None:
+            confidence[groups == group] = mapping(confidence[groups == group])
+    return events.assign(confidence=confidence)
 
 
 def calibrate(
