@@ -6,8 +6,8 @@ rig:
   warmup_s: 20               # no fault before the engine has settled
   pla: {min: 45, max: 60}    # throttle range of the PLA profiles (the paper's)
   faults_per_recording: 3    # on different sensors, at different times
-  recordings_per_fault: {train: 5, val: 2, test: 2, holdout: 2}   # per (sensor, fault type)
-  healthy_recordings: {train: 8, val: 2, test: 2, holdout: 2}
+  recordings_per_fault: {train: 5, val: 2, test: 2, holdout: 3}   # per (sensor, fault type)
+  healthy_recordings: {train: 8, val: 2, test: 2, holdout: 72}   # holdout: the gate's 55 healthy sensor-hours
   plant:                     # the engine on the rig: a production unit, not the nominal engine the physics model is
     nominal: false           # true: the nominal engine on the standard day (the physics model's own plant)
     seed: 5171               # the unit's production scatter, drawn once per rig

@@ -303,27 +303,30 @@ def test_an_event_whose_residual_lacks_its_types_signature_is_unknown():
     assert sensor_events(track(p, kind="bias"), SPAN, calibration, rules)["kind"].tolist() == ["bias"]
 
 
-def test_calibration_sets_a_types_signature_floor_only_from_enough_correctly_typed_events():
+def test_a_types_signature_floor_is_the_weaker_of_its_own_events_and_of_healthy_running():
     tracks, labels = validation(np.random.default_rng(10), spikes=0)
     fault = labels["N1"] != NORMAL
     noise = np.random.default_rng(11).standard_normal(fault.size)
-    residual = noise + np.where(fault, 3.0, 0.0)  # a clean level where the bias is labelled
     t = tracks["N1"]
-    typed = SensorTrack(t.starts, t.ends, t.probabilities, t.reading, residual)
-    params = MonitorParams(thresholds=[0.99], unknown_rate=0.0, signature_events=6)
+    params = MonitorParams(thresholds=[0.99], unknown_rate=0.05, signature_events=6)
     ranges = dict.fromkeys(SENSORS, SPAN)
-    six = calibrate([dict.fromkeys(SENSORS, typed)], [labels], ranges, params, 40.0)
-    (event,) = window_events(typed, 0.99, six).itertuples(index=False)
-    assert six.signature_floors == {"bias": pytest.approx(event.signature)}  # the lowest of six, all alike
-    assert (
-        calibrate(
-            [dict.fromkeys(SENSORS, typed)],
-            [labels],
-            ranges,
-            params.model_copy(update={"signature_events": 7}),
-            40.0,
-        ).signature_floors
-        == {}
-    )
+
+    def floors(healthy_level: float, fault_level: float, **changes) -> tuple[dict, float]:
+        residual = noise + np.where(fault, fault_level, healthy_level)
+        typed = SensorTrack(t.starts, t.ends, t.probabilities, t.reading, residual)
+        rules = params.model_copy(update=changes)
+        monitor = calibrate([dict.fromkeys(SENSORS, typed)], [labels], ranges, rules, 40.0)
+        (event,) = window_events(typed, 0.99, monitor).itertuples(index=False)
+        return monitor.signature_floors, event.signature
+
+    # a clean level where the bias is labelled, none elsewhere: healthy running is what bounds it
+    clear, strong = floors(0.0, 3.0)
+    assert 0.0 < clear["bias"] < 0.05 < strong
+    # healthy running sits off by more than the bias events do (an aged engine): their own level bounds it
+    offset, weak = floors(3.0, 1.0)
+    assert offset == {"bias": pytest.approx(weak)}  # the lowest of six events, all alike
+    assert floors(0.0, 3.0, signature_events=7)[0] == {}  # six correctly typed events are too few
     drift = {s: np.where(labels[s] == NORMAL, NORMAL, "drift") for s in SENSORS}  # called bias: not typed
+    residual = noise + np.where(fault, 3.0, 0.0)
+    typed = SensorTrack(t.starts, t.ends, t.probabilities, t.reading, residual)
     assert calibrate([dict.fromkeys(SENSORS, typed)], [drift], ranges, params, 40.0).signature_floors == {}

@@ -443,8 +443,8 @@ def calibrate(
     its false alarms say so. The unknown rules are then set from the window events that overlap labelled
     faults (and no pinned or frozen reading), so that `unknown_rate` of them (the lower quantile) may be
     called unknown by each, and none where there are none: `unknown_below` from their type shares, per
-    sensor; each type's signature floor from the signatures of those correctly typed, over all sensors
-    (the signatures have no units), where at least `signature_events` of them give one.
+    sensor; each type's signature floor (`signature_floor`), over all sensors (the signatures have no
+    units), where at least `signature_events` correctly typed events give one.
     """
     grace = round(params.grace_s * sample_rate_hz)
     healthy = [{s: np.asarray(r[s]) == NORMAL for s in SENSORS} for r in labels]
@@ -500,11 +500,35 @@ def calibrate(
         )
     typed = pd.concat(typed, ignore_index=True).dropna(subset=["signature"])
     floors = {
-        kind: _lower(events["signature"], params.unknown_rate)
+        kind: signature_floor(kind, events, tracks, clean, params.unknown_rate)
         for kind, events in typed.groupby("kind")
         if len(events) >= params.signature_events
     }
     return base.model_copy(update={"sensors": calibrated, "signature_floors": floors})
+
+
+def signature_floor(
+    kind: str,
+    typed: pd.DataFrame,
+    tracks: Sequence[dict[str, SensorTrack]],
+    clean: Sequence[dict[str, np.ndarray]],
+    rate: float,
+) -> float:
+    """The signature under which an event called `kind` is unknown: where it is both weaker than the
+    type's own validation events show (their `rate` quantile, the lower value) and no stronger than
+    healthy running gives by chance (the 1 - `rate` quantile over healthy validation segments as long
+    as the type's events, tiled without overlap). The first alone rests on a dozen events and calls a
+    weak but real fault unknown; the second says what "no such pattern" looks like on this rig."""
+    length = max(int(np.median(typed["end"] - typed["start"])), MIN_SIGNATURE_SAMPLES)
+    healthy = [
+        signature(kind, t[sensor].residual[a : a + length])
+        for t, c in zip(tracks, clean, strict=True)
+        for sensor in SENSORS
+        for first, end in zip(*_runs(c[sensor]), strict=True)
+        for a in range(first, end - length + 1, length)
+    ]
+    own = _lower(typed["signature"], rate)
+    return min(own, float(np.quantile(healthy, 1.0 - rate))) if healthy else own
 
 
 def _lower(values: pd.Series, rate: float) -> float:
