@@ -156,13 +156,8 @@ def benchmark(
     return summary | {"diagnosis_seconds": seconds}, events
 
 
-ROW_KEYS = (
-    "headline",
-    "confidence",
-    "per_sensor",
-    "per_type",
-    "healthy_residual_spread",
-)  # what a row reports
+# what a reference row reports
+ROW_KEYS = ("headline", "confidence", "per_sensor", "per_type", "healthy_residual_spread")
 
 
 def _campaign(folder: Path) -> dict:
@@ -219,9 +214,8 @@ def write_reports(summary: dict, events: pd.DataFrame, folder: Path, out_dir: Pa
     atomic_write_text(out_dir / md_file, markdown(summary, provenance))
     with atomic_write(out_dir / events_file) as temp:
         events.to_csv(temp, index=False)
-    figures(
-        events, out_dir, summary["confidence"]["bins"]
-    )  # beside the reports: reports/figures/ belongs to the pipeline
+    # beside the reports: reports/figures/ belongs to the pipeline
+    figures(events, out_dir, summary["confidence"]["bins"])
     return provenance
 
 
