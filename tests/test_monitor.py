@@ -261,7 +261,7 @@ def overlays(n: int = 2000, size: float = 3.0) -> dict[str, np.ndarray]:
     """What each window type and each untrained kind adds to unit noise, `size` times its rms."""
     rng = np.random.default_rng(7)
     t = np.arange(n) / 40.0
-    contact = (np.floor(t / 1.5) % 2 == 0) & (rng.random(n) < 1.0)  # open 1.5 s of every 3
+    contact = np.floor(t / 1.5) % 2 == 0  # open 1.5 s of every 3
     return {
         "bias": np.full(n, size),
         "drift": size * np.arange(n) / n,
