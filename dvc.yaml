@@ -186,6 +186,7 @@ stages:
       - src/aerofdi/physics/linear_model.py
       - src/aerofdi/physics/model_file.py
       - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/ambient.py
       - src/aerofdi/predictor/data.py
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
@@ -240,6 +241,7 @@ stages:
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/paths.py
       - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/ambient.py
       - src/aerofdi/predictor/data.py
       - src/aerofdi/predictor/model.py
       - src/aerofdi/predictor/params.py
@@ -364,6 +366,7 @@ stages:
       - src/aerofdi/physics/predict.py
       - src/aerofdi/physics/simulation.py
       - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/ambient.py
       - src/aerofdi/predictor/data.py
       - src/aerofdi/predictor/model.py
       - src/aerofdi/predictor/params.py
@@ -429,6 +432,7 @@ stages:
       - src/aerofdi/physics/predict.py
       - src/aerofdi/physics/simulation.py
       - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/ambient.py
       - src/aerofdi/predictor/data.py
       - src/aerofdi/predictor/model.py
       - src/aerofdi/predictor/params.py

@@ -36,6 +36,7 @@ stages:
       - src/aerofdi/physics/linear_model.py
       - src/aerofdi/physics/model_file.py
       - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/ambient.py
       - src/aerofdi/predictor/data.py
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
@@ -202,6 +203,7 @@ stages:
       - src/aerofdi/physics/linear_model.py
       - src/aerofdi/physics/model_file.py
       - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/ambient.py
       - src/aerofdi/predictor/data.py
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
@@ -307,6 +309,7 @@ stages:
       - src/aerofdi/physics/linear_model.py
       - src/aerofdi/physics/model_file.py
       - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/ambient.py
       - src/aerofdi/predictor/data.py
       - src/aerofdi/predictor/loss.py
       - src/aerofdi/predictor/metrics.py
@@ -630,6 +633,7 @@ stages:
       - src/aerofdi/physics/predict.py
       - src/aerofdi/physics/simulation.py
       - src/aerofdi/predictor/__init__.py
+      - src/aerofdi/predictor/ambient.py
       - src/aerofdi/predictor/data.py
       - src/aerofdi/predictor/model.py
       - src/aerofdi/predictor/params.py

@@ -31,6 +31,7 @@ from aerofdi.channels import (
 from aerofdi.data.normalise import Scaler
 from aerofdi.physics.linear_model import LinearEngineModel, OperatingPoint
 from aerofdi.physics.simulation import simulate
+from aerofdi.predictor.ambient import DayCorrection
 from aerofdi.predictor.data import (
     FEATURES,
     WindowDataset,
@@ -322,6 +323,58 @@ def test_the_pgnns_are_residual_and_start_as_the_physics_model_while_the_paper_v
         assert not torch.allclose(module(x), x[..., :6], atol=1e-2)
 
 
+def day_features(n: int, seed: int = 0) -> np.ndarray:
+    """Feature rows with the physics predictions and the day drawn at random, in normalised units."""
+    return np.random.default_rng(seed).normal(size=(n, len(FEATURES)))
+
+
+def test_the_day_correction_recovers_how_the_day_moves_each_sensor_and_adds_it_to_the_physics():
+    x = day_features(4000)
+    phys, t2, p2 = x[:, :6], x[:, [FEATURES.index("T2")]], x[:, [FEATURES.index("P2")]]
+    truth = np.array([[0.3, 0.4, -0.2, 0.05, -0.1]] * 6) * np.arange(1, 7)[:, None] / 6
+    day = truth[:, 0] + truth[:, 1] * t2 + truth[:, 2] * p2 + (truth[:, 3] * t2 + truth[:, 4] * p2) * phys
+    y = phys + day + np.random.default_rng(1).normal(0, 0.01, size=phys.shape)
+    correction = DayCorrection()
+    correction.fit(x, y, np.ones(len(x), bool))
+    np.testing.assert_allclose(correction.coef.numpy(), truth, atol=0.01)  # the ridge shrinks a little
+    xt = torch.as_tensor(x[:50], dtype=torch.float32).view(5, 10, -1)
+    np.testing.assert_allclose(correction(xt).reshape(50, 6).numpy(), day[:50], atol=0.02)
+    # Only healthy rows count: the same fit with every other row's readings ruined.
+    ruined, healthy = y.copy(), np.arange(len(y)) % 2 == 0
+    ruined[~healthy] += 50.0
+    again = DayCorrection()
+    again.fit(x, ruined, healthy)
+    np.testing.assert_allclose(again.coef.numpy(), truth, atol=0.02)
+    # A residual PGNN adds it to the physics prediction before any training.
+    module = Predictor(PredictorParams(), gain_table(hand_model(), unit_scaler()).to_dict()).eval()
+    module.day.coef.copy_(correction.coef)
+    assert torch.equal(module(xt), xt[..., :6] + module.day(xt))
+
+
+def test_the_physics_loss_holds_the_correction_to_the_day_corrected_physics_not_the_physics_alone():
+    table = gain_table(hand_model(), unit_scaler()).to_dict()
+    x, y = probe_inputs(batch=2, steps=10), torch.randn(2, 10, 6)
+    batch = {"x": x, "y": y, "healthy": torch.zeros(2, 10), "valid": torch.ones(2, 10)}  # all unlabelled
+    module = PredictorModule(tiny(), table)
+    with torch.no_grad():
+        module.predictor.day.coef[:, 0] = 0.3  # the day moves every sensor by 0.3
+    _, terms, y_hat = module.loss_terms(batch, with_mono=False)
+    assert terms["phy"].item() == 0.0  # an untrained network adds nothing to the day-corrected start
+    assert torch.allclose(y_hat, x[..., :6] + 0.3)
+
+
+def test_on_the_standard_day_the_day_correction_is_the_constant_offset_alone():
+    x = day_features(2000)
+    x[:, [FEATURES.index("T2"), FEATURES.index("P2")]] = 0.0  # files without T2 and P2
+    correction = DayCorrection()
+    correction.fit(x, x[:, :6] + 0.25, np.ones(len(x), bool))
+    coef = correction.coef.numpy()
+    np.testing.assert_allclose(coef[:, 0], 0.25, atol=1e-5)
+    assert np.all(coef[:, 1:] == 0.0)
+    with pytest.raises(ValueError, match="healthy training samples"):
+        correction.fit(x, x[:, :6], np.zeros(len(x), bool))
+
+
 def test_the_physics_deviation_counts_only_unscored_samples_for_the_residual_form():
     table = gain_table(hand_model(), unit_scaler()).to_dict()
     x, y = probe_inputs(batch=2, steps=10), torch.randn(2, 10, 6)
@@ -444,7 +497,10 @@ def test_validation_runs_before_the_first_step_and_selection_can_keep_the_physic
     assert ruined["kept_initial"] == 1.0 and ruined["val/rmse_best"] == ruined["val/rmse_initial"]
     module = load_predictor(tmp_path / "b" / "model" / WEIGHTS, tmp_path / "b" / "model" / HPARAMS)
     x = probe_inputs()
-    assert torch.equal(module(x), x[..., :6])
+    # what was kept is the physics model on the recording's day, or alone where that was no better
+    assert torch.equal(module(x), x[..., :6] + module.day(x))
+    assert ruined["val/rmse_initial"] == min(ruined["val/rmse_initial"], ruined["val/rmse_physics"])
+    assert torch.any(module.day.coef != 0) == (ruined["day_kept"] == 1.0)
 
 
 def test_the_label_free_terms_see_the_whole_training_split_beside_a_capped_supervised_set(rig):
@@ -514,6 +570,24 @@ def test_the_monotonicity_penalty_lowers_violations_where_the_data_alone_breaks_
     assert with_penalty < 0.5 * without
 
 
+def test_a_predictor_saved_before_the_day_correction_still_loads_and_predicts_as_it_did(rig, tmp_path):
+    train(rig, tmp_path, tiny(steps=2))
+    weights, hparams = tmp_path / "model" / WEIGHTS, tmp_path / "model" / HPARAMS
+    current = load_predictor(weights, hparams)
+    state = {k: v for k, v in torch.load(weights, weights_only=True).items() if k != "day.coef"}
+    torch.save(state, tmp_path / "dayless.pt")
+    (tmp_path / "dayless.json").write_text(
+        json.dumps(json.loads(hparams.read_text()) | {"format": "aerofdi-predictor/3"})
+    )
+    old = load_predictor(tmp_path / "dayless.pt", tmp_path / "dayless.json")
+    x = probe_inputs()
+    assert torch.all(old.day.coef == 0)
+    with torch.no_grad():
+        assert torch.allclose(old(x), current(x) - current.day(x), atol=1e-6)
+    with pytest.raises(PredictorFileError, match="does not fit the network"):  # format 4 needs its own
+        load_predictor(tmp_path / "dayless.pt", hparams)
+
+
 def test_a_corrupt_old_or_mismatched_model_file_is_a_clear_error_naming_it(rig, tmp_path):
     train(rig, tmp_path, tiny(steps=2))
     weights, hparams = tmp_path / "model" / WEIGHTS, tmp_path / "model" / HPARAMS
@@ -529,7 +603,7 @@ def test_a_corrupt_old_or_mismatched_model_file_is_a_clear_error_naming_it(rig, 
         (  # ten features: before T2 and P2
             "ten.json",
             saved | {"format": "aerofdi-predictor/2"},
-            "ten.json: format is 'aerofdi-predictor/2', expected 'aerofdi-predictor/3' .*ambient inputs T2 and P2",
+            "ten.json: format is 'aerofdi-predictor/2', expected 'aerofdi-predictor/4' .*ambient inputs T2 and P2",
         ),
         ("misspelt.json", saved | {"params": {"stepz": 3}}, "misspelt.json: hyperparameters do not build"),
     ]:

@@ -12,13 +12,16 @@ from torch import Tensor, nn
 
 from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.channels import SENSORS
+from aerofdi.predictor.ambient import DayCorrection
 from aerofdi.predictor.data import PHYSICS_SLICE, input_columns
 from aerofdi.predictor.params import NetworkParams, PredictorParams, resolve
 
-# 3: twelve features (the ambient inputs T2 and P2), the PGNNs residual; 2: the predictor section whole
+# 4: the residual PGNNs' day correction; 3: twelve features (the ambient inputs T2 and P2), the PGNNs
+# residual; 2: the predictor section whole
 WEIGHTS = "predictor.pt"
 HPARAMS = "predictor.json"
-FORMAT = "aerofdi-predictor/3"
+FORMAT = "aerofdi-predictor/4"
+DAYLESS = "aerofdi-predictor/3"  # still read: its residual PGNNs predict as before, with no day correction
 # Why an older file cannot be read, by its format.
 OLD_FORMATS = {
     "aerofdi-predictor/2": "ten features, before the ambient inputs T2 and P2 (format 3 reads twelve)",
@@ -55,8 +58,9 @@ class PredictorNet(nn.Module):
 class Predictor(nn.Module):
     """The predictor a diagnosis runs: the network on its input columns, plus the physics when residual.
 
-    The PGNNs are residual: the network corrects the physics prediction, its output layer zero at the
-    start, so an untrained PGNN is the physics model and training can only move it where data says so.
+    The PGNNs are residual: the network corrects the physics prediction moved to the recording's day
+    (`ambient.DayCorrection`, fitted in closed form before training), its output layer zero at the start,
+    so an untrained PGNN is that prediction and training can only move it where data says so.
     Built from the `predictor:` section (through the variant's setup, `params.resolve`) and the physics
     model's gains (`GainTable.to_dict()`, for R_mono in training); both are what predictor.json keeps.
     Needs no Lightning: loading one for a diagnosis imports torch alone (predictor.module trains it).
@@ -72,6 +76,7 @@ class Predictor(nn.Module):
         if self.resolved.residual:  # the correction starts at zero: training starts from the physics
             nn.init.zeros_(self.net.out.weight)
             nn.init.zeros_(self.net.out.bias)
+            self.day = DayCorrection()
         self.register_buffer("columns", torch.tensor(columns, dtype=torch.long), persistent=False)
 
     @property
@@ -81,9 +86,16 @@ class Predictor(nn.Module):
 
     def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
         """Predicted sensors (B, T, 6) from the full hybrid features (B, T, 12): the network's output, or
-        (residual) the physics prediction plus the network's correction."""
+        (residual) the physics prediction, its day correction and the network's correction."""
         y = self.net(x.index_select(-1, self.columns), dropout=dropout)
-        return y + x[..., PHYSICS_SLICE] if self.resolved.residual else y
+        return y + self.start(x) if self.resolved.residual else y
+
+    def start(self, x: Tensor) -> Tensor:
+        """What the network corrects and the physics loss holds it to: the physics prediction, on the
+        recording's day for the residual PGNNs (held to the physics alone, the network would learn to
+        undo the day correction wherever a fault leaves no label)."""
+        physics = x[..., PHYSICS_SLICE]
+        return physics + self.day(x) if self.resolved.residual else physics
 
 
 # ---------------------------------------------------------------- files
@@ -111,7 +123,7 @@ def load_predictor(weights: Path, hparams: Path) -> Predictor:
     except (OSError, json.JSONDecodeError) as err:
         raise PredictorFileError(f"{hparams}: not a readable predictor hyperparameter file: {err}") from err
     found = raw.get("format") if isinstance(raw, dict) else None
-    if found != FORMAT:
+    if found not in (FORMAT, DAYLESS):
         why = OLD_FORMATS.get(found, "saved by another aerofdi version")
         raise PredictorFileError(f"{hparams}: format is {found!r}, expected {FORMAT!r} ({why}: retrain it)")
     try:
@@ -122,6 +134,8 @@ def load_predictor(weights: Path, hparams: Path) -> Predictor:
         state = torch.load(Path(weights), map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises several types for a truncated or foreign file
         raise PredictorFileError(f"{weights}: not a readable state_dict: {err}") from err
+    if found == DAYLESS and predictor.resolved.residual and isinstance(state, dict):
+        state.setdefault("day.coef", predictor.day.coef)  # zero: the physics as it was
     try:
         predictor.load_state_dict(state)
     except (RuntimeError, TypeError, AttributeError) as err:

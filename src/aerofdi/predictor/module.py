@@ -16,7 +16,7 @@ from torch.utils.data import DataLoader
 
 from aerofdi.channels import SENSORS
 from aerofdi.data.normalise import Scaler
-from aerofdi.predictor.data import PHYSICS_SLICE, WindowDataset, WithFreeWindows, load_split, split_arrays
+from aerofdi.predictor.data import WindowDataset, WithFreeWindows, load_split, split_arrays
 from aerofdi.predictor.loss import (
     GainTable,
     balance_weight,
@@ -79,7 +79,7 @@ class PredictorModule(L.LightningModule):
         deviation = f_valid if self.resolved.consistency == "all" else f_valid * (1.0 - f_healthy)
         terms = {
             "mse": masked_mse(y_hat, y, healthy),
-            "phy": physics_deviation(f_hat, fx[..., PHYSICS_SLICE], deviation),
+            "phy": physics_deviation(f_hat, self.predictor.start(fx), deviation),
         }
         loss = terms["mse"] + self.resolved.w_phy * terms["phy"]
         if with_mono and self.priors:

@@ -120,19 +120,35 @@ def train_predictor(
         frames["train"] = training_subset(frames["train"], params.train_samples, params.train_segments)
     data = PredictorDataModule(frames["train"], frames["val"], params.window, free)
     module = PredictorModule(params, table.to_dict())
-    initial_state = copy.deepcopy(module.state_dict())
     trainer = build_trainer(params, checkpoint_dir, loggers, callbacks)
     started = time.perf_counter()
+    day_metrics = {}
     with warnings.catch_warnings():
         warnings.filterwarnings(
             "ignore", ".*does not have many workers.*"
         )  # in-memory data: workers cost more
         warnings.filterwarnings("ignore", ".*exists and is not empty.*")  # ours: emptied unless resuming
         resuming = resume and last.exists()
+        if setup.residual:  # deterministic, so a resumed run fits the same one its checkpoint holds
+            day = module.predictor.day
+            day.fit(data.train_arrays.x, data.train_arrays.y, data.train_arrays.healthy)
         if not resuming:  # a resumed run has the score in its checkpoint, and the seed gives its state
             # Before the first step, so that selection can keep the untrained network: for a residual
-            # PGNN that is the physics model itself.
-            module.initial_rmse = trainer.validate(module, data, verbose=False)[0]["val/rmse"]
+            # PGNN the physics model on the recording's day, or the physics model alone where the day
+            # correction does not lower the validation error.
+            module.initial_rmse = _val_rmse(trainer, module, data)
+            if setup.residual:
+                fitted = day.coef.clone()
+                day.clear()
+                physics_rmse = _val_rmse(trainer, module, data)
+                kept = module.initial_rmse <= physics_rmse
+                # the residual PGNNs': the physics model alone, and whether the day correction was kept
+                day_metrics = {"val/rmse_physics": physics_rmse, "day_kept": float(kept)}
+                if kept:
+                    day.coef.copy_(fitted)
+                else:
+                    module.initial_rmse = physics_rmse
+        initial_state = copy.deepcopy(module.state_dict())
         trainer.fit(module, data, ckpt_path=str(last) if resuming else None)
     train_time = time.perf_counter() - started
     if not trainer.is_global_zero:
@@ -153,10 +169,15 @@ def train_predictor(
         "train_healthy_samples": float(healthy_mask(frames["train"]).sum()),
         "steps": float(trainer.global_step),
         "val/rmse_initial": float(initial),
+        **day_metrics,
         "val/rmse_best": float(initial) if kept_initial else float(score),
         "kept_initial": float(kept_initial),
         **metrics,
     }
+
+
+def _val_rmse(trainer: L.Trainer, module: PredictorModule, data: PredictorDataModule) -> float:
+    return trainer.validate(module, data, verbose=False)[0]["val/rmse"]
 
 
 def evaluate(
