@@ -303,20 +303,32 @@ def test_an_event_whose_residual_lacks_its_types_signature_is_unknown():
     assert sensor_events(track(p, kind="bias"), SPAN, calibration, rules)["kind"].tolist() == ["bias"]
 
 
-def test_a_types_signature_floor_is_the_weaker_of_its_own_events_and_of_healthy_running():
+def labelled_bias():
+    """One validation recording (`validation`) with its N1 bias labelled, the fault mask and noise of a
+    residual to give it, and `calibrated(residual, labels, **param changes)`: the monitor calibrated on
+    that residual and its window events."""
     tracks, labels = validation(np.random.default_rng(10), spikes=0)
     fault = labels["N1"] != NORMAL
     noise = np.random.default_rng(11).standard_normal(fault.size)
-    t = tracks["N1"]
-    params = MonitorParams(thresholds=[0.99], unknown_rate=0.05, signature_events=6)
-    ranges = dict.fromkeys(SENSORS, SPAN)
+    t, ranges = tracks["N1"], dict.fromkeys(SENSORS, SPAN)
+
+    def calibrated(residual: np.ndarray, labelled: dict = labels, **changes) -> tuple[Monitor, pd.DataFrame]:
+        typed = SensorTrack(t.starts, t.ends, t.probabilities, t.reading, residual)
+        rules = MonitorParams(thresholds=[0.99], unknown_rate=0.05, signature_events=6)
+        monitor = calibrate(
+            [dict.fromkeys(SENSORS, typed)], [labelled], ranges, rules.model_copy(update=changes), 40.0
+        )
+        return monitor, window_events(typed, 0.99, monitor)
+
+    return labels, fault, noise, calibrated
+
+
+def test_a_types_signature_floor_is_the_weaker_of_its_own_events_and_of_healthy_running():
+    labels, fault, noise, calibrated = labelled_bias()
 
     def floors(healthy_level: float, fault_level: float, **changes) -> tuple[dict, float]:
-        residual = noise + np.where(fault, fault_level, healthy_level)
-        typed = SensorTrack(t.starts, t.ends, t.probabilities, t.reading, residual)
-        rules = params.model_copy(update=changes)
-        monitor = calibrate([dict.fromkeys(SENSORS, typed)], [labels], ranges, rules, 40.0)
-        (event,) = window_events(typed, 0.99, monitor).itertuples(index=False)
+        monitor, events = calibrated(noise + np.where(fault, fault_level, healthy_level), **changes)
+        (event,) = events.itertuples(index=False)
         return monitor.signature_floors, event.signature
 
     # a clean level where the bias is labelled, none elsewhere: healthy running is what bounds it
@@ -327,6 +339,44 @@ def test_a_types_signature_floor_is_the_weaker_of_its_own_events_and_of_healthy_
     assert offset == {"bias": pytest.approx(weak)}  # the lowest of six events, all alike
     assert floors(0.0, 3.0, signature_events=7)[0] == {}  # six correctly typed events are too few
     drift = {s: np.where(labels[s] == NORMAL, NORMAL, "drift") for s in SENSORS}  # called bias: not typed
-    residual = noise + np.where(fault, 3.0, 0.0)
-    typed = SensorTrack(t.starts, t.ends, t.probabilities, t.reading, residual)
-    assert calibrate([dict.fromkeys(SENSORS, typed)], [drift], ranges, params, 40.0).signature_floors == {}
+    assert calibrated(noise + np.where(fault, 3.0, 0.0), drift)[0].signature_floors == {}
+
+
+def test_an_offset_that_was_there_before_the_onset_raises_no_alarm_but_a_step_at_it_does():
+    p = np.zeros(60)
+    p[30:45] = 0.9  # windows over the threshold from sample 390 on
+    base = track(p)
+    noise = np.random.default_rng(3).standard_normal(base.reading.size)
+    onset = 30 * STRIDE + WINDOW - STRIDE
+
+    def events(residual: np.ndarray, rules: Monitor, kind: str = "bias") -> pd.DataFrame:
+        windows = track(p, kind=kind)
+        t = SensorTrack(windows.starts, windows.ends, windows.probabilities, base.reading, residual)
+        return sensor_events(t, SPAN, rules.sensors["N1"], rules)
+
+    rules = monitor().model_copy(update={"departure_floors": {"bias": 1.0, "drift": 1.0}})
+    aged = noise + 3.0  # off by three spreads all along: an engine older than the predictor knows
+    stepped = noise + np.where(np.arange(noise.size) >= onset, 3.0, 0.0)  # a bias from its onset
+    assert events(aged, rules).empty and events(aged, rules, kind="drift").empty
+    (kept,) = events(stepped, rules).itertuples(index=False)
+    assert kept.kind == "bias" and kept.departure > 2.0
+    assert len(events(aged, monitor())) == 1  # without a floor the offset is an alarm
+    assert len(events(aged, rules, kind="spike")) == 1  # a spike adds no level: never held to one
+    with pytest.raises(ValueError, match="no change of level"):
+        Monitor.model_validate(monitor().model_dump() | {"departure_floors": {"spike": 1.0}})
+
+
+def test_a_level_types_departure_floor_is_the_weaker_of_its_own_events_and_of_healthy_running():
+    _, fault, noise, calibrated = labelled_bias()
+
+    def floors(fault_level: float, offset: float = 0.0, **changes) -> tuple[dict, float]:
+        monitor, events = calibrated(noise + offset + np.where(fault, fault_level, 0.0), **changes)
+        (event,) = events.itertuples(index=False)
+        return monitor.departure_floors, event.departure
+
+    strong, step = floors(3.0)
+    assert 0.0 < strong["bias"] < step  # healthy running bounds it, far under the step
+    weak, small = floors(0.05)
+    assert weak == {"bias": pytest.approx(small)}  # a step no larger than noise: its own level bounds it
+    assert floors(3.0, offset=5.0)[0] == pytest.approx(strong)  # an offset everywhere changes nothing
+    assert floors(3.0, signature_events=7)[0] == {}  # six correctly typed events are too few

@@ -17,6 +17,12 @@ type decided on the event's whole course (issue 16):
   tone), scored under that type's `signature_floors`. A classifier trained on seven classes puts every
   pattern in one of them, and confidently: the signature is what the type's overlay must leave in the
   residual whatever the classifier says. Circuit faults and stuck are the reading's to decide (below);
+- onset: a bias steps and a drift ramps away from the level the residual had before; an offset that was
+  there all along (an engine aged past what the predictor learnt, a unit off its fleet) does not. An
+  event typed bias or drift whose residual departs from its level over the window before its onset by
+  less than the type's `departure_floors` (in that window's standard deviations, `departure`) raises
+  no alarm. The statistic ignores a constant offset, so its healthy spread on validation holds on an
+  engine hundreds of hours older;
 - fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
@@ -53,8 +59,10 @@ READING_KINDS = ("short_circuit", "open_circuit", "stuck")
 WINDOW_KINDS = [c for c in FAULT_CLASSES if c not in READING_KINDS]
 # samples (end exclusive; known: the sample the alarm is raised at); share: the type's share of the fault
 # probability over the event's windows (1 for the fast paths); signature: how much the residual over the
-# event looks like its type (`signature`; NaN for the fast paths)
-EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share", "signature"]
+# event looks like its type (`signature`; NaN for the fast paths); departure: how far it moves from the
+# level before its onset (`departure`; NaN for the fast paths and where too little precedes it)
+EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share", "signature", "departure"]
+LEVEL_KINDS = ("bias", "drift")  # a change of level, so it must depart from the level before its onset
 
 
 class SensorCalibration(Strict):
@@ -107,6 +115,8 @@ class Monitor(Strict):
     sensors: dict[str, SensorCalibration]
     # per window type, the signature under which an event of it is unknown (none: no such test)
     signature_floors: dict[str, float] = {}
+    # per level type, the departure under which an event of it raises no alarm (none: no such test)
+    departure_floors: dict[str, float] = {}
     # per confidence group, and "all" for a group validation had too few alarms of (none: raw confidence)
     confidence: dict[str, ConfidenceMap] = {}
 
@@ -120,6 +130,9 @@ class Monitor(Strict):
         untyped = set(self.signature_floors) - set(SIGNATURES)
         if untyped:
             raise ValueError(f"monitor: no signature for {sorted(untyped)}")
+        levelless = set(self.departure_floors) - set(LEVEL_KINDS)
+        if levelless:
+            raise ValueError(f"monitor: {sorted(levelless)} are no change of level to depart")
 
 
 @dataclass(frozen=True)
@@ -143,6 +156,11 @@ class SensorTrack:
             np.asarray(reading, float),
             np.asarray(residual, float),
         )
+
+    @property
+    def window(self) -> int:
+        """Samples per window (0 without windows): the reference an event's departure is measured on."""
+        return int(self.ends[0] - self.starts[0]) if len(self.starts) else 0
 
     @property
     def fault_probability(self) -> np.ndarray:
@@ -199,6 +217,20 @@ def signature(kind: str, residual: np.ndarray) -> float:
     return score(r)
 
 
+def departure(residual: np.ndarray, start: int, end: int, reference: int) -> float:
+    """How far the residual's mean over [start, end) lies from its mean over the `reference` samples
+    before `start`, in their standard deviations; NaN where fewer than MIN_SIGNATURE_SAMPLES precede."""
+    r = np.asarray(residual, float)
+    before, during = r[max(start - reference, 0) : start], r[start:end]
+    if (
+        before.size < MIN_SIGNATURE_SAMPLES
+        or not during.size
+        or not np.isfinite(r[start - before.size : end]).all()
+    ):
+        return float("nan")
+    return float(abs(during.mean() - before.mean()) / max(float(before.std()), 1e-12))
+
+
 def alarm_spans(over: np.ndarray, raise_windows: int, clear_windows: int) -> list[tuple[int, int, int]]:
     """(first, raised, last) window of each alarm, from which windows are over the threshold.
 
@@ -244,6 +276,7 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
                 "known": int(track.ends[raised] - 1),
                 "share": float(summed[best] / max(summed.sum(), 1e-12)),
                 "signature": signature(FAULT_CLASSES[best], track.residual[onset:end]),
+                "departure": departure(track.residual, onset, end, track.window),
             }
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
@@ -376,7 +409,15 @@ def sensor_events(
     events = merged(fast, window_events(track, calibration.threshold, monitor))
     if mask is not None and len(events):
         events = unmasked(events, mask)
+    events = events[departed(events, monitor)].reset_index(drop=True)
     return events.assign(kind=events["kind"].where(~unknown(events, calibration, monitor), UNKNOWN))
+
+
+def departed(events: pd.DataFrame, monitor: Monitor) -> np.ndarray:
+    """Which events are no mere offset: all but those of a level type that depart from the level before
+    their onset by less than its floor (NaN either side: kept)."""
+    floor = events["kind"].map(monitor.departure_floors).to_numpy(float)
+    return ~(events["departure"].to_numpy(float) < floor)
 
 
 def unknown(events: pd.DataFrame, calibration: SensorCalibration, monitor: Monitor) -> np.ndarray:
@@ -498,13 +539,20 @@ def calibrate(
         calibrated[sensor] = choice.model_copy(
             update={"false_alarms": count, "unknown_below": _lower(labelled["share"], params.unknown_rate)}
         )
-    typed = pd.concat(typed, ignore_index=True).dropna(subset=["signature"])
+    typed = pd.concat(typed, ignore_index=True)
     floors = {
         kind: signature_floor(kind, events, tracks, clean, params.unknown_rate)
-        for kind, events in typed.groupby("kind")
+        for kind, events in typed.dropna(subset=["signature"]).groupby("kind")
         if len(events) >= params.signature_events
     }
-    return base.model_copy(update={"sensors": calibrated, "signature_floors": floors})
+    departures = {
+        kind: departure_floor(events, tracks, clean, params.unknown_rate)
+        for kind, events in typed.dropna(subset=["departure"]).groupby("kind")
+        if kind in LEVEL_KINDS and len(events) >= params.signature_events
+    }
+    return base.model_copy(
+        update={"sensors": calibrated, "signature_floors": floors, "departure_floors": departures}
+    )
 
 
 def signature_floor(
@@ -519,16 +567,47 @@ def signature_floor(
     healthy running gives by chance (the 1 - `rate` quantile over healthy validation segments as long
     as the type's events, tiled without overlap). The first alone rests on a dozen events and calls a
     weak but real fault unknown; the second says what "no such pattern" looks like on this rig."""
-    length = max(int(np.median(typed["end"] - typed["start"])), MIN_SIGNATURE_SAMPLES)
+    length = _event_length(typed)
+    healthy = [signature(kind, t.residual[a : a + length]) for t, a in _segments(tracks, clean, length)]
+    return _weaker(typed["signature"], healthy, rate)
+
+
+def departure_floor(
+    typed: pd.DataFrame,
+    tracks: Sequence[dict[str, SensorTrack]],
+    clean: Sequence[dict[str, np.ndarray]],
+    rate: float,
+) -> float:
+    """The departure under which an event of a level type raises no alarm, as `signature_floor` sets a
+    signature's: the weaker of the type's own validation events (their `rate` quantile) and of healthy
+    running (the 1 - `rate` quantile over healthy segments as long as the events, each with a window of
+    healthy running before it)."""
+    length = _event_length(typed)
     healthy = [
-        signature(kind, t[sensor].residual[a : a + length])
-        for t, c in zip(tracks, clean, strict=True)
-        for sensor in SENSORS
-        for first, end in zip(*_runs(c[sensor]), strict=True)
-        for a in range(first, end - length + 1, length)
+        departure(t.residual, a, a + length, t.window) for t, a in _segments(tracks, clean, length, lead=True)
     ]
-    own = _lower(typed["signature"], rate)
-    return min(own, float(np.quantile(healthy, 1.0 - rate))) if healthy else own
+    return _weaker(typed["departure"], healthy, rate)
+
+
+def _event_length(events: pd.DataFrame) -> int:
+    return max(int(np.median(events["end"] - events["start"])), MIN_SIGNATURE_SAMPLES)
+
+
+def _segments(tracks, clean, length: int, lead: bool = False):
+    """(track, first sample) of every healthy validation segment `length` long, tiled without overlap
+    over each sensor's clean runs; with `lead`, only after a window of the run."""
+    for t, c in zip(tracks, clean, strict=True):
+        for sensor in SENSORS:
+            skip = t[sensor].window if lead else 0
+            for first, end in zip(*_runs(c[sensor]), strict=True):
+                for a in range(first + skip, end - length + 1, length):
+                    yield t[sensor], a
+
+
+def _weaker(own: pd.Series, healthy: list[float], rate: float) -> float:
+    """The lower of the events' `rate` quantile and healthy running's 1 - `rate` quantile."""
+    low = _lower(own, rate)
+    return min(low, float(np.quantile(healthy, 1.0 - rate))) if healthy else low
 
 
 def _lower(values: pd.Series, rate: float) -> float:
