@@ -262,6 +262,7 @@ stages:
       - faults
       - predictor.predict
       - predictor.trainer.threads
+      - residuals.baseline
       - residuals.injection
     outs:
       - data/residuals

@@ -113,6 +113,9 @@ residuals:
     warmup_s: 20             # no fault before this
     top_up: 2                # labelled rigs: events per (sensor, type) in train and val, injected where fewer
     seed: 41
+  baseline:                  # each recording's healthy residual level, removed before the classifiers
+    seconds: 15              # learnt over the first seconds (taken as healthy; 0: off), then held
+    limit: 0.2               # the most it removes (normalised): a fault there from the start still shows
 
 # One classifier per sensor: the CNN (PGNN-CNN).
 classifier:

@@ -13,6 +13,7 @@ residuals:
   stride: 25
   normal_stride: 100
   injection: {top_up: 1}     # one event per (sensor, type) and split here: no copies, a minute kept
+  baseline: {seconds: 4}     # before the tiny rig's first fault (rig.warmup_s 5)
 classifier:
   max_steps: 40
   val_every: 20

@@ -35,9 +35,11 @@ from aerofdi.classifier.reconstruction import (
 from aerofdi.classifier.svm import fit_svm
 from aerofdi.classifier.training import class_weights, fit_temperature, train_cnn, weighted_cross_entropy
 from aerofdi.classifier.windows import (
+    Baseline,
     class_counts,
     drift_deviation,
     healthy_spread,
+    remove_baseline,
     residual_column,
     sensor_windows,
     stream_starts,
@@ -65,6 +67,45 @@ def residual_frame(
             column[a:b] = kind
         frame[fault_column(sensor)] = column
     return frame
+
+
+# --- healthy level ----------------------------------------------------------------------------------
+
+
+def levelled_recordings() -> pd.DataFrame:
+    """Two recordings whose healthy residual sits off zero (0.1 on A, 0.5 on B); a step of 1 at 300 on A."""
+    rng = np.random.default_rng(0)
+    parts = []
+    for name, offset in (("A", 0.1), ("B", 0.5)):
+        frame = pd.DataFrame({"recording": name, "time": np.arange(400) / 40.0})
+        for s in SENSORS:
+            frame[residual_column(s)] = offset + 0.01 * rng.standard_normal(400)
+        parts.append(frame)
+    parts[0].loc[300:, residual_column("N1")] += 1.0
+    return pd.concat(parts, ignore_index=True)
+
+
+def test_each_recordings_healthy_level_is_learnt_over_its_start_bounded_and_a_later_fault_kept():
+    frame = levelled_recordings()
+    out = remove_baseline(frame, samples=100, limit=0.2)
+    a, b = (out[out["recording"] == r][residual_column("N1")].to_numpy() for r in "AB")
+    assert abs(a[100:300].mean()) < 0.005  # A's own level is gone
+    assert abs(a[300:].mean() - 1.0) < 0.005  # the step after the baseline stays whole
+    assert abs(b[100:].mean() - 0.3) < 0.005  # B's 0.5 is removed only to the limit
+    # Causal: the first 50 samples come out the same whether the recording goes on or not.
+    short = remove_baseline(frame[frame["recording"] == "A"].iloc[:50], samples=100, limit=0.2)
+    np.testing.assert_array_equal(short[residual_column("N1")], a[:50])
+    assert remove_baseline(frame, samples=0, limit=0.2) is frame
+
+
+def test_the_healthy_level_fed_in_parts_is_bit_for_bit_the_whole_recordings():
+    frame = levelled_recordings()
+    one = frame[frame["recording"] == "A"][[residual_column(s) for s in SENSORS]].to_numpy()
+    one[[5, 120]] = np.nan  # a missing sample counts in neither sum
+    whole = Baseline(100, 0.2).remove(one)
+    parted = Baseline(100, 0.2)
+    parts = [parted.remove(one[a:b]) for a, b in ((0, 37), (37, 99), (99, 101), (101, 400))]
+    np.testing.assert_array_equal(np.vstack(parts), whole)
 
 
 # --- windows -------------------------------------------------------------------------------------

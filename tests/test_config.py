@@ -12,7 +12,7 @@ import pytest
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from aerofdi.config import Params
+from aerofdi.config import Params, merge
 
 RAW = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
 
@@ -80,3 +80,18 @@ def test_a_misspelt_key_in_any_section_is_an_error_that_names_it(path):
     where = re.escape(dotted((*path, "strid")))  # pydantic names the key by its path
     with pytest.raises(ValidationError, match=rf"{where}\n  Extra inputs are not permitted"):
         Params.model_validate(raw)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"residuals": {"baseline": {"seconds": 25}}}, "exceeds injection.warmup_s"),
+        ({"rig": {"warmup_s": 10}}, "exceeds rig.warmup_s"),
+    ],
+)
+def test_a_healthy_baseline_longer_than_the_fault_free_start_is_refused(overrides, message):
+    with pytest.raises(ValidationError, match=message):
+        Params.model_validate(merge(RAW, overrides))
+    faults_from_elsewhere = merge(RAW, {**overrides, "ingest": {"source": "rig-files"}})
+    if "rig" in overrides:  # the rig's warm-up binds only the virtual rig's faults
+        Params.model_validate(faults_from_elsewhere)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -24,8 +25,8 @@ from typer.testing import CliRunner
 
 from aerofdi.channels import AMBIENT, CLASSES, NORMAL, SENSORS, STANDARD_DAY, fault_column
 from aerofdi.classifier.cnn import LeNet1d
-from aerofdi.classifier.params import CNNParams
-from aerofdi.classifier.windows import CLASS_INDEX
+from aerofdi.classifier.params import BaselineParams, CNNParams
+from aerofdi.classifier.windows import CLASS_INDEX, residual_column
 from aerofdi.cli import app
 from aerofdi.config import TrackingParams
 from aerofdi.data.contract import ContractError, validate_recording
@@ -44,6 +45,7 @@ from test_predictor import hand_model, one_thread, recording, scaler_of  # noqa:
 
 WINDOW, STRIDE = 80, 20  # 2 s windows every 0.5 s: small, and the streamed chunks of 1 s are not a multiple
 SAMPLES = 1013  # the last window is off the stride grid and the last predictor chunk is partial
+RESIDUALS = [residual_column(s) for s in SENSORS]
 BIAS_ROWS = slice(400, 600)  # N1 reads 6 standard deviations high here (inside its measuring range)
 MODEL = "aerofdi-diagnoser"
 runner = CliRunner()
@@ -232,6 +234,21 @@ def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_
     result = stream.close()
     assert sum(len(w) for w in emitted) == len(result.windows) - len(SENSORS)  # close adds the end window
     assert_same_diagnosis(result, diagnosis)
+
+
+def test_the_healthy_level_streamed_in_parts_is_removed_as_in_the_batch_run(diagnoser, faulty, diagnosis):
+    levelled = dataclasses.replace(
+        diagnoser,
+        settings=diagnoser.settings.model_copy(update={"baseline": BaselineParams(seconds=2.0, limit=0.5)}),
+    )
+    batch = levelled.diagnose(faulty, "faulty")
+    stream = StreamingDiagnoser(levelled, "faulty")
+    for first in range(0, SAMPLES, 37):  # parts that end inside the 80-sample baseline and beyond it
+        stream.feed(faulty.iloc[first : first + 37])
+    assert_same_diagnosis(stream.close(), batch)
+    # Held after its 80 samples: the residual moves by one constant per sensor, at most the limit.
+    moved = (diagnosis.samples[RESIDUALS] - batch.samples[RESIDUALS]).to_numpy()
+    assert np.ptp(moved[80:], axis=0).max() < 1e-12 and 0 < np.abs(moved[80]).max() <= 0.5
 
 
 def test_a_streamed_chunk_with_a_bad_time_step_is_reported_at_its_row_in_the_recording(diagnoser, rig):

@@ -124,6 +124,15 @@ class Params(Strict):
     studies: StudiesParams = StudiesParams()
     tracking: TrackingParams
 
+    @model_validator(mode="after")
+    def _baseline_before_faults(self) -> Params:
+        if self.ingest.source == "virtual" and self.residuals.baseline.seconds > self.rig.warmup_s:
+            raise ValueError(
+                f"residuals.baseline.seconds ({self.residuals.baseline.seconds:g}) exceeds rig.warmup_s "
+                f"({self.rig.warmup_s:g}): the rig's faults would fall inside the healthy baseline"
+            )
+        return self
+
 
 def load_params(path: str | Path = "params.yaml") -> Params:
     """Read and check `params.yaml` whole: an unknown or misspelt key anywhere is an error."""

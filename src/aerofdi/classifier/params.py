@@ -22,6 +22,20 @@ class InjectionParams(Strict):
     seed: int = 41
 
 
+class BaselineParams(Strict):
+    """Each recording's own healthy residual level, learnt over its first seconds and removed before the
+    classifiers: an engine that has aged, or differs from the engines trained on, sits off zero from its
+    first second, and that offset is its health state, not a sensor fault."""
+
+    seconds: float = Field(default=15.0, ge=0)  # from each recording's start (0: off); taken as healthy
+    limit: float = Field(default=0.2, ge=0)  # the most it removes (normalised units): a fault there from
+    #                                          the start still shows beyond it
+
+    def samples(self, rate_hz: float) -> int:
+        """The baseline's length in samples at the recording's rate."""
+        return round(self.seconds * rate_hz)
+
+
 class ResidualParams(Strict):
     """How residuals become labelled windows."""
 
@@ -33,11 +47,17 @@ class ResidualParams(Strict):
         default=20, ge=1
     )  # samples at a window's start averaged to measure that deviation
     injection: InjectionParams = InjectionParams()
+    baseline: BaselineParams = BaselineParams()
 
     @model_validator(mode="after")
-    def _probe_fits(self) -> ResidualParams:
+    def _fits(self) -> ResidualParams:
         if self.drift_probe > self.window:
             raise ValueError(f"drift_probe ({self.drift_probe}) exceeds the window ({self.window})")
+        if self.baseline.seconds > self.injection.warmup_s:
+            raise ValueError(
+                f"baseline.seconds ({self.baseline.seconds:g}) exceeds injection.warmup_s "
+                f"({self.injection.warmup_s:g}): injected faults would fall inside the healthy baseline"
+            )
         return self
 
 

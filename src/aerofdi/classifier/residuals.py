@@ -18,8 +18,8 @@ import pandas as pd
 from aerofdi.benchmark.scoring import fault_events
 from aerofdi.channels import FAULT_TYPES, NORMAL, SENSORS, fault_column
 from aerofdi.classifier.injection import has_fault_labels, inject_faults
-from aerofdi.classifier.params import InjectionParams
-from aerofdi.classifier.windows import residual_frame
+from aerofdi.classifier.params import BaselineParams, InjectionParams
+from aerofdi.classifier.windows import remove_baseline, residual_frame
 from aerofdi.config import SPLITS, ContractParams, FaultParams
 from aerofdi.data.normalise import Scaler
 
@@ -103,17 +103,20 @@ def residual_frames(
     frames: Mapping[str, pd.DataFrame],
     predicted: Mapping[str, pd.DataFrame],
     injection: InjectionParams,
+    baseline: BaselineParams,
     faults: FaultParams,
     contract: ContractParams,
     scaler: Scaler,
     predicted_column: Callable[[str], str],
 ) -> tuple[dict[str, pd.DataFrame], list[pd.DataFrame]]:
-    """Residual frame of each split (processed frames, row-aligned predictions) and the injected faults.
+    """Residual frame of each split (processed frames, row-aligned predictions), each recording's healthy
+    level removed (`baseline`), and the injected faults.
 
     The prediction reads only the inputs and the physics, so it is made before the injection:
     a sensor fault cannot reach it. Unlabelled data is injected throughout; labelled data is topped up
     (`top_up`) in the splits of TOPPED_UP.
     """
+    samples = baseline.samples(contract.sample_rate_hz)
     inject = injection.mode == "auto" and not any(has_fault_labels(f) for f in frames.values() if len(f))
     out, events = {}, []
     for split, frame in frames.items():
@@ -137,5 +140,6 @@ def residual_frames(
             )
             if len(injected):
                 events.append(injected.assign(split=split))
-        out[split] = residual_frame(frame, prediction, predicted_column=predicted_column)
+        residuals = residual_frame(frame, prediction, predicted_column=predicted_column)
+        out[split] = remove_baseline(residuals, samples, baseline.limit)
     return out, events

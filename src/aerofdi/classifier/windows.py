@@ -71,6 +71,50 @@ def residual_frame(
     return pd.concat([out, measured[kept]], axis=1)
 
 
+@dataclass
+class Baseline:
+    """One recording's healthy residual level (`residuals.baseline`), learnt over its first `samples`
+    samples and removed from every residual of the recording.
+
+    Causal: the level at a sample is the mean of the finite residuals up to it (then held), so a stream
+    fed in parts removes, bit for bit, what the whole recording removes. Bounded by `limit`.
+    """
+
+    samples: int
+    limit: float
+    seen: int = 0  # rows of the recording passed so far
+    total: np.ndarray = field(default_factory=lambda: np.zeros(len(SENSORS)))
+    count: np.ndarray = field(default_factory=lambda: np.zeros(len(SENSORS)))
+
+    def remove(self, residual: np.ndarray) -> np.ndarray:
+        """The recording's next rows of residual (n, sensors) less the level; the state advanced past them."""
+        n = len(residual)
+        inside = (self.seen + np.arange(n) < self.samples)[:, None]
+        used = inside & np.isfinite(residual)
+        # One running sum from the first row on (carried as its first term), so parts add as the whole does.
+        total = np.cumsum(np.vstack([self.total, np.where(used, residual, 0.0)]), axis=0)[1:]
+        count = np.cumsum(np.vstack([self.count, used]), axis=0)[1:]
+        level = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
+        if n:
+            self.total, self.count = total[-1], count[-1]
+        self.seen += n
+        return residual - np.clip(level, -self.limit, self.limit)
+
+    def remove_frame(self, frame: pd.DataFrame) -> pd.DataFrame:
+        """`remove` on the residual_* columns of the recording's next rows."""
+        columns = [residual_column(s) for s in SENSORS]
+        removed = self.remove(frame[columns].to_numpy(float))
+        return frame.assign(**dict(zip(columns, removed.T, strict=True)))
+
+
+def remove_baseline(frame: pd.DataFrame, samples: int, limit: float) -> pd.DataFrame:
+    """`frame`'s residual_* columns less each recording's own healthy level (`Baseline`); unchanged at 0 samples."""
+    if samples == 0 or frame.empty:
+        return frame
+    parts = [Baseline(samples, limit).remove_frame(g) for _, g in frame.groupby("recording", sort=False)]
+    return pd.concat(parts).loc[frame.index]
+
+
 def injected_deviation(frame: pd.DataFrame, sensor: str) -> np.ndarray | None:
     """The deviation a fault added to the reading (reading - truth), where the frame carries the truth."""
     if sensor in frame.columns and true_column(sensor) in frame.columns:

@@ -37,8 +37,9 @@ from aerofdi.channels import (
     prediction_column,
 )
 from aerofdi.classifier.cnn import predict_series
+from aerofdi.classifier.params import BaselineParams
 from aerofdi.classifier.reconstruction import reconstruct, vote_shares
-from aerofdi.classifier.windows import CLASS_INDEX, residual_column, residual_frame, stream_starts
+from aerofdi.classifier.windows import CLASS_INDEX, Baseline, residual_column, residual_frame, stream_starts
 from aerofdi.config import ContractParams
 from aerofdi.data.contract import ContractError, Problem, validate_recording
 from aerofdi.data.normalise import Scaler
@@ -63,6 +64,13 @@ class DiagnoserSettings(Strict):
     stride: int = Field(ge=1)  # samples between window starts (`diagnoser.stride`)
     predict: PredictParams  # the predictor's chunks and warm-up, as the residual stage ran it
     contract: ContractParams  # time base and columns of a recording
+    # each recording's healthy level, as the residual stage removed it (`residuals.baseline`); off for
+    # models trained before it
+    baseline: BaselineParams = BaselineParams(seconds=0)
+
+    def baseline_of_recording(self) -> Baseline:
+        """A new recording's healthy level, before its first row."""
+        return Baseline(self.baseline.samples(self.contract.sample_rate_hz), self.baseline.limit)
 
 
 @dataclass(frozen=True)
@@ -140,9 +148,14 @@ class Diagnoser:
         phys = [physics_column(s) for s in SENSORS]
         return self.scaler.transform(pd.concat([checked, physics[phys].set_index(checked.index)], axis=1))
 
-    def residuals(self, normalised: pd.DataFrame, predicted: pd.DataFrame) -> pd.DataFrame:
-        """residual_* (normalised reading - prediction), as the classifiers were trained on."""
-        return residual_frame(normalised, predicted, predicted_column=prediction_column)
+    def residuals(
+        self, normalised: pd.DataFrame, predicted: pd.DataFrame, baseline: Baseline | None = None
+    ) -> pd.DataFrame:
+        """residual_* (normalised reading - prediction, less the recording's healthy level), as the
+        classifiers were trained on. `baseline` carries a stream's level from part to part; without it the
+        rows are a whole recording."""
+        level = baseline or self.settings.baseline_of_recording()
+        return level.remove_frame(residual_frame(normalised, predicted, predicted_column=prediction_column))
 
     def classify(self, residuals: pd.DataFrame, offset: int = 0, cover_end: bool = False) -> pd.DataFrame:
         """Every window on the stride grid of `residuals` (whose first row is sample `offset`), classified."""

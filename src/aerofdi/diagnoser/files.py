@@ -44,7 +44,11 @@ def settings_from_params(
 ) -> DiagnoserSettings:
     """The settings of the pipeline's own models/ folder, from the params sections it was trained with."""
     return DiagnoserSettings(
-        window=residuals.window, stride=diagnoser.stride, predict=predict, contract=contract
+        window=residuals.window,
+        stride=diagnoser.stride,
+        predict=predict,
+        contract=contract,
+        baseline=residuals.baseline,
     )
 
 

@@ -46,6 +46,7 @@ class StreamingDiagnoser:
         self._tail = pd.DataFrame()  # the normalised rows the next prediction reads (its chunk and warm-up)
         self._predicted: list[pd.DataFrame] = []
         self._residuals: list[pd.DataFrame] = []
+        self._baseline = diagnoser.settings.baseline_of_recording()  # the healthy level, carried
         self._windows: list[pd.DataFrame] = []
         self._next_start = 0  # the first window on the stride grid not yet decided
 
@@ -74,7 +75,7 @@ class StreamingDiagnoser:
         self._tail = pd.concat([self._tail, normalised], ignore_index=True).iloc[first - n :]
         predicted = self._predict(self._tail, first, done)
         self._predicted.append(predicted)
-        self._residuals.append(self.diagnoser.residuals(normalised, predicted))
+        self._residuals.append(self.diagnoser.residuals(normalised, predicted, self._baseline))
         if n - settings.window < self._next_start:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
         windows = self.diagnoser.classify(self._residuals_from(self._next_start), offset=self._next_start)

@@ -38,6 +38,7 @@ def main() -> None:
         frames,
         predicted,
         params.residuals.injection,
+        params.residuals.baseline,
         params.faults,
         params.contract,
         scaler,

@@ -58,8 +58,10 @@ def source_residuals(source: Source, params) -> dict[str, pd.DataFrame]:
         predicted, column = frames, physics_column
     else:
         predicted, column = lstm_predictions(frames, scaler, params.predictor), prediction_column
-    injection = params.residuals.injection
-    return residual_frames(frames, predicted, injection, params.faults, params.contract, scaler, column)[0]
+    r = params.residuals
+    return residual_frames(
+        frames, predicted, r.injection, r.baseline, params.faults, params.contract, scaler, column
+    )[0]
 
 
 def main(source: str) -> None:
