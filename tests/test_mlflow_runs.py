@@ -15,7 +15,6 @@ import yaml
 from aerofdi.channels import SENSORS
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,6 @@ from engines import another_engine, another_engine_model
 from shell import copy_repo, sh, words
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.slow
 
 
 def set_params(repo: Path, **sections) -> None:
@@ -214,6 +213,7 @@ def tracking_server(tmp_path):
         server.wait(timeout=30)
 
 
+@pytest.mark.slow
 def test_two_executions_against_a_tracking_server_compare_side_by_side(repo, tracking_server, monkeypatch):
     import mlflow
 
@@ -282,6 +282,7 @@ def studied(repo: Path) -> Path:
     return repo
 
 
+@pytest.mark.slow
 def test_predictor_study_reports_every_variant_and_size_under_the_stage_metric_names(studied):
     report = json.loads((studied / "reports/predictor_comparison.json").read_text())
     assert set(report) == {"800", "full"} and set(report["800"]) == {"pgnn_lstm", "physics"}
@@ -297,6 +298,7 @@ def test_predictor_study_reports_every_variant_and_size_under_the_stage_metric_n
     assert "| 800 | pgnn_lstm |" in (studied / "reports/predictor_comparison.md").read_text()
 
 
+@pytest.mark.slow
 def test_physics_study_linearises_at_the_centres_of_equal_slices_of_the_throttle_range(studied, params):
     from aerofdi.studies.physics_model import slice_centres
 
@@ -308,6 +310,7 @@ def test_physics_study_linearises_at_the_centres_of_equal_slices_of_the_throttle
     assert physics["2pt"]["pgnn_lstm"]["test/rmse_true_norm"]["n"] == 1
 
 
+@pytest.mark.slow
 def test_diagnosis_study_scores_every_row_with_the_same_keys_and_logs_a_child_run_each(studied):
     report = json.loads((studied / "reports/diagnosis_comparison.json").read_text())
     assert list(report) == ["pgnn_cnn", "lstm_data_svm", "physics_rf", "kf_bank"]
@@ -322,6 +325,7 @@ def test_diagnosis_study_scores_every_row_with_the_same_keys_and_logs_a_child_ru
     )
 
 
+@pytest.mark.slow
 def test_diagnoser_study_reports_delays_false_alarms_and_reconstruction(studied):
     report = json.loads((studied / "reports/diagnoser_evaluation.json").read_text())
     assert report["split"] == "holdout" and report["recordings"] > 0
@@ -333,6 +337,7 @@ def test_diagnoser_study_reports_delays_false_alarms_and_reconstruction(studied)
     )
 
 
+@pytest.mark.slow
 def test_every_training_is_a_child_of_one_study_run_though_stages_ran_two_at_a_time(studied):
     runs = study_runs(studied)
     studies = [r for r in runs if r.data.tags["aerofdi.kind"] == "study"]
@@ -351,6 +356,7 @@ def test_every_training_is_a_child_of_one_study_run_though_stages_ran_two_at_a_t
     assert "pgnn/test/rmse_true_norm" in trainings[0].data.metrics  # as the train_predictor stage logs it
 
 
+@pytest.mark.slow
 def test_a_second_study_repro_does_nothing_and_opens_no_run(studied):
     lock, runs = (studied / "studies/dvc.lock").read_text(), len(study_runs(studied))
     out = sh(studied, sys.executable, "-m", "dvc", "repro", STUDIES).stdout
@@ -358,6 +364,7 @@ def test_a_second_study_repro_does_nothing_and_opens_no_run(studied):
     assert (studied / "studies/dvc.lock").read_text() == lock and len(study_runs(studied)) == runs
 
 
+@pytest.mark.slow
 def test_editing_a_module_reruns_exactly_the_study_stages_that_import_it(studied):
     svm = studied / "src/aerofdi/classifier/svm.py"
     source = svm.read_text()
@@ -371,6 +378,7 @@ def test_editing_a_module_reruns_exactly_the_study_stages_that_import_it(studied
     assert study_stages(studied) == set()
 
 
+@pytest.mark.slow
 def test_a_param_makes_stale_only_the_study_stages_that_read_it(studied):
     params = yaml.safe_load((studied / "params.yaml").read_text())
     svm, steps = params["studies"]["svm"], params["classifier"]["max_steps"]
@@ -386,6 +394,7 @@ def test_a_param_makes_stale_only_the_study_stages_that_read_it(studied):
     set_params(studied, retrain__isolation_tolerance=tolerance, rig__seed=params["rig"]["seed"])
 
 
+@pytest.mark.slow
 def test_another_machine_gathers_a_study_from_the_shared_run_cache_without_training(studied, tmp_path):
     """A SLURM array's last job: the trainings ran elsewhere and pushed their run-cache; none runs again."""
     remote = str(tmp_path / "remote")
@@ -411,6 +420,7 @@ def test_another_machine_gathers_a_study_from_the_shared_run_cache_without_train
     assert (machine / report).read_text() == (studied / report).read_text()
 
 
+@pytest.mark.slow
 def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
     sh(repo, "aerofdi", "bench", "--no-pipeline", "--hours", "0.02,0.04", "--steps", "6")
     report = json.loads((repo / "reports/bench.json").read_text())
@@ -428,6 +438,7 @@ def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
     )
 
 
+@pytest.mark.slow
 def test_a_tiny_benchmark_scores_the_champion_and_its_references_on_a_blind_campaign_and_tags_its_version(
     repo,
 ):
@@ -476,6 +487,7 @@ def test_a_tiny_benchmark_scores_the_champion_and_its_references_on_a_blind_camp
     assert (repo / "data/benchmark/seed-777/truth.csv").stat().st_mtime_ns == before  # the campaign is reused
 
 
+@pytest.mark.slow
 def test_another_engines_rig_folder_and_linear_model_run_the_pipeline_after_describe(repo):
     """Issue 18's target: another engine's files and model, `aerofdi describe DIR --params params.yaml`,
     then the two settings `ingest.source` and `physics.model`."""

@@ -16,7 +16,7 @@ from aerofdi.classifier.augment import augment_signs
 from aerofdi.classifier.cnn import predict_cnn
 from aerofdi.classifier.features import FEATURES, window_features
 from aerofdi.classifier.forest import fit_rf
-from aerofdi.classifier.params import RFParams
+from aerofdi.classifier.params import BaselineParams, RFParams
 from aerofdi.classifier.residuals import event_counts, residual_frames
 from aerofdi.classifier.windows import residual_column
 from aerofdi.cli import app
@@ -322,9 +322,17 @@ def flat_predictions(frames: dict[str, pd.DataFrame], level: float) -> dict[str,
 def test_every_predictors_residuals_carry_the_same_injected_faults(params):
     rng = np.random.default_rng(0)
     frames = {split: normalised_recording(f"{split}-0", rng) for split in ("val", "test")}
-    sections = (params.residuals.injection, params.faults, params.contract)
-    a, events = residual_frames(frames, flat_predictions(frames, 0.0), *sections, SCALER, prediction_column)
-    b, _ = residual_frames(frames, flat_predictions(frames, 0.1), *sections, SCALER, prediction_column)
+
+    def residuals(level: float, baseline: BaselineParams):
+        sections = (params.residuals.injection, baseline, params.faults, params.contract)
+        return residual_frames(frames, flat_predictions(frames, level), *sections, SCALER, prediction_column)
+
+    off = BaselineParams(seconds=0)
+    (a, events), (b, _) = residuals(0.0, off), residuals(0.1, off)
+    (a_level, _), (b_level, _) = (
+        residuals(0.0, params.residuals.baseline),
+        residuals(0.1, params.residuals.baseline),
+    )
     assert [e["split"].iloc[0] for e in events] == ["val", "test"] and len(events[0]) == 2
     for split in frames:
         labels = [fault_column(s) for s in SENSORS]
@@ -332,6 +340,9 @@ def test_every_predictors_residuals_carry_the_same_injected_faults(params):
         assert (a[split][labels] != NORMAL).to_numpy().any()
         diff = a[split][residual_column("N1")] - b[split][residual_column("N1")]
         assert np.allclose(diff, 0.1)
+        # A prediction off by a constant within the baseline's limit leaves the same residual once the
+        # recording's healthy level is removed.
+        assert np.allclose(a_level[split][residual_column("N1")], b_level[split][residual_column("N1")])
 
 
 def test_a_sparsely_labelled_rig_is_topped_up_with_injected_faults_in_copies_of_its_healthy_recordings(
@@ -348,7 +359,7 @@ def test_a_sparsely_labelled_rig_is_topped_up_with_injected_faults_in_copies_of_
         "test": [normalised_recording("x-drift", rng, ("P6", "drift"))],
     }
     frames = {split: pd.concat(parts, ignore_index=True) for split, parts in frames.items()}
-    sections = (params.faults, params.contract)
+    sections = (params.residuals.baseline, params.faults, params.contract)
 
     def topped(frames, top_up):
         injection = params.residuals.injection.model_copy(update={"top_up": top_up})
