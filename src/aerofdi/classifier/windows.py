@@ -88,16 +88,17 @@ class Baseline:
 
     def remove(self, residual: np.ndarray) -> np.ndarray:
         """The recording's next rows of residual (n, sensors) less the level; the state advanced past them."""
-        n = len(residual)
-        inside = (self.seen + np.arange(n) < self.samples)[:, None]
-        used = inside & np.isfinite(residual)
+        inside = min(max(self.samples - self.seen, 0), len(residual))  # rows still learning the level
+        head = residual[:inside]
+        used = np.isfinite(head)
         # One running sum from the first row on (carried as its first term), so parts add as the whole does.
-        total = np.cumsum(np.vstack([self.total, np.where(used, residual, 0.0)]), axis=0)[1:]
-        count = np.cumsum(np.vstack([self.count, used]), axis=0)[1:]
-        level = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
-        if n:
-            self.total, self.count = total[-1], count[-1]
-        self.seen += n
+        total = np.cumsum(np.vstack([self.total, np.where(used, head, 0.0)]), axis=0)
+        count = np.cumsum(np.vstack([self.count, used]), axis=0)
+        self.total, self.count = total[-1], count[-1]
+        self.seen += len(residual)
+        level = np.divide(total[1:], count[1:], out=np.zeros_like(total[1:]), where=count[1:] > 0)
+        held = np.divide(self.total, self.count, out=np.zeros_like(self.total), where=self.count > 0)
+        level = np.vstack([level, np.broadcast_to(held, (len(residual) - inside, len(held)))])
         return residual - np.clip(level, -self.limit, self.limit)
 
     def remove_frame(self, frame: pd.DataFrame) -> pd.DataFrame:
