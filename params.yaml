@@ -159,6 +159,8 @@ diagnoser:
     signature_events: 5      # correctly typed validation events (all sensors) a type's signature floor needs
     loop_sensors: [N1, N2]   # the sensors the rig's controller reads (the virtual rig's: both spool speeds)
     settle_s: 10.0           # while one is pinned or frozen and this long after, other sensors raise no alarm
+    gain_prior: 0.5          # a bias or drift must depart from the level before it moved with the operating
+                             # point: prior std of the predictor's gain error in that fit (0: the level held)
 
 tracking:
   experiment: aerofdi        # the MLflow experiment every run of the project goes to

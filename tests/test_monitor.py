@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -52,7 +54,7 @@ def track(
     n = starts[-1] + WINDOW
     noisy = np.random.default_rng(0).normal(500.0, 5.0, n)
     reading = noisy if reading is None else reading
-    return SensorTrack(starts, starts + WINDOW, probabilities, reading, (reading - 500.0) / 5.0)
+    return SensorTrack(starts, starts + WINDOW, probabilities, reading, (reading - 500.0) / 5.0, np.zeros(n))
 
 
 def test_an_alarm_is_raised_by_consecutive_windows_and_cleared_by_consecutive_quiet_ones():
@@ -137,7 +139,9 @@ def validation(rng: np.random.Generator, spikes: int) -> tuple[dict, dict]:
     reading[1000:1006] = reading[1000]  # the longest healthy repeat: 6
     healthy = np.ones(len(reading), bool)
     healthy[(n - 400) * 40 + 500 - 40 : (n - 300) * 40] = False
-    t = SensorTrack(starts, starts + 500, probabilities, reading, (reading - 500.0) / 5.0)
+    t = SensorTrack(
+        starts, starts + 500, probabilities, reading, (reading - 500.0) / 5.0, np.zeros(len(reading))
+    )
     labels = np.where(healthy, NORMAL, "bias")
     return dict.fromkeys(SENSORS, t), dict.fromkeys(SENSORS, labels)
 
@@ -215,7 +219,7 @@ def test_while_a_loop_sensor_is_pinned_and_as_it_settles_no_other_sensor_raises_
         reading = quiet.reading.copy()
         reading[pinned_from : pinned_from + 30] = SPAN.max  # N2 open circuit, 30 samples
         tracks = dict.fromkeys(SENSORS, quiet) | {
-            "N2": SensorTrack(quiet.starts, quiet.ends, quiet.probabilities, reading, quiet.residual),
+            "N2": replace(quiet, reading=reading),
             "P31": other,
         }
         events = recording_events(tracks, dict.fromkeys(SENSORS, SPAN), rules)
@@ -297,7 +301,7 @@ def test_an_event_whose_residual_lacks_its_types_signature_is_unknown():
     tone = 4.0 * np.sin(2 * np.pi * 2.0 * np.arange(noise.size) / 40.0)
     for added, told in ((tone, "periodic"), (4.0 * noise[::-1], "unknown")):
         residual = noise + np.where(event, added, 0.0)
-        told_as = SensorTrack(base.starts, base.ends, base.probabilities, base.reading, residual)
+        told_as = replace(base, residual=residual)
         assert sensor_events(told_as, SPAN, calibration, rules)["kind"].tolist() == [told]
     # a type without a floor is never unknown by its signature
     assert sensor_events(track(p, kind="bias"), SPAN, calibration, rules)["kind"].tolist() == ["bias"]
@@ -313,7 +317,7 @@ def labelled_bias():
     t, ranges = tracks["N1"], dict.fromkeys(SENSORS, SPAN)
 
     def calibrated(residual: np.ndarray, labelled: dict = labels, **changes) -> tuple[Monitor, pd.DataFrame]:
-        typed = SensorTrack(t.starts, t.ends, t.probabilities, t.reading, residual)
+        typed = replace(t, residual=residual)
         rules = MonitorParams(thresholds=[0.99], unknown_rate=0.05, signature_events=6)
         monitor = calibrate(
             [dict.fromkeys(SENSORS, typed)], [labelled], ranges, rules.model_copy(update=changes), 40.0
@@ -351,7 +355,7 @@ def test_an_offset_that_was_there_before_the_onset_raises_no_alarm_but_a_step_at
 
     def events(residual: np.ndarray, rules: Monitor, kind: str = "bias") -> pd.DataFrame:
         windows = track(p, kind=kind)
-        t = SensorTrack(windows.starts, windows.ends, windows.probabilities, base.reading, residual)
+        t = replace(windows, reading=base.reading, residual=residual)
         return sensor_events(t, SPAN, rules.sensors["N1"], rules)
 
     rules = monitor().model_copy(update={"departure_floors": {"bias": 1.0, "drift": 1.0}})
@@ -364,6 +368,43 @@ def test_an_offset_that_was_there_before_the_onset_raises_no_alarm_but_a_step_at
     assert len(events(aged, rules, kind="spike")) == 1  # a spike adds no level: never held to one
     with pytest.raises(ValueError, match="no change of level"):
         Monitor.model_validate(monitor().model_dump() | {"departure_floors": {"spike": 1.0}})
+
+
+def test_a_residual_that_follows_the_operating_point_raises_no_alarm_but_a_bias_does_where_it_moves():
+    p = np.zeros(60)
+    p[30:45] = 0.9  # windows over the threshold from sample 390 on
+    windows = track(p)
+    noise = np.random.default_rng(4).standard_normal(windows.reading.size)
+    onset = 30 * STRIDE + WINDOW - STRIDE
+    at = np.arange(noise.size)
+
+    def events(residual: np.ndarray, prediction: np.ndarray, gain_prior: float = 0.5) -> pd.DataFrame:
+        rules = monitor().model_copy(update={"departure_floors": {"bias": 1.0}, "gain_prior": gain_prior})
+        t = replace(windows, residual=residual, prediction=prediction)
+        return sensor_events(t, SPAN, rules.sensors["N1"], rules)
+
+    throttle = np.where(at >= onset - 30, 6.0, 0.0)  # the operating point moves inside the window before
+    engine = noise + 0.5 * throttle  # an engine whose gain is half as large again as the model's
+    assert events(engine, throttle).empty
+    assert len(events(engine, throttle, gain_prior=0.0)) == 1  # the level held: the move is an alarm
+    # a bias at its onset, the operating point moving after it, or not at all: both told
+    bias = noise + np.where(at >= onset, 3.0, 0.0)
+    for prediction in (np.where(at >= onset + 10, 6.0, 0.0), np.zeros(noise.size)):
+        (kept,) = events(bias, prediction).itertuples(index=False)
+        assert kept.kind == "bias" and kept.departure > 2.0
+
+
+def test_a_short_alarms_departure_is_taken_over_what_it_had_seen_when_raised():
+    p = np.zeros(60)
+    p[30:33] = 0.9  # three windows: raised at their last, its fault interval one sample long
+    windows = track(p)
+    noise = np.random.default_rng(5).standard_normal(windows.reading.size)
+    onset = 30 * STRIDE + WINDOW - STRIDE
+    (event,) = window_events(replace(windows, residual=noise), 0.5, monitor()).itertuples(index=False)
+    assert event.end == event.start + 1 and event.known == onset + 3 * STRIDE - 1
+    seen = noise[onset : event.known + 1]
+    before = noise[onset - WINDOW : onset]
+    assert event.departure == pytest.approx(abs(seen.mean() - before.mean()) / before.std())
 
 
 def test_a_level_types_departure_floor_is_the_weaker_of_its_own_events_and_of_healthy_running():

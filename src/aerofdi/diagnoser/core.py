@@ -210,14 +210,15 @@ class Diagnoser:
 
     @staticmethod
     def tracks_of(scored: Scored) -> dict[str, SensorTrack]:
-        """Per sensor, what the monitor reads of a scored recording: its classified windows, its reading and
-        its residual."""
+        """Per sensor, what the monitor reads of a scored recording: its classified windows, its reading, its
+        residual and its prediction."""
         windows = scored.windows
         return {
             s: SensorTrack.of(
                 windows[windows["sensor"] == s],
                 scored.checked[s].to_numpy(float),
                 scored.residuals[residual_column(s)].to_numpy(float),
+                scored.predicted[prediction_column(s)].to_numpy(float),
             )
             for s in SENSORS
         }

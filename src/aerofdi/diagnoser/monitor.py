@@ -18,11 +18,14 @@ type decided on the event's whole course (issue 16):
   pattern in one of them, and confidently: the signature is what the type's overlay must leave in the
   residual whatever the classifier says. Circuit faults and stuck are the reading's to decide (below);
 - onset: a bias steps and a drift ramps away from the level the residual had before; an offset that was
-  there all along (an engine aged past what the predictor learnt, a unit off its fleet) does not. An
-  event typed bias or drift whose residual departs from its level over the window before its onset by
-  less than the type's `departure_floors` (in that window's standard deviations, `departure`) raises
-  no alarm. The statistic ignores a constant offset, so its healthy spread on validation holds on an
-  engine hundreds of hours older;
+  there all along (an engine aged past what the predictor learnt, a unit off its fleet) does not, and
+  nor does a residual that follows the operating point (that engine's gain differs from the model's,
+  so its residual moves with every throttle change). An event typed bias or drift whose residual
+  departs from the level that the window before its onset leads one to expect, that level moved with
+  the operating point, by less than the type's `departure_floors` (in the standard deviations of that
+  window's fit, `departure`) raises no alarm. The statistic ignores a constant offset and a gain error,
+  so its healthy spread on validation holds on an engine hundreds of hours older. It is taken over the
+  samples the alarm had seen when it was raised, at least: a short alarm's fault interval ends before;
 - fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
@@ -117,6 +120,9 @@ class Monitor(Strict):
     signature_floors: dict[str, float] = {}
     # per level type, the departure under which an event of it raises no alarm (none: no such test)
     departure_floors: dict[str, float] = {}
+    # prior standard deviation of the predictor's gain error that a departure's fit allows (0: none, the
+    # level before the onset is held, as monitors before it held it)
+    gain_prior: float = Field(default=0.0, ge=0.0)
     # per confidence group, and "all" for a group validation had too few alarms of (none: raw confidence)
     confidence: dict[str, ConfidenceMap] = {}
 
@@ -144,9 +150,12 @@ class SensorTrack:
     probabilities: np.ndarray  # (windows, classes) in CLASSES order
     reading: np.ndarray  # physical units, one per sample
     residual: np.ndarray  # normalised, one per sample
+    prediction: np.ndarray  # the predictor's, normalised, one per sample: where the operating point is
 
     @classmethod
-    def of(cls, windows: pd.DataFrame, reading: np.ndarray, residual: np.ndarray) -> SensorTrack:
+    def of(
+        cls, windows: pd.DataFrame, reading: np.ndarray, residual: np.ndarray, prediction: np.ndarray
+    ) -> SensorTrack:
         """From one sensor's rows of the windows table (WINDOW_COLUMNS)."""
         ordered = windows.sort_values("start", kind="stable")
         return cls(
@@ -155,6 +164,7 @@ class SensorTrack:
             ordered[[f"p_{c}" for c in CLASSES]].to_numpy(float),
             np.asarray(reading, float),
             np.asarray(residual, float),
+            np.asarray(prediction, float),
         )
 
     @property
@@ -217,18 +227,33 @@ def signature(kind: str, residual: np.ndarray) -> float:
     return score(r)
 
 
-def departure(residual: np.ndarray, start: int, end: int, reference: int) -> float:
-    """How far the residual's mean over [start, end) lies from its mean over the `reference` samples
-    before `start`, in their standard deviations; NaN where fewer than MIN_SIGNATURE_SAMPLES precede."""
-    r = np.asarray(residual, float)
-    before, during = r[max(start - reference, 0) : start], r[start:end]
+def departure(track: SensorTrack, start: int, end: int, gain_prior: float) -> float:
+    """How far the residual's mean over [start, end) lies from the level that the window before `start`
+    leads one to expect, in the standard deviations of that window's fit; NaN where fewer than
+    MIN_SIGNATURE_SAMPLES precede.
+
+    The level expected is the window's mean residual moved with the operating point: over the window the
+    residual is regressed on the sensor's prediction, the slope (the predictor's gain error on this
+    engine) with a zero-mean prior of standard deviation `gain_prior` (0: no slope, the level is held).
+    The prior keeps the slope near zero where the operating point did not move; where it did, the fit
+    follows the engine, and a sensor's own bias or drift is what it does not explain.
+    """
+    r, p = track.residual, track.prediction
+    first = max(start - track.window, 0)
+    before, at = r[first:start], p[first:start]
     if (
         before.size < MIN_SIGNATURE_SAMPLES
-        or not during.size
-        or not np.isfinite(r[start - before.size : end]).all()
+        or end <= start
+        or not np.isfinite(r[first:end]).all()
+        or not np.isfinite(p[first:end]).all()
     ):
         return float("nan")
-    return float(abs(during.mean() - before.mean()) / max(float(before.std()), 1e-12))
+    level, point = float(before.mean()), float(at.mean())
+    dr, dp = before - level, at - point
+    gain = float(dp @ dr / (dp @ dp + dr.var() / gain_prior**2)) if gain_prior > 0 else 0.0
+    expected = level + gain * (float(p[start:end].mean()) - point)
+    spread = float((dr - gain * dp).std())
+    return float(abs(float(r[start:end].mean()) - expected) / max(spread, 1e-12))
 
 
 def alarm_spans(over: np.ndarray, raise_windows: int, clear_windows: int) -> list[tuple[int, int, int]]:
@@ -267,16 +292,18 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
         summed = faults.sum(axis=0)
         best = max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])
         end = int(max(track.starts[last] + stride, onset + 1))
+        known = int(track.ends[raised] - 1)
+        seen = max(end, known + 1)  # what the alarm had seen when raised, at least: what its type rests on
         rows.append(
             {
                 "kind": FAULT_CLASSES[best],
                 "start": onset,
                 "end": end,
                 "confidence": float(faults[:, best].mean()),
-                "known": int(track.ends[raised] - 1),
+                "known": known,
                 "share": float(summed[best] / max(summed.sum(), 1e-12)),
-                "signature": signature(FAULT_CLASSES[best], track.residual[onset:end]),
-                "departure": departure(track.residual, onset, end, track.window),
+                "signature": signature(FAULT_CLASSES[best], track.residual[onset:seen]),
+                "departure": departure(track, onset, seen, monitor.gain_prior),
             }
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
@@ -504,6 +531,7 @@ def calibrate(
         range_margin=params.range_margin,
         loop_sensors=params.loop_sensors,
         settle_samples=round(params.settle_s * sample_rate_hz),
+        gain_prior=params.gain_prior,
         sensors={
             s: SensorCalibration(
                 threshold=1.0,
@@ -546,7 +574,7 @@ def calibrate(
         if len(events) >= params.signature_events
     }
     departures = {
-        kind: departure_floor(events, tracks, clean, params.unknown_rate)
+        kind: departure_floor(events, tracks, clean, params)
         for kind, events in typed.dropna(subset=["departure"]).groupby("kind")
         if kind in LEVEL_KINDS and len(events) >= params.signature_events
     }
@@ -576,17 +604,17 @@ def departure_floor(
     typed: pd.DataFrame,
     tracks: Sequence[dict[str, SensorTrack]],
     clean: Sequence[dict[str, np.ndarray]],
-    rate: float,
+    params: MonitorParams,
 ) -> float:
     """The departure under which an event of a level type raises no alarm, as `signature_floor` sets a
-    signature's: the weaker of the type's own validation events (their `rate` quantile) and of healthy
-    running (the 1 - `rate` quantile over healthy segments as long as the events, each with a window of
-    healthy running before it)."""
+    signature's: the weaker of the type's own validation events (their `unknown_rate` quantile) and of
+    healthy running (the 1 - `unknown_rate` quantile over healthy segments as long as the events, each
+    with a window of healthy running before it)."""
     length = _event_length(typed)
     healthy = [
-        departure(t.residual, a, a + length, t.window) for t, a in _segments(tracks, clean, length, lead=True)
+        departure(t, a, a + length, params.gain_prior) for t, a in _segments(tracks, clean, length, lead=True)
     ]
-    return _weaker(typed["departure"], healthy, rate)
+    return _weaker(typed["departure"], healthy, params.unknown_rate)
 
 
 def _event_length(events: pd.DataFrame) -> int:
