@@ -346,12 +346,21 @@ def test_a_types_signature_floor_is_the_weaker_of_its_own_events_and_of_healthy_
     assert calibrated(noise + np.where(fault, 3.0, 0.0), drift)[0].signature_floors == {}
 
 
-def test_an_offset_that_was_there_before_the_onset_raises_no_alarm_but_a_step_at_it_does():
+LEVEL_ONSET = 30 * STRIDE + WINDOW - STRIDE  # the onset of an alarm whose first window is the 30th
+
+
+def level_alarm(seed: int, windows: int = 15) -> tuple[np.ndarray, np.ndarray]:
+    """Fault probabilities over the threshold from the 30th window on, for `windows` windows (onset
+    LEVEL_ONSET), and unit noise for a residual as long as their track."""
     p = np.zeros(60)
-    p[30:45] = 0.9  # windows over the threshold from sample 390 on
+    p[30 : 30 + windows] = 0.9
+    return p, np.random.default_rng(seed).standard_normal(track(p).reading.size)
+
+
+def test_an_offset_that_was_there_before_the_onset_raises_no_alarm_but_a_step_at_it_does():
+    p, noise = level_alarm(3)
     base = track(p)
-    noise = np.random.default_rng(3).standard_normal(base.reading.size)
-    onset = 30 * STRIDE + WINDOW - STRIDE
+    onset = LEVEL_ONSET
 
     def events(residual: np.ndarray, rules: Monitor, kind: str = "bias") -> pd.DataFrame:
         windows = track(p, kind=kind)
@@ -371,12 +380,8 @@ def test_an_offset_that_was_there_before_the_onset_raises_no_alarm_but_a_step_at
 
 
 def test_a_residual_that_follows_the_operating_point_raises_no_alarm_but_a_bias_does_where_it_moves():
-    p = np.zeros(60)
-    p[30:45] = 0.9  # windows over the threshold from sample 390 on
-    windows = track(p)
-    noise = np.random.default_rng(4).standard_normal(windows.reading.size)
-    onset = 30 * STRIDE + WINDOW - STRIDE
-    at = np.arange(noise.size)
+    p, noise = level_alarm(4)
+    windows, onset, at = track(p), LEVEL_ONSET, np.arange(noise.size)
 
     def events(residual: np.ndarray, prediction: np.ndarray, gain_prior: float = 0.5) -> pd.DataFrame:
         rules = monitor().model_copy(update={"departure_floors": {"bias": 1.0}, "gain_prior": gain_prior})
@@ -395,11 +400,8 @@ def test_a_residual_that_follows_the_operating_point_raises_no_alarm_but_a_bias_
 
 
 def test_a_short_alarms_departure_is_taken_over_what_it_had_seen_when_raised():
-    p = np.zeros(60)
-    p[30:33] = 0.9  # three windows: raised at their last, its fault interval one sample long
-    windows = track(p)
-    noise = np.random.default_rng(5).standard_normal(windows.reading.size)
-    onset = 30 * STRIDE + WINDOW - STRIDE
+    p, noise = level_alarm(5, windows=3)  # raised at the third window, its fault interval one sample long
+    windows, onset = track(p), LEVEL_ONSET
     (event,) = window_events(replace(windows, residual=noise), 0.5, monitor()).itertuples(index=False)
     assert event.end == event.start + 1 and event.known == onset + 3 * STRIDE - 1
     seen = noise[onset : event.known + 1]
