@@ -20,12 +20,12 @@ type decided on the event's whole course (issue 16):
 - onset: a bias steps and a drift ramps away from the level the residual had before; an offset that was
   there all along (an engine aged past what the predictor learnt, a unit off its fleet) does not, and
   nor does a residual that follows the operating point (that engine's gain differs from the model's,
-  so its residual moves with every throttle change). An event typed bias or drift whose residual
-  departs from the level that the window before its onset leads one to expect, that level moved with
-  the operating point, by less than the type's `departure_floors` (in the standard deviations of that
-  window's fit, `departure`) raises no alarm. The statistic ignores a constant offset and a gain error,
-  so its healthy spread on validation holds on an engine hundreds of hours older. It is taken over the
-  samples the alarm had seen when it was raised, at least: a short alarm's fault interval ends before;
+  so its residual moves with every throttle change). An event typed bias or drift whose residual steps
+  at its onset, beyond what the operating point explains, by less than the type's `departure_floors`
+  (in the standard deviations of the window before, `departure`) raises no alarm. The statistic ignores
+  a constant offset and a gain error, so its healthy spread on validation holds on an engine hundreds
+  of hours older. It is taken over the samples the alarm had seen when it was raised, at least: a
+  short alarm's fault interval ends before them;
 - fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
@@ -228,32 +228,36 @@ def signature(kind: str, residual: np.ndarray) -> float:
 
 
 def departure(track: SensorTrack, start: int, end: int, gain_prior: float) -> float:
-    """How far the residual's mean over [start, end) lies from the level that the window before `start`
-    leads one to expect, in the standard deviations of that window's fit; NaN where fewer than
-    MIN_SIGNATURE_SAMPLES precede.
+    """How far the residual steps at `start`, over [start, end), from its level over the window before,
+    beyond what the operating point explains, in the standard deviations of that window about the fit;
+    NaN where fewer than MIN_SIGNATURE_SAMPLES precede.
 
-    The level expected is the window's mean residual moved with the operating point: over the window the
-    residual is regressed on the sensor's prediction, the slope (the predictor's gain error on this
-    engine) with a zero-mean prior of standard deviation `gain_prior` (0: no slope, the level is held).
-    The prior keeps the slope near zero where the operating point did not move; where it did, the fit
-    follows the engine, and a sensor's own bias or drift is what it does not explain.
+    Over the window and [start, end) together the residual is fitted by a level, a step at `start` and a
+    slope on the sensor's prediction: the predictor's gain error on this engine, given a zero-mean prior of
+    standard deviation `gain_prior` (0: no slope). The prior keeps the slope near zero where the operating
+    point hardly moved and gives the step the benefit of the doubt where the two move together; where the
+    operating point moved, the slope follows the engine, and a sensor's own bias or drift is the step.
     """
-    r, p = track.residual, track.prediction
+    r = track.residual
     first = max(start - track.window, 0)
-    before, at = r[first:start], p[first:start]
     if (
-        before.size < MIN_SIGNATURE_SAMPLES
+        start - first < MIN_SIGNATURE_SAMPLES
         or end <= start
         or not np.isfinite(r[first:end]).all()
-        or not np.isfinite(p[first:end]).all()
+        or not np.isfinite(track.prediction[first:end]).all()
     ):
         return float("nan")
-    level, point = float(before.mean()), float(at.mean())
-    dr, dp = before - level, at - point
-    gain = float(dp @ dr / (dp @ dp + dr.var() / gain_prior**2)) if gain_prior > 0 else 0.0
-    expected = level + gain * (float(p[start:end].mean()) - point)
-    spread = float((dr - gain * dp).std())
-    return float(abs(float(r[start:end].mean()) - expected) / max(spread, 1e-12))
+    columns = [np.ones(end - first), (np.arange(first, end) >= start).astype(float)]
+    ridge = [0.0, 0.0]
+    if gain_prior > 0:
+        point = track.prediction[first:end]
+        columns.append(point - point.mean())
+        ridge.append(max(float(r[first:start].var()), 1e-12) / gain_prior**2)
+    design = np.column_stack(columns)
+    coefficients = np.linalg.solve(design.T @ design + np.diag(ridge), design.T @ r[first:end])
+    before = start - first
+    spread = float(np.std(r[first:start] - design[:before] @ coefficients))
+    return float(abs(coefficients[1]) / max(spread, 1e-12))
 
 
 def alarm_spans(over: np.ndarray, raise_windows: int, clear_windows: int) -> list[tuple[int, int, int]]:
