@@ -399,6 +399,24 @@ def test_a_residual_that_follows_the_operating_point_raises_no_alarm_but_a_bias_
         assert kept.kind == "bias" and kept.departure > 2.0
 
 
+def test_a_drift_told_late_departs_by_its_ramp_though_it_hardly_steps_at_its_onset():
+    p, noise = level_alarm(6)
+    at = np.arange(noise.size)
+    ramp = noise + np.clip(at - (LEVEL_ONSET - 60), 0, None) * 0.05  # ramping 60 samples before the onset
+    rules = monitor().model_copy(update={"departure_floors": {"bias": 3.0, "drift": 3.0}, "gain_prior": 0.5})
+
+    def events(residual: np.ndarray, kind: str) -> pd.DataFrame:
+        return sensor_events(
+            replace(track(p, kind=kind), residual=residual), SPAN, rules.sensors["N1"], rules
+        )
+
+    (kept,) = events(ramp, "drift").itertuples(index=False)
+    assert kept.kind == "drift" and kept.departure > 3.0
+    assert events(noise, "drift").empty  # no ramp, no drift
+    # as a step at the onset the same ramp departs by less than the floor: the window before ramped too
+    assert events(ramp, "bias").empty
+
+
 def test_a_short_alarms_departure_is_taken_over_what_it_had_seen_when_raised():
     p, noise = level_alarm(5, windows=3)  # raised at the third window, its fault interval one sample long
     windows, onset = track(p), LEVEL_ONSET

@@ -20,12 +20,13 @@ type decided on the event's whole course (issue 16):
 - onset: a bias steps and a drift ramps away from the level the residual had before; an offset that was
   there all along (an engine aged past what the predictor learnt, a unit off its fleet) does not, and
   nor does a residual that follows the operating point (that engine's gain differs from the model's,
-  so its residual moves with every throttle change). An event typed bias or drift whose residual steps
-  at its onset, beyond what the operating point explains, by less than the type's `departure_floors`
-  (in the standard deviations of the window before, `departure`) raises no alarm. The statistic ignores
-  a constant offset and a gain error, so its healthy spread on validation holds on an engine hundreds
-  of hours older. It is taken over the samples the alarm had seen when it was raised, at least: a
-  short alarm's fault interval ends before them;
+  so its residual moves with every throttle change). An event typed bias whose residual steps at its
+  onset, or drift whose residual ramps over the window before it and the event, beyond what the
+  operating point explains, by less than the type's `departure_floors` (in the standard deviations of
+  the window before, `departure`) raises no alarm. The statistic ignores a constant offset and a gain
+  error, so its healthy spread on validation holds on an engine hundreds of hours older. It is taken
+  over the samples the alarm had seen when it was raised, at least: a short alarm's fault interval
+  ends before them;
 - fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
@@ -62,8 +63,9 @@ READING_KINDS = ("short_circuit", "open_circuit", "stuck")
 WINDOW_KINDS = [c for c in FAULT_CLASSES if c not in READING_KINDS]
 # samples (end exclusive; known: the sample the alarm is raised at); share: the type's share of the fault
 # probability over the event's windows (1 for the fast paths); signature: how much the residual over the
-# event looks like its type (`signature`; NaN for the fast paths); departure: how far it moves from the
-# level before its onset (`departure`; NaN for the fast paths and where too little precedes it)
+# event looks like its type (`signature`; NaN for the fast paths); departure: how far it departs, in its
+# type's shape, from the level before its onset (`departure`; NaN for a kind that is no change of level,
+# and where too little precedes it)
 EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share", "signature", "departure"]
 LEVEL_KINDS = ("bias", "drift")  # a change of level, so it must depart from the level before its onset
 
@@ -227,36 +229,40 @@ def signature(kind: str, residual: np.ndarray) -> float:
     return score(r)
 
 
-def departure(track: SensorTrack, start: int, end: int, gain_prior: float) -> float:
-    """How far the residual steps at `start`, over [start, end), from its level over the window before,
-    beyond what the operating point explains, in the standard deviations of that window about the fit;
-    NaN where fewer than MIN_SIGNATURE_SAMPLES precede.
+def departure(track: SensorTrack, kind: str, start: int, end: int, gain_prior: float) -> float:
+    """How far the residual departs, over the window before `start` and [start, end), in the shape a
+    fault of the level type `kind` gives it and beyond what the operating point explains: in the standard
+    deviations of the window before about the fit. NaN for another kind, or where fewer than
+    MIN_SIGNATURE_SAMPLES precede.
 
-    Over the window and [start, end) together the residual is fitted by a level, a step at `start` and a
-    slope on the sensor's prediction: the predictor's gain error on this engine, given a zero-mean prior of
-    standard deviation `gain_prior` (0: no slope). The prior keeps the slope near zero where the operating
-    point hardly moved and gives the step the benefit of the doubt where the two move together; where the
-    operating point moved, the slope follows the engine, and a sensor's own bias or drift is the step.
+    A bias steps at its onset: the shape is a step at `start`, the departure its height. A drift ramps,
+    and is told late, when it has ramped for a while already: the shape is a straight line in time over
+    the whole span, the departure its rise. Beside the shape and a level, the fit has a slope on the
+    sensor's prediction: the predictor's gain error on this engine, given a zero-mean prior of standard
+    deviation `gain_prior` (0: no slope). The prior keeps the slope near zero where the operating point
+    hardly moved and gives the fault the benefit of the doubt where the two move together; where the
+    operating point moved, the slope follows the engine, and a sensor's own bias or drift is the shape.
     """
     r = track.residual
     first = max(start - track.window, 0)
     if (
-        start - first < MIN_SIGNATURE_SAMPLES
+        kind not in LEVEL_KINDS
+        or start - first < MIN_SIGNATURE_SAMPLES
         or end <= start
         or not np.isfinite(r[first:end]).all()
         or not np.isfinite(track.prediction[first:end]).all()
     ):
         return float("nan")
-    columns = [np.ones(end - first), (np.arange(first, end) >= start).astype(float)]
-    ridge = [0.0, 0.0]
+    at = np.arange(first, end)
+    shape = (at >= start).astype(float) if kind == "bias" else (at - first) / (end - first)
+    columns, ridge = [np.ones(end - first), shape], [0.0, 0.0]
     if gain_prior > 0:
         point = track.prediction[first:end]
         columns.append(point - point.mean())
         ridge.append(max(float(r[first:start].var()), 1e-12) / gain_prior**2)
     design = np.column_stack(columns)
     coefficients = np.linalg.solve(design.T @ design + np.diag(ridge), design.T @ r[first:end])
-    before = start - first
-    spread = float(np.std(r[first:start] - design[:before] @ coefficients))
+    spread = float(np.std(r[first:start] - design[: start - first] @ coefficients))
     return float(abs(coefficients[1]) / max(spread, 1e-12))
 
 
@@ -307,7 +313,7 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
                 "known": known,
                 "share": float(summed[best] / max(summed.sum(), 1e-12)),
                 "signature": signature(FAULT_CLASSES[best], track.residual[onset:seen]),
-                "departure": departure(track, onset, seen, monitor.gain_prior),
+                "departure": departure(track, FAULT_CLASSES[best], onset, seen, monitor.gain_prior),
             }
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
@@ -578,7 +584,7 @@ def calibrate(
         if len(events) >= params.signature_events
     }
     departures = {
-        kind: departure_floor(events, tracks, clean, params)
+        kind: departure_floor(kind, events, tracks, clean, params)
         for kind, events in typed.dropna(subset=["departure"]).groupby("kind")
         if kind in LEVEL_KINDS and len(events) >= params.signature_events
     }
@@ -605,6 +611,7 @@ def signature_floor(
 
 
 def departure_floor(
+    kind: str,
     typed: pd.DataFrame,
     tracks: Sequence[dict[str, SensorTrack]],
     clean: Sequence[dict[str, np.ndarray]],
@@ -616,7 +623,8 @@ def departure_floor(
     with a window of healthy running before it)."""
     length = _event_length(typed)
     healthy = [
-        departure(t, a, a + length, params.gain_prior) for t, a in _segments(tracks, clean, length, lead=True)
+        departure(t, kind, a, a + length, params.gain_prior)
+        for t, a in _segments(tracks, clean, length, lead=True)
     ]
     return _weaker(typed["departure"], healthy, params.unknown_rate)
 
