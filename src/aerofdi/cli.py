@@ -320,7 +320,9 @@ def benchmark(
     from aerofdi.benchmark.injected import CampaignSourceError
     from aerofdi.benchmark.rows import ROWS, reference_diagnoser
     from aerofdi.config import load_params
+    from aerofdi.tracking import git_state
 
+    git = git_state()  # the commit whose code runs, before any report of this or another run is written
     params = load_params(params_file)
     if recordings is None and params.ingest.source != "virtual" and not virtual:
         raise typer.BadParameter(
@@ -370,7 +372,7 @@ def benchmark(
     summary, scored = run.benchmark(
         diagnoser, folder, run.registered_version(uri), seed, _every("diagnosed", 32), resamples, references
     )
-    provenance = run.write_reports(summary, scored, folder, out_dir)
+    provenance = run.write_reports(summary, scored, folder, out_dir, git)
     h = summary["headline"]
     typer.echo(
         f"benchmark seed {seed}: {summary['events']} events, {summary['healthy_sensor_hours']:.0f} healthy "

@@ -27,7 +27,7 @@ from aerofdi.classifier.windows import residual_column
 from aerofdi.config import Params
 from aerofdi.diagnoser.core import Diagnoser
 from aerofdi.physics.predict import predict_recordings as predict_physics
-from aerofdi.tracking import git_state, input_md5
+from aerofdi.tracking import input_md5
 
 REPORT_FILES = ("benchmark.json", "benchmark.md", "benchmark_events.csv")
 DRIFT_VISIBLE_K = 2.0  # drift delay also counted from when its deviation reaches k x the healthy spread
@@ -204,9 +204,12 @@ def registered_version(model: str) -> dict:
     return info | {"name": name, "version": int(version.version), "run_id": version.run_id}
 
 
-def write_reports(summary: dict, events: pd.DataFrame, folder: Path, out_dir: Path) -> dict:
-    """benchmark.json, benchmark.md, the per-event CSV and the figures, atomically; returns the provenance."""
-    provenance = git_state() | {"campaign_md5": input_md5(folder)[folder.as_posix()]}
+def write_reports(summary: dict, events: pd.DataFrame, folder: Path, out_dir: Path, git: dict) -> dict:
+    """benchmark.json, benchmark.md, the per-event CSV and the figures, atomically; returns the provenance.
+
+    `git` is `git_state()` as the run began: the code that ran is that commit's, whatever another run's
+    reports have changed in the tree since."""
+    provenance = git | {"campaign_md5": input_md5(folder)[folder.as_posix()]}
     summary = summary | {"provenance": provenance}
     out_dir.mkdir(parents=True, exist_ok=True)
     json_file, md_file, events_file = REPORT_FILES
