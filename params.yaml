@@ -161,6 +161,8 @@ diagnoser:
     settle_s: 10.0           # while one is pinned or frozen and this long after, other sensors raise no alarm
     gain_prior: 0.5          # a bias or drift must depart from the level before it moved with the operating
                              # point: prior std of the predictor's gain error in that fit (0: the level held)
+    level_by_shape: true     # bias or drift: the shape (a step, a ramp) that fits the onset the closer, not
+                             # the windows' vote
 
 tracking:
   experiment: aerofdi        # the MLflow experiment every run of the project goes to

@@ -417,6 +417,21 @@ def test_a_drift_told_late_departs_by_its_ramp_though_it_hardly_steps_at_its_ons
     assert events(ramp, "bias").empty
 
 
+def test_the_onset_tells_a_bias_from_a_drift_whichever_the_windows_voted_for():
+    p, noise = level_alarm(7)
+    at = np.arange(noise.size)
+    step = noise + np.where(at >= LEVEL_ONSET, 3.0, 0.0)
+    ramp = noise + np.clip(at - (LEVEL_ONSET - 60), 0, None) * 0.05
+    rules = monitor().model_copy(update={"gain_prior": 0.5, "level_by_shape": True})
+    for voted in ("bias", "drift"):
+        t = track(p, kind=voted)
+        for residual, told in ((step, "bias"), (ramp, "drift")):
+            (event,) = window_events(replace(t, residual=residual), 0.5, rules).itertuples(index=False)
+            assert event.kind == told and event.confidence == pytest.approx(0.9) and event.share == 1.0
+        # by the windows' vote where the monitor does not look at the shape
+        assert window_events(replace(t, residual=ramp), 0.5, monitor()).iloc[0]["kind"] == voted
+
+
 def test_a_short_alarms_departure_is_taken_over_what_it_had_seen_when_raised():
     p, noise = level_alarm(5, windows=3)  # raised at the third window, its fault interval one sample long
     windows, onset = track(p), LEVEL_ONSET
@@ -437,7 +452,9 @@ def test_a_level_types_departure_floor_is_the_weaker_of_its_own_events_and_of_he
 
     strong, step = floors(3.0)
     assert 0.0 < strong["bias"] < step  # healthy running bounds it, far under the step
-    weak, small = floors(0.05)
-    assert weak == {"bias": pytest.approx(small)}  # a step no larger than noise: its own level bounds it
+    # a step no larger than noise (which no shape tells from a ramp, so typed by the windows' vote here):
+    # its own level bounds it
+    weak, small = floors(0.05, level_by_shape=False)
+    assert weak == {"bias": pytest.approx(small)}
     assert floors(3.0, offset=5.0)[0] == pytest.approx(strong)  # an offset everywhere changes nothing
     assert floors(3.0, signature_events=7)[0] == {}  # six correctly typed events are too few

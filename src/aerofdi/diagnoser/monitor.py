@@ -9,7 +9,10 @@ type decided on the event's whole course (issue 16):
 - clear: `clear_windows` consecutive windows under the threshold. The event ends one stride after the
   start of its last window over it (a fault stays in view for a window after it ends);
 - type: of bias, spike, drift and periodic, the one with the largest probability summed over the
-  event's windows; its confidence is that class's mean probability over them. The event is `unknown`,
+  event's windows; its confidence is that class's mean probability over them. Between bias and drift
+  the onset decides: the shape that fits the residual over the window before the onset and the event
+  the closer, a step or a ramp (`level_shape`), its confidence the two classes' summed probability.
+  The event is `unknown`,
   reported on its sensor rather than forced into the nearest type, where the windows agree on no type
   the reading allows (that class's share of the summed fault probability, all fault classes, is under
   the sensor's `unknown_below`), or where the residual over the event lacks the type's own signature
@@ -125,6 +128,9 @@ class Monitor(Strict):
     # prior standard deviation of the predictor's gain error that a departure's fit allows (0: none, the
     # level before the onset is held, as monitors before it held it)
     gain_prior: float = Field(default=0.0, ge=0.0)
+    # whether bias and drift are told apart by the shape that fits the event (`level_shape`) rather than
+    # by the windows' probabilities (monitors before it: by the windows)
+    level_by_shape: bool = False
     # per confidence group, and "all" for a group validation had too few alarms of (none: raw confidence)
     confidence: dict[str, ConfidenceMap] = {}
 
@@ -243,6 +249,26 @@ def departure(track: SensorTrack, kind: str, start: int, end: int, gain_prior: f
     hardly moved and gives the fault the benefit of the doubt where the two move together; where the
     operating point moved, the slope follows the engine, and a sensor's own bias or drift is the shape.
     """
+    fit = _level_fit(track, kind, start, end, gain_prior)
+    return float("nan") if fit is None else fit[0]
+
+
+def level_shape(track: SensorTrack, start: int, end: int, gain_prior: float) -> str | None:
+    """Bias or drift, whichever shape (`departure`) fits the residual over the window before `start` and
+    [start, end) the closer (least squares); None where too little precedes. A CNN that sees 12.5 s
+    from the middle of a fault cannot tell a closed-loop bias from a drift; the onset can: a bias steps,
+    a drift ramps from zero."""
+    fits = {kind: _level_fit(track, kind, start, end, gain_prior) for kind in LEVEL_KINDS}
+    if any(fit is None for fit in fits.values()):
+        return None
+    return min(LEVEL_KINDS, key=lambda kind: fits[kind][1])
+
+
+def _level_fit(
+    track: SensorTrack, kind: str, start: int, end: int, gain_prior: float
+) -> tuple[float, float] | None:
+    """`departure`'s fit: the shape's height in the spread of the window before, and the sum of squares
+    left over the whole span; None where it cannot be fitted."""
     r = track.residual
     first = max(start - track.window, 0)
     if (
@@ -252,7 +278,7 @@ def departure(track: SensorTrack, kind: str, start: int, end: int, gain_prior: f
         or not np.isfinite(r[first:end]).all()
         or not np.isfinite(track.prediction[first:end]).all()
     ):
-        return float("nan")
+        return None
     at = np.arange(first, end)
     shape = (at >= start).astype(float) if kind == "bias" else (at - first) / (end - first)
     columns, ridge = [np.ones(end - first), shape], [0.0, 0.0]
@@ -262,8 +288,9 @@ def departure(track: SensorTrack, kind: str, start: int, end: int, gain_prior: f
         ridge.append(max(float(r[first:start].var()), 1e-12) / gain_prior**2)
     design = np.column_stack(columns)
     coefficients = np.linalg.solve(design.T @ design + np.diag(ridge), design.T @ r[first:end])
-    spread = float(np.std(r[first:start] - design[: start - first] @ coefficients))
-    return float(abs(coefficients[1]) / max(spread, 1e-12))
+    left = r[first:end] - design @ coefficients
+    spread = float(np.std(left[: start - first]))
+    return float(abs(coefficients[1]) / max(spread, 1e-12)), float(left @ left)
 
 
 def alarm_spans(over: np.ndarray, raise_windows: int, clear_windows: int) -> list[tuple[int, int, int]]:
@@ -300,20 +327,26 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
         onset = int(max(track.starts[first], track.ends[first] - stride))
         faults = track.probabilities[first : last + 1][:, [CLASSES.index(c) for c in FAULT_CLASSES]]
         summed = faults.sum(axis=0)
-        best = max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])
+        kind = FAULT_CLASSES[max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])]
         end = int(max(track.starts[last] + stride, onset + 1))
         known = int(track.ends[raised] - 1)
         seen = max(end, known + 1)  # what the alarm had seen when raised, at least: what its type rests on
+        chosen = [kind]
+        if monitor.level_by_shape and kind in LEVEL_KINDS:
+            # the windows say the level changed; the onset says how (their probabilities then count as one)
+            kind = level_shape(track, onset, seen, monitor.gain_prior) or kind
+            chosen = list(LEVEL_KINDS)
+        columns = [FAULT_CLASSES.index(c) for c in chosen]
         rows.append(
             {
-                "kind": FAULT_CLASSES[best],
+                "kind": kind,
                 "start": onset,
                 "end": end,
-                "confidence": float(faults[:, best].mean()),
+                "confidence": float(faults[:, columns].sum(axis=1).mean()),
                 "known": known,
-                "share": float(summed[best] / max(summed.sum(), 1e-12)),
-                "signature": signature(FAULT_CLASSES[best], track.residual[onset:seen]),
-                "departure": departure(track, FAULT_CLASSES[best], onset, seen, monitor.gain_prior),
+                "share": float(summed[columns].sum() / max(summed.sum(), 1e-12)),
+                "signature": signature(kind, track.residual[onset:seen]),
+                "departure": departure(track, kind, onset, seen, monitor.gain_prior),
             }
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
@@ -542,6 +575,7 @@ def calibrate(
         loop_sensors=params.loop_sensors,
         settle_samples=round(params.settle_s * sample_rate_hz),
         gain_prior=params.gain_prior,
+        level_by_shape=params.level_by_shape,
         sensors={
             s: SensorCalibration(
                 threshold=1.0,
