@@ -20,7 +20,9 @@ from aerofdi.benchmark.scoring import (
     healthy_hours,
     labelled_truth,
     match_events,
+    paired_difference,
     poisson_rate,
+    resampled,
     score,
 )
 from aerofdi.channels import SENSORS
@@ -222,9 +224,8 @@ def toy_campaign(recordings: int, seed: int = 1) -> tuple[pd.DataFrame, pd.DataF
 
 def toy_headline(recordings: int, seed: int = 0) -> dict:
     truth, told, durations = toy_campaign(recordings)
-    return headline(
-        match_events(truth, told), false_alarms(truth, told), healthy_hours(truth, durations), seed=seed
-    )
+    alarms, hours = false_alarms(truth, told), healthy_hours(truth, durations)
+    return headline(resampled(match_events(truth, told), alarms, hours, seed=seed), alarms, hours)
 
 
 def test_bootstrap_intervals_hold_the_point_value_and_narrow_with_more_recordings():
@@ -239,6 +240,31 @@ def test_bootstrap_intervals_hold_the_point_value_and_narrow_with_more_recording
 def test_bootstrap_is_reproducible_with_its_seed():
     assert toy_headline(30, seed=3) == toy_headline(30, seed=3)
     assert toy_headline(30, seed=3) != toy_headline(30, seed=4)
+
+
+def test_a_paired_difference_is_narrower_than_the_two_intervals_and_zero_for_the_same_diagnoser():
+    truth, ours, durations = toy_campaign(40)
+    # theirs: the same intervals but every drift missed, and an extra false alarm in every second recording
+    theirs = ours[ours["kind"] != "drift"]
+    extra = reports(
+        *({"recording": f"r{r}", "start_time": 800.0, "end_time": 805.0} for r in range(0, 40, 2))
+    )
+    theirs = pd.concat([theirs, extra.assign(detected_at=801.0)], ignore_index=True)
+    a, b = (score(truth, told, durations, resamples=300).resampled for told in (ours, theirs))
+    same = paired_difference(a, a)
+    assert same["unknown_reported"]["value"] is None  # the toy has no unknown kinds
+    assert all(
+        v == {"value": 0.0, "ci95": [0.0, 0.0]} for k, v in same.items() if not k.startswith("unknown")
+    )
+    diff = paired_difference(a, b)
+    iso = diff["isolation_accuracy"]
+    assert iso["value"] == pytest.approx(a.point["isolation_accuracy"] - b.point["isolation_accuracy"])
+    assert 0.0 < iso["ci95"][0] <= iso["value"] <= iso["ci95"][1]  # ours ahead, beyond the interval
+    assert diff["false_alarms_per_sensor_hour"]["ci95"][1] < 0.0  # and with fewer false alarms
+    width = np.diff(iso["ci95"])[0]
+    assert width < min(np.ptp(np.percentile(r.spread["isolation_accuracy"], [2.5, 97.5])) for r in (a, b))
+    with pytest.raises(ValueError, match="same recordings"):
+        paired_difference(a, score(*toy_campaign(41), resamples=300).resampled)
 
 
 def test_false_alarm_rate_counts_healthy_sensor_hours_of_the_whole_campaign():

@@ -456,6 +456,10 @@ def test_a_tiny_benchmark_scores_the_champion_and_its_references_on_a_blind_camp
     assert sorted(report["rows"]) == ["pgnn_rf", "physics_rf"] and report["campaign"]["seed"] == 777
     for row in report["rows"].values():
         assert set(row["headline"]) == set(report["headline"]) and set(row["per_sensor"]) == set(SENSORS)
+        isolation = row["model_minus_row"]["isolation_accuracy"]  # paired over the same resamples
+        assert isolation["value"] == pytest.approx(
+            report["headline"]["isolation_accuracy"]["value"] - row["headline"]["isolation_accuracy"]["value"]
+        )
     # pgnn_rf reads the model's residuals, physics_rf those against the linear model alone
     spread = {name: row["healthy_residual_spread"] for name, row in report["rows"].items()}
     assert spread["pgnn_rf"] == pytest.approx(report["healthy_residual_spread"], rel=1e-6)
@@ -481,6 +485,9 @@ def test_a_tiny_benchmark_scores_the_champion_and_its_references_on_a_blind_camp
     logged = runs[0].data.metrics
     assert logged["benchmark/pgnn_rf/kappa"] == pytest.approx(
         report["rows"]["pgnn_rf"]["headline"]["kappa"]["value"]
+    )
+    assert logged["benchmark/pgnn_rf/model_minus_row/isolation_accuracy"] == pytest.approx(
+        report["rows"]["pgnn_rf"]["model_minus_row"]["isolation_accuracy"]["value"]
     )
     before = (repo / "data/benchmark/seed-777/truth.csv").stat().st_mtime_ns
     sh(repo, "aerofdi", "benchmark", *args, "--resamples", "50", "--no-track")

@@ -41,21 +41,35 @@ def _rows_table(summary: dict) -> list[str]:
         "## Against the reference diagnosers",
         "",
         "Each row is the model with the study's random forest as its window classifier (physics_rf: on "
-        "the physics residual), its monitor calibrated on validation as the model's was.",
+        "the physics residual), its monitor calibrated on validation as the model's was. The last two "
+        "columns are the model's figure less the row's, with the 95 % interval of that difference over "
+        "the same resamples (the events and hours are shared, so it is narrower than the two intervals "
+        "side by side suggest): a difference is claimed where it excludes 0.",
         "",
         "| diagnoser | detection | isolation | kappa | false alarms / sensor-h (upper 95 %) | unknown reported "
-        "| confidence ECE |",
-        "|---|---|---|---|---|---|---|",
+        "| confidence ECE | model − row: isolation | model − row: false alarms / sensor-h |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, scored in [("model", summary)] + list(summary["rows"].items()):
         h = scored["headline"]
         fa = h["false_alarms_per_sensor_hour"]
+        versus = scored.get("model_minus_row", {})
         lines.append(
             f"| {name} | {_pct(h['detection_rate'])} | {_pct(h['isolation_accuracy'])} | "
             f"{_num(h['kappa'].get('value'))} | {_num(fa.get('value'), 3)} ({_num(fa.get('upper95'), 3)}) | "
-            f"{_pct(h.get('unknown_reported'))} | {_num(scored.get('confidence', {}).get('ece'), 3)} |"
+            f"{_pct(h.get('unknown_reported'))} | {_num(scored.get('confidence', {}).get('ece'), 3)} | "
+            f"{_difference(versus.get('isolation_accuracy'), 1, 100.0)} | "
+            f"{_difference(versus.get('false_alarms_per_sensor_hour'), 3)} |"
         )
     return [*lines, ""]
+
+
+def _difference(entry: dict | None, digits: int, scale: float = 1.0) -> str:
+    """A difference of two figures (times `scale`: 100 for rates in points), with its interval."""
+    if not entry or entry.get("value") is None or None in entry["ci95"]:
+        return "–"
+    lo, hi = (scale * v for v in entry["ci95"])
+    return f"{scale * entry['value']:+.{digits}f} [{lo:+.{digits}f}, {hi:+.{digits}f}]"
 
 
 def _confidence(confidence: dict) -> str:

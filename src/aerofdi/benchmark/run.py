@@ -21,7 +21,7 @@ from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.benchmark.campaign import RECORDINGS, CampaignParams, check_seed, write_campaign
 from aerofdi.benchmark.injected import write_injected
 from aerofdi.benchmark.report import FIGURE_FILES, figures, markdown
-from aerofdi.benchmark.scoring import score
+from aerofdi.benchmark.scoring import Scores, paired_difference, score
 from aerofdi.channels import SENSORS, physics_column, true_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.config import Params
@@ -145,19 +145,22 @@ def benchmark(
     """The benchmark's summary (issue 14's JSON shape) and its per-event table; each reference row's
     diagnoser scored on the same campaign by the same code, under `rows`."""
     started = time.perf_counter()
-    summary, events = _scored(diagnoser, folder, seed, progress, resamples)
+    summary, scores = _scored(diagnoser, folder, seed, progress, resamples)
     seconds = {"model": time.perf_counter() - started}
     summary = {"model": model, "seed": seed, "campaign": _campaign(folder)} | summary
     for name, row in (rows or {}).items():
         started = time.perf_counter()
-        scored = _scored(row, folder, seed, progress, resamples)[0]
-        summary.setdefault("rows", {})[name] = {k: v for k, v in scored.items() if k in ROW_KEYS}
+        scored, theirs = _scored(row, folder, seed, progress, resamples)
+        summary.setdefault("rows", {})[name] = {k: v for k, v in scored.items() if k in ROW_KEYS} | {
+            MODEL_MINUS_ROW: paired_difference(scores.resampled, theirs.resampled)
+        }
         seconds[name] = time.perf_counter() - started
-    return summary | {"diagnosis_seconds": seconds}, events
+    return summary | {"diagnosis_seconds": seconds}, scores.events
 
 
-# what a reference row reports
+# what a reference row reports, and the model's headline less the row's (paired over the same resamples)
 ROW_KEYS = ("headline", "confidence", "per_sensor", "per_type", "healthy_residual_spread")
+MODEL_MINUS_ROW = "model_minus_row"
 
 
 def _campaign(folder: Path) -> dict:
@@ -165,9 +168,7 @@ def _campaign(folder: Path) -> dict:
     return json.loads((folder / "campaign.json").read_text())
 
 
-def _scored(
-    diagnoser: Diagnoser, folder: Path, seed: int, progress, resamples: int
-) -> tuple[dict, pd.DataFrame]:
+def _scored(diagnoser: Diagnoser, folder: Path, seed: int, progress, resamples: int) -> tuple[dict, Scores]:
     truth = pd.read_csv(folder / "truth.csv")
     recordings = pd.read_csv(folder / "recordings.csv")
     diagnosed = diagnose_campaign(diagnoser, folder, truth, progress)
@@ -178,7 +179,7 @@ def _scored(
         "reconstruction": diagnosed.reconstruction,
         "healthy_residual_spread": diagnosed.residual_spread,
     }
-    return summary, scores.events
+    return summary, scores
 
 
 def summary_json(summary: dict) -> str:
@@ -257,6 +258,9 @@ def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> st
     metrics = dict(headline)  # and each reference row's, as benchmark/<row>/<metric>
     for name, row in summary.get("rows", {}).items():
         metrics |= {k.replace("benchmark/", f"benchmark/{name}/"): v for k, v in _headline(row).items()}
+        metrics |= {
+            f"benchmark/{name}/{MODEL_MINUS_ROW}/{k}": v["value"] for k, v in row[MODEL_MINUS_ROW].items()
+        }
     for key, value in metrics.items():
         if value is not None:
             client.log_metric(run_id, key, float(value))

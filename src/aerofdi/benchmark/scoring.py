@@ -42,6 +42,7 @@ class Scores:
     summary: dict  # issue 14's JSON shape; floats, None where a figure cannot be had
     events: pd.DataFrame  # the truth plus expected, reported, detected, isolated, delays, headline, band
     alarms: pd.DataFrame  # the reported intervals that overlap none of their sensor's events
+    resampled: Resampled  # the headline figures of each bootstrap resample, for paired comparisons
 
 
 def fault_events(frame: pd.DataFrame, sensor: str) -> list[tuple[str, int, int]]:
@@ -370,10 +371,20 @@ def _headlines(sums: np.ndarray, confusion: np.ndarray) -> dict[str, np.ndarray]
         }
 
 
-def headline(
+@dataclass(frozen=True)
+class Resampled:
+    """The headline figures at the point and in each bootstrap resample, with the recordings drawn from:
+    two diagnosers scored on one campaign with one seed draw the same recordings in every resample."""
+
+    recordings: tuple[str, ...]
+    point: dict[str, float]
+    spread: dict[str, np.ndarray]  # per figure, one value per resample
+
+
+def resampled(
     events: pd.DataFrame, alarms: pd.DataFrame, hours: pd.DataFrame, resamples: int = RESAMPLES, seed: int = 0
-) -> dict:
-    """The headline figures over `events` with percentile bootstrap 95 % intervals (seeded).
+) -> Resampled:
+    """The headline figures over `events`, and over each of `resamples` bootstrap resamples (seeded).
 
     A resample draws whole recordings with replacement (one run's events share its operating history, so
     they are not independent), and sums their counts and healthy hours, healthy recordings included.
@@ -382,11 +393,39 @@ def headline(
     point = _headlines(sums.sum(axis=0), confusion.sum(axis=0))
     draws = np.random.default_rng(seed).multinomial(len(sums), np.full(len(sums), 1 / len(sums)), resamples)
     spread = _headlines(draws @ sums, np.tensordot(draws, confusion, axes=(1, 0)))
-    found = {}
-    for name, value in point.items():
-        finite = spread[name][np.isfinite(spread[name])]
-        ci = np.percentile(finite, [2.5, 97.5]) if finite.size else [np.nan, np.nan]
-        found[name] = {"value": _num(value), "ci95": [_num(ci[0]), _num(ci[1])]}
+    recordings = tuple(str(r) for r in hours["recording"].unique())
+    return Resampled(recordings, {k: float(v) for k, v in point.items()}, spread)
+
+
+def _interval(values: np.ndarray) -> list[float | None]:
+    finite = values[np.isfinite(values)]
+    ci = np.percentile(finite, [2.5, 97.5]) if finite.size else [np.nan, np.nan]
+    return [_num(ci[0]), _num(ci[1])]
+
+
+def paired_difference(ours: Resampled, theirs: Resampled) -> dict[str, dict]:
+    """Per headline figure, ours less theirs, with the 95 % interval of that difference over the same
+    resamples: the events and healthy hours are shared, so the interval is far narrower than the two
+    figures' own intervals suggest, and a difference is claimed where it excludes 0."""
+    if ours.recordings != theirs.recordings or any(
+        ours.spread[k].shape != theirs.spread[k].shape for k in ours.spread
+    ):
+        raise ValueError("paired difference: the two were not scored on the same recordings and resamples")
+    return {
+        name: {
+            "value": _num(ours.point[name] - theirs.point[name]),
+            "ci95": _interval(ours.spread[name] - theirs.spread[name]),
+        }
+        for name in ours.point
+    }
+
+
+def headline(figures: Resampled, alarms: pd.DataFrame, hours: pd.DataFrame) -> dict:
+    """The headline figures with percentile bootstrap 95 % intervals, and the false alarms' Poisson bounds."""
+    found = {
+        name: {"value": _num(value), "ci95": _interval(figures.spread[name])}
+        for name, value in figures.point.items()
+    }
     poisson = poisson_rate(len(alarms), float(hours["hours"].sum()))
     found["false_alarms_per_sensor_hour"] |= {
         "upper95": _num(poisson["upper95"]),
@@ -438,6 +477,7 @@ def score(
     )
     alarms, hours = false_alarms(truth, intervals, grace_s), healthy_hours(truth, durations_s, grace_s)
     top = events[events["headline"]]
+    figures = resampled(top, alarms, hours, resamples, seed)
     right = alarm_right(truth, intervals, grace_s)
     summary = {
         "healthy_sensor_hours": float(hours["hours"].sum()),
@@ -446,7 +486,7 @@ def score(
         "headline_min_amplitude": headline_min_amplitude,
         "grace_s": grace_s,
         "bootstrap": {"resamples": resamples, "seed": seed, "recordings": int(hours["recording"].nunique())},
-        "headline": headline(top, alarms, hours, resamples, seed),
+        "headline": headline(figures, alarms, hours),
         "confidence": calibration_error(intervals["confidence"].to_numpy(float), right),
         "per_sensor": _per_sensor(top, alarms, hours),
         "per_type": {kind: rates(group) for kind, group in top.groupby("kind")},
@@ -462,4 +502,4 @@ def score(
             for sensor, group in events.groupby("sensor")
         },
     }
-    return Scores(summary=summary, events=events, alarms=alarms)
+    return Scores(summary=summary, events=events, alarms=alarms, resampled=figures)
