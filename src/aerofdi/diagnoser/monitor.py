@@ -11,7 +11,7 @@ type decided on the event's whole course (issue 16):
 - type: of bias, spike, drift and periodic, the one with the largest probability summed over the
   event's windows; its confidence is that class's mean probability over them. Between bias and drift
   the onset decides: the shape that fits the residual over the window before the onset and the event
-  the closer, a step or a ramp (`level_shape`), its confidence the two classes' summed probability.
+  the closer, a step or a ramp (`level_type`), its confidence the two classes' summed probability.
   The event is `unknown`,
   reported on its sensor rather than forced into the nearest type, where the windows agree on no type
   the reading allows (that class's share of the summed fault probability, all fault classes, is under
@@ -128,7 +128,7 @@ class Monitor(Strict):
     # prior standard deviation of the predictor's gain error that a departure's fit allows (0: none, the
     # level before the onset is held, as monitors before it held it)
     gain_prior: float = Field(default=0.0, ge=0.0)
-    # whether bias and drift are told apart by the shape that fits the event (`level_shape`) rather than
+    # whether bias and drift are told apart by the shape that fits the event (`level_type`) rather than
     # by the windows' probabilities (monitors before it: by the windows)
     level_by_shape: bool = False
     # per confidence group, and "all" for a group validation had too few alarms of (none: raw confidence)
@@ -249,19 +249,22 @@ def departure(track: SensorTrack, kind: str, start: int, end: int, gain_prior: f
     hardly moved and gives the fault the benefit of the doubt where the two move together; where the
     operating point moved, the slope follows the engine, and a sensor's own bias or drift is the shape.
     """
-    fit = _level_fit(track, kind, start, end, gain_prior)
+    fit = _level_fit(track, kind, start, end, gain_prior) if kind in LEVEL_KINDS else None
     return float("nan") if fit is None else fit[0]
 
 
-def level_shape(track: SensorTrack, start: int, end: int, gain_prior: float) -> str | None:
-    """Bias or drift, whichever shape (`departure`) fits the residual over the window before `start` and
-    [start, end) the closer (least squares); None where too little precedes. A CNN that sees 12.5 s
-    from the middle of a fault cannot tell a closed-loop bias from a drift; the onset can: a bias steps,
-    a drift ramps from zero."""
-    fits = {kind: _level_fit(track, kind, start, end, gain_prior) for kind in LEVEL_KINDS}
-    if any(fit is None for fit in fits.values()):
-        return None
-    return min(LEVEL_KINDS, key=lambda kind: fits[kind][1])
+def level_type(track: SensorTrack, kind: str, start: int, end: int, monitor: Monitor) -> tuple[str, float]:
+    """A level event's type and its `departure`. With `monitor.level_by_shape`, the type is bias or drift,
+    whichever shape fits the residual over the window before `start` and [start, end) the closer (least
+    squares; `kind`, the windows' vote, where too little precedes): a CNN that sees 12.5 s from the
+    middle of a fault cannot tell a closed-loop bias from a drift; the onset can: a bias steps, a drift
+    ramps from zero."""
+    kinds = LEVEL_KINDS if monitor.level_by_shape else (kind,)
+    fits = {k: _level_fit(track, k, start, end, monitor.gain_prior) for k in kinds}
+    if fits[kind] is None:  # the fits need the same samples whatever the shape
+        return kind, float("nan")
+    best = min(kinds, key=lambda k: fits[k][1])
+    return best, fits[best][0]
 
 
 def _level_fit(
@@ -272,8 +275,7 @@ def _level_fit(
     r = track.residual
     first = max(start - track.window, 0)
     if (
-        kind not in LEVEL_KINDS
-        or start - first < MIN_SIGNATURE_SAMPLES
+        start - first < MIN_SIGNATURE_SAMPLES
         or end <= start
         or not np.isfinite(r[first:end]).all()
         or not np.isfinite(track.prediction[first:end]).all()
@@ -331,11 +333,11 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
         end = int(max(track.starts[last] + stride, onset + 1))
         known = int(track.ends[raised] - 1)
         seen = max(end, known + 1)  # what the alarm had seen when raised, at least: what its type rests on
-        chosen = [kind]
-        if monitor.level_by_shape and kind in LEVEL_KINDS:
-            # the windows say the level changed; the onset says how (their probabilities then count as one)
-            kind = level_shape(track, onset, seen, monitor.gain_prior) or kind
-            chosen = list(LEVEL_KINDS)
+        chosen, departed = [kind], float("nan")
+        if kind in LEVEL_KINDS:
+            kind, departed = level_type(track, kind, onset, seen, monitor)
+            if monitor.level_by_shape:  # the windows say the level changed, the onset how: one probability
+                chosen = list(LEVEL_KINDS)
         columns = [FAULT_CLASSES.index(c) for c in chosen]
         rows.append(
             {
@@ -346,7 +348,7 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
                 "known": known,
                 "share": float(summed[columns].sum() / max(summed.sum(), 1e-12)),
                 "signature": signature(kind, track.residual[onset:seen]),
-                "departure": departure(track, kind, onset, seen, monitor.gain_prior),
+                "departure": departed,
             }
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
