@@ -97,7 +97,8 @@ predictor:
     - {output: T25, input: LM, sign: 1}
     - {output: P6, input: D8, sign: -1}
   force_priors: false
-  trainer: {accelerator: cpu, devices: 1, strategy: auto, precision: 32, num_nodes: 1, threads: 1}
+  trainer: {accelerator: cpu, devices: 1, strategy: auto, precision: 32, num_nodes: 1, threads: 2}
+  #                          threads: torch CPU threads; 2 on 2 idle cores: 0.115 s a step against 0.176 at 1
   predict: {chunk: 2000, warmup: 200, batch_chunks: 64}
 
 # Residual windows: the classifiers' samples.
@@ -139,7 +140,7 @@ classifier:
     accelerator: cpu
     devices: 1
     deterministic: true
-    threads: 1               # torch CPU threads: the small CNN gains nothing from more, and loses much under load
+    threads: 2               # torch CPU threads: 9.8 ms a step against 12.1 at 1, on 2 idle cores (a busy core: use 1)
   augment_signs: false       # also train on negated windows (not short/open circuit)
 
 # The registered diagnoser (stage `register`, `aerofdi diagnose`, `mlflow models serve`).

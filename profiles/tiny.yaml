@@ -17,6 +17,7 @@ residuals:
 classifier:
   max_steps: 40
   val_every: 20
+  trainer: {threads: 1}       # tiny networks: one thread is faster, and tests may share the cores
 predictor:
   steps: 20
   val_every: 10

@@ -13,6 +13,7 @@ from scipy.special import softmax
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, true_column
 from aerofdi.classifier.cnn import LeNet1d, ModelFileError, load_cnn, predict_cnn, predict_series, save_cnn
+from aerofdi.classifier.features import FEATURES
 from aerofdi.classifier.injection import inject_faults
 from aerofdi.classifier.metrics import (
     balanced_accuracy,
@@ -33,7 +34,13 @@ from aerofdi.classifier.reconstruction import (
     vote_shares,
 )
 from aerofdi.classifier.svm import fit_svm
-from aerofdi.classifier.training import class_weights, fit_temperature, train_cnn, weighted_cross_entropy
+from aerofdi.classifier.training import (
+    class_weights,
+    fit_temperature,
+    train_cnn,
+    weighted_cross_entropy,
+    window_features,
+)
 from aerofdi.classifier.windows import (
     Baseline,
     class_counts,
@@ -408,7 +415,9 @@ def test_a_fresh_run_of_the_stage_writes_the_same_bytes_and_times_only_to_mlflow
         search_all_experiments=True, filter_string="tags.`aerofdi.stage` = 'cnn_N1'", output_format="list"
     )
     assert len(stage_runs) == 2 and all(r.data.metrics["cnn_N1/train/time_s"] > 0 for r in stage_runs)
-    assert stage_runs[0].data.params["classifier.trainer.threads"] == "1"
+    assert stage_runs[0].data.params["classifier.trainer.threads"] == str(
+        raw["classifier"]["trainer"]["threads"]
+    )
 
 
 @pytest.mark.parametrize(
@@ -440,6 +449,18 @@ def test_cnn_with_features_round_trips_its_feature_scales(tmp_path):
     loaded = load_cnn(tmp_path)
     assert torch.equal(loaded.feature_mean, net.feature_mean)
     assert np.array_equal(predict_cnn(loaded, X)[1], predict_cnn(net.eval(), X)[1])
+
+
+@pytest.mark.parametrize("features", [False, True])
+def test_features_computed_once_for_training_give_the_logits_the_network_computes_itself(features):
+    X, y = tiny_windows()
+    net = cnn(features=features).eval()
+    if features:
+        net.calibrate_features(X, y)
+    x = torch.as_tensor(X)
+    once = window_features(net, x, batch_size=5)  # batches that do not divide the windows
+    assert once.shape == (len(X), len(FEATURES) if features else 0)
+    torch.testing.assert_close(net(x, once), net(x), rtol=0, atol=1e-6)
 
 
 def test_cnn_save_load_round_trip_and_corrupt_or_old_files_are_named(tmp_path):

@@ -148,8 +148,7 @@ def diagnosis_speed(root: Path, hours=HOURS) -> dict:
     from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
 
     params = load_params(root / paths.PARAMS)
-    if params.predictor.trainer.threads:
-        torch.set_num_threads(params.predictor.trainer.threads)
+    torch.set_num_threads(1)  # the lengths on one thread (issue 16's figure), then the hour on every core
     settings = settings_from_params(
         params.residuals, params.diagnoser, params.predictor.predict, params.contract
     )

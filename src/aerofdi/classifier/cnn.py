@@ -86,8 +86,10 @@ class LeNet1d(nn.Module):
             "outlier_k": self.outlier_k,
         }
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.head(torch.cat([self.convolved(x), *self.extras(x)], dim=1))
+    def forward(self, x: torch.Tensor, raw_features: torch.Tensor | None = None) -> torch.Tensor:
+        """Logits of windows x (n, 1, L); `raw_features`, their `raw_features(x)` where computed once for
+        many passes (training: they depend on the window and the calibrated scales alone)."""
+        return self.head(torch.cat([self.convolved(x), *self.extras(x, raw_features)], dim=1))
 
     def convolved(self, x: torch.Tensor) -> torch.Tensor:
         """The flattened output of the convolution blocks."""
@@ -96,14 +98,14 @@ class LeNet1d(nn.Module):
             x = (x - mean) / (std + EPS)
         return self.features(x)
 
-    def extras(self, x: torch.Tensor) -> list[torch.Tensor]:
+    def extras(self, x: torch.Tensor, raw_features: torch.Tensor | None = None) -> list[torch.Tensor]:
         """What the fully connected layer sees beside the convolutions: level, spread, features."""
         out = []
         if self.params.scaling == "window":
             std = x.std(dim=-1)
             out += [x.mean(dim=-1), torch.log(std + EPS)]
         if self.params.features:
-            f = self.raw_features(x)
+            f = self.raw_features(x) if raw_features is None else raw_features
             out.append(torch.asinh((f - self.feature_mean) / self.feature_std))  # asinh: circuits' extremes
         return out
 

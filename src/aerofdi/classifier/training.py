@@ -61,18 +61,18 @@ class CNNClassifier(L.LightningModule):
         self._val_true: list[torch.Tensor] = []
         self._val_pred: list[torch.Tensor] = []
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
+    def forward(self, x: torch.Tensor, raw_features: torch.Tensor | None = None) -> torch.Tensor:
+        return self.net(x, raw_features)
 
     def training_step(self, batch, batch_idx):
-        x, y = batch
-        loss = weighted_cross_entropy(self(x), y, self.weights)
+        x, features, y = batch
+        loss = weighted_cross_entropy(self(x, features), y, self.weights)
         self.log("train/loss", loss, on_step=True, on_epoch=False)
         return loss
 
     def validation_step(self, batch, batch_idx):
-        x, y = batch
-        logits = self(x)
+        x, features, y = batch
+        logits = self(x, features)
         self.log("val/loss", weighted_cross_entropy(logits, y, self.weights), on_epoch=True)
         self._val_true.append(y)
         self._val_pred.append(logits.argmax(dim=1))
@@ -118,9 +118,22 @@ class _BestAndHistory(L.Callback):
             self.best_state = copy.deepcopy(module.net.state_dict())
 
 
-def _loader(X: np.ndarray, y: np.ndarray, batch_size: int, seed: int | None) -> DataLoader:
+@torch.no_grad()
+def window_features(net: LeNet1d, X: torch.Tensor, batch_size: int = 4096) -> torch.Tensor:
+    """Each window's raw features (n, len(FEATURES)), or (n, 0) without the features head.
+
+    They depend on the window and the scales calibrated before training alone, so training computes them
+    once rather than in every step (a sixth of a step's time); the saved network still computes its own.
+    """
+    if not net.params.features:
+        return X.new_zeros((len(X), 0))
+    return torch.cat([net.raw_features(X[i : i + batch_size]) for i in range(0, len(X), batch_size)])
+
+
+def _loader(net: LeNet1d, X: np.ndarray, y: np.ndarray, batch_size: int, seed: int | None) -> DataLoader:
     # torch.tensor copies: the windows may be a read-only view of a memory-mapped file
-    data = TensorDataset(torch.tensor(X, dtype=torch.float32), torch.tensor(y, dtype=torch.long))
+    x = torch.tensor(X, dtype=torch.float32)
+    data = TensorDataset(x, window_features(net, x), torch.tensor(y, dtype=torch.long))
     if seed is None:
         return DataLoader(data, batch_size=batch_size, shuffle=False)
     return DataLoader(
@@ -176,7 +189,9 @@ def train_cnn(
     )
     started = time.perf_counter()
     trainer.fit(
-        module, _loader(X_train, y_train, params.batch_size, params.seed), _loader(X_val, y_val, 1024, None)
+        module,
+        _loader(module.net, X_train, y_train, params.batch_size, params.seed),
+        _loader(module.net, X_val, y_val, 1024, None),
     )
     elapsed = time.perf_counter() - started
     net = module.net.cpu().eval()

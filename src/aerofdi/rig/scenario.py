@@ -31,7 +31,10 @@ from aerofdi.rig.simulate import Conditions, recordings_frames, simulate_batch
 from aerofdi.rig.throttle import pla_profile
 
 SIGNED = {"bias", "drift", "spike", "periodic"}
-BATCH = 64  # recordings simulated together
+# Recordings are simulated together, as many as make about this many samples: the loop's cost per time
+# step is mostly Python's, the same for 64 recordings as for 256 (252 five-minute recordings: 57 s in
+# batches of 64, 27 s in one); the bound on samples bounds the memory (2.6 GB at this size).
+BATCH_SAMPLES = 256 * 12_000
 GAP_S = 5.0  # margin between fault slots
 FAULTY, HEALTHY = 0, 1  # the kinds of recording in a seed's key
 
@@ -138,8 +141,9 @@ def simulate_scenario(
     time = np.arange(n_t) * dt
     lo = np.array([contract.sensor_range[s].min for s in SENSORS])
     hi = np.array([contract.sensor_range[s].max for s in SENSORS])
-    for start in range(0, len(plans), BATCH):
-        batch = plans[start : start + BATCH]
+    size = max(1, BATCH_SAMPLES // n_t)
+    for start in range(0, len(plans), size):
+        batch = plans[start : start + size]
         pla, conditions = _conditions(batch, rig, n_t, dt)
         overlays = [fault_overlay(p.faults, time, contract, faults.spike_rate) for p in batch]
         columns = simulate_batch(pla, overlays, conditions, rig.transducers, lo, hi, dt)
