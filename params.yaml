@@ -164,6 +164,8 @@ diagnoser:
                              # point: prior std of the predictor's gain error in that fit (0: the level held)
     level_by_shape: true     # bias or drift: the shape (a step, a ramp) that fits the onset the closer, not
                              # the windows' vote
+    operating_point_first: true  # the departure's fit: what the operating point explains (within the gain
+                             # prior) first, the fault's shape on what is left (false: both together)
 
 tracking:
   experiment: aerofdi        # the MLflow experiment every run of the project goes to

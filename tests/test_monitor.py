@@ -417,6 +417,26 @@ def test_a_drift_told_late_departs_by_its_ramp_though_it_hardly_steps_at_its_ons
     assert events(ramp, "bias").empty
 
 
+def test_a_residual_that_follows_a_throttle_ramp_is_no_drift_once_the_operating_point_is_fitted_first():
+    p, noise = level_alarm(8)
+    at = np.arange(noise.size)
+    throttle = np.clip(at - (LEVEL_ONSET - WINDOW), 0, None) * 0.05  # a ramp over the window before and on
+    engine = noise + 0.4 * throttle  # a gain 0.4 off the model's, within the prior
+    drift = noise + np.clip(at - (LEVEL_ONSET - 60), 0, None) * 0.05  # a drift at a steady operating point
+
+    def events(residual: np.ndarray, prediction: np.ndarray, first: bool) -> pd.DataFrame:
+        rules = monitor().model_copy(
+            update={"departure_floors": {"drift": 2.0}, "gain_prior": 0.5, "operating_point_first": first}
+        )
+        t = replace(track(p, kind="drift"), residual=residual, prediction=prediction)
+        return sensor_events(t, SPAN, rules.sensors["N1"], rules)
+
+    assert len(events(engine, throttle, first=False)) == 1  # fitted together, the ramp reads as a drift
+    assert events(engine, throttle, first=True).empty
+    (kept,) = events(drift, np.zeros(noise.size), first=True).itertuples(index=False)
+    assert kept.kind == "drift" and kept.departure > 3.0
+
+
 def test_the_onset_tells_a_bias_from_a_drift_whichever_the_windows_voted_for():
     p, noise = level_alarm(7)
     at = np.arange(noise.size)

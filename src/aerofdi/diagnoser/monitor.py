@@ -27,7 +27,8 @@ type decided on the event's whole course (issue 16):
   onset, or drift whose residual ramps over the window before it and the event, beyond what the
   operating point explains, by less than the type's `departure_floors` (in the standard deviations of
   the window before, `departure`) raises no alarm. The statistic ignores a constant offset and a gain
-  error, so its healthy spread on validation holds on an engine hundreds of hours older. It is taken
+  error (fitted first, so that a residual that follows a throttle ramp is no drift), so its healthy
+  spread on validation holds on an engine hundreds of hours older. It is taken
   over the samples the alarm had seen when it was raised, at least: a short alarm's fault interval
   ends before them;
 - fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
@@ -131,6 +132,9 @@ class Monitor(Strict):
     # whether bias and drift are told apart by the shape that fits the event (`level_type`) rather than
     # by the windows' probabilities (monitors before it: by the windows)
     level_by_shape: bool = False
+    # whether the operating point explains what it can of the residual before the fault's shape is fitted
+    # (`departure`; monitors before it fitted the two together)
+    operating_point_first: bool = False
     # per confidence group, and "all" for a group validation had too few alarms of (none: raw confidence)
     confidence: dict[str, ConfidenceMap] = {}
 
@@ -235,7 +239,14 @@ def signature(kind: str, residual: np.ndarray) -> float:
     return score(r)
 
 
-def departure(track: SensorTrack, kind: str, start: int, end: int, gain_prior: float) -> float:
+def departure(
+    track: SensorTrack,
+    kind: str,
+    start: int,
+    end: int,
+    gain_prior: float,
+    operating_point_first: bool = False,
+) -> float:
     """How far the residual departs, over the window before `start` and [start, end), in the shape a
     fault of the level type `kind` gives it and beyond what the operating point explains: in the standard
     deviations of the window before about the fit. NaN for another kind, or where fewer than
@@ -246,10 +257,17 @@ def departure(track: SensorTrack, kind: str, start: int, end: int, gain_prior: f
     the whole span, the departure its rise. Beside the shape and a level, the fit has a slope on the
     sensor's prediction: the predictor's gain error on this engine, given a zero-mean prior of standard
     deviation `gain_prior` (0: no slope). The prior keeps the slope near zero where the operating point
-    hardly moved and gives the fault the benefit of the doubt where the two move together; where the
-    operating point moved, the slope follows the engine, and a sensor's own bias or drift is the shape.
+    hardly moved; where it moved, the slope follows the engine, and a sensor's own bias or drift is the
+    shape. Fitted together, the shape takes what the two share: a throttle ramp is a line in time too, so
+    an aged engine's residual that follows a ramp reads as a drift. With `operating_point_first` the
+    slope is fitted first and the shape gets what it leaves: the engine has the benefit of the doubt,
+    and a drift during a ramp is told once the residual moves where the operating point does not.
     """
-    fit = _level_fit(track, kind, start, end, gain_prior) if kind in LEVEL_KINDS else None
+    fit = (
+        _level_fit(track, kind, start, end, gain_prior, operating_point_first)
+        if kind in LEVEL_KINDS
+        else None
+    )
     return float("nan") if fit is None else fit[0]
 
 
@@ -260,7 +278,9 @@ def level_type(track: SensorTrack, kind: str, start: int, end: int, monitor: Mon
     middle of a fault cannot tell a closed-loop bias from a drift; the onset can: a bias steps, a drift
     ramps from zero."""
     kinds = LEVEL_KINDS if monitor.level_by_shape else (kind,)
-    fits = {k: _level_fit(track, k, start, end, monitor.gain_prior) for k in kinds}
+    fits = {
+        k: _level_fit(track, k, start, end, monitor.gain_prior, monitor.operating_point_first) for k in kinds
+    }
     if fits[kind] is None:  # the fits need the same samples whatever the shape
         return kind, float("nan")
     best = min(kinds, key=lambda k: fits[k][1])
@@ -268,7 +288,7 @@ def level_type(track: SensorTrack, kind: str, start: int, end: int, monitor: Mon
 
 
 def _level_fit(
-    track: SensorTrack, kind: str, start: int, end: int, gain_prior: float
+    track: SensorTrack, kind: str, start: int, end: int, gain_prior: float, operating_point_first: bool
 ) -> tuple[float, float] | None:
     """`departure`'s fit: the shape's height in the spread of the window before, and the sum of squares
     left over the whole span; None where it cannot be fitted."""
@@ -283,16 +303,26 @@ def _level_fit(
         return None
     at = np.arange(first, end)
     shape = (at >= start).astype(float) if kind == "bias" else (at - first) / (end - first)
-    columns, ridge = [np.ones(end - first), shape], [0.0, 0.0]
+    level, y = np.ones(end - first), r[first:end]
+    columns, ridge = [level, shape], [0.0, 0.0]
     if gain_prior > 0:
         point = track.prediction[first:end]
-        columns.append(point - point.mean())
-        ridge.append(max(float(r[first:start].var()), 1e-12) / gain_prior**2)
-    design = np.column_stack(columns)
-    coefficients = np.linalg.solve(design.T @ design + np.diag(ridge), design.T @ r[first:end])
-    left = r[first:end] - design @ coefficients
+        slope, penalty = point - point.mean(), max(float(r[first:start].var()), 1e-12) / gain_prior**2
+        if operating_point_first:
+            y = _ridge_fit([level, slope], [0.0, penalty], y)[1]
+        else:
+            columns.append(slope)
+            ridge.append(penalty)
+    coefficients, left = _ridge_fit(columns, ridge, y)
     spread = float(np.std(left[: start - first]))
     return float(abs(coefficients[1]) / max(spread, 1e-12)), float(left @ left)
+
+
+def _ridge_fit(columns: list[np.ndarray], ridge: list[float], y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients of y on the columns, each shrunk by its ridge penalty, and what they leave of y."""
+    design = np.column_stack(columns)
+    coefficients = np.linalg.solve(design.T @ design + np.diag(ridge), design.T @ y)
+    return coefficients, y - design @ coefficients
 
 
 def alarm_spans(over: np.ndarray, raise_windows: int, clear_windows: int) -> list[tuple[int, int, int]]:
@@ -578,6 +608,7 @@ def calibrate(
         settle_samples=round(params.settle_s * sample_rate_hz),
         gain_prior=params.gain_prior,
         level_by_shape=params.level_by_shape,
+        operating_point_first=params.operating_point_first,
         sensors={
             s: SensorCalibration(
                 threshold=1.0,
@@ -659,7 +690,7 @@ def departure_floor(
     with a window of healthy running before it)."""
     length = _event_length(typed)
     healthy = [
-        departure(t, kind, a, a + length, params.gain_prior)
+        departure(t, kind, a, a + length, params.gain_prior, params.operating_point_first)
         for t, a in _segments(tracks, clean, length, lead=True)
     ]
     return _weaker(typed["departure"], healthy, params.unknown_rate)

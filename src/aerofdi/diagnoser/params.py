@@ -28,6 +28,7 @@ class MonitorParams(Strict):
     settle_s: float = Field(default=10.0, ge=0.0)  # after such a fault, how long the masking lasts
     gain_prior: float = Field(default=0.5, ge=0.0)  # prior std of the predictor's gain error (`departure`)
     level_by_shape: bool = True  # bias or drift: the shape that fits the onset (False: the windows' vote)
+    operating_point_first: bool = True  # the departure's fit: the operating point first, then the shape
 
 
 class DiagnoserParams(Strict):
