@@ -276,18 +276,15 @@ def level_type(track: SensorTrack, kind: str, start: int, end: int, monitor: Mon
     whichever shape fits the residual over the window before `start` and [start, end) the closer (least
     squares; `kind`, the windows' vote, where too little precedes): a CNN that sees 12.5 s from the
     middle of a fault cannot tell a closed-loop bias from a drift; the onset can: a bias steps, a drift
-    ramps from zero. The shapes are compared fitted beside the slope (which explains the event best);
-    the departure, with `operating_point_first`, is the chosen shape's beyond what the slope explains
-    alone (whether there is an event at all). A loop sensor's fault moves the operating point through
-    the controller, so fitting the slope first would take part of a drift's ramp and call it a step."""
+    ramps from zero."""
     kinds = LEVEL_KINDS if monitor.level_by_shape else (kind,)
-    fits = {k: _level_fit(track, k, start, end, monitor.gain_prior, False) for k in kinds}
+    fits = {
+        k: _level_fit(track, k, start, end, monitor.gain_prior, monitor.operating_point_first) for k in kinds
+    }
     if fits[kind] is None:  # the fits need the same samples whatever the shape
         return kind, float("nan")
     best = min(kinds, key=lambda k: fits[k][1])
-    if not monitor.operating_point_first:
-        return best, fits[best][0]
-    return best, _level_fit(track, best, start, end, monitor.gain_prior, True)[0]
+    return best, fits[best][0]
 
 
 def _level_fit(
