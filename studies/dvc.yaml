@@ -55,6 +55,7 @@ stages:
       - src/aerofdi/studies/layout.py
       - src/aerofdi/studies/params.py
       - src/aerofdi/studies/scores.py
+      - src/aerofdi/studies/threads.py
       - src/aerofdi/studies/tracking.py
       - src/aerofdi/studies/train.py
       - src/aerofdi/tracking.py
@@ -222,6 +223,7 @@ stages:
       - src/aerofdi/studies/layout.py
       - src/aerofdi/studies/params.py
       - src/aerofdi/studies/scores.py
+      - src/aerofdi/studies/threads.py
       - src/aerofdi/studies/tracking.py
       - src/aerofdi/studies/train.py
       - src/aerofdi/tracking.py
@@ -330,6 +332,7 @@ stages:
       - src/aerofdi/studies/diagnosis/windows.py
       - src/aerofdi/studies/layout.py
       - src/aerofdi/studies/params.py
+      - src/aerofdi/studies/threads.py
     params:
       - contract
       - faults
@@ -412,6 +415,7 @@ stages:
       - src/aerofdi/studies/diagnosis/windows.py
       - src/aerofdi/studies/layout.py
       - src/aerofdi/studies/params.py
+      - src/aerofdi/studies/threads.py
     params:
       - classifier
     outs:

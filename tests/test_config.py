@@ -95,3 +95,15 @@ def test_a_healthy_baseline_longer_than_the_fault_free_start_is_refused(override
     faults_from_elsewhere = merge(RAW, {**overrides, "ingest": {"source": "rig-files"}})
     if "rig" in overrides:  # the rig's warm-up binds only the virtual rig's faults
         Params.model_validate(faults_from_elsewhere)
+
+
+def test_a_studys_trainings_run_on_one_thread_whatever_the_pipelines_default(params):
+    """A study runs one process per core (studies/README.md); the pipeline's stages may take every core."""
+    from aerofdi.studies.threads import on_study_threads
+
+    wide = params.predictor.model_copy(
+        update={"trainer": params.predictor.trainer.model_copy(update={"threads": 2})}
+    )
+    assert on_study_threads(wide).trainer.threads == 1 and wide.trainer.threads == 2
+    assert on_study_threads(wide).model_copy(update={"trainer": wide.trainer}) == wide  # nothing else changes
+    assert on_study_threads(params.classifier).trainer.threads == 1

@@ -28,6 +28,7 @@ from aerofdi.predictor.predict import predict_recordings
 from aerofdi.predictor.train import train_predictor
 from aerofdi.studies import layout
 from aerofdi.studies.scores import write_outcome
+from aerofdi.studies.threads import on_study_threads
 from aerofdi.studies.tracking import child_run
 from aerofdi.tracking import lightning_metrics_callback, log_sections
 
@@ -42,7 +43,7 @@ def main(
 ) -> None:
     params = load_params(paths.PARAMS)
     changed = {"variant": variant, "seed": seed, "train_samples": None if size == "full" else int(size)}
-    setting = PredictorParams.model_validate(params.predictor.model_dump() | changed)
+    setting = on_study_threads(PredictorParams.model_validate(params.predictor.model_dump() | changed))
     if points is None:
         study, physics_dir, model_file = "predictors", paths.PHYSICS, paths.LINEAR_MODEL
         out, tags = layout.predictor_run(variant, seed, size), {}

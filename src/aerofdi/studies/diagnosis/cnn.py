@@ -14,6 +14,7 @@ from aerofdi.classifier.training import train_cnn
 from aerofdi.classifier.windows import Windows
 from aerofdi.config import load_params
 from aerofdi.studies.diagnosis.evaluate import Method, run_row
+from aerofdi.studies.threads import on_study_threads
 
 
 def fit(windows: Mapping[str, Windows], classifier: ClassifierParams):
@@ -26,7 +27,7 @@ def fit(windows: Mapping[str, Windows], classifier: ClassifierParams):
 
 def main(source: str, sensor: str) -> None:
     params = load_params(paths.PARAMS)
-    classifier = params.classifier
+    classifier = on_study_threads(params.classifier)
     method = Method(lambda w: fit(w, classifier), lambda net, w, _: predict_cnn(net, w.X)[0])
     run_row(f"{source}_cnn", source, sensor, method, augment=classifier.augment_signs)
 

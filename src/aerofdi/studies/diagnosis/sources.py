@@ -27,6 +27,7 @@ from aerofdi.predictor.params import PredictorParams
 from aerofdi.studies import layout
 from aerofdi.studies.diagnosis.windows import cut_windows, reference_windows, save_windows
 from aerofdi.studies.params import REFERENCE, Source
+from aerofdi.studies.threads import on_study_threads
 
 
 def lstm_predictions(frames: dict[str, pd.DataFrame], scaler: Scaler, predictor: PredictorParams) -> dict:
@@ -36,7 +37,7 @@ def lstm_predictions(frames: dict[str, pd.DataFrame], scaler: Scaler, predictor:
     from aerofdi.predictor.predict import predict_recordings
     from aerofdi.predictor.train import train_predictor
 
-    lstm = PredictorParams.model_validate(predictor.model_dump() | {"variant": "lstm_data"})
+    lstm = on_study_threads(PredictorParams.model_validate(predictor.model_dump() | {"variant": "lstm_data"}))
     with tempfile.TemporaryDirectory(prefix="aerofdi-study-lstm-") as work:
         model, checkpoints = Path(work) / "model", Path(work) / "checkpoints"
         linear_model = load_linear_model(paths.LINEAR_MODEL)
