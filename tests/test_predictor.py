@@ -160,6 +160,7 @@ def tiny(**overrides) -> PredictorParams:
         "window": {"length": 60, "stride": 30, "burn_in": 10, "batch_size": 8, "val_batch_size": 16},
         "mono": {"levels": 3, "probe_windows": 8, "start": 0},
         "predict": {"chunk": 100, "warmup": 40, "batch_chunks": 4},
+        "trainer": {"threads": 1},  # tiny networks: one thread is faster
     }
     return PredictorParams.model_validate(base | overrides)
 

@@ -131,10 +131,10 @@ class TrainerParams(Strict):
     progress_bar: bool = False  # costs a few % per step on 2 cores
     default_logger: bool = False  # Lightning's own logger; tracking loggers are passed in
     log_every_n_steps: int = Field(default=10, ge=1)
-    # torch's CPU threads (None: torch's default, one per core). Measured on 2 cores: two threads trained
-    # no faster than one (130 s vs 133 s for 400 steps), and ran 10-100x slower while another process
-    # kept the cores busy (OpenMP barriers).
-    threads: int | None = Field(default=1, ge=1)
+    # torch's CPU threads (None: torch's default, one per core). Measured on 2 idle cores with the
+    # 128/64 LSTM: 0.115 s a step on two against 0.176 on one (a fit of 800 steps 162-179 s against 287);
+    # with another process keeping the cores busy, two ran 10-100x slower (OpenMP barriers): use 1 there.
+    threads: int | None = Field(default=2, ge=1)
 
 
 class PredictParams(Strict):
