@@ -37,9 +37,9 @@ from aerofdi.classifier.svm import fit_svm
 from aerofdi.classifier.training import (
     class_weights,
     fit_temperature,
+    head_features,
     train_cnn,
     weighted_cross_entropy,
-    window_features,
 )
 from aerofdi.classifier.windows import (
     Baseline,
@@ -455,11 +455,12 @@ def test_cnn_with_features_round_trips_its_feature_scales(tmp_path):
 def test_features_computed_once_for_training_give_the_logits_the_network_computes_itself(features):
     X, y = tiny_windows()
     net = cnn(features=features).eval()
-    if features:
-        net.calibrate_features(X, y)
-    x = torch.as_tensor(X)
-    once = window_features(net, x, batch_size=5)  # batches that do not divide the windows
+    calibrated = net.calibrate_features(X, y) if features else None
+    once = head_features(net, X)
     assert once.shape == (len(X), len(FEATURES) if features else 0)
+    if features:  # what calibration computed is what training is fed
+        assert torch.equal(calibrated, once)
+    x = torch.as_tensor(X)
     torch.testing.assert_close(net(x, once), net(x), rtol=0, atol=1e-6)
 
 

@@ -115,12 +115,14 @@ class LeNet1d(nn.Module):
         return features_of(x[:, 0, :], spread, noise, self.outlier_k)
 
     @torch.no_grad()
-    def calibrate_features(self, X: np.ndarray, y: np.ndarray) -> None:
-        """The features' healthy scales and standardisation, from the training windows."""
+    def calibrate_features(self, X: np.ndarray, y: np.ndarray) -> torch.Tensor:
+        """The features' healthy scales and standardisation, from the training windows; returns those
+        windows' raw features (training feeds them in rather than computing them at every step)."""
         self.feature_scales.copy_(torch.tensor(healthy_scales(X, y)))
         f = self.raw_features(torch.as_tensor(np.asarray(X), dtype=torch.float32))
         self.feature_mean.copy_(f.mean(dim=0))
         self.feature_std.copy_(f.std(dim=0).clamp_min(EPS))
+        return f
 
 
 @torch.no_grad()

@@ -119,21 +119,22 @@ class _BestAndHistory(L.Callback):
 
 
 @torch.no_grad()
-def window_features(net: LeNet1d, X: torch.Tensor, batch_size: int = 4096) -> torch.Tensor:
-    """Each window's raw features (n, len(FEATURES)), or (n, 0) without the features head.
+def head_features(net: LeNet1d, X: np.ndarray) -> torch.Tensor:
+    """Each window's raw features for the features head (n, len(FEATURES)), or (n, 0) without one.
 
     They depend on the window and the scales calibrated before training alone, so training computes them
-    once rather than in every step (a sixth of a step's time); the saved network still computes its own.
+    once rather than at every step (a third of a step's time); the saved network still computes its own.
     """
     if not net.params.features:
-        return X.new_zeros((len(X), 0))
-    return torch.cat([net.raw_features(X[i : i + batch_size]) for i in range(0, len(X), batch_size)])
+        return torch.zeros((len(X), 0))
+    return net.raw_features(torch.as_tensor(np.asarray(X), dtype=torch.float32))
 
 
-def _loader(net: LeNet1d, X: np.ndarray, y: np.ndarray, batch_size: int, seed: int | None) -> DataLoader:
+def _loader(
+    X: np.ndarray, y: np.ndarray, features: torch.Tensor, batch_size: int, seed: int | None
+) -> DataLoader:
     # torch.tensor copies: the windows may be a read-only view of a memory-mapped file
-    x = torch.tensor(X, dtype=torch.float32)
-    data = TensorDataset(x, window_features(net, x), torch.tensor(y, dtype=torch.long))
+    data = TensorDataset(torch.tensor(X, dtype=torch.float32), features, torch.tensor(y, dtype=torch.long))
     if seed is None:
         return DataLoader(data, batch_size=batch_size, shuffle=False)
     return DataLoader(
@@ -164,7 +165,9 @@ def train_cnn(
     weights = class_weights(y_train, len(CLASSES), params.class_weights)
     module = CNNClassifier(params, int(X_train.shape[-1]), weights.tolist())
     if params.cnn.features:
-        module.net.calibrate_features(X_train, y_train)
+        train_features = module.net.calibrate_features(X_train, y_train)
+    else:
+        train_features = head_features(module.net, X_train)
     tracker = _BestAndHistory()
     callbacks: list[L.Callback] = [tracker]
     if params.patience is not None:
@@ -190,8 +193,8 @@ def train_cnn(
     started = time.perf_counter()
     trainer.fit(
         module,
-        _loader(module.net, X_train, y_train, params.batch_size, params.seed),
-        _loader(module.net, X_val, y_val, 1024, None),
+        _loader(X_train, y_train, train_features, params.batch_size, params.seed),
+        _loader(X_val, y_val, head_features(module.net, X_val), 1024, None),
     )
     elapsed = time.perf_counter() - started
     net = module.net.cpu().eval()
