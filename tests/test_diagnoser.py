@@ -434,6 +434,22 @@ def test_diagnosing_a_local_folder_loads_neither_lightning_mlflow_scikit_learn_n
     assert result.stdout.strip().splitlines()[-1] == "[]"
 
 
+def test_the_console_script_skips_the_teardown_but_not_the_output_nor_the_exit_status(
+    folder, faulty, tmp_path
+):
+    """`aerofdi diagnose` ends with os._exit: what it printed and wrote is all there, and a bad file is status 1."""
+    good, bad = tmp_path / "good.parquet", tmp_path / "bad.csv"
+    faulty.to_parquet(good)
+    bad.write_text("time,LM\n0,1\n")
+    command = [sys.executable, "-m", "aerofdi.cli", "diagnose", str(good), str(bad), "--model", str(folder)]
+    result = subprocess.run([*command, "--out", str(tmp_path)], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 1, result.stderr
+    assert result.stdout.startswith(str(good)) and "confidence" in result.stdout
+    assert str(bad) in result.stderr and "1 of 2 files could not be diagnosed" in result.stderr
+    assert (tmp_path / "good.png").stat().st_size > 0
+    assert len(pd.read_csv(tmp_path / "good_windows.csv")) > 0
+
+
 def test_diagnose_defaults_to_the_champion_of_the_registered_model_params_names(store, faulty, tmp_path):
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
     raw["tracking"]["registered_model"] = "another-diagnoser"

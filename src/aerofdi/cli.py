@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
+import os
+import sys
 import time
 from pathlib import Path
 
@@ -428,5 +431,30 @@ def retrain(
     typer.echo(summary.format())
 
 
+# Commands that only read models and write their own files (atomically): they may skip the teardown.
+_QUICK_EXIT = {"diagnose"}
+
+
+def main() -> None:
+    """The `aerofdi` console script.
+
+    Tearing an interpreter down with torch loaded takes 0.4-0.6 s, a sixth of diagnosing one file, spent
+    freeing what the process is about to lose anyway. After a command in _QUICK_EXIT the exit handlers run
+    and the streams are flushed, and the process ends without the teardown.
+    """
+    if sys.argv[1:2] == [] or sys.argv[1] not in _QUICK_EXIT:
+        app()
+        return
+    try:
+        app()
+        code = 0
+    except SystemExit as done:
+        code = done.code if isinstance(done.code, int) else int(done.code is not None)
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    app()
+    main()

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import scipy.io
 from nptdms import ChannelObject, TdmsFile, TdmsWriter
 
 from aerofdi.atomic import atomic_write
@@ -68,6 +67,8 @@ def read_recording(path: Path) -> pd.DataFrame:
         if _is_hdf5(path):
             content = _mat73_variables(path)
         else:
+            import scipy.io  # 0.1 s of import that only .mat files need
+
             content = scipy.io.loadmat(path, simplify_cells=True)
     except ContractError:
         raise
@@ -244,6 +245,8 @@ def write_recording(df: pd.DataFrame, path: Path, file_format: str | None = None
         elif file_format == "mat73":
             _write_mat73(_matlab_vectors(df), temp)
         else:
+            import scipy.io
+
             scipy.io.savemat(temp, _matlab_vectors(df), appendmat=False, oned_as="column")
 
 

@@ -130,7 +130,9 @@ def open_diagnoser(model: str, settings: DiagnoserSettings | None = None) -> Dia
             raise DiagnoserFileError(f"{model}: no MLflow store at {store} (the `register` stage makes one)")
         mlflow.set_tracking_uri(uri)
     try:
-        return mlflow.pyfunc.load_model(model).unwrap_python_model().diagnoser
+        # suppress_warnings skips MLflow's scan of every installed package against the model's
+        # requirements (1.2 s); the diagnoser's own files check their format and classes.
+        return mlflow.pyfunc.load_model(model, suppress_warnings=True).unwrap_python_model().diagnoser
     except DiagnoserFileError:
         raise
     except Exception as error:  # MLflow raises its own and the loaders' errors alike

@@ -4,18 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib import colormaps
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 from aerofdi.atomic import atomic_write
 from aerofdi.channels import FAULT_TYPES, SENSORS, UNITS, UNKNOWN, prediction_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.diagnoser.core import Diagnosis
 
-COLOURS = dict(zip((*FAULT_TYPES, UNKNOWN), plt.get_cmap("tab10").colors[1:]))
+COLOURS = dict(zip((*FAULT_TYPES, UNKNOWN), colormaps["tab10"].colors[1:]))
 FIGURE_COLUMNS = 1000  # envelope bins per line: about the pixels of one axis at the figure's size and dpi
 
 
@@ -53,9 +53,14 @@ def format_intervals(diagnosis: Diagnosis, name: str) -> str:
 
 
 def plot_diagnosis(diagnosis: Diagnosis, path: Path, title: str = "") -> Path:
-    """Per sensor: reading and prediction (left), residual (right), the detected faults shaded on both."""
+    """Per sensor: reading and prediction (left), residual (right), the detected faults shaded on both.
+
+    Drawn on a bare Agg figure: pyplot's import and figure manager are a tenth of `aerofdi diagnose`.
+    """
     samples, time = diagnosis.samples, diagnosis.samples["time"].to_numpy()
-    fig, axes = plt.subplots(len(SENSORS), 2, figsize=(14, 2.1 * len(SENSORS)), sharex=True, squeeze=False)
+    fig = Figure(figsize=(14, 2.1 * len(SENSORS)))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(SENSORS), 2, sharex=True, squeeze=False)
     shown = set()
     for (left, right), sensor in zip(axes, SENSORS):
         left.plot(*envelope(time, samples[sensor].to_numpy()), lw=0.6, color="0.35", label="reading")
@@ -68,7 +73,7 @@ def plot_diagnosis(diagnosis: Diagnosis, path: Path, title: str = "") -> Path:
                 ax.axvspan(row.start_time, row.end_time, color=COLOURS[row.kind], alpha=0.3, lw=0)
             shown.add(row.kind)
     kinds = [k for k in COLOURS if k in shown]
-    patches = [plt.Rectangle((0, 0), 1, 1, color=COLOURS[k], alpha=0.3) for k in kinds]
+    patches = [Rectangle((0, 0), 1, 1, color=COLOURS[k], alpha=0.3) for k in kinds]
     fig.suptitle(title)
     fig.legend(
         [*axes[0][0].get_lines(), *patches],
@@ -86,5 +91,4 @@ def plot_diagnosis(diagnosis: Diagnosis, path: Path, title: str = "") -> Path:
     path = Path(path)
     with atomic_write(path) as temp:
         fig.savefig(temp, dpi=110, format="png")
-    plt.close(fig)
     return path
