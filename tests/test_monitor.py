@@ -15,6 +15,7 @@ from aerofdi.diagnoser.monitor import (
     SensorTrack,
     alarm_spans,
     calibrate,
+    departed,
     frozen_events,
     pinned_events,
     recording_events,
@@ -344,6 +345,37 @@ def test_a_types_signature_floor_is_the_weaker_of_its_own_events_and_of_healthy_
     assert floors(0.0, 3.0, signature_events=7)[0] == {}  # six correctly typed events are too few
     drift = {s: np.where(labels[s] == NORMAL, NORMAL, "drift") for s in SENSORS}  # called bias: not typed
     assert calibrated(noise + np.where(fault, 3.0, 0.0), drift)[0].signature_floors == {}
+
+
+def test_each_sensor_takes_its_own_healthy_runnings_departure_floor_and_pooled_is_the_fallback():
+    """A sensor whose healthy residual wanders (a random walk beside the noise) departs by more in healthy
+    running than one whose residual is white: its floor is higher, the quiet one's lower, than pooled."""
+    labels, fault, noise, _ = labelled_bias()
+    tracks, _ = validation(np.random.default_rng(10), spikes=0)
+    walk = np.cumsum(np.random.default_rng(12).standard_normal(fault.size)) * 0.2
+    bias = np.where(fault, 6.0, 0.0)
+    residuals = {s: noise + bias + (walk if s == "P31" else 0.0) for s in SENSORS}
+    typed = {s: replace(tracks["N1"], residual=residuals[s]) for s in SENSORS}
+    rules = MonitorParams(thresholds=[0.99], unknown_rate=0.05, signature_events=5)  # P31's is a drift
+    ranges = dict.fromkeys(SENSORS, SPAN)
+
+    def calibrated(per_sensor: bool) -> Monitor:
+        changes = {"departure_per_sensor": per_sensor}
+        return calibrate([typed], [labels], ranges, rules.model_copy(update=changes), 40.0)
+
+    pooled, own = calibrated(False), calibrated(True)
+    assert all(not c.departure_floors for c in pooled.sensors.values())
+    assert own.departure_floors == pytest.approx(pooled.departure_floors)
+    quiet, wandering = own.sensors["N2"].departure_floors["bias"], own.sensors["P31"].departure_floors["bias"]
+    assert quiet < pooled.departure_floors["bias"] < wandering
+    # an event between the two floors is dropped where the sensor's own floor is higher, kept where lower
+    (event,) = window_events(typed["N1"], 0.99, own).itertuples(index=False)
+    between = pd.DataFrame([event._asdict() | {"departure": (quiet + wandering) / 2}])
+    assert departed(between, own.sensors["N2"], own).tolist() == [True]
+    assert departed(between, own.sensors["P31"], own).tolist() == [False]
+    assert departed(between, pooled.sensors["P31"], pooled).tolist() == [
+        (quiet + wandering) / 2 >= pooled.departure_floors["bias"]
+    ]
 
 
 LEVEL_ONSET = 30 * STRIDE + WINDOW - STRIDE  # the onset of an alarm whose first window is the 30th

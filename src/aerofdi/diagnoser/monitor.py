@@ -40,8 +40,8 @@ type decided on the event's whole course (issue 16):
 - confidence: the probability that the alarm is right (its type, or for `unknown` a fault, is there),
   mapped from the event's raw confidence by the isotonic fit of validation's outcomes (`confidence`);
   a fast path, a window type and `unknown` are right at different rates, so each has its own map.
-The thresholds, `frozen_samples` and `unknown_below` are calibrated per sensor on validation, the signature
-floors per type over all sensors (`calibrate`).
+The thresholds, `frozen_samples`, `unknown_below` and the departure floors' healthy side are calibrated per
+sensor on validation, the signature floors per type over all sensors (`calibrate`).
 """
 
 from __future__ import annotations
@@ -74,6 +74,12 @@ EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share", "signat
 LEVEL_KINDS = ("bias", "drift")  # a change of level, so it must depart from the level before its onset
 
 
+def _levels_only(floors: dict[str, float], owner: str) -> None:
+    levelless = set(floors) - set(LEVEL_KINDS)
+    if levelless:
+        raise ValueError(f"{owner}: {sorted(levelless)} are no change of level to depart")
+
+
 class SensorCalibration(Strict):
     """One sensor's calibrated rules, with what they were calibrated on."""
 
@@ -83,6 +89,11 @@ class SensorCalibration(Strict):
     false_alarms: int = Field(ge=0)  # alarms in that time at the threshold
     longest_repeat: int = Field(ge=0)  # the longest run of equal healthy readings seen
     unknown_below: float = Field(default=0.0, ge=0.0, le=1.0)  # type share under which an event is unknown
+    # per level type, this sensor's own departure floor, which overrides the monitor's (none: the monitor's)
+    departure_floors: dict[str, float] = {}
+
+    def model_post_init(self, _) -> None:
+        _levels_only(self.departure_floors, "sensor calibration")
 
 
 class ConfidenceMap(Strict):
@@ -124,7 +135,8 @@ class Monitor(Strict):
     sensors: dict[str, SensorCalibration]
     # per window type, the signature under which an event of it is unknown (none: no such test)
     signature_floors: dict[str, float] = {}
-    # per level type, the departure under which an event of it raises no alarm (none: no such test)
+    # per level type, the departure under which an event of it raises no alarm (none: no such test), on
+    # every sensor without its own (SensorCalibration.departure_floors)
     departure_floors: dict[str, float] = {}
     # prior standard deviation of the predictor's gain error that a departure's fit allows (0: none, the
     # level before the onset is held, as monitors before it held it)
@@ -148,9 +160,7 @@ class Monitor(Strict):
         untyped = set(self.signature_floors) - set(SIGNATURES)
         if untyped:
             raise ValueError(f"monitor: no signature for {sorted(untyped)}")
-        levelless = set(self.departure_floors) - set(LEVEL_KINDS)
-        if levelless:
-            raise ValueError(f"monitor: {sorted(levelless)} are no change of level to depart")
+        _levels_only(self.departure_floors, "monitor")
 
 
 @dataclass(frozen=True)
@@ -511,14 +521,14 @@ def sensor_events(
     events = merged(fast, window_events(track, calibration.threshold, monitor))
     if mask is not None and len(events):
         events = unmasked(events, mask)
-    events = events[departed(events, monitor)].reset_index(drop=True)
+    events = events[departed(events, calibration, monitor)].reset_index(drop=True)
     return events.assign(kind=events["kind"].where(~unknown(events, calibration, monitor), UNKNOWN))
 
 
-def departed(events: pd.DataFrame, monitor: Monitor) -> np.ndarray:
+def departed(events: pd.DataFrame, calibration: SensorCalibration, monitor: Monitor) -> np.ndarray:
     """Which events are no mere offset: all but those of a level type that depart from the level before
-    their onset by less than its floor (NaN either side: kept)."""
-    floor = events["kind"].map(monitor.departure_floors).to_numpy(float)
+    their onset by less than its floor, the sensor's own where it has one (NaN either side: kept)."""
+    floor = events["kind"].map(monitor.departure_floors | calibration.departure_floors).to_numpy(float)
     return ~(events["departure"].to_numpy(float) < floor)
 
 
@@ -650,11 +660,26 @@ def calibrate(
         for kind, events in typed.dropna(subset=["signature"]).groupby("kind")
         if len(events) >= params.signature_events
     }
-    departures = {
-        kind: departure_floor(kind, events, tracks, clean, params)
+    levels = {
+        kind: events
         for kind, events in typed.dropna(subset=["departure"]).groupby("kind")
         if kind in LEVEL_KINDS and len(events) >= params.signature_events
     }
+    departures = {
+        kind: departure_floor(kind, events, tracks, clean, params) for kind, events in levels.items()
+    }
+    if params.departure_per_sensor:
+        calibrated = {
+            sensor: calibration.model_copy(
+                update={
+                    "departure_floors": {
+                        kind: departure_floor(kind, events, tracks, clean, params, sensor)
+                        for kind, events in levels.items()
+                    }
+                }
+            )
+            for sensor, calibration in calibrated.items()
+        }
     return base.model_copy(
         update={"sensors": calibrated, "signature_floors": floors, "departure_floors": departures}
     )
@@ -683,15 +708,18 @@ def departure_floor(
     tracks: Sequence[dict[str, SensorTrack]],
     clean: Sequence[dict[str, np.ndarray]],
     params: MonitorParams,
+    sensor: str | None = None,
 ) -> float:
     """The departure under which an event of a level type raises no alarm, as `signature_floor` sets a
     signature's: the weaker of the type's own validation events (their `unknown_rate` quantile) and of
     healthy running (the 1 - `unknown_rate` quantile over healthy segments as long as the events, each
-    with a window of healthy running before it)."""
+    with a window of healthy running before it), of `sensor` alone if given. The events are too few to
+    split by sensor; healthy running is not, and it departs by more on a sensor whose residual follows
+    the operating point less closely (on the virtual rig P31's 95 % is three times N2's)."""
     length = _event_length(typed)
     healthy = [
         departure(t, kind, a, a + length, params.gain_prior, params.operating_point_first)
-        for t, a in _segments(tracks, clean, length, lead=True)
+        for t, a in _segments(tracks, clean, length, lead=True, sensors=(sensor,) if sensor else SENSORS)
     ]
     return _weaker(typed["departure"], healthy, params.unknown_rate)
 
@@ -700,11 +728,11 @@ def _event_length(events: pd.DataFrame) -> int:
     return max(int(np.median(events["end"] - events["start"])), MIN_SIGNATURE_SAMPLES)
 
 
-def _segments(tracks, clean, length: int, lead: bool = False):
+def _segments(tracks, clean, length: int, lead: bool = False, sensors: Sequence[str] = SENSORS):
     """(track, first sample) of every healthy validation segment `length` long, tiled without overlap
-    over each sensor's clean runs; with `lead`, only after a window of the run."""
+    over each of `sensors`' clean runs; with `lead`, only after a window of the run."""
     for t, c in zip(tracks, clean, strict=True):
-        for sensor in SENSORS:
+        for sensor in sensors:
             skip = t[sensor].window if lead else 0
             for first, end in zip(*_runs(c[sensor]), strict=True):
                 for a in range(first + skip, end - length + 1, length):
