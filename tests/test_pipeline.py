@@ -136,6 +136,8 @@ def test_the_monitor_is_calibrated_on_the_validation_recordings(repo):
         hours = (interim[f"fault_{sensor}"] == "normal").sum() / 40 / 3600
         assert 0 < calibration.healthy_hours <= hours
         assert metrics[f"calibrate/{sensor}/threshold"] == calibration.threshold
+        for kind, floor in calibration.departure_floors.items():
+            assert metrics[f"calibrate/{sensor}/departure_floors/{kind}"] == floor
     assert metrics["calibrate/val/events"] == sum(
         len(fault_events(r, s)) for _, r in interim.groupby("recording") for s in monitor.sensors
     )

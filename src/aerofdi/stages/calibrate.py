@@ -55,12 +55,15 @@ def main() -> None:
 
 
 def summary(monitor: Monitor) -> dict[str, float]:
-    """Per sensor: the threshold, the stuck length, and the validation hours and false alarms behind them."""
-    return {
-        f"calibrate/{sensor}/{key}": float(value)
-        for sensor, calibration in monitor.sensors.items()
-        for key, value in calibration.model_dump().items()
-    }
+    """Per sensor: the threshold, the stuck length, the unknown share, the departure floors (one metric
+    per level type), and the validation hours and false alarms behind them."""
+    metrics = {}
+    for sensor, calibration in monitor.sensors.items():
+        for key, value in calibration.model_dump().items():
+            named = value.items() if isinstance(value, dict) else [(None, value)]
+            for kind, number in named:
+                metrics[f"calibrate/{sensor}/{key}" + (f"/{kind}" if kind else "")] = float(number)
+    return metrics
 
 
 if __name__ == "__main__":
