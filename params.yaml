@@ -166,8 +166,8 @@ diagnoser:
                              # the windows' vote
     operating_point_first: true  # the departure's fit: what the operating point explains (within the gain
                              # prior) first, the fault's shape on what is left (false: both together)
-    departure_per_sensor: true   # a sensor's departure floors from its own healthy validation running, not
-                             # all six sensors' pooled (the events' side stays pooled: they are few)
+    departure_per_sensor: true   # a sensor whose healthy validation running departs further than all six
+                             # sensors' pooled gets its own, higher departure floors (never lower ones)
 
 tracking:
   experiment: aerofdi        # the MLflow experiment every run of the project goes to

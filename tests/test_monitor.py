@@ -347,9 +347,9 @@ def test_a_types_signature_floor_is_the_weaker_of_its_own_events_and_of_healthy_
     assert calibrated(noise + np.where(fault, 3.0, 0.0), drift)[0].signature_floors == {}
 
 
-def test_each_sensor_takes_its_own_healthy_runnings_departure_floor_and_pooled_is_the_fallback():
+def test_a_sensor_whose_healthy_running_departs_further_than_the_pool_gets_higher_departure_floors():
     """A sensor whose healthy residual wanders (a random walk beside the noise) departs by more in healthy
-    running than one whose residual is white: its floor is higher, the quiet one's lower, than pooled."""
+    running than one whose residual is white: its floor is above the pooled one, the quiet one's at it."""
     labels, fault, noise, _ = labelled_bias()
     tracks, _ = validation(np.random.default_rng(10), spikes=0)
     walk = np.cumsum(np.random.default_rng(12).standard_normal(fault.size)) * 0.2
@@ -359,15 +359,18 @@ def test_each_sensor_takes_its_own_healthy_runnings_departure_floor_and_pooled_i
     rules = MonitorParams(thresholds=[0.99], unknown_rate=0.05, signature_events=5)  # P31's is a drift
     ranges = dict.fromkeys(SENSORS, SPAN)
 
-    def calibrated(per_sensor: bool) -> Monitor:
+    def calibrated(per_sensor: bool, tracks: dict = typed) -> Monitor:
         changes = {"departure_per_sensor": per_sensor}
-        return calibrate([typed], [labels], ranges, rules.model_copy(update=changes), 40.0)
+        return calibrate([tracks], [labels], ranges, rules.model_copy(update=changes), 40.0)
 
     pooled, own = calibrated(False), calibrated(True)
+    white = calibrated(True, {s: replace(t, residual=noise + bias) for s, t in typed.items()})
     assert all(not c.departure_floors for c in pooled.sensors.values())
     assert own.departure_floors == pytest.approx(pooled.departure_floors)
     quiet, wandering = own.sensors["N2"].departure_floors["bias"], own.sensors["P31"].departure_floors["bias"]
-    assert quiet < pooled.departure_floors["bias"] < wandering
+    assert quiet == pooled.departure_floors["bias"] < wandering
+    # white noise alone departs by less than the pool (a sixth of it wanders): N2's own floor is lower
+    assert white.sensors["N2"].departure_floors["bias"] < quiet
     # an event between the two floors is dropped where the sensor's own floor is higher, kept where lower
     (event,) = window_events(typed["N1"], 0.99, own).itertuples(index=False)
     between = pd.DataFrame([event._asdict() | {"departure": (quiet + wandering) / 2}])

@@ -89,7 +89,8 @@ class SensorCalibration(Strict):
     false_alarms: int = Field(ge=0)  # alarms in that time at the threshold
     longest_repeat: int = Field(ge=0)  # the longest run of equal healthy readings seen
     unknown_below: float = Field(default=0.0, ge=0.0, le=1.0)  # type share under which an event is unknown
-    # per level type, this sensor's own departure floor, which overrides the monitor's (none: the monitor's)
+    # per level type, this sensor's own departure floor, which overrides the monitor's (none: the monitor's);
+    # calibration sets it to the higher of the pooled floor and the sensor's own healthy running's
     departure_floors: dict[str, float] = {}
 
     def model_post_init(self, _) -> None:
@@ -673,7 +674,9 @@ def calibrate(
             sensor: calibration.model_copy(
                 update={
                     "departure_floors": {
-                        kind: departure_floor(kind, events, tracks, clean, params, sensor)
+                        kind: max(
+                            departure_floor(kind, events, tracks, clean, params, sensor), departures[kind]
+                        )
                         for kind, events in levels.items()
                     }
                 }
@@ -715,7 +718,8 @@ def departure_floor(
     healthy running (the 1 - `unknown_rate` quantile over healthy segments as long as the events, each
     with a window of healthy running before it), of `sensor` alone if given. The events are too few to
     split by sensor; healthy running is not, and it departs by more on a sensor whose residual follows
-    the operating point less closely (on the virtual rig P31's 95 % is three times N2's)."""
+    the operating point less closely (on the virtual rig P31's 95 % is three times N2's). Calibration
+    lets a sensor's own floor raise the pooled one, never lower it (`calibrate`)."""
     length = _event_length(typed)
     healthy = [
         departure(t, kind, a, a + length, params.gain_prior, params.operating_point_first)

@@ -29,7 +29,7 @@ class MonitorParams(Strict):
     gain_prior: float = Field(default=0.5, ge=0.0)  # prior std of the predictor's gain error (`departure`)
     level_by_shape: bool = True  # bias or drift: the shape that fits the onset (False: the windows' vote)
     operating_point_first: bool = True  # the departure's fit: the operating point first, then the shape
-    departure_per_sensor: bool = True  # each sensor's departure floors from its own healthy running
+    departure_per_sensor: bool = True  # a sensor's own healthy running may raise its departure floors
 
 
 class DiagnoserParams(Strict):
