@@ -168,6 +168,8 @@ diagnoser:
                              # prior) first, the fault's shape on what is left (false: both together)
     departure_per_sensor: true   # a sensor whose healthy validation running departs further than all six
                              # sensors' pooled gets its own, higher departure floors (never lower ones)
+    unknown_spread: true     # an event that would be unknown raises no alarm unless its residual, beyond the
+                             # operating point, moves more than healthy validation running's 1 - unknown_rate
 
 tracking:
   experiment: aerofdi        # the MLflow experiment every run of the project goes to

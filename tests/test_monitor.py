@@ -347,24 +347,30 @@ def test_a_types_signature_floor_is_the_weaker_of_its_own_events_and_of_healthy_
     assert calibrated(noise + np.where(fault, 3.0, 0.0), drift)[0].signature_floors == {}
 
 
-def test_a_sensor_whose_healthy_running_departs_further_than_the_pool_gets_higher_departure_floors():
-    """A sensor whose healthy residual wanders (a random walk beside the noise) departs by more in healthy
-    running than one whose residual is white: its floor is above the pooled one, the quiet one's at it."""
+def one_wandering_sensor():
+    """Validation tracks whose labelled bias is a step of 6 on white noise, P31's healthy residual also
+    wandering (a random walk), and `calibrated(white=False, **param changes)` on them (white: P31 too)."""
     labels, fault, noise, _ = labelled_bias()
     tracks, _ = validation(np.random.default_rng(10), spikes=0)
     walk = np.cumsum(np.random.default_rng(12).standard_normal(fault.size)) * 0.2
     bias = np.where(fault, 6.0, 0.0)
-    residuals = {s: noise + bias + (walk if s == "P31" else 0.0) for s in SENSORS}
-    typed = {s: replace(tracks["N1"], residual=residuals[s]) for s in SENSORS}
     rules = MonitorParams(thresholds=[0.99], unknown_rate=0.05, signature_events=5)  # P31's is a drift
-    ranges = dict.fromkeys(SENSORS, SPAN)
 
-    def calibrated(per_sensor: bool, tracks: dict = typed) -> Monitor:
-        changes = {"departure_per_sensor": per_sensor}
-        return calibrate([tracks], [labels], ranges, rules.model_copy(update=changes), 40.0)
+    def calibrated(white: bool = False, **changes) -> Monitor:
+        residuals = {s: noise + bias + (walk if s == "P31" and not white else 0.0) for s in SENSORS}
+        typed = {s: replace(tracks["N1"], residual=residuals[s]) for s in SENSORS}
+        ranges = dict.fromkeys(SENSORS, SPAN)
+        return calibrate([typed], [labels], ranges, rules.model_copy(update=changes), 40.0)
 
-    pooled, own = calibrated(False), calibrated(True)
-    white = calibrated(True, {s: replace(t, residual=noise + bias) for s, t in typed.items()})
+    return replace(tracks["N1"], residual=noise + bias), calibrated
+
+
+def test_a_sensor_whose_healthy_running_departs_further_than_the_pool_gets_higher_departure_floors():
+    """A sensor whose healthy residual wanders (a random walk beside the noise) departs by more in healthy
+    running than one whose residual is white: its floor is above the pooled one, the quiet one's at it."""
+    quiet_track, calibrated = one_wandering_sensor()
+    pooled, own = calibrated(departure_per_sensor=False), calibrated()
+    white = calibrated(white=True)
     assert all(not c.departure_floors for c in pooled.sensors.values())
     assert own.departure_floors == pytest.approx(pooled.departure_floors)
     quiet, wandering = own.sensors["N2"].departure_floors["bias"], own.sensors["P31"].departure_floors["bias"]
@@ -372,13 +378,41 @@ def test_a_sensor_whose_healthy_running_departs_further_than_the_pool_gets_highe
     # white noise alone departs by less than the pool (a sixth of it wanders): N2's own floor is lower
     assert white.sensors["N2"].departure_floors["bias"] < quiet
     # an event between the two floors is dropped where the sensor's own floor is higher, kept where lower
-    (event,) = window_events(typed["N1"], 0.99, own).itertuples(index=False)
+    (event,) = window_events(quiet_track, 0.99, own).itertuples(index=False)
     between = pd.DataFrame([event._asdict() | {"departure": (quiet + wandering) / 2}])
     assert departed(between, own.sensors["N2"], own).tolist() == [True]
     assert departed(between, own.sensors["P31"], own).tolist() == [False]
     assert departed(between, pooled.sensors["P31"], pooled).tolist() == [
         (quiet + wandering) / 2 >= pooled.departure_floors["bias"]
     ]
+
+
+def test_each_sensors_unknown_spread_is_healthy_runnings_raised_where_the_sensor_moves_more():
+    _, calibrated = one_wandering_sensor()
+    spreads = {s: c.unknown_spread for s, c in calibrated().sensors.items()}
+    assert 1.0 < spreads["N2"] == spreads["N1"] < spreads["P31"]  # white noise's own is below the pool's
+    assert calibrated(white=True).sensors["N2"].unknown_spread < spreads["N2"]
+    assert {c.unknown_spread for c in calibrated(unknown_spread=False).sensors.values()} == {0.0}
+
+
+def test_an_unknown_whose_residual_moves_no_more_than_healthy_running_raises_no_alarm():
+    p = np.zeros(40)
+    p[10:30] = 0.9  # the event: samples 190 to 300, its windows on periodic
+    rules = monitor().model_copy(update={"signature_floors": {"periodic": 0.3}})
+    calibration = rules.sensors["N1"].model_copy(update={"unknown_spread": 2.0})
+    base = track(p, kind="periodic")
+    noise = np.random.default_rng(9).standard_normal(base.reading.size)
+    event = (np.arange(noise.size) >= 190) & (np.arange(noise.size) < 300)
+    tone = 4.0 * np.sin(2 * np.pi * 2.0 * np.arange(noise.size) / 40.0)
+    burst, quiet, periodic = (
+        replace(base, residual=noise + np.where(event, a, 0.0)) for a in (4.0 * noise[::-1], 0.0, tone)
+    )
+    assert sensor_events(burst, SPAN, calibration, rules)["kind"].tolist() == ["unknown"]
+    assert sensor_events(quiet, SPAN, calibration, rules).empty  # no tone, and no more than noise
+    assert sensor_events(quiet, SPAN, rules.sensors["N1"], rules)["kind"].tolist() == ["unknown"]  # no rule
+    # a typed event is its type's rules' to judge, not this one's, however little it moves
+    strict = calibration.model_copy(update={"unknown_spread": 100.0})
+    assert sensor_events(periodic, SPAN, strict, rules)["kind"].tolist() == ["periodic"]
 
 
 LEVEL_ONSET = 30 * STRIDE + WINDOW - STRIDE  # the onset of an alarm whose first window is the 30th

@@ -19,7 +19,10 @@ type decided on the event's whole course (issue 16):
   (`signature`: a bias is a level, a drift a ramp, a spike a few large samples, a periodic fault one
   tone), scored under that type's `signature_floors`. A classifier trained on seven classes puts every
   pattern in one of them, and confidently: the signature is what the type's overlay must leave in the
-  residual whatever the classifier says. Circuit faults and stuck are the reading's to decide (below);
+  residual whatever the classifier says. An unknown must still move the residual: one whose `spread`
+  (its root mean square beyond a level and the operating point, in spreads of the window before) is
+  under the sensor's `unknown_spread` raises no alarm, since healthy running moves as much. Circuit
+  faults and stuck are the reading's to decide (below);
 - onset: a bias steps and a drift ramps away from the level the residual had before; an offset that was
   there all along (an engine aged past what the predictor learnt, a unit off its fleet) does not, and
   nor does a residual that follows the operating point (that engine's gain differs from the model's,
@@ -40,8 +43,8 @@ type decided on the event's whole course (issue 16):
 - confidence: the probability that the alarm is right (its type, or for `unknown` a fault, is there),
   mapped from the event's raw confidence by the isotonic fit of validation's outcomes (`confidence`);
   a fast path, a window type and `unknown` are right at different rates, so each has its own map.
-The thresholds, `frozen_samples`, `unknown_below` and the departure floors' healthy side are calibrated per
-sensor on validation, the signature floors per type over all sensors (`calibrate`).
+The thresholds, `frozen_samples`, `unknown_below`, `unknown_spread` and the departure floors' healthy side
+are calibrated per sensor on validation, the signature floors per type over all sensors (`calibrate`).
 """
 
 from __future__ import annotations
@@ -70,7 +73,7 @@ WINDOW_KINDS = [c for c in FAULT_CLASSES if c not in READING_KINDS]
 # event looks like its type (`signature`; NaN for the fast paths); departure: how far it departs, in its
 # type's shape, from the level before its onset (`departure`; NaN for a kind that is no change of level,
 # and where too little precedes it)
-EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share", "signature", "departure"]
+EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share", "signature", "departure", "spread"]
 LEVEL_KINDS = ("bias", "drift")  # a change of level, so it must depart from the level before its onset
 
 
@@ -92,6 +95,8 @@ class SensorCalibration(Strict):
     # per level type, this sensor's own departure floor, which overrides the monitor's (none: the monitor's);
     # calibration sets it to the higher of the pooled floor and the sensor's own healthy running's
     departure_floors: dict[str, float] = {}
+    # the `spread` under which an event that would be unknown raises no alarm (0: none, as before it)
+    unknown_spread: float = Field(default=0.0, ge=0.0)
 
     def model_post_init(self, _) -> None:
         _levels_only(self.departure_floors, "sensor calibration")
@@ -303,30 +308,72 @@ def _level_fit(
 ) -> tuple[float, float] | None:
     """`departure`'s fit: the shape's height in the spread of the window before, and the sum of squares
     left over the whole span; None where it cannot be fitted."""
-    r = track.residual
-    first = max(start - track.window, 0)
-    if (
-        start - first < MIN_SIGNATURE_SAMPLES
-        or end <= start
-        or not np.isfinite(r[first:end]).all()
-        or not np.isfinite(track.prediction[first:end]).all()
-    ):
+    first = _fit_start(track, start, end)
+    if first is None:
         return None
     at = np.arange(first, end)
     shape = (at >= start).astype(float) if kind == "bias" else (at - first) / (end - first)
-    level, y = np.ones(end - first), r[first:end]
+    level, y = np.ones(end - first), track.residual[first:end]
     columns, ridge = [level, shape], [0.0, 0.0]
-    if gain_prior > 0:
-        point = track.prediction[first:end]
-        slope, penalty = point - point.mean(), max(float(r[first:start].var()), 1e-12) / gain_prior**2
-        if operating_point_first:
-            y = _ridge_fit([level, slope], [0.0, penalty], y)[1]
-        else:
-            columns.append(slope)
-            ridge.append(penalty)
+    if gain_prior > 0 and operating_point_first:
+        y = _beyond_operating_point(track, first, start, end, gain_prior)
+    elif gain_prior > 0:
+        columns.append(_gain_slope(track, first, end))
+        ridge.append(_gain_penalty(track, first, start, gain_prior))
     coefficients, left = _ridge_fit(columns, ridge, y)
     spread = float(np.std(left[: start - first]))
     return float(abs(coefficients[1]) / max(spread, 1e-12)), float(left @ left)
+
+
+def spread(track: SensorTrack, start: int, end: int, gain_prior: float) -> float:
+    """How much more the residual moves over [start, end) than over the window before, once a level and
+    what the operating point explains are fitted out (as `departure` fits them first): the event's root
+    mean square in standard deviations of the window before. A fault of a kind no class describes (a
+    noise burst, an intermittent contact) must still move the residual; a window event whose residual
+    moves no more than healthy running does is the classifier's mistake, not an unknown fault. NaN where
+    fewer than MIN_SIGNATURE_SAMPLES precede."""
+    first = _fit_start(track, start, end)
+    if first is None:
+        return float("nan")
+    left = _beyond_operating_point(track, first, start, end, gain_prior)
+    before = start - first
+    return float(np.sqrt(np.mean(left[before:] ** 2)) / max(float(np.std(left[:before])), 1e-12))
+
+
+def _fit_start(track: SensorTrack, start: int, end: int) -> int | None:
+    """The first sample of the span [window before `start`, `end`) that the onset fits use; None where
+    too little precedes, the span is empty or not finite."""
+    first = max(start - track.window, 0)
+    span = slice(first, end)
+    if (
+        start - first < MIN_SIGNATURE_SAMPLES
+        or end <= start
+        or not np.isfinite(track.residual[span]).all()
+        or not np.isfinite(track.prediction[span]).all()
+    ):
+        return None
+    return first
+
+
+def _gain_slope(track: SensorTrack, first: int, end: int) -> np.ndarray:
+    point = track.prediction[first:end]
+    return point - point.mean()
+
+
+def _gain_penalty(track: SensorTrack, first: int, start: int, gain_prior: float) -> float:
+    """The ridge on the gain slope: the window before's variance over the prior's (zero-mean, std `gain_prior`)."""
+    return max(float(track.residual[first:start].var()), 1e-12) / gain_prior**2
+
+
+def _beyond_operating_point(
+    track: SensorTrack, first: int, start: int, end: int, gain_prior: float
+) -> np.ndarray:
+    """The residual over [first, end) less a level and, with a gain prior, the slope on the prediction."""
+    level, y = np.ones(end - first), track.residual[first:end]
+    if gain_prior <= 0:
+        return y - y.mean()
+    slope, penalty = _gain_slope(track, first, end), _gain_penalty(track, first, start, gain_prior)
+    return _ridge_fit([level, slope], [0.0, penalty], y)[1]
 
 
 def _ridge_fit(columns: list[np.ndarray], ridge: list[float], y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -390,6 +437,7 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
                 "share": float(summed[columns].sum() / max(summed.sum(), 1e-12)),
                 "signature": signature(kind, track.residual[onset:seen]),
                 "departure": departed,
+                "spread": spread(track, onset, seen, monitor.gain_prior),
             }
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
@@ -523,7 +571,10 @@ def sensor_events(
     if mask is not None and len(events):
         events = unmasked(events, mask)
     events = events[departed(events, calibration, monitor)].reset_index(drop=True)
-    return events.assign(kind=events["kind"].where(~unknown(events, calibration, monitor), UNKNOWN))
+    called = unknown(events, calibration, monitor)
+    moved = ~(events["spread"].to_numpy(float) < calibration.unknown_spread)  # NaN: kept
+    events = events.assign(kind=events["kind"].where(~called, UNKNOWN))
+    return events[~called | moved].reset_index(drop=True)
 
 
 def departed(events: pd.DataFrame, calibration: SensorCalibration, monitor: Monitor) -> np.ndarray:
@@ -683,6 +734,11 @@ def calibrate(
             )
             for sensor, calibration in calibrated.items()
         }
+    if params.unknown_spread and len(typed):
+        calibrated = {
+            sensor: calibrated[sensor].model_copy(update={"unknown_spread": floor})
+            for sensor, floor in spread_floors(tracks, clean, _event_length(typed), params).items()
+        }
     return base.model_copy(
         update={"sensors": calibrated, "signature_floors": floors, "departure_floors": departures}
     )
@@ -726,6 +782,31 @@ def departure_floor(
         for t, a in _segments(tracks, clean, length, lead=True, sensors=(sensor,) if sensor else SENSORS)
     ]
     return _weaker(typed["departure"], healthy, params.unknown_rate)
+
+
+def spread_floors(
+    tracks: Sequence[dict[str, SensorTrack]],
+    clean: Sequence[dict[str, np.ndarray]],
+    length: int,
+    params: MonitorParams,
+) -> dict[str, float]:
+    """Per sensor, the `spread` under which an event that would be unknown raises no alarm: the
+    1 - `unknown_rate` quantile of healthy running's over segments `length` long, each with a window of
+    healthy running before it, the sensor's own where it is higher than all sensors' pooled. No
+    validation event is of an untrained kind, so healthy running alone sets it."""
+    own = {
+        sensor: [
+            spread(t, a, a + length, params.gain_prior)
+            for t, a in _segments(tracks, clean, length, lead=True, sensors=(sensor,))
+        ]
+        for sensor in SENSORS
+    }
+    rate = 1.0 - params.unknown_rate
+    pooled = [value for values in own.values() for value in values]
+    if not pooled:
+        return {}
+    floor = float(np.quantile(pooled, rate))
+    return {sensor: max(floor, float(np.quantile(v, rate))) if v else floor for sensor, v in own.items()}
 
 
 def _event_length(events: pd.DataFrame) -> int:

@@ -30,6 +30,7 @@ class MonitorParams(Strict):
     level_by_shape: bool = True  # bias or drift: the shape that fits the onset (False: the windows' vote)
     operating_point_first: bool = True  # the departure's fit: the operating point first, then the shape
     departure_per_sensor: bool = True  # a sensor's own healthy running may raise its departure floors
+    unknown_spread: bool = True  # an unknown must move the residual more than healthy running does
 
 
 class DiagnoserParams(Strict):
