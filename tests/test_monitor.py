@@ -75,7 +75,12 @@ def test_a_window_event_has_its_onset_raise_end_type_and_confidence():
     assert event.kind == "bias" and event.confidence == pytest.approx(0.9)
     assert event.start == 10 * STRIDE + WINDOW - STRIDE  # the new samples of the first window over it
     assert event.known == 12 * STRIDE + WINDOW - 1  # the end of the third window over it
-    assert event.end == 19 * STRIDE + STRIDE  # a stride past the start of the last window over it
+    # a stride past the start of the last window over it (200) is before the alarm was known: then
+    assert event.end == event.known + 1
+    longer = np.zeros(40)
+    longer[10:35] = 0.9
+    (event,) = sensor_events(track(longer), SPAN, monitor().sensors["N1"], monitor()).itertuples(index=False)
+    assert event.end == 34 * STRIDE + STRIDE  # a stride past the start of the last window over it
     one = p.copy()
     one[11:20] = 0.0  # a single confident window is no alarm
     assert sensor_events(track(one), SPAN, monitor().sensors["N1"], monitor()).empty
@@ -116,11 +121,11 @@ def test_a_fast_path_event_absorbs_the_window_event_it_overlaps():
     p = np.zeros(40)
     p[10:20] = 0.95
     reading = np.random.default_rng(3).normal(500.0, 5.0, 39 * STRIDE + WINDOW)
-    reading[150:195] = SPAN.max  # the window event: samples 190 to 200
+    reading[150:195] = SPAN.max  # the window event: samples 190 to 220 (known at 219)
     events = sensor_events(track(p, reading, kind="spike"), SPAN, monitor().sensors["N1"], monitor())
     (event,) = events.itertuples(index=False)
     assert event.kind == "open_circuit" and event.known == 152
-    assert event.start == 150 and event.end == 200  # the window event's end
+    assert event.start == 150 and event.end == 220  # the window event's end
     assert event.confidence == 1.0
 
 
@@ -521,11 +526,11 @@ def test_the_onset_tells_a_bias_from_a_drift_whichever_the_windows_voted_for():
         assert window_events(replace(t, residual=ramp), 0.5, monitor()).iloc[0]["kind"] == voted
 
 
-def test_a_short_alarms_departure_is_taken_over_what_it_had_seen_when_raised():
-    p, noise = level_alarm(5, windows=3)  # raised at the third window, its fault interval one sample long
+def test_a_short_alarm_lasts_until_it_was_raised_and_its_departure_is_taken_over_that():
+    p, noise = level_alarm(5, windows=3)  # raised at the third window, then cleared
     windows, onset = track(p), LEVEL_ONSET
     (event,) = window_events(replace(windows, residual=noise), 0.5, monitor()).itertuples(index=False)
-    assert event.end == event.start + 1 and event.known == onset + 3 * STRIDE - 1
+    assert event.start == onset and event.known == onset + 3 * STRIDE - 1 and event.end == event.known + 1
     seen = noise[onset : event.known + 1]
     before = noise[onset - WINDOW : onset]
     assert event.departure == pytest.approx(abs(seen.mean() - before.mean()) / before.std())

@@ -7,7 +7,9 @@ type decided on the event's whole course (issue 16):
   reaches the sensor's threshold. The onset is the last stride of the first of them, the samples it took
   in that the window before it had not; the alarm is known at the end of the `raise_windows`-th;
 - clear: `clear_windows` consecutive windows under the threshold. The event ends one stride after the
-  start of its last window over it (a fault stays in view for a window after it ends);
+  start of its last window over it (a fault stays in view for a window after it ends), and not before
+  the alarm was known: a short alarm's windows saw the fault up to then, and ending at the start of its
+  last window would leave it one sample at its onset, before the fault it saw;
 - type: of bias, spike, drift and periodic, the one with the largest probability summed over the
   event's windows; its confidence is that class's mean probability over them. Between bias and drift
   the onset decides: the shape that fits the residual over the window before the onset and the event
@@ -31,9 +33,8 @@ type decided on the event's whole course (issue 16):
   operating point explains, by less than the type's `departure_floors` (in the standard deviations of
   the window before, `departure`) raises no alarm. The statistic ignores a constant offset and a gain
   error (fitted first, so that a residual that follows a throttle ramp is no drift), so its healthy
-  spread on validation holds on an engine hundreds of hours older. It is taken
-  over the samples the alarm had seen when it was raised, at least: a short alarm's fault interval
-  ends before them;
+  spread on validation holds on an engine hundreds of hours older. It is taken over the event, which
+  holds at least the samples the alarm had seen when it was raised;
 - fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
@@ -418,12 +419,11 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
         faults = track.probabilities[first : last + 1][:, [CLASSES.index(c) for c in FAULT_CLASSES]]
         summed = faults.sum(axis=0)
         kind = FAULT_CLASSES[max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])]
-        end = int(max(track.starts[last] + stride, onset + 1))
         known = int(track.ends[raised] - 1)
-        seen = max(end, known + 1)  # what the alarm had seen when raised, at least: what its type rests on
+        end = int(max(track.starts[last] + stride, known + 1))  # not before it was raised: it saw that far
         chosen, departed = [kind], float("nan")
         if kind in LEVEL_KINDS:
-            kind, departed = level_type(track, kind, onset, seen, monitor)
+            kind, departed = level_type(track, kind, onset, end, monitor)
             if monitor.level_by_shape:  # the windows say the level changed, the onset how: one probability
                 chosen = list(LEVEL_KINDS)
         columns = [FAULT_CLASSES.index(c) for c in chosen]
@@ -435,9 +435,9 @@ def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.
                 "confidence": float(faults[:, columns].sum(axis=1).mean()),
                 "known": known,
                 "share": float(summed[columns].sum() / max(summed.sum(), 1e-12)),
-                "signature": signature(kind, track.residual[onset:seen]),
+                "signature": signature(kind, track.residual[onset:end]),
                 "departure": departed,
-                "spread": spread(track, onset, seen, monitor.gain_prior),
+                "spread": spread(track, onset, end, monitor.gain_prior),
             }
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
