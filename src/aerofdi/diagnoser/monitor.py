@@ -73,7 +73,8 @@ WINDOW_KINDS = [c for c in FAULT_CLASSES if c not in READING_KINDS]
 # probability over the event's windows (1 for the fast paths); signature: how much the residual over the
 # event looks like its type (`signature`; NaN for the fast paths); departure: how far it departs, in its
 # type's shape, from the level before its onset (`departure`; NaN for a kind that is no change of level,
-# and where too little precedes it)
+# and where too little precedes it); spread: how much more the residual moves than before its onset
+# (`spread`; NaN for the fast paths and where too little precedes it)
 EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share", "signature", "departure", "spread"]
 LEVEL_KINDS = ("bias", "drift")  # a change of level, so it must depart from the level before its onset
 
