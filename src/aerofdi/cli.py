@@ -442,7 +442,7 @@ def main() -> None:
     freeing what the process is about to lose anyway. After a command in _QUICK_EXIT the exit handlers run
     and the streams are flushed, and the process ends without the teardown.
     """
-    if sys.argv[1:2] == [] or sys.argv[1] not in _QUICK_EXIT:
+    if not set(sys.argv[1:2]) & _QUICK_EXIT:
         app()
         return
     try:

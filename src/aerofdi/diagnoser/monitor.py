@@ -51,7 +51,7 @@ are calibrated per sensor on validation, the signature floors per type over all 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -718,21 +718,12 @@ def calibrate(
         for kind, events in typed.dropna(subset=["departure"]).groupby("kind")
         if kind in LEVEL_KINDS and len(events) >= params.signature_events
     }
-    departures = {
-        kind: departure_floor(kind, events, tracks, clean, params) for kind, events in levels.items()
-    }
+    departures, own = {}, {}
+    for kind, events in levels.items():
+        departures[kind], own[kind] = departure_floor(kind, events, tracks, clean, params)
     if params.departure_per_sensor:
         calibrated = {
-            sensor: calibration.model_copy(
-                update={
-                    "departure_floors": {
-                        kind: max(
-                            departure_floor(kind, events, tracks, clean, params, sensor), departures[kind]
-                        )
-                        for kind, events in levels.items()
-                    }
-                }
-            )
+            sensor: calibration.model_copy(update={"departure_floors": {k: own[k][sensor] for k in own}})
             for sensor, calibration in calibrated.items()
         }
     if params.unknown_spread and len(typed):
@@ -768,21 +759,22 @@ def departure_floor(
     tracks: Sequence[dict[str, SensorTrack]],
     clean: Sequence[dict[str, np.ndarray]],
     params: MonitorParams,
-    sensor: str | None = None,
-) -> float:
+) -> tuple[float, dict[str, float]]:
     """The departure under which an event of a level type raises no alarm, as `signature_floor` sets a
     signature's: the weaker of the type's own validation events (their `unknown_rate` quantile) and of
     healthy running (the 1 - `unknown_rate` quantile over healthy segments as long as the events, each
-    with a window of healthy running before it), of `sensor` alone if given. The events are too few to
-    split by sensor; healthy running is not, and it departs by more on a sensor whose residual follows
-    the operating point less closely (on the virtual rig P31's 95 % is three times N2's). Calibration
-    lets a sensor's own floor raise the pooled one, never lower it (`calibrate`)."""
+    with a window of healthy running before it); over all sensors, and per sensor the higher of that and
+    its own (`_raised`). The events are too few to split by sensor; healthy running is not, and it
+    departs by more on a sensor whose residual follows the operating point less closely (on the virtual
+    rig P31's 95 % is three times N2's)."""
     length = _event_length(typed)
-    healthy = [
-        departure(t, kind, a, a + length, params.gain_prior, params.operating_point_first)
-        for t, a in _segments(tracks, clean, length, lead=True, sensors=(sensor,) if sensor else SENSORS)
-    ]
-    return _weaker(typed["departure"], healthy, params.unknown_rate)
+    healthy = _healthy_by_sensor(
+        tracks,
+        clean,
+        length,
+        lambda t, a: departure(t, kind, a, a + length, params.gain_prior, params.operating_point_first),
+    )
+    return _raised(lambda values: _weaker(typed["departure"], values, params.unknown_rate), healthy)
 
 
 def spread_floors(
@@ -795,19 +787,34 @@ def spread_floors(
     1 - `unknown_rate` quantile of healthy running's over segments `length` long, each with a window of
     healthy running before it, the sensor's own where it is higher than all sensors' pooled. No
     validation event is of an untrained kind, so healthy running alone sets it."""
-    own = {
-        sensor: [
-            spread(t, a, a + length, params.gain_prior)
-            for t, a in _segments(tracks, clean, length, lead=True, sensors=(sensor,))
-        ]
+    healthy = _healthy_by_sensor(
+        tracks, clean, length, lambda t, a: spread(t, a, a + length, params.gain_prior)
+    )
+    rate = 1.0 - params.unknown_rate
+    return _raised(lambda values: float(np.quantile(values, rate)) if values else 0.0, healthy)[1]
+
+
+def _healthy_by_sensor(
+    tracks: Sequence[dict[str, SensorTrack]],
+    clean: Sequence[dict[str, np.ndarray]],
+    length: int,
+    statistic: Callable[[SensorTrack, int], float],
+) -> dict[str, list[float]]:
+    """Per sensor, `statistic(track, first sample)` of each healthy validation segment `length` long
+    that has a window of healthy running before it."""
+    return {
+        sensor: [statistic(t, a) for t, a in _segments(tracks, clean, length, lead=True, sensors=(sensor,))]
         for sensor in SENSORS
     }
-    rate = 1.0 - params.unknown_rate
-    pooled = [value for values in own.values() for value in values]
-    if not pooled:
-        return {}
-    floor = float(np.quantile(pooled, rate))
-    return {sensor: max(floor, float(np.quantile(v, rate))) if v else floor for sensor, v in own.items()}
+
+
+def _raised(
+    floor: Callable[[list[float]], float], healthy: dict[str, list[float]]
+) -> tuple[float, dict[str, float]]:
+    """`floor` of every sensor's healthy values pooled, and per sensor the higher of that and `floor` of
+    its own: a sensor whose healthy running reaches further gets a higher floor, none a lower one."""
+    pooled = floor([value for values in healthy.values() for value in values])
+    return pooled, {sensor: max(pooled, floor(values)) for sensor, values in healthy.items()}
 
 
 def _event_length(events: pd.DataFrame) -> int:
