@@ -170,6 +170,14 @@ diagnoser:
                              # sensors' pooled gets its own, higher departure floors (never lower ones)
     unknown_spread: true     # an event that would be unknown raises no alarm unless its residual, beyond the
                              # operating point, moves more than healthy validation running's 1 - unknown_rate
+    spike:                   # fast path: a residual sample far off its running median, its neighbours quiet
+      budget: 0.01           # false spike alarms per sensor-hour that healthy validation's extrapolated tail
+                             # allows (0: no spike path)
+      tail: 0.01             # the exponential tail is fitted to healthy validation's largest 1 % of deviations
+      median_samples: 7      # the running median a sample deviates from (a step or a dropout moves it too)
+      guard_samples: 10      # the neighbours either side whose median deviation must be quiet (a tone or a
+      guard: 2.0             # noise burst moves them all): within this x healthy running's; 0.25 s to tell
+      gap_s: 10.0            # spikes closer than this are one event (a spiking fault spikes now and then)
 
 tracking:
   experiment: aerofdi        # the MLflow experiment every run of the project goes to

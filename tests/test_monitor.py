@@ -13,6 +13,7 @@ from aerofdi.diagnoser.monitor import (
     Monitor,
     SensorCalibration,
     SensorTrack,
+    SpikeRule,
     alarm_spans,
     calibrate,
     departed,
@@ -21,10 +22,13 @@ from aerofdi.diagnoser.monitor import (
     recording_events,
     sensor_events,
     signature,
+    spike_deviation,
+    spike_events,
+    tail_threshold,
     unmasked,
     window_events,
 )
-from aerofdi.diagnoser.params import MonitorParams
+from aerofdi.diagnoser.params import MonitorParams, SpikeParams
 from aerofdi.schema import Interval
 
 WINDOW, STRIDE = 100, 10
@@ -552,3 +556,98 @@ def test_a_level_types_departure_floor_is_the_weaker_of_its_own_events_and_of_he
     assert weak == {"bias": pytest.approx(small)}
     assert floors(3.0, offset=5.0)[0] == pytest.approx(strong)  # an offset everywhere changes nothing
     assert floors(3.0, signature_events=7)[0] == {}  # six correctly typed events are too few
+
+
+RULE = SpikeRule(median_samples=7, guard_samples=10, guard=2.0, gap_samples=400)
+
+
+def spiking(reading: np.ndarray) -> tuple[SensorTrack, SensorCalibration, Monitor]:
+    """A track of `reading` with its windows all quiet, and a spike path scaled on its healthy noise."""
+    t = replace(track(np.zeros((len(reading) - WINDOW) // STRIDE + 1)), reading=reading)
+    t = replace(t, residual=(reading - 500.0) / 5.0, prediction=np.zeros(len(reading)))
+    noise = np.random.default_rng(20).standard_normal(20_000)
+    scale = float(np.median(spike_deviation(noise, RULE)))
+    calibration = monitor().sensors["N1"].model_copy(update={"spike_scale": scale, "spike_threshold": 12.0})
+    return t, calibration, monitor().model_copy(update={"spike": RULE})
+
+
+def test_a_lone_large_sample_is_a_spike_known_once_the_neighbours_after_it_are_in():
+    reading = np.random.default_rng(21).normal(500.0, 5.0, 3000)
+    for at in (1000, 1250, 1390, 2500):  # 2500: more than 400 samples after the last, a new event
+        reading[at] += 5.0 * 15  # 15 noise sds: far beyond the threshold of 12 median deviations (~5 sds)
+    t, calibration, rules = spiking(reading)
+    events = spike_events(t, calibration, rules)
+    assert events[["kind", "start", "end", "known"]].values.tolist() == [
+        ["spike", 1000, 1391, 1010],
+        ["spike", 2500, 2511, 2510],  # a lone spike's event lasts until it was known
+    ]
+    assert spike_events(t, calibration, monitor()).empty  # a monitor without the spike path: none
+    assert spike_events(t, calibration.model_copy(update={"spike_scale": 0.0}), rules).empty
+
+
+def test_a_tone_a_noise_burst_a_step_and_a_dropout_are_no_spikes():
+    rng = np.random.default_rng(22)
+    residual = rng.standard_normal(8000)
+    time = np.arange(8000) / 40.0
+    residual[1000:2000] += 20.0 * np.sin(2 * np.pi * 10.0 * time[1000:2000])  # 10 Hz: 4 samples a cycle
+    residual[3000:4000] += 10.0 * rng.standard_normal(1000)
+    residual[5000:] += 30.0  # a step
+    residual[6000:6008] -= 30.0  # a dropout of 8 samples (0.2 s)
+    t, calibration, rules = spiking(500.0 + 5.0 * residual)
+    assert spike_events(t, calibration, rules).empty
+    residual[7000] += 20.0  # but a spike among them is one
+    t, _, _ = spiking(500.0 + 5.0 * residual)
+    assert spike_events(t, calibration, rules)["start"].tolist() == [7000]
+
+
+def test_the_deviation_a_reading_leaves_where_it_jumps_to_a_range_end_is_the_circuit_fault_not_a_spike():
+    reading = np.random.default_rng(23).normal(500.0, 5.0, 3000)
+    reading[1003] += 100.0  # a lone deviation just before the reading is pinned
+    reading[1005:1100] = SPAN.min
+    t, calibration, rules = spiking(reading)
+    assert spike_events(t, calibration, rules)["start"].tolist() == [1003]
+    events = sensor_events(t, SPAN, calibration, rules)
+    assert events[["kind", "start", "known"]].values.tolist() == [["short_circuit", 1005, 1007]]
+
+
+def test_a_window_event_between_two_bursts_of_spikes_joins_them_into_one_alarm_told_at_the_first():
+    p = np.zeros(60)
+    p[20:50] = 0.95  # the window event: samples 290 to 500, known at 319
+    reading = np.random.default_rng(24).normal(500.0, 5.0, 59 * STRIDE + WINDOW)
+    reading[[300, 480, 650]] += 100.0
+    t, calibration, rules = spiking(reading)
+    t = replace(t, probabilities=track(p, kind="bias").probabilities)
+    rules = rules.model_copy(update={"spike": RULE.model_copy(update={"gap_samples": 100})})
+    assert len(spike_events(t, calibration, rules)) == 3  # 180 and 170 samples apart: three bursts
+    events = sensor_events(t, SPAN, calibration, rules)
+    assert events[["kind", "start", "end", "known"]].values.tolist() == [
+        ["spike", 290, 500, 310],  # the windows' event joins the first two, told at the first spike
+        ["spike", 650, 661, 660],  # beyond it, on its own
+    ]
+
+
+def test_the_spike_threshold_extrapolates_the_exponential_tail_beyond_the_data():
+    values = np.random.default_rng(25).exponential(1.0, 200_000)
+    threshold = tail_threshold(values, tail=0.01, rate=1e-9)
+    assert threshold == pytest.approx(-np.log(1e-9), rel=0.03)  # where an exponential is passed 1e-9
+    assert threshold > values.max()  # beyond what 200,000 samples reach
+    assert tail_threshold(values, tail=0.01, rate=0.5) == pytest.approx(np.quantile(values, 0.99))
+
+
+def test_calibration_scales_each_sensors_spike_path_on_its_healthy_running():
+    tracks, healthy = validation(np.random.default_rng(26), spikes=0)
+    params = MonitorParams(thresholds=[0.99])
+    ranges = dict.fromkeys(SENSORS, SPAN)
+    louder = tracks["N1"]
+    tracks = tracks | {"P6": replace(louder, residual=3.0 * louder.residual)}
+    chosen = calibrate([tracks], [healthy], ranges, params, 40.0)
+    n1, p6 = chosen.sensors["N1"], chosen.sensors["P6"]
+    assert p6.spike_scale == pytest.approx(3.0 * n1.spike_scale)  # in the sensor's own noise
+    assert n1.spike_threshold == pytest.approx(p6.spike_threshold)
+    deviation = spike_deviation(louder.residual, chosen.spike) / n1.spike_scale
+    assert n1.spike_threshold > deviation.max()  # an hour of healthy noise: no spike
+    assert chosen.spike.gap_samples == 400
+    off = calibrate(
+        [tracks], [healthy], ranges, params.model_copy(update={"spike": SpikeParams(budget=0.0)}), 40.0
+    )
+    assert off.spike is None and off.sensors["N1"].spike_scale == 0.0

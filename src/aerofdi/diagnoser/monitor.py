@@ -37,8 +37,13 @@ type decided on the event's whole course (issue 16):
   holds at least the samples the alarm had seen when it was raised;
 - fast paths on the reading itself, which need no window: `pinned_samples` samples at the measuring
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
-  span), and a reading that repeats exactly for `frozen_samples` samples is stuck. Where one overlaps a
-  window event, the two are one event of the fast path's type;
+  span), and a reading that repeats exactly for `frozen_samples` samples is stuck. On the residual, a
+  spike: a sample that deviates from its running median by more than the sensor's `spike_threshold`
+  while its neighbours either side deviate no more than healthy running does (a tone or a noise burst
+  moves them all), known `guard_samples` after it (`spike_events`); the threshold is where the
+  exponential tail of healthy validation's deviations is passed `spike.budget` times an hour, not
+  validation's largest, which grows with the hours looked at. Events joined by overlaps, one of them a
+  fast path's, are one event of the fast path's type, the reading's before a spike's (`merged`);
 - isolation across sensors: while a sensor the controller reads (`loop_sensors`) is pinned or frozen,
   and for `settle_samples` after, no other sensor raises an alarm (`loop_masks`);
 - confidence: the probability that the alarm is right (its type, or for `unknown` a fault, is there),
@@ -57,10 +62,11 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
+from numpy.lib.stride_tricks import sliding_window_view
 from pydantic import Field
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, UNKNOWN
-from aerofdi.diagnoser.params import MonitorParams
+from aerofdi.diagnoser.params import MonitorParams, SpikeParams
 from aerofdi.schema import Interval, Strict
 
 FORMAT = "aerofdi-monitor/1"
@@ -99,6 +105,10 @@ class SensorCalibration(Strict):
     departure_floors: dict[str, float] = {}
     # the `spread` under which an event that would be unknown raises no alarm (0: none, as before it)
     unknown_spread: float = Field(default=0.0, ge=0.0)
+    # healthy running's median `spike_deviation` (0: no spike path on this sensor, as before it), and the
+    # deviation, in that scale, that is a spike
+    spike_scale: float = Field(default=0.0, ge=0.0)
+    spike_threshold: float = Field(default=0.0, ge=0.0)
 
     def model_post_init(self, _) -> None:
         _levels_only(self.departure_floors, "sensor calibration")
@@ -130,6 +140,15 @@ def confidence_group(kind: str) -> str:
     return "reading" if kind in READING_KINDS else UNKNOWN if kind == UNKNOWN else "window"
 
 
+class SpikeRule(Strict):
+    """How the spike fast path reads a residual (`spike_events`), as calibration took it from the params."""
+
+    median_samples: int = Field(ge=3)  # the running median a sample deviates from
+    guard_samples: int = Field(ge=1)  # the neighbours either side that must be quiet
+    guard: float = Field(gt=1.0)  # their median deviation, at most, in the sensor's `spike_scale`
+    gap_samples: int = Field(ge=1)  # spikes closer than this are one event
+
+
 class Monitor(Strict):
     """The calibrated monitor (models/monitor.json)."""
 
@@ -157,6 +176,7 @@ class Monitor(Strict):
     operating_point_first: bool = False
     # per confidence group, and "all" for a group validation had too few alarms of (none: raw confidence)
     confidence: dict[str, ConfidenceMap] = {}
+    spike: SpikeRule | None = None  # the spike fast path (none: monitors before it had none)
 
     def model_post_init(self, _) -> None:
         missing = set(SENSORS) - set(self.sensors)
@@ -499,33 +519,34 @@ def frozen_events(reading: np.ndarray, span: Interval, frozen_samples: int, moni
 
 
 def merged(fast: pd.DataFrame, windowed: pd.DataFrame) -> pd.DataFrame:
-    """The window events, each fast-path event absorbing those it overlaps (its type, their union)."""
+    """The window events, the fast paths' absorbing those they overlap: events joined by overlaps, where
+    one of them is a fast path's, are one event over their union, known when the first was. Its type is
+    the reading's where the reading decided one (pinned or frozen), else the first spike's: a spiking
+    fault seen by the windows in between is one alarm, not one per burst of spikes."""
     if fast.empty:
         return windowed.reset_index(drop=True)
-    fast = fast.sort_values("start", kind="stable").reset_index(drop=True)
-    taken = np.zeros(len(windowed), bool)
+    events = pd.concat(
+        [fast.assign(rank=np.where(fast["kind"].isin(READING_KINDS), 0, 1)), windowed.assign(rank=2)],
+        ignore_index=True,
+    ).sort_values(["start", "rank"], kind="stable")
+    start, end = events["start"].to_numpy(np.int64), events["end"].to_numpy(np.int64)
+    group = np.r_[0, np.cumsum(start[1:] >= np.maximum.accumulate(end)[:-1])]  # a new one past every end
     rows = []
-    for event in fast.itertuples(index=False):
-        over = (
-            (windowed["start"].to_numpy() < event.end) & (windowed["end"].to_numpy() > event.start) & ~taken
-        )
-        taken |= over
+    for _, members in events.groupby(group, sort=True):
+        if members["rank"].min() == 2:  # window events alone stay as they are
+            rows.extend(members.to_dict("records"))
+            continue
+        lead = members.loc[members["rank"].idxmin()]  # ties: the earliest (groupby keeps the order)
         rows.append(
-            {
-                "kind": event.kind,
-                "start": int(min([event.start, *windowed["start"][over]])),
-                "end": int(max([event.end, *windowed["end"][over]])),
-                "confidence": event.confidence,
-                "known": int(min([event.known, *windowed["known"][over]])),
-                "share": event.share,
-                "signature": event.signature,
-            }
+            lead.to_dict()
+            | {"start": members["start"].min(), "end": members["end"].max(), "known": members["known"].min()}
         )
-    events = pd.concat([pd.DataFrame(rows, columns=EVENT_COLUMNS), windowed[~taken]], ignore_index=True)
-    return events.sort_values("start", kind="stable").reset_index(drop=True)
+    return pd.DataFrame(rows, columns=EVENT_COLUMNS).astype(
+        {"start": np.int64, "end": np.int64, "known": np.int64}
+    )
 
 
-def fast_events(track: SensorTrack, span: Interval, frozen_samples: int, monitor: Monitor) -> pd.DataFrame:
+def reading_events(track: SensorTrack, span: Interval, frozen_samples: int, monitor: Monitor) -> pd.DataFrame:
     """The reading's own events: pinned (short and open circuit) and frozen (stuck)."""
     return pd.concat(
         [
@@ -534,6 +555,72 @@ def fast_events(track: SensorTrack, span: Interval, frozen_samples: int, monitor
         ],
         ignore_index=True,
     )
+
+
+def _running_median(x: np.ndarray, width: int) -> np.ndarray:
+    """The centred running median of an odd `width`, the ends padded with the end values."""
+    padded = np.pad(x, width // 2, mode="edge")
+    return np.median(sliding_window_view(padded, width), axis=1)
+
+
+def spike_deviation(residual: np.ndarray, rule: SpikeRule) -> np.ndarray:
+    """How far each sample of the residual is from its running median: a step, a ramp, a dropout of
+    some samples and the operating point carry the median with them; a lone sample does not."""
+    r = np.asarray(residual, float)
+    return np.abs(r - _running_median(r, rule.median_samples))
+
+
+def neighbour_scale(deviation: np.ndarray, guard_samples: int, at: np.ndarray) -> np.ndarray:
+    """At each sample of `at`, the larger of the median deviations of the `guard_samples` before it and of
+    those after it: a tone or a noise burst deviates everywhere, and at its onset or end one side of a
+    sample is still quiet, so both must be."""
+    g = guard_samples
+    sides = sliding_window_view(np.pad(deviation, g, mode="edge"), g)  # sides[i]: samples i - g .. i - 1
+    return np.maximum(np.median(sides[at], axis=1), np.median(sides[at + g + 1], axis=1))
+
+
+def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Monitor) -> pd.DataFrame:
+    """Spikes: samples whose `spike_deviation` passes the sensor's threshold while their neighbours are
+    as quiet as healthy running (`neighbour_scale` within `guard` of it); spikes closer than
+    `gap_samples` are one event, known once the neighbours after its first have come."""
+    rule, scale = monitor.spike, calibration.spike_scale
+    if rule is None or scale <= 0:
+        return pd.DataFrame(columns=EVENT_COLUMNS)
+    deviation = spike_deviation(track.residual, rule)
+    at = np.flatnonzero(deviation > calibration.spike_threshold * scale)
+    at = at[neighbour_scale(deviation, rule.guard_samples, at) <= rule.guard * scale]
+    if not at.size:
+        return pd.DataFrame(columns=EVENT_COLUMNS)
+    breaks = np.flatnonzero(np.diff(at) >= rule.gap_samples)
+    first, last = at[np.r_[0, breaks + 1]], at[np.r_[breaks, at.size - 1]]
+    known = np.minimum(first + rule.guard_samples, len(deviation) - 1)
+    return pd.DataFrame(
+        {
+            "kind": "spike",
+            "start": first,
+            "end": np.maximum(last, known) + 1,
+            "confidence": 1.0,
+            "known": known,
+            "share": 1.0,
+            "signature": float("nan"),
+        },
+        columns=EVENT_COLUMNS,
+    )
+
+
+def fast_events(
+    track: SensorTrack, span: Interval, calibration: SensorCalibration, monitor: Monitor
+) -> pd.DataFrame:
+    """The fast paths' events: the reading's own, and the spikes away from them (a reading that jumps
+    to an end of its range or freezes leaves a lone deviation where it does)."""
+    reading = reading_events(track, span, calibration.frozen_samples, monitor)
+    spikes = spike_events(track, calibration, monitor)
+    if len(reading) and len(spikes):
+        reach = monitor.spike.guard_samples
+        lo, hi = reading["start"].to_numpy(np.int64) - reach, reading["end"].to_numpy(np.int64) + reach
+        near = [bool(np.any((lo < end) & (hi > start))) for start, end in spikes[["start", "end"]].to_numpy()]
+        spikes = spikes[~np.array(near)]
+    return pd.concat([reading, spikes], ignore_index=True) if len(spikes) else reading
 
 
 def loop_masks(
@@ -551,7 +638,7 @@ def loop_masks(
     n = len(next(iter(tracks.values())).reading)
     masks = {s: np.zeros(n, bool) for s in tracks}
     for loop in monitor.loop_sensors:
-        events = fast_events(tracks[loop], ranges[loop], monitor.sensors[loop].frozen_samples, monitor)
+        events = reading_events(tracks[loop], ranges[loop], monitor.sensors[loop].frozen_samples, monitor)
         for start, end in events[["start", "end"]].to_numpy(np.int64):
             for sensor, mask in masks.items():
                 if sensor != loop:
@@ -567,7 +654,7 @@ def sensor_events(
     mask: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """Every event of one sensor (EVENT_COLUMNS), in order of onset, as told outside `mask`."""
-    fast = fast_events(track, span, calibration.frozen_samples, monitor)
+    fast = fast_events(track, span, calibration, monitor)
     events = merged(fast, window_events(track, calibration.threshold, monitor))
     if mask is not None and len(events):
         events = unmasked(events, mask)
@@ -662,6 +749,11 @@ def calibrate(
             default=0,
         )
         frozen[sensor] = max(params.min_frozen_samples, math.ceil(params.frozen_margin * longest[sensor]))
+    rule = spike_rule(params.spike, sample_rate_hz)
+    spikes = {
+        s: spike_calibration(tracks, clean, s, rule, params.spike, sample_rate_hz) if rule else (0.0, 0.0)
+        for s in SENSORS
+    }
     base = Monitor(
         raise_windows=params.raise_windows,
         clear_windows=params.clear_windows,
@@ -672,6 +764,7 @@ def calibrate(
         gain_prior=params.gain_prior,
         level_by_shape=params.level_by_shape,
         operating_point_first=params.operating_point_first,
+        spike=rule,
         sensors={
             s: SensorCalibration(
                 threshold=1.0,
@@ -679,6 +772,8 @@ def calibrate(
                 healthy_hours=sum(int(c[s].sum()) for c in clean) / sample_rate_hz / 3600.0,
                 false_alarms=0,
                 longest_repeat=longest[s],
+                spike_scale=spikes[s][0],
+                spike_threshold=spikes[s][1],
             )
             for s in SENSORS
         },
@@ -734,6 +829,62 @@ def calibrate(
     return base.model_copy(
         update={"sensors": calibrated, "signature_floors": floors, "departure_floors": departures}
     )
+
+
+def spike_rule(params: SpikeParams, sample_rate_hz: float) -> SpikeRule | None:
+    """The spike fast path's settings in samples (none where its budget is 0: no spike path)."""
+    if params.budget <= 0:
+        return None
+    return SpikeRule(
+        median_samples=params.median_samples,
+        guard_samples=params.guard_samples,
+        guard=params.guard,
+        gap_samples=max(1, round(params.gap_s * sample_rate_hz)),
+    )
+
+
+def spike_calibration(
+    tracks: Sequence[dict[str, SensorTrack]],
+    clean: Sequence[dict[str, np.ndarray]],
+    sensor: str,
+    rule: SpikeRule,
+    params: SpikeParams,
+    sample_rate_hz: float,
+) -> tuple[float, float]:
+    """A sensor's spike scale and threshold from its healthy validation running: the scale is the median
+    `spike_deviation`; the threshold, in it, is where an exponential fitted to the tail of the deviations
+    whose neighbours are quiet (`tail_threshold`) is passed `budget` times a sensor-hour. Validation's
+    own largest deviation would not do: it grows with the hours looked at, and a benchmark or a
+    campaign holds ten or a hundred times validation's. (0, 0), no spike path, where there is no scale."""
+    deviations = [
+        (spike_deviation(t[sensor].residual, rule), c[sensor]) for t, c in zip(tracks, clean, strict=True)
+    ]
+    healthy = np.concatenate([d[c] for d, c in deviations]) if deviations else np.empty(0)
+    scale = float(np.median(healthy)) if healthy.size else 0.0
+    if not scale > 0:
+        return 0.0, 0.0
+    quiet = np.concatenate(
+        [
+            d[at[neighbour_scale(d, rule.guard_samples, at) <= rule.guard * scale]]
+            for d, c in deviations
+            for at in [np.flatnonzero(c)]
+        ]
+    )
+    if not quiet.size:
+        return 0.0, 0.0
+    rate = params.budget / (sample_rate_hz * 3600.0)  # per healthy sample
+    return scale, tail_threshold(quiet / scale, params.tail, rate)
+
+
+def tail_threshold(values: np.ndarray, tail: float, rate: float) -> float:
+    """The value a share `rate` of `values`' distribution passes, from an exponential fitted to the excess
+    over its 1 - `tail` quantile (peaks over a threshold with the generalised Pareto's shape at 0): it
+    reaches beyond the data where `rate` is under one sample's share. Healthy residuals are mostly lighter
+    tailed than that, so the threshold errs high."""
+    start = float(np.quantile(values, 1.0 - tail))
+    excess = values[values > start] - start
+    mean = float(excess.mean()) if excess.size else 0.0
+    return start + mean * max(math.log(tail / rate), 0.0)
 
 
 def signature_floor(
@@ -869,7 +1020,7 @@ def _labelled_events(
     """The window events that overlap a labelled fault of the sensor and no fast-path event (a pinned or
     frozen reading decides the type itself), each with the label most of its faulty samples carry."""
     windowed = window_events(track, calibration.threshold, monitor)
-    fast = fast_events(track, span, calibration.frozen_samples, monitor)
+    fast = fast_events(track, span, calibration, monitor)
     labels = np.asarray(labels)
     covered = np.zeros(len(track.reading), bool)
     for start, end in fast[["start", "end"]].to_numpy(np.int64):

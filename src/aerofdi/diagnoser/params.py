@@ -8,6 +8,26 @@ from pydantic import Field
 from aerofdi.schema import Strict
 
 
+class SpikeParams(Strict):
+    """The spike fast path (`diagnoser.monitor.spike`): lone samples of the residual far beyond healthy
+    running's, where the samples around them are as quiet as healthy running."""
+
+    budget: float = Field(
+        default=0.01, ge=0.0
+    )  # false spike alarms per sensor-hour the threshold allows (0: off)
+    tail: float = Field(default=0.01, gt=0.0, lt=1.0)  # share of healthy deviations the tail's fit starts at
+    median_samples: int = Field(default=7, ge=3)  # the running median a sample deviates from (odd)
+    guard_samples: int = Field(default=10, ge=1)  # either side of a sample, the neighbours that must be quiet
+    guard: float = Field(default=2.0, gt=1.0)  # how quiet: their median deviation, in healthy running's
+    gap_s: float = Field(default=10.0, gt=0.0)  # spikes closer than this are one event
+
+    def model_post_init(self, _) -> None:
+        if self.median_samples % 2 == 0:
+            raise ValueError(f"spike.median_samples must be odd, not {self.median_samples}")
+        if self.guard_samples < self.median_samples // 2:
+            raise ValueError("spike.guard_samples must reach at least as far as the running median")
+
+
 class MonitorParams(Strict):
     """The event rules, and what calibration on validation may choose from (`diagnoser.monitor`)."""
 
@@ -31,6 +51,7 @@ class MonitorParams(Strict):
     operating_point_first: bool = True  # the departure's fit: the operating point first, then the shape
     departure_per_sensor: bool = True  # a sensor's own healthy running may raise its departure floors
     unknown_spread: bool = True  # an unknown must move the residual more than healthy running does
+    spike: SpikeParams = SpikeParams()
 
 
 class DiagnoserParams(Strict):
