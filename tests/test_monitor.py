@@ -651,3 +651,22 @@ def test_calibration_scales_each_sensors_spike_path_on_its_healthy_running():
         [tracks], [healthy], ranges, params.model_copy(update={"spike": SpikeParams(budget=0.0)}), 40.0
     )
     assert off.spike is None and off.sensors["N1"].spike_scale == 0.0
+
+
+def test_the_spike_signature_floor_is_set_from_validation_spikes_the_fast_path_sees_too():
+    tracks, labels = validation(np.random.default_rng(27), spikes=0)
+    fault = labels["N1"] != NORMAL
+    rng = np.random.default_rng(28)
+    spikes = np.where(fault & (rng.random(fault.size) < 0.03), 30.0, 0.0)
+    windows = tracks["N1"].probabilities.copy()
+    spike, bias = CLASSES.index("spike"), CLASSES.index("bias")
+    windows[:, [spike, bias]] = windows[:, [bias, spike]]  # the windows call it a spike
+    typed = replace(tracks["N1"], residual=rng.standard_normal(fault.size) + spikes, probabilities=windows)
+    labelled = {s: np.where(labels[s] == NORMAL, NORMAL, "spike") for s in SENSORS}
+    params = MonitorParams(thresholds=[0.99], signature_events=6)
+    monitor = calibrate(
+        [dict.fromkeys(SENSORS, typed)], [labelled], dict.fromkeys(SENSORS, SPAN), params, 40.0
+    )
+    assert len(spike_events(typed, monitor.sensors["N1"], monitor)) == 1  # the fast path sees the fault
+    # and the windows' six spike events still set the floor a noise burst the windows call a spike meets
+    assert monitor.signature_floors["spike"] > 0.0

@@ -1018,10 +1018,12 @@ def _longest_repeat(reading: np.ndarray, clean: np.ndarray) -> int:
 def _labelled_events(
     track: SensorTrack, span: Interval, calibration: SensorCalibration, monitor: Monitor, labels: np.ndarray
 ) -> pd.DataFrame:
-    """The window events that overlap a labelled fault of the sensor and no fast-path event (a pinned or
-    frozen reading decides the type itself), each with the label most of its faulty samples carry."""
+    """The window events that overlap a labelled fault of the sensor and no pinned or frozen reading (the
+    reading decides the type itself), each with the label most of its faulty samples carry. A spike the
+    fast path saw stays in: the unknown rules are for the window events it does not see, a noise burst
+    the windows call a spike among them, and its own events are what they are set from."""
     windowed = window_events(track, calibration.threshold, monitor)
-    fast = fast_events(track, span, calibration, monitor)
+    fast = reading_events(track, span, calibration.frozen_samples, monitor)
     labels = np.asarray(labels)
     covered = np.zeros(len(track.reading), bool)
     for start, end in fast[["start", "end"]].to_numpy(np.int64):
