@@ -177,6 +177,7 @@ diagnoser:
       median_samples: 7      # the running median a sample deviates from (a step or a dropout moves it too)
       guard_samples: 10      # the neighbours either side whose median deviation must be quiet (a tone or a
       guard: 2.0             # noise burst moves them all): within this x healthy running's; 0.25 s to tell
+      lone: 0.4              # the two samples beside it deviate less than this share of it (a tone's peak is wide)
       gap_s: 10.0            # spikes closer than this are one event (a spiking fault spikes now and then)
 
 tracking:

@@ -558,7 +558,7 @@ def test_a_level_types_departure_floor_is_the_weaker_of_its_own_events_and_of_he
     assert floors(3.0, signature_events=7)[0] == {}  # six correctly typed events are too few
 
 
-RULE = SpikeRule(median_samples=7, guard_samples=10, guard=2.0, gap_samples=400)
+RULE = SpikeRule(median_samples=7, guard_samples=10, guard=2.0, lone=0.4, gap_samples=400)
 
 
 def spiking(reading: np.ndarray) -> tuple[SensorTrack, SensorCalibration, Monitor]:
@@ -593,11 +593,16 @@ def test_a_tone_a_noise_burst_a_step_and_a_dropout_are_no_spikes():
     residual[3000:4000] += 10.0 * rng.standard_normal(1000)
     residual[5000:] += 30.0  # a step
     residual[6000:6008] -= 30.0  # a dropout of 8 samples (0.2 s)
+    residual[6500:7000] += 40.0 * np.sin(2 * np.pi * 3.25 * time[6500:7000])  # smooth: the median follows it
     t, calibration, rules = spiking(500.0 + 5.0 * residual)
     assert spike_events(t, calibration, rules).empty
-    residual[7000] += 20.0  # but a spike among them is one
+    # but where it peaks the median cuts the corner: the samples beside the peak deviate almost as much
+    anywhere = rules.model_copy(update={"spike": RULE.model_copy(update={"lone": 1.0})})
+    assert (spike_events(t, calibration, anywhere)["start"] >= 6500).all()
+    assert len(spike_events(t, calibration, anywhere)) == 1
+    residual[7500] += 20.0  # but a spike among them is one
     t, _, _ = spiking(500.0 + 5.0 * residual)
-    assert spike_events(t, calibration, rules)["start"].tolist() == [7000]
+    assert spike_events(t, calibration, rules)["start"].tolist() == [7500]
 
 
 def test_the_deviation_a_reading_leaves_where_it_jumps_to_a_range_end_is_the_circuit_fault_not_a_spike():
@@ -624,6 +629,10 @@ def test_a_window_event_between_two_bursts_of_spikes_joins_them_into_one_alarm_t
         ["spike", 290, 500, 310],  # the windows' event joins the first two, told at the first spike
         ["spike", 650, 661, 660],  # beyond it, on its own
     ]
+    reading[300] -= 100.0  # the first spike after the windows' alarm (319): they typed it first
+    t = replace(t, reading=reading, residual=(reading - 500.0) / 5.0)
+    events = sensor_events(t, SPAN, calibration, rules)
+    assert events[["kind", "start", "end", "known"]].values.tolist()[0] == ["bias", 290, 500, 319]
 
 
 def test_the_spike_threshold_extrapolates_the_exponential_tail_beyond_the_data():

@@ -146,6 +146,7 @@ class SpikeRule(Strict):
     median_samples: int = Field(ge=3)  # the running median a sample deviates from
     guard_samples: int = Field(ge=1)  # the neighbours either side that must be quiet
     guard: float = Field(gt=1.0)  # their median deviation, at most, in the sensor's `spike_scale`
+    lone: float = Field(default=1.0, gt=0.0, le=1.0)  # the two beside it deviate less than this share of it
     gap_samples: int = Field(ge=1)  # spikes closer than this are one event
 
 
@@ -521,8 +522,9 @@ def frozen_events(reading: np.ndarray, span: Interval, frozen_samples: int, moni
 def merged(fast: pd.DataFrame, windowed: pd.DataFrame) -> pd.DataFrame:
     """The window events, the fast paths' absorbing those they overlap: events joined by overlaps, where
     one of them is a fast path's, are one event over their union, known when the first was. Its type is
-    the reading's where the reading decided one (pinned or frozen), else the first spike's: a spiking
-    fault seen by the windows in between is one alarm, not one per burst of spikes."""
+    the reading's where the reading decided one (pinned or frozen, which is certain), else that of the
+    event told first, a spike's on a tie: a spiking fault seen by the windows in between is one alarm,
+    not one per burst of spikes, and a spike late in a fault the windows typed does not retype it."""
     if fast.empty:
         return windowed.reset_index(drop=True)
     events = pd.concat(
@@ -536,7 +538,8 @@ def merged(fast: pd.DataFrame, windowed: pd.DataFrame) -> pd.DataFrame:
         if members["rank"].min() == 2:  # window events alone stay as they are
             rows.extend(members.to_dict("records"))
             continue
-        lead = members.loc[members["rank"].idxmin()]  # ties: the earliest (groupby keeps the order)
+        certain = members["rank"].min() == 0
+        lead = members.sort_values(["rank"] if certain else ["known", "rank"], kind="stable").iloc[0]
         rows.append(
             lead.to_dict()
             | {"start": members["start"].min(), "end": members["end"].max(), "known": members["known"].min()}
@@ -580,6 +583,15 @@ def neighbour_scale(deviation: np.ndarray, guard_samples: int, at: np.ndarray) -
     return np.maximum(np.median(sides[at], axis=1), np.median(sides[at + g + 1], axis=1))
 
 
+def quiet_around(deviation: np.ndarray, at: np.ndarray, rule: SpikeRule, scale: float) -> np.ndarray:
+    """The samples of `at` that stand alone: the two beside each deviate by less than `lone` of it (a
+    smooth tone's peak is wide, and its deviation from the running median gathers there), and the
+    neighbours either side are as quiet as healthy running (`neighbour_scale`)."""
+    beside = np.maximum(deviation[np.maximum(at - 1, 0)], deviation[np.minimum(at + 1, len(deviation) - 1)])
+    at = at[beside < rule.lone * deviation[at]]
+    return at[neighbour_scale(deviation, rule.guard_samples, at) <= rule.guard * scale]
+
+
 def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Monitor) -> pd.DataFrame:
     """Spikes: samples whose `spike_deviation` passes the sensor's threshold while their neighbours are
     as quiet as healthy running (`neighbour_scale` within `guard` of it); spikes closer than
@@ -588,8 +600,7 @@ def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Mo
     if rule is None or scale <= 0:
         return pd.DataFrame(columns=EVENT_COLUMNS)
     deviation = spike_deviation(track.residual, rule)
-    at = np.flatnonzero(deviation > calibration.spike_threshold * scale)
-    at = at[neighbour_scale(deviation, rule.guard_samples, at) <= rule.guard * scale]
+    at = quiet_around(deviation, np.flatnonzero(deviation > calibration.spike_threshold * scale), rule, scale)
     if not at.size:
         return pd.DataFrame(columns=EVENT_COLUMNS)
     breaks = np.flatnonzero(np.diff(at) >= rule.gap_samples)
@@ -840,6 +851,7 @@ def spike_rule(params: SpikeParams, sample_rate_hz: float) -> SpikeRule | None:
         median_samples=params.median_samples,
         guard_samples=params.guard_samples,
         guard=params.guard,
+        lone=params.lone,
         gap_samples=max(1, round(params.gap_s * sample_rate_hz)),
     )
 
@@ -864,13 +876,7 @@ def spike_calibration(
     scale = float(np.median(healthy)) if healthy.size else 0.0
     if not scale > 0:
         return 0.0, 0.0
-    quiet = np.concatenate(
-        [
-            d[at[neighbour_scale(d, rule.guard_samples, at) <= rule.guard * scale]]
-            for d, c in deviations
-            for at in [np.flatnonzero(c)]
-        ]
-    )
+    quiet = np.concatenate([d[quiet_around(d, np.flatnonzero(c), rule, scale)] for d, c in deviations])
     if not quiet.size:
         return 0.0, 0.0
     rate = params.budget / (sample_rate_hz * 3600.0)  # per healthy sample

@@ -19,6 +19,9 @@ class SpikeParams(Strict):
     median_samples: int = Field(default=7, ge=3)  # the running median a sample deviates from (odd)
     guard_samples: int = Field(default=10, ge=1)  # either side of a sample, the neighbours that must be quiet
     guard: float = Field(default=2.0, gt=1.0)  # how quiet: their median deviation, in healthy running's
+    lone: float = Field(
+        default=0.4, gt=0.0, le=1.0
+    )  # the samples beside it deviate less than this share of it
     gap_s: float = Field(default=10.0, gt=0.0)  # spikes closer than this are one event
 
     def model_post_init(self, _) -> None:
