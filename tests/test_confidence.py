@@ -62,3 +62,17 @@ def test_a_monitor_maps_each_event_by_its_group_and_leaves_it_raw_without_maps()
     assert with_confidence(events, mapped)["confidence"].tolist() == pytest.approx([0.45, 0.2, 0.2])
     with pytest.raises(ValueError, match="non-decreasing"):
         ConfidenceMap(raw=[0.0, 1.0], probability=[0.5, 0.4], alarms=3)
+
+
+def test_with_a_spike_path_spike_alarms_get_their_own_map():
+    rng = np.random.default_rng(3)
+    window, right = overconfident(rng, 200)
+    # the path's spikes, raised at a raw confidence of 1 and right six times in ten
+    spikes = pd.DataFrame({"kind": "spike", "confidence": np.ones(50)})
+    alarms = pd.concat([window, spikes], ignore_index=True)
+    outcome = np.r_[right, np.arange(50) % 10 < 6]
+    own = fit_confidence(alarms, outcome, spike_path=True)
+    assert own["spike"](np.array([1.0]))[0] == pytest.approx(0.6)
+    # without the path a spike is a window type, pooled with the windows' surest alarms, right nearly always
+    shared = fit_confidence(alarms, outcome)
+    assert "spike" not in shared and shared["window"](np.array([1.0]))[0] > 0.7

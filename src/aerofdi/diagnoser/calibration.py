@@ -62,7 +62,7 @@ def calibrated(
         ignore_index=True,
     )
     truth, _ = labelled_truth(recordings)
-    maps = fit_confidence(intervals, alarm_right(truth, intervals, params.grace_s))
+    maps = fit_confidence(intervals, alarm_right(truth, intervals, params.grace_s), monitor.spike is not None)
     monitored = replace(monitored, monitor=monitor.model_copy(update={"confidence": maps}))
     intervals = with_confidence(intervals, monitored.monitor)
     return monitored, intervals
@@ -79,13 +79,16 @@ def isotonic_map(raw: np.ndarray, right: np.ndarray) -> ConfidenceMap:
     return ConfidenceMap(raw=tried.index[keep].tolist(), probability=fit[keep].tolist(), alarms=len(frame))
 
 
-def fit_confidence(intervals: pd.DataFrame, right: np.ndarray) -> dict[str, ConfidenceMap]:
-    """Per confidence group with `MIN_CONFIDENCE_ALARMS` validation alarms or more, the map of its raw
-    confidence to the share of its alarms that were right, and over all alarms ("all"); none without any."""
+def fit_confidence(
+    intervals: pd.DataFrame, right: np.ndarray, spike_path: bool = False
+) -> dict[str, ConfidenceMap]:
+    """Per confidence group (`confidence_group`) with `MIN_CONFIDENCE_ALARMS` validation alarms or more,
+    the map of its raw confidence to the share of its alarms that were right, and over all alarms
+    ("all"); none without any."""
     if intervals.empty:
         return {}
     raw, right = intervals["confidence"].to_numpy(float), np.asarray(right, bool)
-    groups = intervals["kind"].map(confidence_group).to_numpy(object)
+    groups = intervals["kind"].map(lambda kind: confidence_group(kind, spike_path)).to_numpy(object)
     maps = {"all": isotonic_map(raw, right)}
     for group in np.unique(groups):
         inside = groups == group

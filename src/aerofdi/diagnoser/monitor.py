@@ -135,9 +135,13 @@ class ConfidenceMap(Strict):
         return np.interp(np.asarray(raw, float), self.raw, self.probability)
 
 
-def confidence_group(kind: str) -> str:
-    """Which confidence map an event's kind takes: the reading's fast paths, unknown, or a window type."""
-    return "reading" if kind in READING_KINDS else UNKNOWN if kind == UNKNOWN else "window"
+def confidence_group(kind: str, spike_path: bool = False) -> str:
+    """Which confidence map an event's kind takes: the reading's fast paths, unknown, a window type, or
+    with a spike path, spike (most spike alarms are then the path's, raised at a raw confidence of 1
+    and right at its own rate)."""
+    if kind in READING_KINDS:
+        return "reading"
+    return "spike" if spike_path and kind == "spike" else UNKNOWN if kind == UNKNOWN else "window"
 
 
 class SpikeRule(Strict):
@@ -722,7 +726,8 @@ def with_confidence(events: pd.DataFrame, monitor: Monitor) -> pd.DataFrame:
     if not monitor.confidence or events.empty:
         return events
     confidence = events["confidence"].to_numpy(float).copy()
-    groups = events["kind"].map(confidence_group).to_numpy(object)
+    spike_path = monitor.spike is not None
+    groups = events["kind"].map(lambda kind: confidence_group(kind, spike_path)).to_numpy(object)
     for group in np.unique(groups):
         mapping = monitor.confidence.get(group, monitor.confidence.get("all"))
         if mapping is not None:
