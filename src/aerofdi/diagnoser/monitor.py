@@ -39,18 +39,22 @@ type decided on the event's whole course (issue 16):
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. On the residual, a
   spike: a sample that deviates from its running median by more than the sensor's `spike_threshold`
-  while its neighbours either side deviate no more than healthy running does (a tone or a noise burst
-  moves them all), known `guard_samples` after it (`spike_events`); the threshold is where the
+  and stands alone (`quiet_around`: the samples beside it deviate much less, as a smooth tone's wide
+  peak does not, and its neighbours either side no more than healthy running, as a fast tone or a
+  noise burst does not), known `guard_samples` after it (`spike_events`); the threshold is where the
   exponential tail of healthy validation's deviations is passed `spike.budget` times an hour, not
   validation's largest, which grows with the hours looked at. Events joined by overlaps, one of them a
-  fast path's, are one event of the fast path's type, the reading's before a spike's (`merged`);
+  fast path's, are one event (`merged`): of the reading's type where it decided one, else of the
+  type told first;
 - isolation across sensors: while a sensor the controller reads (`loop_sensors`) is pinned or frozen,
   and for `settle_samples` after, no other sensor raises an alarm (`loop_masks`);
 - confidence: the probability that the alarm is right (its type, or for `unknown` a fault, is there),
   mapped from the event's raw confidence by the isotonic fit of validation's outcomes (`confidence`);
-  a fast path, a window type and `unknown` are right at different rates, so each has its own map.
-The thresholds, `frozen_samples`, `unknown_below`, `unknown_spread` and the departure floors' healthy side
-are calibrated per sensor on validation, the signature floors per type over all sensors (`calibrate`).
+  the reading's fast paths, spikes (with a spike path), the other window types and `unknown` are right
+  at different rates, so each has its own map (`confidence_group`).
+The thresholds, `frozen_samples`, `unknown_below`, `unknown_spread`, the spike scale and threshold and the
+departure floors' healthy side are calibrated per sensor on validation, the signature floors per type over
+all sensors (`calibrate`).
 """
 
 from __future__ import annotations
