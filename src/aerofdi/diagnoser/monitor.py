@@ -601,9 +601,9 @@ def quiet_around(deviation: np.ndarray, at: np.ndarray, rule: SpikeRule, scale: 
 
 
 def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Monitor) -> pd.DataFrame:
-    """Spikes: samples whose `spike_deviation` passes the sensor's threshold while their neighbours are
-    as quiet as healthy running (`neighbour_scale` within `guard` of it); spikes closer than
-    `gap_samples` are one event, known once the neighbours after its first have come."""
+    """Spikes: samples whose `spike_deviation` passes the sensor's threshold and that stand alone
+    (`quiet_around`); spikes closer than `gap_samples` are one event, known once the neighbours after
+    its first have come."""
     rule, scale = monitor.spike, calibration.spike_scale
     if rule is None or scale <= 0:
         return pd.DataFrame(columns=EVENT_COLUMNS)
