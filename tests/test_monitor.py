@@ -563,8 +563,8 @@ RULE = SpikeRule(median_samples=7, guard_samples=10, guard=2.0, lone=0.4, gap_sa
 
 def spiking(reading: np.ndarray) -> tuple[SensorTrack, SensorCalibration, Monitor]:
     """A track of `reading` with its windows all quiet, and a spike path scaled on its healthy noise."""
-    t = replace(track(np.zeros((len(reading) - WINDOW) // STRIDE + 1)), reading=reading)
-    t = replace(t, residual=(reading - 500.0) / 5.0, prediction=np.zeros(len(reading)))
+    quiet = track(np.zeros((len(reading) - WINDOW) // STRIDE + 1))
+    t = replace(quiet, reading=reading, residual=(reading - 500.0) / 5.0, prediction=np.zeros(len(reading)))
     noise = np.random.default_rng(20).standard_normal(20_000)
     scale = float(np.median(spike_deviation(noise, RULE)))
     calibration = monitor().sensors["N1"].model_copy(update={"spike_scale": scale, "spike_threshold": 12.0})

@@ -154,7 +154,7 @@ class SpikeRule(Strict):
     median_samples: int = Field(ge=3)  # the running median a sample deviates from
     guard_samples: int = Field(ge=1)  # the neighbours either side that must be quiet
     guard: float = Field(gt=1.0)  # their median deviation, at most, in the sensor's `spike_scale`
-    lone: float = Field(default=1.0, gt=0.0, le=1.0)  # the two beside it deviate less than this share of it
+    lone: float = Field(gt=0.0, le=1.0)  # the two beside it deviate less than this share of it
     gap_samples: int = Field(ge=1)  # spikes closer than this are one event
 
 
