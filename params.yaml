@@ -197,7 +197,7 @@ retrain:
 studies:
   predictors:                # every variant x seed x size, on the pipeline's split
     variants: [lstm_data, lstm_hybrid, pgnn_dnn, pgnn_lstm, pgnn_lstm_paper]
-    seeds: [0, 1, 2]
+    seeds: [0, 1, 2, 3, 4]
     sizes: [5300, full]      # healthy training samples (5300: the paper's training set); full: all of them
   physics:                   # linear models of the virtual rig, and the variants trained on each
     points: [1, 3, 5]        # n linearisation points at the centres of n equal slices of rig.pla

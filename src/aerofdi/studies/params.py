@@ -28,7 +28,7 @@ class PredictorStudy(Strict):
     """Every variant x seed x training-set size, trained as the pipeline's `train_predictor` is."""
 
     variants: list[Variant] = Field(default=list(VARIANTS), min_length=1)
-    seeds: list[int] = Field(default=[0, 1, 2], min_length=1)
+    seeds: list[int] = Field(default=[0, 1, 2, 3, 4], min_length=1)
     sizes: list[Size] = Field(default=[5300, "full"], min_length=1)  # 5300: the paper's training set
 
 
