@@ -26,12 +26,19 @@ from aerofdi.predictor.plots import example_recording, plot_predictions, plot_si
 from aerofdi.studies import layout
 from aerofdi.studies.scores import physics_metrics, read_outcome, spread_by_metric
 from aerofdi.studies.tracking import resumed_study_run
+from aerofdi.tracking import git_state, input_md5
 
 STUDY = "predictors"
 REPORT = paths.REPORTS / "predictor_comparison"  # .json and .md
 FIGURES = paths.FIGURES / "predictor_study"
 REFERENCE = "physics"
 HEADLINE = "test/rmse_true_norm"
+HEALTHY, FAULTS = f"{HEADLINE}_healthy", f"{HEADLINE}_during_faults"
+MONO_CHECK = "test/mono_violation_pct_check"  # on the probe the training never used
+METHOD = "pgnn_lstm"
+PAPER = "5300"  # the paper's training set (its healthy samples); the size issue 15's paper targets are set at
+HEALTHY_BOUND = {PAPER: 0.7, "full": 0.5}  # healthy error as a share of the physics model's
+DATA_BOUND = 0.6  # healthy error as a share of lstm_data's, at the paper's size
 
 
 def summarise(runs: Sequence[Mapping], reference: Mapping[str, float]) -> dict:
@@ -47,7 +54,8 @@ def summarise(runs: Sequence[Mapping], reference: Mapping[str, float]) -> dict:
 
 
 def comparison_table(summary: Mapping) -> str:
-    """The report's main table: RMSE against the truth and the readings, consistency, cost."""
+    """The report's main table: RMSE against the truth (all, healthy, during faults) and the readings,
+    consistency on the training probe and on the independent one, cost."""
 
     def cell(row: Mapping, key: str, digits: int = 4) -> str:
         v = row.get(key)
@@ -55,33 +63,116 @@ def comparison_table(summary: Mapping) -> str:
             return "–"
         return f"{v['mean']:.{digits}f} ± {v['std']:.{digits}f} ({v['n']})"
 
+    columns = (
+        (HEADLINE, 4),
+        (HEALTHY, 4),
+        (FAULTS, 4),
+        ("test/rmse_norm", 4),
+        ("val/rmse_true_norm", 4),
+        ("test/mono_violation_pct", 3),
+        (MONO_CHECK, 3),
+        ("train_time_s", 0),
+    )
     rows = [
-        "| size | variant | test RMSE truth | test RMSE readings | val RMSE truth | test mono % | train s |",
-        "|---|---|---|---|---|---|---|",
+        "| size | variant | test RMSE truth | healthy | during faults | test RMSE readings | val RMSE truth "
+        "| mono % | mono % (independent probe) | train s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for size, variants in summary.items():
         for variant, row in variants.items():
+            rows.append(f"| {size} | {variant} | " + " | ".join(cell(row, k, d) for k, d in columns) + " |")
+    return "\n".join(rows)
+
+
+def target_table(runs: Sequence[Mapping], reference: Mapping[str, float]) -> str:
+    """Issue 15's targets for `pgnn_lstm`, per size, from every seed's figures (not their means).
+
+    "Beyond the seed spread" is read strictly: every seed of the method below every seed of the baseline.
+    """
+    by = {(r["size"], r["variant"]): [] for r in runs}
+    for r in runs:
+        by[(r["size"], r["variant"])].append(r["metrics"])
+
+    def seeds(size: str, variant: str, key: str) -> list[float]:
+        return [m[key] for m in by.get((size, variant), []) if m.get(key) == m.get(key)]
+
+    def passed(ok: bool) -> str:
+        return "met" if ok else "**not met**"
+
+    rows = ["| size | target | measured | |", "|---|---|---|---|"]
+    for size in dict.fromkeys(r["size"] for r in runs):
+        method = {k: seeds(size, METHOD, k) for k in (HEADLINE, HEALTHY, FAULTS, MONO_CHECK)}
+        if not method[HEADLINE]:
+            continue
+        n = len(method[HEADLINE])
+        worst = max(method[HEADLINE])
+        rows.append(
+            f"| {size} | not worse than physics over all test samples, every seed "
+            f"| worst of {n} seeds {worst:.4f} against {reference[HEADLINE]:.4f} "
+            f"| {passed(worst <= reference[HEADLINE])} |"
+        )
+        worst = max(method[FAULTS])
+        rows.append(
+            f"| {size} | during faults ≤ 1.1 × physics, every seed | worst {worst / reference[FAULTS]:.2f} × "
+            f"physics ({worst:.4f} against {reference[FAULTS]:.4f}) | {passed(worst <= 1.1 * reference[FAULTS])} |"
+        )
+        bound = HEALTHY_BOUND.get(size)
+        if bound is not None:
+            worst = max(method[HEALTHY]) / reference[HEALTHY]
             rows.append(
-                f"| {size} | {variant} | {cell(row, HEADLINE)} | {cell(row, 'test/rmse_norm')} "
-                f"| {cell(row, 'val/rmse_true_norm')} | {cell(row, 'test/mono_violation_pct', 3)} "
-                f"| {cell(row, 'train_time_s', 0)} |"
+                f"| {size} | healthy ≤ {bound} × physics | mean {mean(method[HEALTHY]) / reference[HEALTHY]:.2f}, "
+                f"worst seed {worst:.2f} × physics | {passed(worst <= bound)} |"
+            )
+        data = seeds(size, "lstm_data", HEALTHY)
+        if size == PAPER and data:
+            ratio = mean(method[HEALTHY]) / mean(data)
+            rows.append(
+                f"| {size} | healthy ≤ {DATA_BOUND} × lstm_data (the paper: 0.59) | {ratio:.2f} (means over "
+                f"{len(method[HEALTHY])} and {len(data)} seeds) | {passed(ratio <= DATA_BOUND)} |"
+            )
+        for baseline in ("lstm_hybrid", "lstm_data"):
+            other = seeds(size, baseline, HEADLINE)
+            if other:
+                rows.append(
+                    f"| {size} | below {baseline}, beyond the seed spread | worst seed {max(method[HEADLINE]):.4f}, "
+                    f"{baseline}'s best {min(other):.4f} | {passed(max(method[HEADLINE]) < min(other))} |"
+                )
+        if method[MONO_CHECK]:
+            worst = max(method[MONO_CHECK])
+            rows.append(
+                f"| {size} | monotonicity violations < 0.1 % on the independent probe | worst seed {worst:.3f} % "
+                f"| {passed(worst < 0.1)} |"
             )
     return "\n".join(rows)
 
 
-def markdown(summary: Mapping, samples: Mapping[str, float], steps: int, example: str) -> str:
+def mean(values: Sequence[float]) -> float:
+    return sum(values) / len(values)
+
+
+def markdown(
+    summary: Mapping, targets: str, samples: Mapping[str, float], steps: int, example: str, provenance: str
+) -> str:
     floor = next(iter(summary.values()))[REFERENCE].get("test/noise_floor_norm", {}).get("mean", float("nan"))
     largest = max(samples, key=samples.get)
     return "\n".join(
         [
             "# Predictor comparison (`dvc repro studies/dvc.yaml:predictors_report`)",
             "",
+            provenance,
+            "",
             f"{steps} optimiser steps per training. RMSE in normalised units (z-scores of the healthy training "
             "data), mean over the six sensors; `truth` is against the virtual rig's noise-free signals, "
             "`readings` against the noisy measurements where the sensor is normal. Mean ± std over seeds "
-            "(n in brackets). Mono: % of probe pairs violating a prior of params.yaml (dropout off).",
+            "(n in brackets). Healthy: where every sensor is normal; during faults: the other test samples. "
+            "Mono: % of probe pairs violating a prior of params.yaml (dropout off), on the training's probe and "
+            "on the independent one (other perturbation sizes and windows).",
             "",
             comparison_table(summary),
+            "",
+            f"## Issue 15's targets for {METHOD}",
+            "",
+            targets,
             "",
             f"Noise floor (readings against the truth where the sensor is normal, normalised, mean of the "
             f"sensors): test {floor:.4f}; a perfect predictor scores this against the readings.",
@@ -119,6 +210,12 @@ def main() -> None:
     example = example_recording(frames["test"])
     recording = str(example["recording"].iloc[0])
     first = {v: layout.predictor_run(v, grid.seeds[0], largest) / layout.EXAMPLE for v in grid.variants}
+    state = git_state()
+    data = ", ".join(f"{k} {v[:10]}" for k, v in input_md5(paths.PROCESSED, paths.PHYSICS).items())
+    provenance = (
+        f"Written at commit {state['git.commit'][:10]} (tree {'dirty' if state['git.dirty'] == 'true' else 'clean'}); "
+        f"data md5 {data}. DVC reruns a training whose code, params or data differ from these."
+    )
     with atomic_dir(FIGURES) as figures:
         plot_size_curve(summary, samples, figures / "rmse_vs_size.png", HEADLINE)
         plot_predictions(
@@ -130,7 +227,15 @@ def main() -> None:
         )
     atomic_write_text(REPORT.with_suffix(".json"), json.dumps(summary, indent=1, sort_keys=True) + "\n")
     atomic_write_text(
-        REPORT.with_suffix(".md"), markdown(summary, samples, params.predictor.steps, recording)
+        REPORT.with_suffix(".md"),
+        markdown(
+            summary,
+            target_table(runs, reference),
+            samples,
+            params.predictor.steps,
+            recording,
+            provenance,
+        ),
     )
     with resumed_study_run(STUDY, params.tracking.experiment):
         mlflow.log_artifacts(str(FIGURES), artifact_path="figures")

@@ -1,0 +1,42 @@
+"""The predictor study's target table: each of issue 15's targets judged on every seed, not on the mean."""
+
+from __future__ import annotations
+
+from aerofdi.studies.predictors import FAULTS, HEADLINE, HEALTHY, MONO_CHECK, target_table
+
+PHYSICS = {HEADLINE: 0.10, HEALTHY: 0.08, FAULTS: 0.12}
+
+
+def run(size: str, variant: str, seed: int, overall: float, healthy: float, faults: float, mono: float = 0.0):
+    metrics = {HEADLINE: overall, HEALTHY: healthy, FAULTS: faults, MONO_CHECK: mono}
+    return {"size": size, "variant": variant, "seed": seed, "metrics": metrics}
+
+
+def verdicts(table: str) -> dict[tuple[str, str], str]:
+    rows = [line.strip("|").split(" | ") for line in table.splitlines()[2:]]
+    return {(size.strip(), target): verdict.strip() for size, target, _, verdict in rows}
+
+
+def test_one_bad_seed_fails_a_target_that_the_mean_would_pass():
+    runs = [
+        run("5300", "pgnn_lstm", 0, 0.06, 0.04, 0.09),
+        run("5300", "pgnn_lstm", 1, 0.11, 0.05, 0.14, mono=0.2),  # over physics, and 1.17 x during faults
+        run("5300", "lstm_data", 0, 0.30, 0.10, 0.5),
+        run("5300", "lstm_hybrid", 0, 0.105, 0.06, 0.13),  # better than the method's worst seed
+    ]
+    got = verdicts(target_table(runs, PHYSICS))
+    assert got[("5300", "not worse than physics over all test samples, every seed")] == "**not met**"
+    assert got[("5300", "during faults ≤ 1.1 × physics, every seed")] == "**not met**"
+    assert got[("5300", "healthy ≤ 0.7 × physics")] == "met"  # worst seed 0.05 / 0.08 = 0.625
+    assert got[("5300", "healthy ≤ 0.6 × lstm_data (the paper: 0.59)")] == "met"  # 0.045 / 0.10
+    assert got[("5300", "below lstm_hybrid, beyond the seed spread")] == "**not met**"
+    assert got[("5300", "below lstm_data, beyond the seed spread")] == "met"
+    assert got[("5300", "monotonicity violations < 0.1 % on the independent probe")] == "**not met**"
+
+
+def test_the_paper_size_targets_are_not_applied_to_other_sizes():
+    runs = [run("full", "pgnn_lstm", 0, 0.05, 0.045, 0.06), run("full", "lstm_data", 0, 0.3, 0.06, 0.5)]
+    got = verdicts(target_table(runs, PHYSICS))
+    assert got[("full", "healthy ≤ 0.5 × physics")] == "**not met**"  # 0.045 / 0.08 = 0.56
+    assert not any("lstm_data (the paper" in target for _, target in got)
+    assert got[("full", "during faults ≤ 1.1 × physics, every seed")] == "met"
