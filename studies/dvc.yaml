@@ -104,6 +104,7 @@ stages:
       - src/aerofdi/studies/layout.py
       - src/aerofdi/studies/params.py
       - src/aerofdi/studies/predictors.py
+      - src/aerofdi/studies/provenance.py
       - src/aerofdi/studies/scores.py
       - src/aerofdi/studies/tracking.py
       - src/aerofdi/tracking.py
@@ -650,6 +651,7 @@ stages:
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/diagnoser.py
       - src/aerofdi/studies/params.py
+      - src/aerofdi/studies/provenance.py
       - src/aerofdi/tracking.py
     params:
       - contract

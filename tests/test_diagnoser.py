@@ -508,23 +508,47 @@ def test_mlflow_models_serve_answers_a_recording_like_the_diagnoser(registered, 
     np.testing.assert_allclose(answer[PROBABILITIES], expected[PROBABILITIES], rtol=1e-6)
 
 
-def test_detection_delay_is_onset_to_the_first_window_over_the_fault_that_names_its_type():
-    from aerofdi.benchmark.scoring import fault_events
-    from aerofdi.studies.diagnoser import detection_delays
+def test_the_diagnoser_study_scores_alarms_as_the_benchmark_does_and_parts_healthy_from_spillover():
+    from aerofdi.studies.diagnoser import summarise
 
-    labels = np.array(["normal"] * 100 + ["bias"] * 50 + ["normal"] * 50 + ["spike"] * 20 + ["normal"] * 30)
-    frame = pd.DataFrame({fault_column("N1"): labels})
-    events = fault_events(frame, "N1")
-    assert events == [("bias", 100, 150), ("spike", 200, 220)]
-    time = np.arange(len(labels)) / 40.0
-    windows = pd.DataFrame(
-        {
-            "start": [60, 80, 120, 190],
-            "end": [110, 130, 170, 240],
-            "class": ["drift", "bias", "bias", "normal"],
+    def recording(faults: dict[str, tuple[str, int, int]]) -> pd.DataFrame:
+        frame = pd.DataFrame({"time": np.arange(4000) / 40.0})  # 100 s
+        for sensor in SENSORS:
+            labels = np.full(len(frame), "normal", dtype=object)
+            if sensor in faults:
+                kind, a, b = faults[sensor]
+                labels[a:b] = kind
+            frame[fault_column(sensor)] = labels
+        return frame
+
+    recordings = {"calm": recording({}), "n2": recording({"N2": ("short_circuit", 800, 1600)})}  # 20-40 s
+
+    def alarm(name, sensor, kind, start, end, detected_at):
+        return {
+            "recording": name,
+            "sensor": sensor,
+            "kind": kind,
+            "start_time": start,
+            "end_time": end,
+            "confidence": 0.9,
+            "detected_at": detected_at,
         }
+
+    intervals = pd.DataFrame(
+        [
+            alarm("calm", "P31", "bias", 50.0, 60.0, 52.0),  # healthy running
+            alarm("n2", "N2", "short_circuit", 20.0, 40.0, 20.1),  # the fault, told 0.1 s after its onset
+            alarm("n2", "P31", "drift", 25.0, 30.0, 27.0),  # the loop's answer to it, on another sensor
+        ]
     )
-    windows["end_time"] = time[windows["end"] - 1]
-    delays = detection_delays(windows, events, time)
-    assert delays[0] == ("bias", pytest.approx(time[129] - time[100]))  # the drift call does not count
-    assert delays[1][0] == "spike" and np.isnan(delays[1][1])  # missed
+    summary = summarise(recordings, intervals, [], grace_s=2.0)
+    short = summary["per_type"]["short_circuit"]
+    assert short["events"] == 1 and short["detection_rate"] == 1.0 and short["isolation_accuracy"] == 1.0
+    assert short["delay_s"]["median"] == pytest.approx(0.1)
+    healthy, spillover = summary["false_alarms"]["healthy"], summary["false_alarms"]["spillover"]
+    assert healthy["P31"]["count"] == 1 and spillover["P31"]["count"] == 1 and spillover["N2"]["count"] == 0
+    assert healthy["P31"]["hours"] == pytest.approx(100 / 3600)
+    assert spillover["N2"]["hours"] == pytest.approx((100 - 20 - 2) / 3600)  # less its fault and the grace
+    assert spillover["all"]["count"] == 1 and healthy["all"]["hours"] == pytest.approx(6 * 100 / 3600)
+    assert healthy["P31"]["upper95"] > healthy["P31"]["value"] > 0
+    assert summary["confidence"]["alarms"] == 3 and summary["confidence"]["right"] == 1

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from aerofdi.channels import SENSORS
@@ -70,12 +71,13 @@ def test_a_split_without_windows_is_absent_from_the_outcome_the_report_and_its_t
 
 
 def test_the_diagnoser_on_an_empty_split_reports_no_rows():
-    summary = {"split": "holdout", "recordings": 0} | summarise([])
+    summary = {"split": "holdout", "recordings": 0} | summarise({}, pd.DataFrame(), [], grace_s=2.0)
     assert summary == {
         "split": "holdout",
         "recordings": 0,
-        "detection": {},
-        "false_alarms_per_hour": {},
+        "per_type": {},
+        "false_alarms": {},
+        "confidence": {},
         "reconstruction": {},
     }
     assert "The holdout split has no recordings: nothing to score." in markdown(summary)
@@ -126,11 +128,14 @@ def test_the_diagnosis_and_diagnoser_studies_finish_and_report_the_empty_holdout
 
     sh(rig_repo, "aerofdi", "study", "diagnoser")
     diagnoser = json.loads((rig_repo / "reports/diagnoser_evaluation.json").read_text())
+    assert diagnoser.pop("provenance").startswith("Written at commit ")
     assert diagnoser == {
         "split": "holdout",
         "recordings": 0,
-        "detection": {},
-        "false_alarms_per_hour": {},
+        "grace_s": 2.0,
+        "per_type": {},
+        "false_alarms": {},
+        "confidence": {},
         "reconstruction": {},
     }
 

@@ -328,12 +328,13 @@ def test_diagnosis_study_scores_every_row_with_the_same_keys_and_logs_a_child_ru
 
 
 @pytest.mark.slow
-def test_diagnoser_study_reports_delays_false_alarms_and_reconstruction(studied):
+def test_diagnoser_study_reports_events_false_alarms_and_reconstruction(studied):
     report = json.loads((studied / "reports/diagnoser_evaluation.json").read_text())
     assert report["split"] == "holdout" and report["recordings"] > 0
-    assert set(report["detection"]) >= {"bias", "drift", "short_circuit"}
-    assert sum(d["faults"] for d in report["detection"].values()) > 0
-    assert "healthy" in report["false_alarms_per_hour"]
+    assert set(report["per_type"]) >= {"bias", "drift", "short_circuit", "all"}
+    assert report["per_type"]["all"]["events"] > 0
+    assert set(report["false_alarms"]) == {"healthy", "spillover"}
+    assert report["false_alarms"]["healthy"]["all"]["hours"] > 0
     assert report["reconstruction"] and all(  # a faulty reading is off the truth; the rebuilt one is a number
         r["rmse_raw"] > 0 and np.isfinite(r["rmse_reconstructed"]) for r in report["reconstruction"].values()
     )

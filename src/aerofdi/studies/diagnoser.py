@@ -1,112 +1,108 @@
 """Stage `diagnoser`: the pipeline's diagnoser (models/) as an operator meets it, on whole labelled recordings.
 
 The window study scores windows that lie wholly inside or outside a fault; here the trained diagnoser
-runs over whole recordings as `aerofdi diagnose` and its streaming form do (window every
-`diagnoser.stride`, soft vote per sample), and is scored by what an operator sees:
-- detection delay per fault type: fault onset to the end of the first window that overlaps the fault
-  and is called its type (the moment a streaming run has that decision); a fault never called its type
-  is missed;
-- false alarms per hour: fault intervals the diagnoser reports on a sensor of a recording in which
-  that sensor is never faulty, per hour of such recording (healthy recordings and spill-over apart);
+runs over whole recordings as `aerofdi diagnose` does, and its alarms (the monitor's intervals) are scored
+by the benchmark's own functions (`aerofdi.benchmark.scoring`), so that the two figures mean the same:
+- per fault type: events, detected, isolated (the first alarm on the sensor names the type), and the delay
+  from the onset to the moment the operator is told (`detected_at`);
+- false alarms: alarms that overlap no fault of their sensor, per sensor-hour of that sensor's healthy
+  time, with the Poisson upper bound; in recordings without any fault (`healthy`) and in recordings with
+  a fault (`spillover`: outside the sensor's own fault time, so mostly a fault on another sensor, which
+  the closed loop carries) apart;
+- the expected calibration error of the alarms' stated confidence;
 - fault reconstruction (§3.5): RMSE against the noise-free truth on faulty samples, of the raw reading
   and of the reconstructed signal (the PGNN prediction where the sensor is judged faulty).
-The recordings are those of `studies.diagnoser.split` (data/interim); writes diagnoser_evaluation.{json,md}.
-An empty split (a rig folder without holdout/) gives no rows: no fault types, false alarms or sensors.
+The recordings are those of `studies.diagnoser.split` (data/interim), whose amplitudes a rig's labels do
+not carry, so every event counts (no amplitude band). Writes diagnoser_evaluation.{json,md}. An empty
+split (a rig folder without holdout/) gives no rows.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 
 import numpy as np
 import pandas as pd
 
 from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
-from aerofdi.benchmark.scoring import fault_events
-from aerofdi.channels import (
-    FAULT_TYPES,
-    NORMAL,
-    SAMPLE_RATE_HZ,
-    SENSORS,
-    fault_column,
-    prediction_column,
-    true_column,
+from aerofdi.benchmark.scoring import (
+    alarm_right,
+    calibration_error,
+    false_alarms,
+    healthy_hours,
+    labelled_truth,
+    match_events,
+    poisson_rate,
+    rates,
 )
+from aerofdi.channels import NORMAL, SENSORS, fault_column, prediction_column, true_column
 from aerofdi.classifier.reconstruction import reconstruction_rmse
 from aerofdi.config import load_params
 from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
+from aerofdi.studies.provenance import provenance
 
 REPORT = paths.REPORTS / "diagnoser_evaluation"  # .json and .md
+CONTEXTS = ("healthy", "spillover")  # a recording without any fault; one with a fault on another sensor
 
 
-def detection_delays(windows: pd.DataFrame, events, time: np.ndarray) -> list[tuple[str, float]]:
-    """(type, delay in s, NaN if missed) of each fault event, from one sensor's classified windows."""
-    out = []
-    for kind, start, end in events:
-        hit = windows[(windows["class"] == kind) & (windows["end"] > start) & (windows["start"] < end)]
-        out.append((kind, float(hit["end_time"].min() - time[start]) if len(hit) else float("nan")))
-    return out
-
-
-def evaluate_recording(diagnoser, frame: pd.DataFrame, name: str) -> dict:
-    """Delays, false alarms and reconstruction of one labelled recording (physical units)."""
+def evaluate_recording(diagnoser, frame: pd.DataFrame, name: str) -> tuple[pd.DataFrame, list[tuple]]:
+    """The alarms of one labelled recording (its name in `recording`) and the reconstruction error of
+    each of its faulty sensors (physical units)."""
     diagnosis = diagnoser.diagnose(frame, name)
-    time = frame["time"].to_numpy(float)
-    hours = len(frame) / SAMPLE_RATE_HZ / 3600
-    faulty_any = any(fault_events(frame, s) for s in SENSORS)
-    samples = diagnosis.samples
-    result: dict = {"delays": [], "alarms": [], "reconstruction": []}
+    samples, rebuilt = diagnosis.samples, []
     for sensor in SENSORS:
-        events = fault_events(frame, sensor)
-        mine = diagnosis.windows[diagnosis.windows["sensor"] == sensor]
-        result["delays"] += [(sensor, *d) for d in detection_delays(mine, events, time)]
-        if not events:
-            reported = int((diagnosis.intervals["sensor"] == sensor).sum())
-            result["alarms"].append((sensor, "spillover" if faulty_any else "healthy", reported, hours))
-            continue
-        if true_column(sensor) in frame:
-            called = samples[f"class_{sensor}"].to_numpy(str)
-            diagnosed = called != NORMAL
-            faulty = frame[fault_column(sensor)].to_numpy(str) != NORMAL
+        faulty = frame[fault_column(sensor)].to_numpy(str) != NORMAL
+        if faulty.any() and true_column(sensor) in frame:
             _, rmse = reconstruction_rmse(
                 samples[sensor],
                 samples[prediction_column(sensor)],
                 frame[true_column(sensor)],
-                diagnosed,
+                samples[f"class_{sensor}"].to_numpy(str) != NORMAL,
                 faulty,
             )
-            result["reconstruction"].append((sensor, rmse["rmse_raw"], rmse["rmse_reconstructed"]))
-    return result
+            rebuilt.append((sensor, rmse["rmse_raw"], rmse["rmse_reconstructed"]))
+    return diagnosis.intervals.assign(recording=name), rebuilt
 
 
-def summarise(results: list[dict]) -> dict:
-    """Delay median and 90th percentile per fault type, misses, false alarms per hour, reconstruction RMSE."""
-    if not results:  # nothing diagnosed: no row, rather than a fault type with 0 faults and a NaN delay
-        return {"detection": {}, "false_alarms_per_hour": {}, "reconstruction": {}}
-    delays = pd.DataFrame([d for r in results for d in r["delays"]], columns=["sensor", "kind", "delay_s"])
-    alarms = pd.DataFrame(
-        [a for r in results for a in r["alarms"]], columns=["sensor", "context", "alarms", "hours"]
-    )
-    rebuilt = pd.DataFrame(
-        [x for r in results for x in r["reconstruction"]], columns=["sensor", "raw", "rebuilt"]
-    )
-    by_kind = {}
-    for kind in FAULT_TYPES:
-        d = delays.loc[delays["kind"] == kind, "delay_s"]
-        found = d.dropna()
-        by_kind[kind] = {
-            "faults": len(d),
-            "detected": len(found),
-            "delay_median_s": float(found.median()) if len(found) else float("nan"),
-            "delay_p90_s": float(found.quantile(0.9)) if len(found) else float("nan"),
-        }
-    per_hour = {}
-    for context, rows in alarms.groupby("context"):
-        per_hour[context] = {
-            s: float(g["alarms"].sum() / g["hours"].sum()) for s, g in rows.groupby("sensor")
-        }
-        per_hour[context]["all"] = float(rows["alarms"].sum() / rows.groupby("sensor")["hours"].sum().sum())
+def false_alarm_rates(truth: pd.DataFrame, alarms: pd.DataFrame, hours: pd.DataFrame) -> dict:
+    """{context: {sensor | "all": {count, hours, value, upper95}}}: the false alarms over the healthy time."""
+    faulty = set(truth["recording"])
+    found: dict = {}
+    for context in CONTEXTS:
+        spillover = context == "spillover"
+        mine = alarms[alarms["recording"].isin(faulty) == spillover]
+        exposure = hours[hours["recording"].isin(faulty) == spillover]
+        if exposure.empty:
+            continue
+        found[context] = {}
+        for sensor in (*SENSORS, "all"):
+            count = len(mine) if sensor == "all" else int((mine["sensor"] == sensor).sum())
+            time = (
+                exposure["hours"] if sensor == "all" else exposure.loc[exposure["sensor"] == sensor, "hours"]
+            )
+            rate = poisson_rate(count, float(time.sum()))
+            found[context][sensor] = {
+                "count": count,
+                "hours": float(time.sum()),
+                "value": float(rate["value"]),
+                "upper95": float(rate["upper95"]),
+            }
+    return found
+
+
+def summarise(
+    recordings: Mapping[str, pd.DataFrame], intervals: pd.DataFrame, rebuilt: list[tuple], grace_s: float
+) -> dict:
+    """Events per fault type, false alarms per context and sensor, calibration, reconstruction RMSE."""
+    if not recordings:  # nothing diagnosed: no row, rather than a fault type with 0 faults and a NaN delay
+        return {"per_type": {}, "false_alarms": {}, "confidence": {}, "reconstruction": {}}
+    truth, durations = labelled_truth(recordings)
+    events = match_events(truth, intervals, grace_s)
+    alarms = false_alarms(truth, intervals, grace_s)
+    hours = healthy_hours(truth, durations, grace_s)
+    table = pd.DataFrame(rebuilt, columns=["sensor", "raw", "rebuilt"])
     # RMSE over faults is a mean of squares: recombine per sensor from the per-fault values
     reconstruction = {
         s: {
@@ -114,43 +110,69 @@ def summarise(results: list[dict]) -> dict:
             "rmse_reconstructed": float(np.sqrt((g["rebuilt"] ** 2).mean())),
             "faults": len(g),
         }
-        for s, g in rebuilt.groupby("sensor")
+        for s, g in table.groupby("sensor")
     }
-    return {"detection": by_kind, "false_alarms_per_hour": per_hour, "reconstruction": reconstruction}
+    right = alarm_right(truth, intervals, grace_s)
+    return {
+        "per_type": {kind: rates(group) for kind, group in events.groupby("kind")} | {"all": rates(events)},
+        "false_alarms": false_alarm_rates(truth, alarms, hours),
+        "confidence": calibration_error(intervals["confidence"].to_numpy(float), right),
+        "reconstruction": reconstruction,
+    }
 
 
 def markdown(summary: dict) -> str:
     title = f"# The diagnoser on whole {summary['split']} recordings (`dvc repro studies/dvc.yaml:diagnoser`)"
     if not summary["recordings"]:
         return f"{title}\n\nThe {summary['split']} split has no recordings: nothing to score.\n"
+
+    def pct(value) -> str:
+        return "–" if value is None else f"{100 * value:.1f} %"
+
+    def seconds(value) -> str:
+        return "–" if value is None else f"{value:.2f}"
+
     lines = [
         title,
         "",
-        f"{summary['recordings']} recordings, windows every `diagnoser.stride` samples, as `aerofdi diagnose` "
-        "runs. Delay: fault onset to the end of the first window over the fault called its type.",
+        summary["provenance"],
         "",
-        "| fault type | faults | detected | delay median (s) | delay p90 (s) |",
-        "|---|---|---|---|---|",
+        f"{summary['recordings']} recordings, diagnosed whole as `aerofdi diagnose` does, scored as the "
+        "benchmark scores a campaign (`aerofdi.benchmark.scoring`, grace "
+        f"{summary['grace_s']:g} s after a fault's end). Isolated: the first alarm on the sensor names the "
+        "type. Delay: onset to the moment that alarm was raised. Every event counts: a rig's labels carry "
+        "no amplitude.",
+        "",
+        "| fault type | events | detected | isolated | delay median (s) | delay p90 (s) |",
+        "|---|---|---|---|---|---|",
     ]
-    for kind, d in summary["detection"].items():
+    for kind, r in summary["per_type"].items():
         lines.append(
-            f"| {kind} | {d['faults']} | {d['detected']} | {d['delay_median_s']:.1f} | {d['delay_p90_s']:.1f} |"
+            f"| {kind} | {r['events']} | {pct(r['detection_rate'])} | {pct(r['isolation_accuracy'])} "
+            f"| {seconds(r['delay_s']['median'])} | {seconds(r['delay_s']['p90'])} |"
         )
     lines += [
         "",
-        "False alarms per hour (fault intervals reported on a sensor that is never faulty in the "
-        "recording; `all`: per sensor-hour):",
+        "False alarms per sensor-hour of healthy time (an alarm that overlaps no fault of its sensor), "
+        "count in brackets, and the one-sided 95 % Poisson upper bound; `healthy`: recordings without any "
+        "fault, `spillover`: recordings with a fault, outside the sensor's own fault time (mostly a fault "
+        "on another sensor, which the closed loop carries):",
         "",
-        "| recordings | " + " | ".join(SENSORS) + " | all sensors |",
-        "|---" * (len(SENSORS) + 2) + "|",
+        "| recordings | hours per sensor | " + " | ".join(SENSORS) + " | all sensors |",
+        "|---" * (len(SENSORS) + 3) + "|",
     ]
-    for context, row in summary["false_alarms_per_hour"].items():
-        lines.append(
-            f"| {context} | "
-            + " | ".join(f"{row.get(s, float('nan')):.1f}" for s in (*SENSORS, "all"))
-            + " |"
-        )
+    for context, row in summary["false_alarms"].items():
+        cells = [
+            f"{r['value']:.3f} ({r['count']}), ≤ {r['upper95']:.3f}"
+            for r in (row[s] for s in (*SENSORS, "all"))
+        ]
+        lines.append(f"| {context} | {row[SENSORS[0]]['hours']:.1f} | " + " | ".join(cells) + " |")
+    confidence = summary["confidence"]
+    ece = "–" if confidence["ece"] is None else f"{confidence['ece']:.3f}"
     lines += [
+        "",
+        f"Stated confidence: {confidence['alarms']} alarms, {confidence['right']} right; expected calibration "
+        f"error {ece}.",
         "",
         "Reconstruction on faulty samples, RMSE against the noise-free truth (physical units):",
         "",
@@ -170,11 +192,14 @@ def main() -> None:
     )
     diagnoser = load_diagnoser(paths.MODELS, settings)
     frame = pd.read_parquet(paths.split_file(paths.INTERIM, split))
-    results = [
-        evaluate_recording(diagnoser, recording.reset_index(drop=True), str(name))
-        for name, recording in frame.groupby("recording", sort=True)
-    ]
-    summary = {"split": split, "recordings": len(results)} | summarise(results)
+    recordings = {str(name): r.reset_index(drop=True) for name, r in frame.groupby("recording", sort=True)}
+    scored = [evaluate_recording(diagnoser, recording, name) for name, recording in recordings.items()]
+    intervals = pd.concat([alarms for alarms, _ in scored], ignore_index=True) if scored else pd.DataFrame()
+    rebuilt = [row for _, rows in scored for row in rows]
+    grace_s = params.diagnoser.monitor.grace_s
+    written = provenance(paths.split_file(paths.INTERIM, split), paths.MODELS)
+    summary = {"split": split, "recordings": len(recordings), "grace_s": grace_s, "provenance": written}
+    summary |= summarise(recordings, intervals, rebuilt, grace_s)
     atomic_write_text(REPORT.with_suffix(".json"), json.dumps(summary, indent=1) + "\n")
     atomic_write_text(REPORT.with_suffix(".md"), markdown(summary))
     print(markdown(summary))

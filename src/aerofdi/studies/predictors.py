@@ -24,9 +24,9 @@ from aerofdi.predictor.data import load_split
 from aerofdi.predictor.loss import gain_table
 from aerofdi.predictor.plots import example_recording, plot_predictions, plot_size_curve
 from aerofdi.studies import layout
+from aerofdi.studies.provenance import provenance
 from aerofdi.studies.scores import physics_metrics, read_outcome, spread_by_metric
 from aerofdi.studies.tracking import resumed_study_run
-from aerofdi.tracking import git_state, input_md5
 
 STUDY = "predictors"
 REPORT = paths.REPORTS / "predictor_comparison"  # .json and .md
@@ -151,7 +151,7 @@ def mean(values: Sequence[float]) -> float:
 
 
 def markdown(
-    summary: Mapping, targets: str, samples: Mapping[str, float], steps: int, example: str, provenance: str
+    summary: Mapping, targets: str, samples: Mapping[str, float], steps: int, example: str, written: str
 ) -> str:
     floor = next(iter(summary.values()))[REFERENCE].get("test/noise_floor_norm", {}).get("mean", float("nan"))
     largest = max(samples, key=samples.get)
@@ -159,7 +159,7 @@ def markdown(
         [
             "# Predictor comparison (`dvc repro studies/dvc.yaml:predictors_report`)",
             "",
-            provenance,
+            written,
             "",
             f"{steps} optimiser steps per training. RMSE in normalised units (z-scores of the healthy training "
             "data), mean over the six sensors; `truth` is against the virtual rig's noise-free signals, "
@@ -210,12 +210,8 @@ def main() -> None:
     example = example_recording(frames["test"])
     recording = str(example["recording"].iloc[0])
     first = {v: layout.predictor_run(v, grid.seeds[0], largest) / layout.EXAMPLE for v in grid.variants}
-    state = git_state()
-    data = ", ".join(f"{k} {v[:10]}" for k, v in input_md5(paths.PROCESSED, paths.PHYSICS).items())
-    provenance = (
-        f"Written at commit {state['git.commit'][:10]} (tree {'dirty' if state['git.dirty'] == 'true' else 'clean'}); "
-        f"data md5 {data}. DVC reruns a training whose code, params or data differ from these."
-    )
+    written = provenance(paths.PROCESSED, paths.PHYSICS)
+    written += " DVC reruns a training whose code, params or data differ from these."
     with atomic_dir(FIGURES) as figures:
         plot_size_curve(summary, samples, figures / "rmse_vs_size.png", HEADLINE)
         plot_predictions(
@@ -234,7 +230,7 @@ def main() -> None:
             samples,
             params.predictor.steps,
             recording,
-            provenance,
+            written,
         ),
     )
     with resumed_study_run(STUDY, params.tracking.experiment):
