@@ -267,6 +267,7 @@ stages:
       - src/aerofdi/studies/layout.py
       - src/aerofdi/studies/params.py
       - src/aerofdi/studies/physics.py
+      - src/aerofdi/studies/provenance.py
       - src/aerofdi/studies/scores.py
       - src/aerofdi/studies/tracking.py
       - src/aerofdi/tracking.py

@@ -18,40 +18,59 @@ from aerofdi import paths
 from aerofdi.atomic import atomic_write_text
 from aerofdi.config import load_params
 from aerofdi.studies import layout
+from aerofdi.studies.provenance import provenance
 from aerofdi.studies.scores import read_outcome, spread_by_metric
 from aerofdi.studies.tracking import resumed_study_run
 
 STUDY = "physics"
 REPORT = paths.REPORTS / "physics_comparison"  # .json and .md
 HEADLINE = "test/rmse_true_norm"
-MONO = "test/mono_violation_pct"
+MONO_CHECK = "test/mono_violation_pct_check"  # on the probe the training never used
 
 
 def comparison_table(summary: Mapping) -> str:
-    """One line per linear model: its own error, and each variant's error and consistency trained on it."""
-    variants = sorted({v for row in summary.values() for v in row} - {"points", "physics"})
-    head = "| physics model | PLA points | physics test RMSE truth | " + " | ".join(
-        f"{v} test RMSE truth | {v} mono %" for v in variants
-    )
-    lines = [head + " |", "|" + "---|" * (3 + 2 * len(variants))]
+    """One line per linear model and predictor: the model's own error, then each variant trained on it."""
+    keys = (HEADLINE, f"{HEADLINE}_healthy", f"{HEADLINE}_during_faults", MONO_CHECK)
+    lines = [
+        "| physics model | PLA points | predictor | test RMSE truth | healthy | during faults "
+        "| mono % (independent probe) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, row in summary.items():
-        cells = [name, ", ".join(f"{p:g}" for p in row["points"]), f"{row['physics'][HEADLINE]:.4f}"]
-        for v in variants:
-            rmse, mono = row[v][HEADLINE], row[v][MONO]
-            cells += [f"{rmse['mean']:.4f} ± {rmse['std']:.4f} ({rmse['n']})", f"{mono['mean']:.3f}"]
-        lines.append("| " + " | ".join(cells) + " |")
+        points = ", ".join(f"{p:g}" for p in row["points"])
+        own = row["physics"]
+        lines.append(
+            f"| {name} | {points} | physics | "
+            + " | ".join("–" if k == MONO_CHECK else f"{own.get(k, float('nan')):.4f}" for k in keys)
+            + " |"
+        )
+        for v in sorted(set(row) - {"points", "physics"}):
+            cells = []
+            for k in keys:
+                spread = row[v].get(k)
+                digits = 3 if k == MONO_CHECK else 4
+                cells.append(
+                    "–"
+                    if not spread
+                    else f"{spread['mean']:.{digits}f} ± {spread['std']:.{digits}f} ({spread['n']})"
+                )
+            lines.append(f"| {name} | {points} | {v} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def markdown(summary: Mapping, steps: int) -> str:
+def markdown(summary: Mapping, steps: int, written: str) -> str:
     return "\n".join(
         [
             "# Physics model comparison (`dvc repro studies/dvc.yaml:physics_report`)",
             "",
-            "The virtual rig linearised at the centres of n equal slices of its throttle range, blended "
-            "piecewise-linearly by fuel flow LM. RMSE in normalised units, mean over the six sensors, against "
-            f"the noise-free truth; predictors trained for {steps} optimiser steps on the whole healthy "
-            "training split, mean ± std over seeds.",
+            written,
+            "",
+            "The virtual rig's nominal engine linearised at the centres of n equal slices of its throttle "
+            "range, blended piecewise-linearly by fuel flow LM; the rig's unit is the production engine, so "
+            "every model departs from it, the fewer points the more. RMSE in normalised units, mean over the "
+            "six sensors, against the noise-free truth (healthy: where every sensor is normal; during "
+            f"faults: the other test samples); predictors trained for {steps} optimiser steps on the whole "
+            "healthy training split, mean ± std over seeds (n in brackets).",
             "",
             comparison_table(summary),
             "",
@@ -72,7 +91,8 @@ def main() -> None:
             )
         summary[f"{n}pt"] = row
     atomic_write_text(REPORT.with_suffix(".json"), json.dumps(summary, indent=1, sort_keys=True) + "\n")
-    atomic_write_text(REPORT.with_suffix(".md"), markdown(summary, params.predictor.steps))
+    written = provenance(paths.PROCESSED, paths.SCALER)
+    atomic_write_text(REPORT.with_suffix(".md"), markdown(summary, params.predictor.steps, written))
     with resumed_study_run(STUDY, params.tracking.experiment):
         mlflow.log_artifact(str(REPORT.with_suffix(".md")))
     print(comparison_table(summary))
