@@ -201,7 +201,7 @@ studies:
     sizes: [5300, full]      # healthy training samples (5300: the paper's training set); full: all of them
   physics:                   # linear models of the virtual rig, and the variants trained on each
     points: [1, 3, 5]        # n linearisation points at the centres of n equal slices of rig.pla
-    variants: [pgnn_lstm, pgnn_lstm_paper]
+    variants: [pgnn_lstm, pgnn_lstm_paper, lstm_hybrid]
     seeds: [0]
   diagnosis:                 # rows: a method on a residual source, all on the same windows; plus kf_bank
     sensors: [N1, N2, P31, P6, T25, PH]

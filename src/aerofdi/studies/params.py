@@ -36,7 +36,7 @@ class PhysicsStudy(Strict):
     """Linear models of the virtual rig at n points, and the predictor variants trained on each."""
 
     points: list[int] = Field(default=[1, 3, 5], min_length=1)  # n: the centres of n equal slices of rig.pla
-    variants: list[Variant] = Field(default=["pgnn_lstm", "pgnn_lstm_paper"], min_length=1)
+    variants: list[Variant] = Field(default=["pgnn_lstm", "pgnn_lstm_paper", "lstm_hybrid"], min_length=1)
     seeds: list[int] = Field(default=[0], min_length=1)
 
     @model_validator(mode="after")
