@@ -589,6 +589,7 @@ stages:
       - src/aerofdi/studies/diagnosis/windows.py
       - src/aerofdi/studies/layout.py
       - src/aerofdi/studies/params.py
+      - src/aerofdi/studies/provenance.py
       - src/aerofdi/studies/tracking.py
       - src/aerofdi/tracking.py
     params:

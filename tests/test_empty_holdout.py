@@ -64,7 +64,7 @@ def test_a_split_without_windows_is_absent_from_the_outcome_the_report_and_its_t
         )
         assert row["balanced_accuracy"]["test"]["mean"] > 0.5
     assert not [k for k in flat_metrics("pgnn_cnn", report["pgnn_cnn"]) if "/holdout/" in k]
-    md = comparison_markdown(report, outcomes, SMALL)
+    md = comparison_markdown(report, outcomes, SMALL, "Written at commit abc.")
     assert "### holdout\n\n" + NO_WINDOWS in md and "### balanced accuracy, holdout\n\n" + NO_WINDOWS in md
     assert "| pgnn_svm | N1 |" in md and "no windows" in md  # the confusions: test's, and none of holdout
     assert summary_table(report).splitlines()[1].split()[2] == "–"  # holdout BA of the first row

@@ -265,7 +265,7 @@ def test_every_row_has_one_shape_in_the_report_and_its_markdown(frames, small_pa
     assert row["false_alarm_rate_healthy"]["test"]["N1"] is not None
     assert set(row["fit_time_s"]) == set(SMALL)
 
-    md = comparison_markdown(report, outcomes, SMALL)
+    md = comparison_markdown(report, outcomes, SMALL, "Written at commit abc.")
     assert "Table 6" in md and "Table 7" in md and all(f"| {name} |" in md for name in report)
     flat = flat_metrics("pgnn_cnn", report["pgnn_cnn"])  # the classify stage's metric names
     assert flat["cnn_N1/test/balanced_accuracy"] == report["pgnn_cnn"]["balanced_accuracy"]["test"]["N1"]

@@ -22,6 +22,7 @@ from aerofdi.config import load_params
 from aerofdi.studies import layout
 from aerofdi.studies.diagnosis.evaluate import NORMAL_INDEX, SCORED
 from aerofdi.studies.params import DETECTOR
+from aerofdi.studies.provenance import provenance
 from aerofdi.studies.tracking import child_run, resumed_study_run
 from aerofdi.tracking import log_sections
 
@@ -199,8 +200,9 @@ def confusion_lines(outcomes: Mapping[str, Mapping[str, Mapping]], sensors: Sequ
     return _table(["row", "sensor", *HEADLINE_SPLITS], body)
 
 
-def comparison_markdown(report: Mapping, outcomes: Mapping, sensors: Sequence[str]) -> str:
-    """diagnosis_comparison.md: Table 6 of pgnn_cnn, Table 7 of every row, false alarms, main confusions."""
+def comparison_markdown(report: Mapping, outcomes: Mapping, sensors: Sequence[str], written: str) -> str:
+    """diagnosis_comparison.md: where it was written (`written`), Table 6 of pgnn_cnn, Table 7 of every row,
+    false alarms, main confusions."""
     about = (
         "Every row is scored on the same windows (the pipeline's windows of the PGNN residuals, cut at the "
         "same places from each residual). False alarms: normal windows called faulty; `healthy` counts those "
@@ -208,7 +210,14 @@ def comparison_markdown(report: Mapping, outcomes: Mapping, sensors: Sequence[st
         "(the closed loop carries it). Fit and predict seconds are summed over the sensors; predict covers "
         "the val, test and holdout windows."
     )
-    lines = ["# Diagnosis comparison (`dvc repro studies/dvc.yaml:diagnosis_report`)", "", about, ""]
+    lines = [
+        "# Diagnosis comparison (`dvc repro studies/dvc.yaml:diagnosis_report`)",
+        "",
+        written,
+        "",
+        about,
+        "",
+    ]
     if "pgnn_cnn" in outcomes:
         lines += [
             "## Per-class figures of pgnn_cnn (the analogue of Table 6)",
@@ -259,7 +268,8 @@ def main() -> None:
     }
     report = {row: row_report(by_sensor, grid.sensors) for row, by_sensor in outcomes.items()}
     atomic_write_text(REPORT.with_suffix(".json"), json.dumps(report, indent=1) + "\n")
-    atomic_write_text(REPORT.with_suffix(".md"), comparison_markdown(report, outcomes, grid.sensors))
+    written = provenance(paths.RESIDUALS)
+    atomic_write_text(REPORT.with_suffix(".md"), comparison_markdown(report, outcomes, grid.sensors, written))
     experiment = params.tracking.experiment
     with resumed_study_run(STUDY, experiment):
         log_sections({"classifier": params.classifier, "residuals": params.residuals})
