@@ -76,7 +76,9 @@ ingest:
 physics:
   model: virtual             # "virtual" linearises the rig; else the path of an aerofdi-linear-model YAML
   operating_pla: [47.5, 52.5, 57.5]   # linearisation points of the virtual rig, blended by LM (issue 8's note: 3x
-                                      # less physics error than mid-range alone, and better residuals on validation)
+                                      # less physics error than mid-range alone, and better residuals on validation,
+                                      # on the nominal plant; on the production unit the unit and the day dominate
+                                      # and 1, 3 or 5 points differ by 3 %: studies/physics/models, session 16)
 # The physics-guided predictor (PGNN) and its baselines, one variant at a time.
 predictor:
   variant: pgnn_lstm         # lstm_data | lstm_hybrid | pgnn_dnn | pgnn_lstm | pgnn_lstm_paper
