@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
+from statistics import fmean as mean
 
 import mlflow
 import pandas as pd
@@ -144,10 +145,6 @@ def target_table(runs: Sequence[Mapping], reference: Mapping[str, float]) -> str
                 f"| {passed(worst < 0.1)} |"
             )
     return "\n".join(rows)
-
-
-def mean(values: Sequence[float]) -> float:
-    return sum(values) / len(values)
 
 
 def markdown(
