@@ -201,10 +201,14 @@ studies:
     variants: [lstm_data, lstm_hybrid, pgnn_dnn, pgnn_lstm, pgnn_lstm_paper]
     seeds: [0, 1, 2, 3, 4]
     sizes: [5300, full]      # healthy training samples (5300: the paper's training set); full: all of them
-  physics:                   # linear models of the virtual rig, and the variants trained on each
-    points: [1, 3, 5]        # n linearisation points at the centres of n equal slices of rig.pla
+  physics:                   # named linear models of the virtual rig, and the variants trained on each
+    models:                  # points: n at the centres of n equal slices of rig.pla; gain, lag: made to err
+      1pt: {points: 1, gain: 1.0, lag: 1.0}
+      3pt: {points: 3, gain: 1.0, lag: 1.0}
+      5pt: {points: 5, gain: 1.0, lag: 1.0}
+      poorer: {points: 1, gain: 0.5, lag: 2.0}  # gains halved, time constants doubled: 2.1 x 3pt's val error
     variants: [pgnn_lstm, pgnn_lstm_paper, lstm_hybrid]
-    seeds: [0]
+    seeds: [0, 1, 2]
   diagnosis:                 # rows: a method on a residual source, all on the same windows; plus kf_bank
     sensors: [N1, N2, P31, P6, T25, PH]
     sources: [pgnn, lstm_data, physics]   # pgnn: the pipeline's residuals, whose windows every row shares

@@ -26,6 +26,6 @@ predictor:
   trainer: {threads: 1}
 studies:                     # tiny grids: every kind of study stage, each method and source once
   predictors: {variants: [pgnn_lstm], seeds: [0, 1], sizes: [800, full]}
-  physics: {points: [1, 2], variants: [pgnn_lstm], seeds: [0]}
+  physics: {variants: [pgnn_lstm], seeds: [0]}   # on every model of params.yaml
   diagnosis: {sensors: [N1, N2], cnn: [pgnn], svm: [lstm_data], rf: [physics]}
   rf: {n_estimators: 20}

@@ -122,12 +122,12 @@ stages:
           cache: false
       - reports/figures/predictor_study:
           cache: false
-  # The virtual rig linearised at n points: the model, its predictions of every split, its error.
+  # A linear model of the virtual rig (n points, made to err if asked): the model, its predictions, its error.
   physics_model:
     matrix:
-      points: ${studies.physics.points}
+      model: ${studies.physics.models}   # a mapping: the matrix runs over its names
     wdir: ..
-    cmd: python -m aerofdi.studies.physics_model ${item.points}
+    cmd: python -m aerofdi.studies.physics_model ${item.model}
     deps:
       - data/interim
       - data/processed
@@ -175,20 +175,21 @@ stages:
       - predictor.priors
       - predictor.window
       - rig.pla
+      - studies.physics.models
     outs:
-      - studies/physics/models/${item.points}pt
-  # One training of the physics study: a variant on the model at n points.
+      - studies/physics/models/${item.model}
+  # One training of the physics study: a variant on one of its models.
   physics_train:
     matrix:
-      points: ${studies.physics.points}
+      model: ${studies.physics.models}
       variant: ${studies.physics.variants}
       seed: ${studies.physics.seeds}
     wdir: ..
-    cmd: python -m aerofdi.studies.train ${item.variant} ${item.seed} full --points ${item.points}
+    cmd: python -m aerofdi.studies.train ${item.variant} ${item.seed} full --model ${item.model}
     deps:
       - data/processed
       - models/scaler.json
-      - studies/physics/models/${item.points}pt
+      - studies/physics/models/${item.model}
       - src/aerofdi/__init__.py
       - src/aerofdi/atomic.py
       - src/aerofdi/channels.py
@@ -232,7 +233,7 @@ stages:
       - predictor
       - tracking.experiment
     outs:
-      - studies/physics/runs/${item.points}pt-${item.variant}-${item.seed}
+      - studies/physics/runs/${item.model}-${item.variant}-${item.seed}
   # reports/physics_comparison.{json,md}.
   physics_report:
     wdir: ..

@@ -306,10 +306,12 @@ def test_physics_study_linearises_at_the_centres_of_equal_slices_of_the_throttle
 
     assert slice_centres(params.rig.pla, 3) == params.physics.operating_pla  # 3 points: the pipeline's
     physics = json.loads((studied / "reports/physics_comparison.json").read_text())
-    assert set(physics) == {"1pt", "2pt"} and physics["2pt"]["points"] == [48.75, 56.25]
-    one, two = (physics[k]["physics"]["test/rmse_true_norm"] for k in ("1pt", "2pt"))
-    assert one > two > 0  # two points follow the engine better than one
-    assert physics["2pt"]["pgnn_lstm"]["test/rmse_true_norm"]["n"] == 1
+    assert set(physics) == set(params.studies.physics.models) == {"1pt", "3pt", "5pt", "poorer"}
+    assert physics["3pt"]["points"] == params.physics.operating_pla
+    assert physics["poorer"]["points"] == physics["1pt"]["points"] and physics["poorer"]["gain"] < 1
+    one, poorer = (physics[k]["physics"]["test/rmse_true_norm"] for k in ("1pt", "poorer"))
+    assert poorer > one > 0  # the same point made to err is a poorer model
+    assert physics["poorer"]["pgnn_lstm"]["test/rmse_true_norm"]["n"] == 1
 
 
 @pytest.mark.slow

@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from aerofdi.physics.linear_model import LinearModelError, steady_state_gain
+from aerofdi.physics.virtual import virtual_linear_model
+from aerofdi.studies.params import PhysicsModel, PhysicsStudy
 from aerofdi.studies.physics import HEADLINE, MONO_CHECK, comparison_table
+from aerofdi.studies.physics_model import made_to_err
 
 
 def test_each_model_has_its_own_line_and_one_per_predictor_with_healthy_and_fault_error():
@@ -13,6 +23,8 @@ def test_each_model_has_its_own_line_and_one_per_predictor_with_healthy_and_faul
     summary = {
         "1pt": {
             "points": [52.5],
+            "gain": 0.5,
+            "lag": 2,
             "physics": {HEADLINE: 0.3, healthy: 0.29, faults: 0.31},
             "pgnn_lstm": {
                 HEADLINE: spread(0.05),
@@ -24,9 +36,32 @@ def test_each_model_has_its_own_line_and_one_per_predictor_with_healthy_and_faul
         }
     }
     lines = comparison_table(summary).splitlines()[2:]
-    assert lines[0] == "| 1pt | 52.5 | physics | 0.3000 | 0.2900 | 0.3100 | – |"
-    assert lines[1].startswith("| 1pt | 52.5 | lstm_hybrid | 0.2000 ± 0.0000 (1) | 0.1000 ± 0.0000 (1) | – |")
+    assert lines[0] == "| 1pt | 52.5 | 0.5, 2 | physics | 0.3000 | 0.2900 | 0.3100 | – |"
+    assert lines[1].startswith(
+        "| 1pt | 52.5 | 0.5, 2 | lstm_hybrid | 0.2000 ± 0.0000 (1) | 0.1000 ± 0.0000 (1) | – |"
+    )
     assert lines[2] == (
-        "| 1pt | 52.5 | pgnn_lstm | 0.0500 ± 0.0000 (1) | 0.0400 ± 0.0000 (1) | 0.0600 ± 0.0000 (1) "
+        "| 1pt | 52.5 | 0.5, 2 | pgnn_lstm | 0.0500 ± 0.0000 (1) | 0.0400 ± 0.0000 (1) | 0.0600 ± 0.0000 (1) "
         "| 0.000 ± 0.000 (1) |"
     )
+
+
+def test_a_model_made_to_err_has_its_gains_scaled_and_its_modes_slowed_at_every_point():
+    model = virtual_linear_model([47.5, 57.5])
+    poorer = made_to_err(model, gain=0.5, lag=2.0)
+    for p, q in zip(model.points, poorer.points, strict=True):
+        np.testing.assert_allclose(steady_state_gain(q, 0.0), 0.5 * steady_state_gain(p, 0.0), rtol=1e-9)
+        rates = np.sort_complex(np.linalg.eigvals(p.A))
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(q.A)), rates / 2.0, rtol=1e-9)
+        np.testing.assert_array_equal(q.y0, p.y0)  # the operating point itself is where it was
+    assert made_to_err(model, 1.0, 1.0) == model
+    with pytest.raises(LinearModelError, match="continuous-time"):
+        made_to_err(dataclasses.replace(model, dt=0.025), 0.5, 2.0)
+
+
+def test_a_physics_model_name_must_be_usable_as_a_folder_and_a_stage_name():
+    assert set(PhysicsStudy().models) == {"1pt", "3pt", "5pt", "poorer"}
+    with pytest.raises(ValidationError, match="letters, digits and _ only"):
+        PhysicsStudy(models={"3pt-poor": PhysicsModel(points=3, gain=0.5, lag=2.0)})
+    with pytest.raises(ValidationError):
+        PhysicsModel(points=0, gain=1.0, lag=1.0)

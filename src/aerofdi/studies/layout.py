@@ -20,14 +20,14 @@ def predictor_run(variant: str, seed: int, size: str) -> Path:
     return STUDIES / "predictors" / f"{variant}-{seed}-{size}"
 
 
-def physics_model(points: int) -> Path:
-    """The virtual rig's linear model at `points` points: the model, its predictions and its error."""
-    return STUDIES / "physics" / "models" / f"{points}pt"
+def physics_model(name: str) -> Path:
+    """A linear model of the physics study (`physics_model@<name>`): the model, its predictions, its error."""
+    return STUDIES / "physics" / "models" / name
 
 
-def physics_run(points: int, variant: str, seed: int) -> Path:
-    """One training of the physics study on the model at `points` points."""
-    return STUDIES / "physics" / "runs" / f"{points}pt-{variant}-{seed}"
+def physics_run(model: str, variant: str, seed: int) -> Path:
+    """One training of the physics study on its model `model`."""
+    return STUDIES / "physics" / "runs" / f"{model}-{variant}-{seed}"
 
 
 def windows_dir(source: str) -> Path:

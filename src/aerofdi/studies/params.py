@@ -6,6 +6,7 @@ studies/dvc.yaml reads the grids as `vars` to expand its `matrix` stages (one st
 
 from __future__ import annotations
 
+import re
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -32,17 +33,34 @@ class PredictorStudy(Strict):
     sizes: list[Size] = Field(default=[5300, "full"], min_length=1)  # 5300: the paper's training set
 
 
-class PhysicsStudy(Strict):
-    """Linear models of the virtual rig at n points, and the predictor variants trained on each."""
+class PhysicsModel(Strict):
+    """A linear model of the physics study: the nominal engine linearised at n points, made to err if asked."""
 
-    points: list[int] = Field(default=[1, 3, 5], min_length=1)  # n: the centres of n equal slices of rig.pla
+    points: int = Field(ge=1)  # n: the centres of n equal slices of rig.pla
+    gain: float = Field(gt=0)  # its steady-state gains times this (1: as linearised)
+    lag: float = Field(gt=0)  # its time constants times this (1: as linearised)
+
+
+class PhysicsStudy(Strict):
+    """Named linear models of the virtual rig, and the predictor variants trained on each."""
+
+    models: dict[str, PhysicsModel] = Field(
+        default={
+            "1pt": PhysicsModel(points=1, gain=1.0, lag=1.0),
+            "3pt": PhysicsModel(points=3, gain=1.0, lag=1.0),
+            "5pt": PhysicsModel(points=5, gain=1.0, lag=1.0),
+            "poorer": PhysicsModel(points=1, gain=0.5, lag=2.0),  # 2.1 x 3pt's val error
+        },
+        min_length=1,
+    )
     variants: list[Variant] = Field(default=["pgnn_lstm", "pgnn_lstm_paper", "lstm_hybrid"], min_length=1)
-    seeds: list[int] = Field(default=[0], min_length=1)
+    seeds: list[int] = Field(default=[0, 1, 2], min_length=1)
 
     @model_validator(mode="after")
-    def _positive(self) -> PhysicsStudy:
-        if min(self.points) < 1:
-            raise ValueError("physics.points: at least one linearisation point per model")
+    def _names(self) -> PhysicsStudy:
+        bad = [n for n in self.models if not re.fullmatch(r"[A-Za-z0-9_]+", n)]
+        if bad:  # a name is a folder and part of a stage name, where `-` separates the matrix axes
+            raise ValueError(f"physics.models: names may hold letters, digits and _ only, not {bad}")
         return self
 
 

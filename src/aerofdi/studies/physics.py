@@ -1,10 +1,12 @@
-"""Stage `physics_report`: does a multi-point linear model shrink the physics error, and help the PGNN?
+"""Stage `physics_report`: how does the linear model's quality move the physics error and the PGNN's?
 
-For each linear model of `studies.physics.points` (`physics_model@<n>`), its error against the readings
+For each linear model of `studies.physics.models` (`physics_model@<name>`), its error against the readings
 and the noise-free truth, and the chosen predictor variants trained on its predictions with everything
-else as in the pipeline (`physics_train@<n>-<variant>-<seed>`). `pgnn_lstm_paper` (w_phy = 1) shows
-whether a better physics model makes the consistency term help. Writes physics_comparison.{json,md}:
-{"<n>pt": {"points": [PLA...], "physics": {metric: value}, <variant>: {metric: {"mean", "std", "n"}}}}.
+else as in the pipeline (`physics_train@<name>-<variant>-<seed>`). More points should follow the engine
+better; a model made to err on purpose shows whether the learned correction is capped by the model's
+quality; `pgnn_lstm_paper` (w_phy = 1) shows whether a better model makes the consistency term help.
+Writes physics_comparison.{json,md}: {"<name>": {"points": [PLA...], "gain", "lag",
+"physics": {metric: value}, <variant>: {metric: {"mean", "std", "n"}}}}.
 """
 
 from __future__ import annotations
@@ -32,19 +34,20 @@ def comparison_table(summary: Mapping) -> str:
     """One line per linear model and predictor: the model's own error, then each variant trained on it."""
     keys = (HEADLINE, f"{HEADLINE}_healthy", f"{HEADLINE}_during_faults", MONO_CHECK)
     lines = [
-        "| physics model | PLA points | predictor | test RMSE truth | healthy | during faults "
-        "| mono % (independent probe) |",
-        "|---|---|---|---|---|---|---|",
+        "| physics model | PLA points | gains x, lags x | predictor | test RMSE truth | healthy "
+        "| during faults | mono % (independent probe) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, row in summary.items():
         points = ", ".join(f"{p:g}" for p in row["points"])
+        points += f" | {row['gain']:g}, {row['lag']:g}"
         own = row["physics"]
         lines.append(
             f"| {name} | {points} | physics | "
             + " | ".join("–" if k == MONO_CHECK else f"{own.get(k, float('nan')):.4f}" for k in keys)
             + " |"
         )
-        for v in sorted(set(row) - {"points", "physics"}):
+        for v in sorted(set(row) - {"points", "gain", "lag", "physics"}):
             cells = []
             for k in keys:
                 spread = row[v].get(k)
@@ -67,7 +70,9 @@ def markdown(summary: Mapping, steps: int, written: str) -> str:
             "",
             "The virtual rig's nominal engine linearised at the centres of n equal slices of its throttle "
             "range, blended piecewise-linearly by fuel flow LM; the rig's unit is the production engine, so "
-            "every model departs from it, the fewer points the more. RMSE in normalised units, mean over the "
+            "every model departs from it, the fewer points the more. A model with gains or lags other than "
+            "1 was made to err on purpose: its steady-state gains and time constants scaled, as on a rig "
+            "whose linear model is much poorer. RMSE in normalised units, mean over the "
             "six sensors, against the noise-free truth (healthy: where every sensor is normal; during "
             f"faults: the other test samples); predictors trained for {steps} optimiser steps on the whole "
             "healthy training split, mean ± std over seeds (n in brackets).",
@@ -82,14 +87,14 @@ def main() -> None:
     params = load_params(paths.PARAMS)
     grid = params.studies.physics
     summary = {}
-    for n in grid.points:
-        model = read_outcome(layout.physics_model(n))
-        row = {"points": model["points"], "physics": model["metrics"]}
+    for name in grid.models:
+        model = read_outcome(layout.physics_model(name))
+        row = {k: model[k] for k in ("points", "gain", "lag")} | {"physics": model["metrics"]}
         for v in grid.variants:
             row[v] = spread_by_metric(
-                [read_outcome(layout.physics_run(n, v, s))["metrics"] for s in grid.seeds]
+                [read_outcome(layout.physics_run(name, v, s))["metrics"] for s in grid.seeds]
             )
-        summary[f"{n}pt"] = row
+        summary[name] = row
     atomic_write_text(REPORT.with_suffix(".json"), json.dumps(summary, indent=1, sort_keys=True) + "\n")
     written = provenance(paths.PROCESSED, paths.SCALER)
     atomic_write_text(REPORT.with_suffix(".md"), markdown(summary, params.predictor.steps, written))

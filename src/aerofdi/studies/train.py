@@ -1,8 +1,8 @@
-"""Stages `predictors@<variant>-<seed>-<size>` and `physics_train@<points>-<variant>-<seed>`: one training.
+"""Stages `predictors@<variant>-<seed>-<size>` and `physics_train@<model>-<variant>-<seed>`: one training.
 
 The pipeline's `train_predictor` on the pipeline's split, with only `variant`, `seed` and `train_samples`
 changed, so the rows of a study differ by nothing else: on the pipeline's physics (the predictor study) or
-on the study's linear model at `--points` points (the physics study). It writes the stage's metrics, under
+on one of the physics study's linear models, `--model` (the physics study). It writes the stage's metrics, under
 the stage's names, and the prediction of the example test recording; the training is an MLflow child run of
 the study run, with its curve and metrics as `pgnn/...`. The weights are not kept.
 """
@@ -39,18 +39,18 @@ def main(
     variant: str = typer.Argument(..., help="Predictor variant (predictor.variant)."),
     seed: int = typer.Argument(..., help="Seed (predictor.seed)."),
     size: str = typer.Argument(..., help="Healthy training samples, or `full` for the whole training split."),
-    points: int | None = typer.Option(None, help="Train on the physics study's model at this many points."),
+    model: str | None = typer.Option(None, help="Train on this linear model of the physics study."),
 ) -> None:
     params = load_params(paths.PARAMS)
     changed = {"variant": variant, "seed": seed, "train_samples": None if size == "full" else int(size)}
     setting = on_study_threads(PredictorParams.model_validate(params.predictor.model_dump() | changed))
-    if points is None:
+    if model is None:
         study, physics_dir, model_file = "predictors", paths.PHYSICS, paths.LINEAR_MODEL
         out, tags = layout.predictor_run(variant, seed, size), {}
     else:
-        study, physics_dir = "physics", layout.physics_model(points)
+        study, physics_dir = "physics", layout.physics_model(model)
         model_file = physics_dir / paths.LINEAR_MODEL_FILE
-        out, tags = layout.physics_run(points, variant, seed), {"aerofdi.points": str(points)}
+        out, tags = layout.physics_run(model, variant, seed), {"aerofdi.physics_model": model}
     tags |= {"aerofdi.variant": variant, "aerofdi.seed": str(seed), "aerofdi.size": size}
     scaler = Scaler.from_json(paths.SCALER)
     example = example_recording(load_split(paths.PROCESSED, physics_dir, "test", scaler))
