@@ -106,6 +106,7 @@ stages:
       - src/aerofdi/studies/predictors.py
       - src/aerofdi/studies/provenance.py
       - src/aerofdi/studies/scores.py
+      - src/aerofdi/studies/targets.py
       - src/aerofdi/studies/tracking.py
       - src/aerofdi/tracking.py
     params:
@@ -241,6 +242,7 @@ stages:
     deps:
       - studies/physics/models
       - studies/physics/runs
+      - studies/predictors         # lstm_data's full-size seeds: the data-only baseline of every model
       - src/aerofdi/__init__.py
       - src/aerofdi/atomic.py
       - src/aerofdi/channels.py
@@ -270,11 +272,13 @@ stages:
       - src/aerofdi/studies/physics.py
       - src/aerofdi/studies/provenance.py
       - src/aerofdi/studies/scores.py
+      - src/aerofdi/studies/targets.py
       - src/aerofdi/studies/tracking.py
       - src/aerofdi/tracking.py
     params:
       - predictor.steps
       - studies.physics
+      - studies.predictors
       - tracking.experiment
     outs:
       - reports/physics_comparison.json:

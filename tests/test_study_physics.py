@@ -1,4 +1,4 @@
-"""The physics study's table: a line for each linear model's own error and one per predictor trained on it."""
+"""The physics study: its models (one made to err), its table, and issue 15's targets judged on each model."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ from pydantic import ValidationError
 from aerofdi.physics.linear_model import LinearModelError, steady_state_gain
 from aerofdi.physics.virtual import virtual_linear_model
 from aerofdi.studies.params import PhysicsModel, PhysicsStudy
-from aerofdi.studies.physics import HEADLINE, MONO_CHECK, comparison_table
+from aerofdi.studies.physics import comparison_table, model_targets
 from aerofdi.studies.physics_model import made_to_err
+from aerofdi.studies.targets import FAULTS, HEADLINE, HEALTHY, MONO_CHECK
 
 
 def test_each_model_has_its_own_line_and_one_per_predictor_with_healthy_and_fault_error():
@@ -65,3 +66,32 @@ def test_a_physics_model_name_must_be_usable_as_a_folder_and_a_stage_name():
         PhysicsStudy(models={"3pt-poor": PhysicsModel(points=3, gain=0.5, lag=2.0)})
     with pytest.raises(ValidationError):
         PhysicsModel(points=0, gain=1.0, lag=1.0)
+
+
+def test_each_model_is_judged_against_its_own_physics_and_the_data_only_lstm_of_the_predictor_study():
+    def run(variant: str, overall: float, healthy: float) -> dict:
+        metrics = {HEADLINE: overall, HEALTHY: healthy, FAULTS: overall, MONO_CHECK: 0.0}
+        return {"size": "full", "variant": variant, "metrics": metrics}
+
+    models = {
+        "3pt": {"metrics": {HEADLINE: 0.28, HEALTHY: 0.28, FAULTS: 0.28}},
+        "poorer": {"metrics": {HEADLINE: 0.58, HEALTHY: 0.53, FAULTS: 0.63}},
+    }
+    runs = {"3pt": [run("pgnn_lstm", 0.04, 0.03)], "poorer": [run("pgnn_lstm", 0.45, 0.30)]}
+    text = model_targets(models, runs, [run("lstm_data", 0.40, 0.04)])
+    sections = dict(part.split("\n\n", 1) for part in text.split("### ")[1:])
+    assert set(sections) == {"3pt", "poorer"}
+    assert (
+        "| full | below lstm_data, beyond the seed spread | worst seed 0.0400, lstm_data's best 0.4000 | met |"
+        in (sections["3pt"])
+    )
+    poorer = sections["poorer"]  # under its own physics, but above the data-only LSTM
+    assert (
+        "| not worse than physics over all test samples, every seed | worst of 1 seeds 0.4500 against 0.5800 | met |"
+        in poorer
+    )
+    assert (
+        "| below lstm_data, beyond the seed spread | worst seed 0.4500, lstm_data's best 0.4000 | **not met** |"
+        in poorer
+    )
+    assert "healthy ≤ 0.5 × physics | mean 0.57, worst seed 0.57 × physics | **not met** |" in poorer

@@ -1,8 +1,8 @@
-"""The predictor study's target table: each of issue 15's targets judged on every seed, not on the mean."""
+"""Issue 15's target table (both studies'): each target judged on every seed, not on the mean."""
 
 from __future__ import annotations
 
-from aerofdi.studies.predictors import FAULTS, HEADLINE, HEALTHY, MONO_CHECK, target_table
+from aerofdi.studies.targets import FAULTS, HEADLINE, HEALTHY, MONO_CHECK, target_table
 
 PHYSICS = {HEADLINE: 0.10, HEALTHY: 0.08, FAULTS: 0.12}
 

@@ -5,7 +5,7 @@ and the noise-free truth, and the chosen predictor variants trained on its predi
 else as in the pipeline (`physics_train@<name>-<variant>-<seed>`). More points should follow the engine
 better; a model made to err on purpose shows whether the learned correction is capped by the model's
 quality; `pgnn_lstm_paper` (w_phy = 1) shows whether a better model makes the consistency term help.
-Writes physics_comparison.{json,md}: {"<name>": {"points": [PLA...], "gain", "lag",
+Issue 15's targets are judged on each model as the predictor study judges them per size. Writes physics_comparison.{json,md}: {"<name>": {"points": [PLA...], "gain", "lag",
 "physics": {metric: value}, <variant>: {metric: {"mean", "std", "n"}}}}.
 """
 
@@ -22,12 +22,11 @@ from aerofdi.config import load_params
 from aerofdi.studies import layout
 from aerofdi.studies.provenance import provenance
 from aerofdi.studies.scores import read_outcome, spread_by_metric
+from aerofdi.studies.targets import HEADLINE, METHOD, MONO_CHECK, target_table
 from aerofdi.studies.tracking import resumed_study_run
 
 STUDY = "physics"
 REPORT = paths.REPORTS / "physics_comparison"  # .json and .md
-HEADLINE = "test/rmse_true_norm"
-MONO_CHECK = "test/mono_violation_pct_check"  # on the probe the training never used
 
 
 def comparison_table(summary: Mapping) -> str:
@@ -61,7 +60,19 @@ def comparison_table(summary: Mapping) -> str:
     return "\n".join(lines)
 
 
-def markdown(summary: Mapping, steps: int, written: str) -> str:
+def model_targets(models: Mapping[str, Mapping], runs: Mapping[str, list], data_only: list) -> str:
+    """Issue 15's targets for the method on each model, judged on every seed against that model's physics.
+
+    The data-only LSTM reads no physics, so its seeds (the predictor study's, at full size) are every
+    model's `lstm_data` baseline.
+    """
+    parts = []
+    for name, model in models.items():
+        parts += [f"### {name}", "", target_table(runs[name] + data_only, model["metrics"]), ""]
+    return "\n".join(parts)
+
+
+def markdown(summary: Mapping, targets: str, steps: int, written: str) -> str:
     return "\n".join(
         [
             "# Physics model comparison (`dvc repro studies/dvc.yaml:physics_report`)",
@@ -79,6 +90,12 @@ def markdown(summary: Mapping, steps: int, written: str) -> str:
             "",
             comparison_table(summary),
             "",
+            f"## Issue 15's targets for {METHOD} on each model (full training size)",
+            "",
+            "Each target on every seed, against that model's own physics error; `lstm_data` reads no "
+            "physics, so its seeds are the predictor study's at full size (none where that grid lacks it).",
+            "",
+            targets,
         ]
     )
 
@@ -86,18 +103,26 @@ def markdown(summary: Mapping, steps: int, written: str) -> str:
 def main() -> None:
     params = load_params(paths.PARAMS)
     grid = params.studies.physics
-    summary = {}
+    summary, models, runs = {}, {}, {}
     for name in grid.models:
-        model = read_outcome(layout.physics_model(name))
-        row = {k: model[k] for k in ("points", "gain", "lag")} | {"physics": model["metrics"]}
+        models[name] = read_outcome(layout.physics_model(name))
+        runs[name] = [read_outcome(layout.physics_run(name, v, s)) for v in grid.variants for s in grid.seeds]
+        row = {k: models[name][k] for k in ("points", "gain", "lag")} | {"physics": models[name]["metrics"]}
         for v in grid.variants:
-            row[v] = spread_by_metric(
-                [read_outcome(layout.physics_run(name, v, s))["metrics"] for s in grid.seeds]
-            )
+            row[v] = spread_by_metric([r["metrics"] for r in runs[name] if r["variant"] == v])
         summary[name] = row
+    predictors = params.studies.predictors
+    data_only = [
+        read_outcome(layout.predictor_run("lstm_data", s, "full"))
+        for s in predictors.seeds
+        if "lstm_data" in predictors.variants and "full" in predictors.sizes
+    ]
     atomic_write_text(REPORT.with_suffix(".json"), json.dumps(summary, indent=1, sort_keys=True) + "\n")
     written = provenance(paths.PROCESSED, paths.SCALER)
-    atomic_write_text(REPORT.with_suffix(".md"), markdown(summary, params.predictor.steps, written))
+    atomic_write_text(
+        REPORT.with_suffix(".md"),
+        markdown(summary, model_targets(models, runs, data_only), params.predictor.steps, written),
+    )
     with resumed_study_run(STUDY, params.tracking.experiment):
         mlflow.log_artifact(str(REPORT.with_suffix(".md")))
     print(comparison_table(summary))

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from statistics import fmean as mean
 
 import mlflow
 import pandas as pd
@@ -27,19 +26,13 @@ from aerofdi.predictor.plots import example_recording, plot_predictions, plot_si
 from aerofdi.studies import layout
 from aerofdi.studies.provenance import provenance
 from aerofdi.studies.scores import physics_metrics, read_outcome, spread_by_metric
+from aerofdi.studies.targets import FAULTS, HEADLINE, HEALTHY, METHOD, MONO_CHECK, target_table
 from aerofdi.studies.tracking import resumed_study_run
 
 STUDY = "predictors"
 REPORT = paths.REPORTS / "predictor_comparison"  # .json and .md
 FIGURES = paths.FIGURES / "predictor_study"
 REFERENCE = "physics"
-HEADLINE = "test/rmse_true_norm"
-HEALTHY, FAULTS = f"{HEADLINE}_healthy", f"{HEADLINE}_during_faults"
-MONO_CHECK = "test/mono_violation_pct_check"  # on the probe the training never used
-METHOD = "pgnn_lstm"
-PAPER = "5300"  # the paper's training set (its healthy samples); the size issue 15's paper targets are set at
-HEALTHY_BOUND = {PAPER: 0.7, "full": 0.5}  # healthy error as a share of the physics model's
-DATA_BOUND = 0.6  # healthy error as a share of lstm_data's, at the paper's size
 
 
 def summarise(runs: Sequence[Mapping], reference: Mapping[str, float]) -> dict:
@@ -82,68 +75,6 @@ def comparison_table(summary: Mapping) -> str:
     for size, variants in summary.items():
         for variant, row in variants.items():
             rows.append(f"| {size} | {variant} | " + " | ".join(cell(row, k, d) for k, d in columns) + " |")
-    return "\n".join(rows)
-
-
-def target_table(runs: Sequence[Mapping], reference: Mapping[str, float]) -> str:
-    """Issue 15's targets for `pgnn_lstm`, per size, from every seed's figures (not their means).
-
-    "Beyond the seed spread" is read strictly: every seed of the method below every seed of the baseline.
-    """
-    by = {(r["size"], r["variant"]): [] for r in runs}
-    for r in runs:
-        by[(r["size"], r["variant"])].append(r["metrics"])
-
-    def seeds(size: str, variant: str, key: str) -> list[float]:
-        return [m[key] for m in by.get((size, variant), []) if m.get(key) == m.get(key)]
-
-    def passed(ok: bool) -> str:
-        return "met" if ok else "**not met**"
-
-    rows = ["| size | target | measured | |", "|---|---|---|---|"]
-    for size in dict.fromkeys(r["size"] for r in runs):
-        method = {k: seeds(size, METHOD, k) for k in (HEADLINE, HEALTHY, FAULTS, MONO_CHECK)}
-        if not method[HEADLINE]:
-            continue
-        n = len(method[HEADLINE])
-        worst = max(method[HEADLINE])
-        rows.append(
-            f"| {size} | not worse than physics over all test samples, every seed "
-            f"| worst of {n} seeds {worst:.4f} against {reference[HEADLINE]:.4f} "
-            f"| {passed(worst <= reference[HEADLINE])} |"
-        )
-        worst = max(method[FAULTS])
-        rows.append(
-            f"| {size} | during faults ≤ 1.1 × physics, every seed | worst {worst / reference[FAULTS]:.2f} × "
-            f"physics ({worst:.4f} against {reference[FAULTS]:.4f}) | {passed(worst <= 1.1 * reference[FAULTS])} |"
-        )
-        bound = HEALTHY_BOUND.get(size)
-        if bound is not None:
-            worst = max(method[HEALTHY]) / reference[HEALTHY]
-            rows.append(
-                f"| {size} | healthy ≤ {bound} × physics | mean {mean(method[HEALTHY]) / reference[HEALTHY]:.2f}, "
-                f"worst seed {worst:.2f} × physics | {passed(worst <= bound)} |"
-            )
-        data = seeds(size, "lstm_data", HEALTHY)
-        if size == PAPER and data:
-            ratio = mean(method[HEALTHY]) / mean(data)
-            rows.append(
-                f"| {size} | healthy ≤ {DATA_BOUND} × lstm_data (the paper: 0.59) | {ratio:.2f} (means over "
-                f"{len(method[HEALTHY])} and {len(data)} seeds) | {passed(ratio <= DATA_BOUND)} |"
-            )
-        for baseline in ("lstm_hybrid", "lstm_data"):
-            other = seeds(size, baseline, HEADLINE)
-            if other:
-                rows.append(
-                    f"| {size} | below {baseline}, beyond the seed spread | worst seed {max(method[HEADLINE]):.4f}, "
-                    f"{baseline}'s best {min(other):.4f} | {passed(max(method[HEADLINE]) < min(other))} |"
-                )
-        if method[MONO_CHECK]:
-            worst = max(method[MONO_CHECK])
-            rows.append(
-                f"| {size} | monotonicity violations < 0.1 % on the independent probe | worst seed {worst:.3f} % "
-                f"| {passed(worst < 0.1)} |"
-            )
     return "\n".join(rows)
 
 
