@@ -5,8 +5,9 @@ and the noise-free truth, and the chosen predictor variants trained on its predi
 else as in the pipeline (`physics_train@<name>-<variant>-<seed>`). More points should follow the engine
 better; a model made to err on purpose shows whether the learned correction is capped by the model's
 quality; `pgnn_lstm_paper` (w_phy = 1) shows whether a better model makes the consistency term help.
-Issue 15's targets are judged on each model as the predictor study judges them per size. Writes physics_comparison.{json,md}: {"<name>": {"points": [PLA...], "gain", "lag",
-"physics": {metric: value}, <variant>: {metric: {"mean", "std", "n"}}}}.
+Issue 15's targets are judged on each model as the predictor study judges them per size. Writes
+physics_comparison.{json,md}: {"<name>": {"points": [PLA...], "gain", "lag", "physics": {metric: value},
+<variant>: {metric: {"mean", "std", "n"}}}}.
 """
 
 from __future__ import annotations
