@@ -40,10 +40,10 @@ def comparison_table(summary: Mapping) -> str:
     ]
     for name, row in summary.items():
         points = ", ".join(f"{p:g}" for p in row["points"])
-        points += f" | {row['gain']:g}, {row['lag']:g}"
+        model = f"{name} | {points} | {row['gain']:g}, {row['lag']:g}"
         own = row["physics"]
         lines.append(
-            f"| {name} | {points} | physics | "
+            f"| {model} | physics | "
             + " | ".join("–" if k == MONO_CHECK else f"{own.get(k, float('nan')):.4f}" for k in keys)
             + " |"
         )
@@ -57,7 +57,7 @@ def comparison_table(summary: Mapping) -> str:
                     if not spread
                     else f"{spread['mean']:.{digits}f} ± {spread['std']:.{digits}f} ({spread['n']})"
                 )
-            lines.append(f"| {name} | {points} | {v} | " + " | ".join(cells) + " |")
+            lines.append(f"| {model} | {v} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -113,11 +113,12 @@ def main() -> None:
             row[v] = spread_by_metric([r["metrics"] for r in runs[name] if r["variant"] == v])
         summary[name] = row
     predictors = params.studies.predictors
-    data_only = [
-        read_outcome(layout.predictor_run("lstm_data", s, "full"))
-        for s in predictors.seeds
-        if "lstm_data" in predictors.variants and "full" in predictors.sizes
-    ]
+    trained = "lstm_data" in predictors.variants and "full" in predictors.sizes
+    data_only = (
+        [read_outcome(layout.predictor_run("lstm_data", s, "full")) for s in predictors.seeds]
+        if trained
+        else []
+    )
     atomic_write_text(REPORT.with_suffix(".json"), json.dumps(summary, indent=1, sort_keys=True) + "\n")
     written = provenance(paths.PROCESSED, paths.SCALER)
     atomic_write_text(
