@@ -90,8 +90,11 @@ predictor:
   network: {hidden: [128, 64], dropout: [0.2, 0.1], fc: 50}     # Table 3
   optimiser: {lr: 0.005, decay: 0.2, period: 250}              # x0.2 every 250 steps (the paper: 125 of 400)
   window: {length: 240, stride: 120, burn_in: 40, batch_size: 32, val_batch_size: 256}
-  loss: {w_phy: 1.0, lam: auto, lam_max: 2.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
+  loss: {w_phy: 1.0, consistency: envelope, lam: auto, lam_max: 2.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
   #                          w_phy 1.0 against 0.1 on 3-point physics: val RMSE 0.0533 against 0.0555 (issue 8's note)
+  #                          consistency (the residual PGNNs'): envelope, on faulty samples whose inputs leave the
+  #                          labelled range, against unlabelled, on every faulty sample: val RMSE 0.0486 against
+  #                          0.0519 on 3-point physics, 0.218 against 0.297 on the poorer model (seed 0; session 18)
   mono: {levels: 3, span: 0.5, share: 0.25, every: 4, start: 50, probe_windows: 256, check_levels: 7, check_span: 1.0}
   priors:                    # checked against the linear model's steady-state gains before training
     - {output: N1, input: LM, sign: 1}

@@ -41,6 +41,7 @@ from aerofdi.predictor.data import (
     training_subset,
 )
 from aerofdi.predictor.loss import (
+    Envelope,
     PriorError,
     balance_weight,
     check_priors,
@@ -316,7 +317,7 @@ def test_the_pgnns_are_residual_and_start_as_the_physics_model_while_the_paper_v
     x = probe_inputs(batch=4, steps=30)
     for variant in ("pgnn_lstm", "pgnn_dnn"):
         module = Predictor(PredictorParams(variant=variant), table).eval()
-        assert resolve(module.params).residual and resolve(module.params).consistency == "unlabelled"
+        assert resolve(module.params).residual and resolve(module.params).consistency == "envelope"
         assert torch.equal(module(x), x[..., :6])  # exactly the physics prediction before training
     for variant in ("pgnn_lstm_paper", "lstm_hybrid", "lstm_data"):
         module = Predictor(PredictorParams(variant=variant), table).eval()
@@ -356,7 +357,7 @@ def test_the_physics_loss_holds_the_correction_to_the_day_corrected_physics_not_
     table = gain_table(hand_model(), unit_scaler()).to_dict()
     x, y = probe_inputs(batch=2, steps=10), torch.randn(2, 10, 6)
     batch = {"x": x, "y": y, "healthy": torch.zeros(2, 10), "valid": torch.ones(2, 10)}  # all unlabelled
-    module = PredictorModule(tiny(), table)
+    module = PredictorModule(tiny(loss={"consistency": "unlabelled"}), table)
     with torch.no_grad():
         module.predictor.day.coef[:, 0] = 0.3  # the day moves every sensor by 0.3
     _, terms, y_hat = module.loss_terms(batch, with_mono=False)
@@ -381,7 +382,7 @@ def test_the_physics_deviation_counts_only_unscored_samples_for_the_residual_for
     x, y = probe_inputs(batch=2, steps=10), torch.randn(2, 10, 6)
     healthy = torch.ones(2, 10)
     batch = {"x": x, "y": y, "healthy": healthy, "valid": torch.ones(2, 10)}
-    residual = PredictorModule(tiny(), table)
+    residual = PredictorModule(tiny(loss={"consistency": "unlabelled"}), table)
     with torch.no_grad():
         residual.predictor.net.out.bias.fill_(0.5)  # a correction of 0.5 everywhere
     _, terms, _ = residual.loss_terms(batch, with_mono=False)
@@ -392,6 +393,33 @@ def test_the_physics_deviation_counts_only_unscored_samples_for_the_residual_for
     paper = PredictorModule(tiny(variant="pgnn_lstm_paper"), table)
     _, terms, _ = paper.loss_terms(batch | {"healthy": torch.ones(2, 10)}, with_mono=False)
     assert terms["phy"].item() > 0  # Eq. 8: on every sample
+
+
+def test_the_envelope_consistency_holds_only_unscored_samples_whose_inputs_leave_the_labelled_range():
+    table = gain_table(hand_model(), unit_scaler()).to_dict()
+    x, y = probe_inputs(batch=2, steps=10), torch.randn(2, 10, 6)
+    healthy = torch.ones(2, 10)
+    healthy[:, :5] = 0.0  # a fault in the first half of both windows
+    labelled = healthy.bool().reshape(-1).numpy()
+    envelope = Envelope.of(x.reshape(20, -1).numpy(), labelled)
+    inside = envelope.outside(x)[~healthy.bool()] == 0
+    x[0, :5, 6] = envelope.high[6] + 1.0  # the fault drives one input past anything labelled, in window 0
+    batch = {"x": x, "y": y, "healthy": healthy, "valid": torch.ones(2, 10)}
+    module = PredictorModule(tiny(loss={"consistency": "envelope"}), table, envelope)
+    with torch.no_grad():
+        module.predictor.net.out.bias.fill_(0.5)  # a correction of 0.5 everywhere
+    weight = module.consistency_weight(x, batch["valid"], healthy)
+    expected = torch.zeros(2, 10)
+    expected[0, :5] = 1.0
+    expected[1, :5] = 1.0 - inside.reshape(2, 5)[1].float()  # window 1's faulty inputs, where inside
+    assert torch.equal(weight, expected)
+    assert weight.sum() >= 5  # the faulty samples out of range are held to the physics
+    _, terms, _ = module.loss_terms(batch, with_mono=False)
+    assert terms["phy"].item() == pytest.approx(0.25)  # the mean over the samples it holds
+    _, terms, _ = module.loss_terms(batch | {"healthy": torch.ones(2, 10)}, with_mono=False)
+    assert terms["phy"].item() == 0.0  # every sample labelled: nothing held, however far out
+    with pytest.raises(ValueError, match="envelope"):
+        PredictorModule(tiny(loss={"consistency": "envelope"}), table).consistency_weight(x, healthy, healthy)
 
 
 # ---------------------------------------------------------------- data
@@ -521,10 +549,13 @@ def test_the_label_free_terms_see_the_whole_training_split_beside_a_capped_super
         round(float(item["x"][20, 6]), 4) for item in items
     }  # inputs the capped set never holds
     table = gain_table(rig["model"], rig["scaler"])
-    module = PredictorModule(tiny(), table.to_dict())
+    module = PredictorModule(tiny(), table.to_dict(), data.envelope())
     batch = torch.utils.data.default_collate(items[:4])
     _, terms, _ = module.loss_terms(batch, with_mono=True)
     assert {"phy", "mono"} <= set(terms)
+    # The envelope is the capped set's: free samples beyond it are held to the physics, if unlabelled.
+    outside = data.envelope().outside(torch.from_numpy(split_arrays(full).x))
+    assert 0 < outside.mean() < 1
 
 
 def test_the_independent_probe_uses_other_windows_and_another_probe(rig, tmp_path):

@@ -125,6 +125,27 @@ def physics_deviation(y_hat: Tensor, y_phy: Tensor, weight: Tensor) -> Tensor:
     return masked_mse(y_hat, y_phy, weight)
 
 
+@dataclass(frozen=True)
+class Envelope:
+    """The range of each feature over the labelled training samples: where a correction was learnt."""
+
+    low: Tensor  # (F,)
+    high: Tensor  # (F,)
+
+    @classmethod
+    def of(cls, x: np.ndarray, labelled: np.ndarray) -> Envelope:
+        """The envelope of the rows of `x` (N, F) where `labelled` (N,) is true."""
+        if not labelled.any():
+            raise ValueError("no labelled sample to take the envelope of")
+        inside = torch.from_numpy(np.ascontiguousarray(x[labelled]))
+        return cls(inside.amin(dim=0), inside.amax(dim=0))
+
+    def outside(self, x: Tensor) -> Tensor:
+        """(..., ) 1.0 where any feature of x (..., F) lies outside the envelope, else 0.0."""
+        low, high = self.low.to(x), self.high.to(x)
+        return ((x < low) | (x > high)).any(dim=-1).to(x.dtype)
+
+
 def _weighted_std(v: Tensor, weight: Tensor) -> Tensor:
     w = weight[..., None]
     n = w.sum().clamp_min(1.0)

@@ -18,6 +18,7 @@ from aerofdi.channels import SENSORS
 from aerofdi.data.normalise import Scaler
 from aerofdi.predictor.data import WindowDataset, WithFreeWindows, load_split, split_arrays
 from aerofdi.predictor.loss import (
+    Envelope,
     GainTable,
     balance_weight,
     level_offsets,
@@ -40,8 +41,11 @@ class PredictorModule(L.LightningModule):
     on as many windows per batch, so that val/loss costs little more than val/rmse.
     """
 
-    def __init__(self, params: PredictorParams | dict, gains: dict | None = None):
-        """`params` as the section or its JSON dump (a checkpoint's); `gains` is GainTable.to_dict()."""
+    def __init__(
+        self, params: PredictorParams | dict, gains: dict | None = None, envelope: Envelope | None = None
+    ):
+        """`params` as the section or its JSON dump (a checkpoint's); `gains` is GainTable.to_dict();
+        `envelope` the labelled training samples' (consistency "envelope" needs it to train)."""
         super().__init__()
         self.predictor = Predictor(params, gains)
         self.params, self.resolved = self.predictor.params, self.predictor.resolved
@@ -51,8 +55,15 @@ class PredictorModule(L.LightningModule):
         self.gain_table = GainTable.from_dict(gains) if gains else None
         if self.priors and self.gain_table is None:
             raise ValueError("priors need the physics model's gains")
+        self.envelope = envelope
         self.best_rmse = float("inf")
         self.initial_rmse = float("inf")  # val/rmse before the first step (predictor.train)
+
+    def setup(self, stage: str) -> None:
+        """Under a Trainer the envelope comes from the PredictorDataModule's training samples."""
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if self.envelope is None and isinstance(datamodule, PredictorDataModule):
+            self.envelope = datamodule.envelope()
 
     def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
         return self.predictor(x, dropout=dropout)
@@ -75,8 +86,7 @@ class PredictorModule(L.LightningModule):
         free = batch.get("free")
         fx, f_valid, f_healthy = (free["x"], free["valid"], free["healthy"]) if free else (x, valid, healthy)
         f_hat = self(fx) if free else y_hat
-        # "unlabelled": where a fault makes the readings untrusted, the correction is kept at zero.
-        deviation = f_valid if self.resolved.consistency == "all" else f_valid * (1.0 - f_healthy)
+        deviation = self.consistency_weight(fx, f_valid, f_healthy)
         terms = {
             "mse": masked_mse(y_hat, y, healthy),
             "phy": physics_deviation(f_hat, self.predictor.start(fx), deviation),
@@ -97,6 +107,19 @@ class PredictorModule(L.LightningModule):
             )
             loss = loss + terms["lambda"] * terms["mono"]
         return loss, terms, y_hat
+
+    def consistency_weight(self, x: Tensor, valid: Tensor, healthy: Tensor) -> Tensor:
+        """(B, L) weight of the physics deviation: every sample ("all"), the unlabelled ones, where a
+        fault makes the readings untrusted ("unlabelled"), or those of them outside the envelope."""
+        kind = self.resolved.consistency
+        if kind == "all":
+            return valid
+        unlabelled = valid * (1.0 - healthy)
+        if kind == "unlabelled":
+            return unlabelled
+        if self.envelope is None:
+            raise ValueError('consistency "envelope" needs the labelled training samples\' envelope')
+        return unlabelled * self.envelope.outside(x)
 
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
         step = self.global_step
@@ -165,6 +188,10 @@ class PredictorDataModule(L.LightningDataModule):
         cls, data_dir: Path, physics_dir: Path, scaler: Scaler, window: WindowParams
     ) -> PredictorDataModule:
         return cls(*(load_split(data_dir, physics_dir, s, scaler) for s in ("train", "val")), window)
+
+    def envelope(self) -> Envelope:
+        """The range of the supervised training samples' inputs (consistency "envelope")."""
+        return Envelope.of(self.train_arrays.x, self.train_arrays.healthy)
 
     def setup(self, stage: str | None = None) -> None:
         w = self.window

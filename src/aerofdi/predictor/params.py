@@ -90,6 +90,8 @@ class LossParams(Strict):
     """MSE + w_phy * mean (Y_hat - Y_phy)^2 + lam * R_mono; lam "auto" is std(Y)/std(Y_hat) per batch."""
 
     w_phy: float = Field(default=1.0, ge=0)
+    # Where the residual PGNNs' physics deviation counts (see Setup.consistency).
+    consistency: Literal["unlabelled", "envelope"] = "envelope"
     lam: Literal["auto"] | float = "auto"
     # Cap of the auto lambda: an untrained network's outputs barely vary, so std(Y)/std(Y_hat) starts
     # near 200 (see mono.start).
@@ -181,9 +183,11 @@ class Setup(Strict):
     # output alone (the paper's form and the baselines).
     residual: bool
     # Where the physics deviation counts: "unlabelled", the samples the supervised loss does not score (a
-    # fault on any sensor; all of them outside a capped training set), so it does not cap the correction
-    # on healthy samples; "all" every sample (the paper's Eq. 8, which halves the physics error at best).
-    consistency: Literal["unlabelled", "all"]
+    # fault on any sensor), so it does not cap the correction on healthy samples; "envelope", those of them
+    # whose inputs leave the labelled samples' range: a fault the inputs do not show has the same
+    # correction as a healthy sample, and keeping it at zero there shrinks the correction everywhere;
+    # "all" every sample (the paper's Eq. 8, which halves the physics error at best).
+    consistency: Literal["unlabelled", "envelope", "all"]
     w_phy: float
     mono: bool
     priors: tuple[Prior, ...]  # R_mono's priors; none when not `mono`
@@ -208,7 +212,7 @@ def resolve(params: PredictorParams) -> Setup:
         network="mlp" if v == "pgnn_dnn" else "lstm",
         hybrid=True,
         residual=True,
-        consistency="unlabelled",
+        consistency=params.loss.consistency,
         w_phy=params.loss.w_phy,
         mono=True,
         priors=tuple(params.priors),

@@ -115,7 +115,7 @@ def train_predictor(
     frames = {s: load_split(data_dir, physics_dir, s, scaler) for s in ("train", *EVAL_SPLITS)}
     free = None
     if params.train_samples:
-        if setup.consistency == "unlabelled":  # the label-free terms see every training input
+        if setup.consistency != "all":  # the label-free terms see every training input
             free = frames["train"]
         frames["train"] = training_subset(frames["train"], params.train_samples, params.train_segments)
     data = PredictorDataModule(frames["train"], frames["val"], params.window, free)
