@@ -540,7 +540,7 @@ def test_a_short_alarm_lasts_until_it_was_raised_and_its_departure_is_taken_over
     assert event.departure == pytest.approx(abs(seen.mean() - before.mean()) / before.std())
 
 
-def test_a_level_types_departure_floor_is_the_weaker_of_its_own_events_and_of_healthy_running():
+def test_a_level_types_departure_floor_is_set_by_healthy_running_however_weak_its_events():
     _, fault, noise, calibrated = labelled_bias()
 
     def floors(fault_level: float, offset: float = 0.0, **changes) -> tuple[dict, float]:
@@ -551,9 +551,9 @@ def test_a_level_types_departure_floor_is_the_weaker_of_its_own_events_and_of_he
     strong, step = floors(3.0)
     assert 0.0 < strong["bias"] < step  # healthy running bounds it, far under the step
     # a step no larger than noise (which no shape tells from a ramp, so typed by the windows' vote here):
-    # its own level bounds it
+    # the floor stays where healthy running puts it, above the step, which then raises no alarm
     weak, small = floors(0.05, level_by_shape=False)
-    assert weak == {"bias": pytest.approx(small)}
+    assert small < weak["bias"] and weak == pytest.approx(strong)
     assert floors(3.0, offset=5.0)[0] == pytest.approx(strong)  # an offset everywhere changes nothing
     assert floors(3.0, signature_events=7)[0] == {}  # six correctly typed events are too few
 

@@ -53,8 +53,8 @@ type decided on the event's whole course (issue 16):
   the reading's fast paths, spikes (with a spike path), the other window types and `unknown` are right
   at different rates, so each has its own map (`confidence_group`).
 The thresholds, `frozen_samples`, `unknown_below`, `unknown_spread`, the spike scale and threshold and the
-departure floors' healthy side are calibrated per sensor on validation, the signature floors per type over
-all sensors (`calibrate`).
+departure floors (from healthy running) are calibrated per sensor on validation, the signature floors per
+type over all sensors (`calibrate`).
 """
 
 from __future__ import annotations
@@ -927,13 +927,19 @@ def departure_floor(
     clean: Sequence[dict[str, np.ndarray]],
     params: MonitorParams,
 ) -> tuple[float, dict[str, float]]:
-    """The departure under which an event of a level type raises no alarm, as `signature_floor` sets a
-    signature's: the weaker of the type's own validation events (their `unknown_rate` quantile) and of
-    healthy running (the 1 - `unknown_rate` quantile over healthy segments as long as the events, each
-    with a window of healthy running before it); over all sensors, and per sensor the higher of that and
-    its own (`_raised`). The events are too few to split by sensor; healthy running is not, and it
-    departs by more on a sensor whose residual follows the operating point less closely (on the virtual
-    rig P31's 95 % is three times N2's)."""
+    """The departure under which an event of a level type raises no alarm: healthy running's 1 -
+    `unknown_rate` quantile over healthy segments as long as the type's validation events, each with a
+    window of healthy running before it; over all sensors, and per sensor the higher of that and its own
+    (`_raised`: healthy running departs by more on a sensor whose residual follows the operating point
+    less closely; on the virtual rig P31's 95 % is three times N2's). The events' side is the types' own
+    events' `unknown_rate` quantile, used only where there is no healthy segment.
+
+    Not the weaker of the two, as a signature's floor is: below a signature floor an event is still an
+    alarm (unknown), below this one it is none, so this floor is what holds the false alarms on an engine
+    older than validation's. Where validation's weakest correctly typed events depart less than healthy
+    running, a floor at them lets healthy running through: on seed 4242 a predictor that typed more weak
+    events right (bias 0.24 against healthy running's 0.83) raised 1.35 false alarms per sensor-hour
+    against 0.04 with this floor."""
     length = _event_length(typed)
     healthy = _healthy_by_sensor(
         tracks,
@@ -941,7 +947,9 @@ def departure_floor(
         length,
         lambda t, a: departure(t, kind, a, a + length, params.gain_prior, params.operating_point_first),
     )
-    return _raised(lambda values: _weaker(typed["departure"], values, params.unknown_rate), healthy)
+    rate = 1.0 - params.unknown_rate
+    own = _lower(typed["departure"], params.unknown_rate)
+    return _raised(lambda values: float(np.quantile(values, rate)) if values else own, healthy)
 
 
 def spread_floors(
