@@ -412,8 +412,7 @@ def test_the_envelope_consistency_holds_only_unscored_samples_whose_inputs_leave
     expected = torch.zeros(2, 10)
     expected[0, :5] = 1.0
     expected[1, :5] = 1.0 - inside.reshape(2, 5)[1].float()  # window 1's faulty inputs, where inside
-    assert torch.equal(weight, expected)
-    assert weight.sum() >= 5  # the faulty samples out of range are held to the physics
+    assert torch.equal(weight, expected)  # the faulty samples out of range are held to the physics
     _, terms, _ = module.loss_terms(batch, with_mono=False)
     assert terms["phy"].item() == pytest.approx(0.25)  # the mean over the samples it holds
     _, terms, _ = module.loss_terms(batch | {"healthy": torch.ones(2, 10)}, with_mono=False)
