@@ -132,6 +132,7 @@ classifier:
     hidden: 120
     dropout: 0.5
     scaling: raw             # raw residual; "window": standardised window plus its mean and log-std
+    context: none            # beside the residual: none, residuals (the other five), prediction (its own); docs/pipeline.md
     features: true           # the head also sees the forest's window features (val BA 0.912 against 0.874, 1-point physics)
   outlier_k: 3.0             # window features (CNN head, forest): share beyond k healthy spreads, isolated outliers beyond k noise sds
   learning_rate: 0.001       # Adam
@@ -203,7 +204,7 @@ studies:
   predictors:                # every variant x seed x size, on the pipeline's split
     variants: [lstm_data, lstm_hybrid, pgnn_dnn, pgnn_lstm, pgnn_lstm_paper]
     seeds: [0, 1, 2, 3, 4]
-    sizes: [5300, full]      # healthy training samples (5300: the paper's training set); full: all of them
+    sizes: [5300, 20000, 100000, full]   # healthy training samples (5300: the paper's training set); full: all of them
   physics:                   # named linear models of the virtual rig, and the variants trained on each
     models:                  # points: n at the centres of n equal slices of rig.pla; gain, lag: made to err
       1pt: {points: 1, gain: 1.0, lag: 1.0}

@@ -341,6 +341,7 @@ stages:
       - src/aerofdi/studies/params.py
       - src/aerofdi/studies/threads.py
     params:
+      - classifier.cnn.context
       - contract
       - faults
       - predictor

@@ -4,6 +4,7 @@ in place of the predictor; the rows scored end to end are in test_pipeline's tin
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 
@@ -11,7 +12,7 @@ from aerofdi.benchmark.rows import ForestDiagnoser, PhysicsPrediction, reference
 from aerofdi.channels import CLASSES, NORMAL
 from aerofdi.classifier.forest import fit_rf
 from aerofdi.classifier.params import RFParams
-from aerofdi.classifier.windows import CLASS_INDEX
+from aerofdi.classifier.windows import CLASS_INDEX, residual_column
 from aerofdi.diagnoser.core import DiagnoserSettings
 from aerofdi.predictor.data import PHYSICS_SLICE
 from aerofdi.predictor.params import PredictParams
@@ -36,13 +37,14 @@ def test_a_forest_row_classifies_the_windows_at_their_starts_with_every_class_a_
     series = np.random.default_rng(4).normal(0, 0.1, 400)
     series[200:] += 1.0
     starts = np.arange(0, 400 - WINDOW + 1, 10)
-    classes, p = forest_diagnoser.window_probabilities("N1", series, starts)
+    residuals = pd.DataFrame({residual_column("N1"): series})
+    classes, p = forest_diagnoser.window_probabilities("N1", residuals, starts)
     assert p.shape == (len(starts), len(CLASSES)) and np.allclose(p.sum(axis=1), 1.0)
     learnt = [CLASS_INDEX[NORMAL], CLASS_INDEX["bias"]]
     assert not p[:, [i for i in range(len(CLASSES)) if i not in learnt]].any()  # never seen: probability 0
     assert (classes[starts + WINDOW <= 200] == CLASS_INDEX[NORMAL]).all()
     assert (classes[starts >= 200] == CLASS_INDEX["bias"]).all()
-    assert forest_diagnoser.window_probabilities("N1", series, starts[:0])[1].shape == (0, len(CLASSES))
+    assert forest_diagnoser.window_probabilities("N1", residuals, starts[:0])[1].shape == (0, len(CLASSES))
 
 
 def test_the_physics_row_predicts_the_physics_inputs_themselves():

@@ -182,6 +182,31 @@ def test_windows_of_a_recording_with_another_sensor_faulty_are_normal():
     assert set(w.table["label"]) == {"normal"} and len(w.y) == 10
 
 
+def test_context_windows_hold_every_residual_own_first_the_same_windows_and_a_gap_elsewhere_as_zero():
+    frame = residual_frame({"N2": [(40, 70, "bias")]})
+    for k, sensor in enumerate(SENSORS):
+        frame[residual_column(sensor)] = 100.0 * k + np.arange(100)
+    frame.loc[55, residual_column("P6")] = np.nan  # another sensor's gap: no reason to drop N2's window
+    params = small(window=10, stride=5, normal_stride=5)
+    alone, seen = (
+        sensor_windows(frame, "N2", params),
+        sensor_windows(frame, "N2", params, context="residuals"),
+    )
+    assert seen.X.shape == (len(alone.y), len(SENSORS), 10) and np.array_equal(seen.y, alone.y)
+    assert np.array_equal(seen.X[:, 0], alone.X[:, 0])
+    others = [s for s in SENSORS if s != "N2"]
+    first = seen.X[:, :, 1]  # each channel's second sample: its sensor's offset plus the window's start, + 1
+    assert np.array_equal(
+        first[:, 1:] - first[:, :1],
+        np.tile([100.0 * SENSORS.index(s) - 100 for s in others], (len(first), 1)),
+    )
+    gap = seen.table.index[seen.table["start"] == 50][0]
+    assert seen.X[gap, 1 + others.index("P6"), 5] == 0.0 and np.isfinite(seen.X).all()
+    frame["N2"] = frame[residual_column("N2")] + 7.0  # the reading: the residual on a prediction of 7
+    at = sensor_windows(frame, "N2", params, context="prediction")
+    assert at.X.shape == (len(alone.y), 2, 10) and (at.X[:, 1] == 7.0).all()
+
+
 def test_healthy_spread_uses_only_normal_windows_and_class_counts_count_them():
     frame = residual_frame({"N1": [(50, 100, "bias")]})
     frame[residual_column("N1")] = np.r_[np.tile([-1.0, 1.0], 25), np.full(50, 40.0)]
@@ -421,7 +446,15 @@ def test_a_fresh_run_of_the_stage_writes_the_same_bytes_and_times_only_to_mlflow
 
 
 @pytest.mark.parametrize(
-    "section", [{"features": False}, {"features": True}, {"scaling": "window", "features": False}]
+    "section",
+    [
+        {"features": False},
+        {"features": True},
+        {"scaling": "window", "features": False},
+        {"features": True, "context": "residuals"},
+        {"features": True, "context": "prediction"},
+        {"scaling": "window", "features": True, "context": "residuals"},
+    ],
 )
 def test_series_prediction_equals_cutting_the_windows_out(section):
     torch.manual_seed(0)
@@ -430,14 +463,38 @@ def test_series_prediction_equals_cutting_the_windows_out(section):
     if net.params.features:
         net.calibrate_features(X, y)
     rng = np.random.default_rng(3)
-    series = rng.standard_normal(620).astype(np.float32)
-    series[[5, 610]] = np.nan  # outside every window: must change nothing
+    series = 3 * rng.standard_normal((net.in_channels, 620)).astype(np.float32)
+    series[:, [5, 610]] = np.nan  # outside every window: must change nothing
     starts = np.r_[np.arange(8, 500, 40), 9, 37, 536]  # grid starts and three off the pool step
-    cut = series[starts[:, None] + np.arange(64)][:, None, :]
+    cut = series[:, starts[:, None] + np.arange(64)].swapaxes(0, 1)
     expected_classes, expected = predict_cnn(net, cut)
     classes, probabilities = predict_series(net, series, starts, batch_size=5)
     np.testing.assert_allclose(probabilities, expected, rtol=0, atol=1e-5)
     assert np.isfinite(probabilities).all() and np.array_equal(classes, expected_classes)
+
+
+def test_only_a_cnn_with_context_tells_a_fault_from_the_same_step_seen_on_every_sensor(tmp_path):
+    """Spill-over in miniature: the own residual steps in both classes; only the others tell them apart."""
+    rng = np.random.default_rng(5)
+    n, length = 96, 64
+    X = 0.1 * rng.standard_normal((2 * n, len(SENSORS), length)).astype(np.float32)
+    X[:, 0, length // 2 :] += 1.0  # every window: the own residual steps
+    X[:n, 1:, length // 2 :] += 1.0  # normal: the engine moved, and the other sensors moved with it
+    y = np.repeat([IDX["normal"], IDX["bias"]], n)
+    order = rng.permutation(2 * n)
+    train, val = order[:n], order[n:]
+    accuracy = {}
+    for context in ("none", "residuals"):
+        params = ClassifierParams(
+            max_steps=150,
+            val_every=50,
+            batch_size=32,
+            cnn={"hidden": 16, "features": False, "context": context},
+        )
+        seen = X if context == "residuals" else X[:, :1]
+        net, _ = train_cnn(seen[train], y[train], seen[val], y[val], params, tmp_path / context)
+        accuracy[context] = float((predict_cnn(net, seen[val])[0] == y[val]).mean())
+    assert accuracy["residuals"] >= 0.95 and accuracy["none"] <= 0.7, accuracy
 
 
 def test_cnn_with_features_round_trips_its_feature_scales(tmp_path):

@@ -56,7 +56,7 @@ def cnn_flops_per_sample(net, stride: int) -> float:
     from torch.utils.flop_counter import FlopCounterMode
 
     window = net.arch["window"]
-    x = torch.zeros(1, 1, window)
+    x = torch.zeros(1, net.in_channels, window)
     with FlopCounterMode(display=False) as blocks, torch.inference_mode():
         z = net.eval().features(x)
     with FlopCounterMode(display=False) as head, torch.inference_mode():

@@ -21,6 +21,7 @@ from torch import Tensor, nn
 
 from aerofdi import paths
 from aerofdi.channels import CLASSES, SENSORS
+from aerofdi.classifier.windows import residual_column
 from aerofdi.config import Params
 from aerofdi.diagnoser.core import Diagnoser
 from aerofdi.predictor.data import PHYSICS_SLICE
@@ -43,9 +44,10 @@ class ForestDiagnoser(Diagnoser):
 
     forests: Mapping[str, object] = field(default_factory=dict)
 
-    def window_probabilities(self, sensor: str, series: np.ndarray, starts: np.ndarray):
+    def window_probabilities(self, sensor: str, residuals: pd.DataFrame, starts: np.ndarray):
         starts = np.asarray(starts, np.int64)
-        windows = np.asarray(series, np.float32)[starts[:, None] + np.arange(self.settings.window)]
+        series = residuals[residual_column(sensor)].to_numpy(np.float32)
+        windows = series[starts[:, None] + np.arange(self.settings.window)]
         forest = self.forests[sensor]
         p = np.zeros((len(starts), len(CLASSES)), np.float32)
         if len(starts):
@@ -75,7 +77,7 @@ def fit_forests(row: str, params: Params) -> dict[str, object]:
         train = cut_windows(frame, sensor, reference_windows(reference, sensor, params.residuals)["train"])
         if c.augment_signs:
             train = mirrored(train)
-        forests[sensor] = fit_rf(train.X, train.y, params.studies.rf, c.outlier_k, c.seed)
+        forests[sensor] = fit_rf(train.own, train.y, params.studies.rf, c.outlier_k, c.seed)
     return forests
 
 

@@ -12,6 +12,10 @@ Features head (`cnn.features`): the fully connected layer also sees the random f
 features of the window (`classifier.features`: spread, extremes, kurtosis, isolated outliers against
 the healthy noise, dominant frequency...), standardised on the training windows and asinh-compressed.
 They are computed inside the forward pass, so a saved CNN carries their scales and needs nothing else.
+
+Context (`cnn.context`, `classifier.params.Context`): the convolutions also see, over the window, the
+other five sensors' residuals (asinh-compressed in the forward pass) or the sensor's own prediction; the
+features head still reads the sensor's own residual alone.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from aerofdi.channels import CLASSES
+from aerofdi.channels import CLASSES, SENSORS
 from aerofdi.classifier.features import FEATURES, features_of, healthy_scales
 from aerofdi.classifier.params import CNNParams
 
@@ -57,12 +61,14 @@ class LeNet1d(nn.Module):
         if length < 1:
             raise ValueError(f"window {window} too short for {len(params.filters)} conv/pool blocks")
         self.conv_length = length  # per channel, after the blocks
-        layers, channels = [], 1
+        layers, channels = [], self.in_channels
         for f in params.filters:
             layers += [nn.Conv1d(channels, f, params.kernel), nn.ReLU(), nn.MaxPool1d(params.pool)]
             channels = f
         self.features = nn.Sequential(*layers, nn.Flatten())
-        extra = (2 if params.scaling == "window" else 0) + (len(FEATURES) if params.features else 0)
+        extra = (2 * self.in_channels if params.scaling == "window" else 0) + (
+            len(FEATURES) if params.features else 0
+        )
         if params.features:  # the features' scales, set from the training windows by `calibrate_features`
             self.register_buffer("feature_scales", torch.ones(2))  # healthy spread and noise
             self.register_buffer("feature_mean", torch.zeros(len(FEATURES)))
@@ -77,6 +83,11 @@ class LeNet1d(nn.Module):
         )
 
     @property
+    def in_channels(self) -> int:
+        """Series per window: the sensor's residual and its context (`windows.input_series`)."""
+        return 1 + {"none": 0, "residuals": len(SENSORS) - 1, "prediction": 1}[self.params.context]
+
+    @property
     def arch(self) -> dict:
         """What rebuilds the network (cnn.json): the section whole, and what is not a setting of it."""
         return {
@@ -87,12 +98,19 @@ class LeNet1d(nn.Module):
         }
 
     def forward(self, x: torch.Tensor, raw_features: torch.Tensor | None = None) -> torch.Tensor:
-        """Logits of windows x (n, 1, L); `raw_features`, their `raw_features(x)` where computed once for
+        """Logits of windows x (n, in_channels, L); `raw_features`, their `raw_features(x)` where computed once for
         many passes (training: they depend on the window and the calibrated scales alone)."""
         return self.head(torch.cat([self.convolved(x), *self.extras(x, raw_features)], dim=1))
 
+    def compressed(self, x: torch.Tensor) -> torch.Tensor:
+        """x (..., in_channels, L) as the convolutions read it: the context channels asinh-compressed."""
+        if self.params.context != "residuals":
+            return x
+        return torch.cat([x[..., :1, :], torch.asinh(x[..., 1:, :])], dim=-2)
+
     def convolved(self, x: torch.Tensor) -> torch.Tensor:
         """The flattened output of the convolution blocks."""
+        x = self.compressed(x)
         if self.params.scaling == "window":
             mean, std = x.mean(dim=-1, keepdim=True), x.std(dim=-1, keepdim=True)
             x = (x - mean) / (std + EPS)
@@ -102,15 +120,15 @@ class LeNet1d(nn.Module):
         """What the fully connected layer sees beside the convolutions: level, spread, features."""
         out = []
         if self.params.scaling == "window":
-            std = x.std(dim=-1)
-            out += [x.mean(dim=-1), torch.log(std + EPS)]
+            compressed = self.compressed(x)
+            out += [compressed.mean(dim=-1), torch.log(compressed.std(dim=-1) + EPS)]
         if self.params.features:
             f = self.raw_features(x) if raw_features is None else raw_features
             out.append(torch.asinh((f - self.feature_mean) / self.feature_std))  # asinh: circuits' extremes
         return out
 
     def raw_features(self, x: torch.Tensor) -> torch.Tensor:
-        """The handcrafted features of windows x (n, 1, L), before standardisation."""
+        """The handcrafted features of windows x (n, in_channels, L) of the own residual, before standardisation."""
         spread, noise = self.feature_scales
         return features_of(x[:, 0, :], spread, noise, self.outlier_k)
 
@@ -118,7 +136,7 @@ class LeNet1d(nn.Module):
     def calibrate_features(self, X: np.ndarray, y: np.ndarray) -> torch.Tensor:
         """The features' healthy scales and standardisation, from the training windows; returns those
         windows' raw features (training feeds them in rather than computing them at every step)."""
-        self.feature_scales.copy_(torch.tensor(healthy_scales(X, y)))
+        self.feature_scales.copy_(torch.tensor(healthy_scales(np.asarray(X)[:, :1], y)))
         f = self.raw_features(torch.as_tensor(np.asarray(X), dtype=torch.float32))
         self.feature_mean.copy_(f.mean(dim=0))
         self.feature_std.copy_(f.std(dim=0).clamp_min(EPS))
@@ -143,7 +161,8 @@ def predict_cnn(net: LeNet1d, X: np.ndarray, batch_size: int = 1024) -> tuple[np
 def predict_series(
     net: LeNet1d, series: np.ndarray, starts: np.ndarray, batch_size: int = 4096
 ) -> tuple[np.ndarray, np.ndarray]:
-    """predict_cnn on the windows of `series` that begin at `starts`, without cutting them out first.
+    """predict_cnn on the windows of `series` (samples,) or (in_channels, samples) that begin at `starts`,
+    without cutting them out first.
 
     With raw scaling the convolution blocks are shift-equivariant in steps of pool^blocks samples: for
     windows whose starts agree modulo that step, the blocks run once over the series, and the first
@@ -156,10 +175,12 @@ def predict_series(
     starts = np.asarray(starts, np.int64)
     window = net.window
     x = torch.tensor(np.asarray(series), dtype=torch.float32)
+    x = x[None] if x.ndim == 1 else x
+    if x.shape[0] != net.in_channels:
+        raise ValueError(f"the series has {x.shape[0]} channels, the CNN reads {net.in_channels}")
     if net.params.scaling != "raw" or not len(starts):  # a standardised window is not a slice of the series
-        return predict_cnn(
-            net, x[torch.from_numpy(starts[:, None] + np.arange(window))][:, None, :].numpy(), batch_size
-        )
+        cut = x[:, torch.from_numpy(starts[:, None] + np.arange(window))]  # (channels, windows, L)
+        return predict_cnn(net, cut.transpose(0, 1).numpy(), batch_size)
     net.eval()
     step = net.params.pool ** len(net.params.filters)
     blocks = net.features[:-1]  # without the final Flatten
@@ -173,12 +194,12 @@ def predict_series(
         offsets = (starts[mine] - first) // step
         gaps = np.diff(np.unique(offsets))
         spacing = int(np.gcd.reduce(gaps)) if len(gaps) else 1
-        convolved = blocks(x[first : last + window][None, None])  # (1, channels, positions)
+        convolved = blocks(net.compressed(x[None, :, first : last + window]))  # (1, channels, positions)
         hidden = torch.nn.functional.conv1d(convolved, kernel, fc.bias, stride=spacing)[0]
         h = hidden[:, torch.from_numpy(offsets // spacing)].T  # (windows, fc outputs)
         if net.params.features:
             for b in range(0, len(mine), batch_size):
-                cut = x[torch.from_numpy(starts[mine[b : b + batch_size]])[:, None] + torch.arange(window)]
+                cut = x[0, torch.from_numpy(starts[mine[b : b + batch_size]])[:, None] + torch.arange(window)]
                 h[b : b + batch_size] += (
                     torch.cat(net.extras(cut[:, None, :]), dim=1) @ fc.weight[:, convolved_inputs:].T
                 )

@@ -8,6 +8,12 @@ from pydantic import Field, model_validator
 
 from aerofdi.schema import Strict
 
+# What a sensor's CNN reads beside its own residual (`classifier.cnn.context`): nothing; the other five
+# sensors' residuals, asinh-compressed (a circuit fault there is tens of spreads), so that the engine's
+# response to another sensor's fault, which moves this residual too, can be told from a fault here; or
+# the sensor's own prediction (reading - residual), the operating point the residual is taken at.
+Context = Literal["none", "residuals", "prediction"]
+
 
 class InjectionParams(Strict):
     """Open-loop injection: into recordings that carry no fault labels (real rig data, all normal), and to
@@ -75,6 +81,7 @@ class CNNParams(Strict):
     # also feed the fully connected layer the handcrafted features of the window (classifier.features,
     # with classifier.outlier_k), standardised on the training windows
     features: bool = True
+    context: Context = "none"  # what the convolutions read beside the residual (`Context`)
 
 
 class TrainerParams(Strict):

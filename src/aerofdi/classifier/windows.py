@@ -31,7 +31,7 @@ from aerofdi.channels import (
     physics_column,
     true_column,
 )
-from aerofdi.classifier.params import ResidualParams
+from aerofdi.classifier.params import Context, ResidualParams
 
 CLASS_INDEX = {name: i for i, name in enumerate(CLASSES)}
 DRIFT = "drift"
@@ -42,14 +42,34 @@ def residual_column(sensor: str) -> str:
     return f"residual_{sensor}"
 
 
+def input_series(frame: pd.DataFrame, sensor: str, context: Context = "none") -> np.ndarray:
+    """A sensor's classifier input over the rows of a residual frame, (channels, samples): its residual,
+    then its `context` (`classifier.params.Context`) with a non-finite sample taken as 0 (a gap there is
+    no reason to stop here)."""
+    own = frame[residual_column(sensor)].to_numpy(float)
+    if context == "residuals":
+        extra = [frame[residual_column(s)].to_numpy(float) for s in SENSORS if s != sensor]
+    elif context == "prediction":
+        extra = [frame[sensor].to_numpy(float) - own]
+    else:
+        extra = []
+    return np.vstack([own, *(np.nan_to_num(e, nan=0.0, posinf=0.0, neginf=0.0) for e in extra)])
+
+
 @dataclass
 class Windows:
-    """Labelled windows of one sensor: X (n, 1, L) float32, y (n,) class index, one table row per window."""
+    """Labelled windows of one sensor: X (n, channels, L) float32 (`input_series`: its residual first),
+    y (n,) class index, one table row per window."""
 
     X: np.ndarray
     y: np.ndarray
     table: pd.DataFrame  # recording, start (sample within the recording), time (of the start), label
     excluded: dict[str, int] = field(default_factory=dict)  # straddling, drift_unmeasurable, nonfinite
+
+    @property
+    def own(self) -> np.ndarray:
+        """X (n, 1, L) of the sensor's own residual: what a classifier of one residual reads."""
+        return self.X[:, :1]
 
 
 def residual_frame(
@@ -252,15 +272,22 @@ def healthy_spread(frame: pd.DataFrame, sensor: str, params: ResidualParams) -> 
 
 
 def sensor_windows(
-    frame: pd.DataFrame, sensor: str, params: ResidualParams, spread: float | None = None
+    frame: pd.DataFrame,
+    sensor: str,
+    params: ResidualParams,
+    spread: float | None = None,
+    context: Context = "none",
 ) -> Windows:
     """Labelled residual windows of one sensor over every recording of a residual frame.
 
     `spread` is the healthy training spread (`healthy_spread` on the training split); without it,
     drift windows are not checked for measurability. The injected deviation is read from the frame's
     reading and truth columns where present, else estimated from the residual (see `drift_deviation`).
+    Each window holds the sensor's residual and its `context` (`input_series`); which windows there are
+    and their labels depend on the sensor's own residual and labels alone.
     """
-    residual = frame[residual_column(sensor)].to_numpy(float)
+    series = input_series(frame, sensor, context)
+    residual = series[0]
     labels = frame[fault_column(sensor)].to_numpy().astype(object)
     unknown = set(np.unique(labels)) - set(CLASSES)
     if unknown:
@@ -282,7 +309,7 @@ def sensor_windows(
         for key, count in dropped.items():
             excluded[key] += count
         if len(starts):
-            X.append(sliding_window_view(r, params.window)[starts])
+            X.append(sliding_window_view(series[:, rows], params.window, axis=1)[:, starts].swapaxes(0, 1))
             rows_out.append(
                 pd.DataFrame(
                     {
@@ -295,14 +322,14 @@ def sensor_windows(
             )
     if not X:
         return Windows(
-            np.empty((0, 1, params.window), np.float32),
+            np.empty((0, len(series), params.window), np.float32),
             np.empty(0, np.int64),
             pd.DataFrame(columns=["recording", "start", "time", "label"]),
             excluded,
         )
     table = pd.concat(rows_out, ignore_index=True)
     y = table["label"].map(CLASS_INDEX).to_numpy(np.int64)
-    return Windows(np.concatenate(X)[:, None, :].astype(np.float32), y, table, excluded)
+    return Windows(np.concatenate(X).astype(np.float32), y, table, excluded)
 
 
 def stream_starts(

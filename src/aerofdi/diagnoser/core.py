@@ -39,7 +39,14 @@ from aerofdi.channels import (
 from aerofdi.classifier.cnn import predict_series
 from aerofdi.classifier.params import BaselineParams
 from aerofdi.classifier.reconstruction import reconstruct, vote_shares
-from aerofdi.classifier.windows import CLASS_INDEX, Baseline, residual_column, residual_frame, stream_starts
+from aerofdi.classifier.windows import (
+    CLASS_INDEX,
+    Baseline,
+    input_series,
+    residual_column,
+    residual_frame,
+    stream_starts,
+)
 from aerofdi.config import ContractParams
 from aerofdi.data.contract import ContractError, Problem, validate_recording
 from aerofdi.data.normalise import Scaler
@@ -165,7 +172,7 @@ class Diagnoser:
         for sensor in SENSORS:
             table = stream_starts(residuals, sensor, w, self.settings.stride, cover_end)
             classes, probabilities = self.window_probabilities(
-                sensor, residuals[residual_column(sensor)].to_numpy(), table["row"].to_numpy(np.int64)
+                sensor, residuals, table["row"].to_numpy(np.int64)
             )
             first = table["start"].to_numpy(int)
             part = pd.DataFrame(
@@ -182,11 +189,13 @@ class Diagnoser:
         return pd.concat(parts, ignore_index=True)[WINDOW_COLUMNS]
 
     def window_probabilities(
-        self, sensor: str, series: np.ndarray, starts: np.ndarray
+        self, sensor: str, residuals: pd.DataFrame, starts: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Class index and class probabilities of each window of `sensor`'s residual `series` that begins
-        at a row of `starts`: its CNN's (a reference row of the benchmark brings another classifier)."""
-        return predict_series(self.cnns[sensor], series, starts)
+        """Class index and class probabilities of each window of `sensor` that begins at a row of `starts`
+        of `residuals`: its CNN's, on the residuals it reads (a reference row of the benchmark brings
+        another classifier)."""
+        net = self.cnns[sensor]
+        return predict_series(net, input_series(residuals, sensor, net.params.context), starts)
 
     def diagnose(
         self, frame: pd.DataFrame, name: str = "recording", timings: dict | None = None

@@ -42,7 +42,8 @@ def main(sensor: str) -> None:
     params = load_params(paths.PARAMS)
     frames = {s: pd.read_parquet(paths.split_file(paths.RESIDUALS, s)) for s in READ}
     spread = healthy_spread(frames["train"], sensor, params.residuals)
-    windows = {s: sensor_windows(frames[s], sensor, params.residuals, spread) for s in READ}
+    context = params.classifier.cnn.context
+    windows = {s: sensor_windows(frames[s], sensor, params.residuals, spread, context) for s in READ}
     stage = f"cnn_{sensor}"
     sections = {"residuals": params.residuals, "classifier": params.classifier}
     with tracked(stage, sections, [paths.RESIDUALS], params.tracking.experiment):

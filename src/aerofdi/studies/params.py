@@ -30,7 +30,8 @@ class PredictorStudy(Strict):
 
     variants: list[Variant] = Field(default=list(VARIANTS), min_length=1)
     seeds: list[int] = Field(default=[0, 1, 2, 3, 4], min_length=1)
-    sizes: list[Size] = Field(default=[5300, "full"], min_length=1)  # 5300: the paper's training set
+    # 5300: the paper's training set
+    sizes: list[Size] = Field(default=[5300, 20000, 100000, "full"], min_length=1)
 
 
 class PhysicsModel(Strict):

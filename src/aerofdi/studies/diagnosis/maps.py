@@ -20,8 +20,8 @@ def main(source: str) -> None:
         for sensor in SENSORS:
             test = load_windows(layout.windows_dir(source) / sensor)["test"]
             title = f"{sensor}, {source} residual windows (test)"
-            plot_pca(test.X, test.y, figures / f"{sensor}_pca.png", f"PCA: {title}")
-            plot_tsne(test.X, test.y, figures / f"{sensor}_tsne.png", f"t-SNE: {title}", max_points=1500)
+            plot_pca(test.own, test.y, figures / f"{sensor}_pca.png", f"PCA: {title}")
+            plot_tsne(test.own, test.y, figures / f"{sensor}_tsne.png", f"t-SNE: {title}", max_points=1500)
 
 
 if __name__ == "__main__":

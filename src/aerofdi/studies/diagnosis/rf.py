@@ -15,8 +15,8 @@ def main(source: str, sensor: str) -> None:
     params = load_params(paths.PARAMS)
     rf, outlier_k, seed = params.studies.rf, params.classifier.outlier_k, params.classifier.seed
     method = Method(
-        lambda w: fit_rf(w["train"].X, w["train"].y, rf, outlier_k, seed),
-        lambda model, w, _: model.predict(w.X).astype(np.int64),
+        lambda w: fit_rf(w["train"].own, w["train"].y, rf, outlier_k, seed),
+        lambda model, w, _: model.predict(w.own).astype(np.int64),
     )
     run_row(f"{source}_rf", source, sensor, method, augment=params.classifier.augment_signs)
 

@@ -73,8 +73,9 @@ def main(source: str) -> None:
     frames = reference if source == REFERENCE else source_residuals(source, params)
     with atomic_dir(layout.windows_dir(source)) as out:
         for sensor in SENSORS:
-            like = reference_windows(reference, sensor, params.residuals)
-            windows = {split: cut_windows(frames[split], sensor, w) for split, w in like.items()}
+            context = params.classifier.cnn.context
+            like = reference_windows(reference, sensor, params.residuals, context)
+            windows = {split: cut_windows(frames[split], sensor, w, context) for split, w in like.items()}
             save_windows(windows, out / sensor)
             print(f"diagnosis_windows: {source} {sensor}, {sum(len(w.y) for w in windows.values())} windows")
 

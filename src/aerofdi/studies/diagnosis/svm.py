@@ -15,8 +15,8 @@ def main(source: str, sensor: str) -> None:
     params = load_params(paths.PARAMS)
     svm, seed = params.studies.svm, params.classifier.seed
     method = Method(
-        lambda w: fit_svm(w["train"].X, w["train"].y, svm, seed),
-        lambda model, w, _: model.predict(w.X).astype(np.int64),
+        lambda w: fit_svm(w["train"].own, w["train"].y, svm, seed),
+        lambda model, w, _: model.predict(w.own).astype(np.int64),
     )
     run_row(f"{source}_svm", source, sensor, method, augment=params.classifier.augment_signs)
 

@@ -15,8 +15,8 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.channels import NORMAL, SENSORS, fault_column
-from aerofdi.classifier.params import ResidualParams
-from aerofdi.classifier.windows import CLASS_INDEX, Windows, healthy_spread, residual_column, sensor_windows
+from aerofdi.classifier.params import Context, ResidualParams
+from aerofdi.classifier.windows import CLASS_INDEX, Windows, healthy_spread, input_series, sensor_windows
 from aerofdi.config import SPLITS
 
 
@@ -30,20 +30,22 @@ def recording_context(frame: pd.DataFrame, sensor: str) -> pd.Series:
 
 
 def reference_windows(
-    frames: Mapping[str, pd.DataFrame], sensor: str, residuals: ResidualParams
+    frames: Mapping[str, pd.DataFrame], sensor: str, residuals: ResidualParams, context: Context = "none"
 ) -> dict[str, Windows]:
-    """The pipeline's windows of one sensor per split, each tagged with its recording's context."""
+    """The pipeline's windows of one sensor per split (with the CNN's `context`, as the pipeline's CNN
+    reads them), each tagged with its recording's context."""
     spread = healthy_spread(frames["train"], sensor, residuals)
     out = {}
     for split, frame in frames.items():
-        w = sensor_windows(frame, sensor, residuals, spread)
+        w = sensor_windows(frame, sensor, residuals, spread, context)
         table = w.table.assign(context=w.table["recording"].map(recording_context(frame, sensor)).to_numpy())
         out[split] = replace(w, table=table)
     return out
 
 
-def cut_windows(frame: pd.DataFrame, sensor: str, like: Windows) -> Windows:
-    """`like`'s windows (same recordings, starts and labels) cut from another, row-aligned residual frame."""
+def cut_windows(frame: pd.DataFrame, sensor: str, like: Windows, context: Context = "none") -> Windows:
+    """`like`'s windows (same recordings, starts and labels) cut from another, row-aligned residual frame,
+    with the CNN's `context` of that frame."""
     length = like.X.shape[-1]
     first = {rec: rows[0] for rec, rows in frame.groupby("recording", sort=False).indices.items()}
     at = like.table["recording"].map(first).to_numpy(np.int64) + like.table["start"].to_numpy(np.int64)
@@ -52,10 +54,11 @@ def cut_windows(frame: pd.DataFrame, sensor: str, like: Windows) -> Windows:
         raise ValueError(
             f"{sensor}: the residual frames disagree on the fault labels: not the same recordings"
         )
-    X = frame[residual_column(sensor)].to_numpy(np.float32)[at[:, None] + np.arange(length)]
+    series = input_series(frame, sensor, context).astype(np.float32)
+    X = series[:, at[:, None] + np.arange(length)].swapaxes(0, 1)
     if not np.isfinite(X).all():
         raise ValueError(f"{sensor}: a non-finite residual inside a scored window")
-    return replace(like, X=X[:, None, :])
+    return replace(like, X=X)
 
 
 def save_windows(windows: Mapping[str, Windows], folder: Path) -> None:
