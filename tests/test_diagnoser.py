@@ -24,9 +24,9 @@ import yaml
 from typer.testing import CliRunner
 
 from aerofdi.channels import AMBIENT, CLASSES, NORMAL, SENSORS, STANDARD_DAY, fault_column
-from aerofdi.classifier.cnn import LeNet1d
+from aerofdi.classifier.cnn import LeNet1d, predict_cnn
 from aerofdi.classifier.params import BaselineParams, CNNParams
-from aerofdi.classifier.windows import CLASS_INDEX, residual_column
+from aerofdi.classifier.windows import CLASS_INDEX, input_series, residual_column
 from aerofdi.cli import app
 from aerofdi.config import TrackingParams
 from aerofdi.data.contract import ContractError, validate_recording
@@ -234,6 +234,26 @@ def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_
     result = stream.close()
     assert sum(len(w) for w in emitted) == len(result.windows) - len(SENSORS)  # close adds the end window
     assert_same_diagnosis(result, diagnosis)
+
+
+@pytest.mark.parametrize("context", ["residuals", "prediction"])
+def test_cnns_that_read_context_see_it_at_their_windows_rows_and_stream_as_they_diagnose_whole(
+    diagnoser, faulty, context
+):
+    torch.manual_seed(1)
+    section = CNNParams(hidden=8, dropout=0.0, features=False, context=context)
+    cnns = {s: LeNet1d(section, WINDOW, len(CLASSES), outlier_k=3.0).eval() for s in SENSORS}
+    reading = dataclasses.replace(diagnoser, cnns=cnns)
+    batch = reading.diagnose(faulty, "faulty")
+    mine = batch.windows[batch.windows["sensor"] == "P31"]
+    series = input_series(reading.scored(faulty, "faulty").residuals, "P31", context)
+    cut = series[:, mine["start"].to_numpy()[:, None] + np.arange(WINDOW)].swapaxes(0, 1)
+    assert cut.shape[1] == cnns["P31"].in_channels > 1
+    np.testing.assert_allclose(mine[PROBABILITIES].to_numpy(), predict_cnn(cnns["P31"], cut)[1], atol=1e-5)
+    stream = StreamingDiagnoser(reading, "faulty")
+    for first in range(0, SAMPLES, 53):
+        stream.feed(faulty.iloc[first : first + 53])
+    assert_same_diagnosis(stream.close(), batch)
 
 
 def test_the_healthy_level_streamed_in_parts_is_removed_as_in_the_batch_run(diagnoser, faulty, diagnosis):
