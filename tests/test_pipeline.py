@@ -285,17 +285,19 @@ def studied(repo: Path) -> Path:
 
 
 @pytest.mark.slow
-def test_predictor_study_reports_every_variant_and_size_under_the_stage_metric_names(studied):
+def test_predictor_study_reports_every_variant_and_size_under_issue_15s_names(studied):
+    from aerofdi.studies.predictors import contract_name
+
     report = json.loads((studied / "reports/predictor_comparison.json").read_text())
     assert set(report) == {"800", "full"} and set(report["800"]) == {"pgnn_lstm", "physics"}
     trained, full = report["800"]["pgnn_lstm"], report["full"]["pgnn_lstm"]
-    assert set(trained["test/rmse_true_norm"]) == {"mean", "std", "n"}
-    assert trained["test/rmse_true_norm"]["n"] == 2  # over the two seeds
+    assert set(trained["test_rmse_true_mean"]) == {"mean", "std", "n"}
+    assert trained["test_rmse_true_mean"]["n"] == 2  # over the two seeds
     assert trained["train_healthy_samples"]["mean"] == 800 < full["train_healthy_samples"]["mean"]
-    assert report["full"]["physics"]["test/rmse_true_norm"]["std"] == 0.0
+    assert report["full"]["physics"]["test_rmse_true_mean"]["std"] == 0.0
     stage = json.loads((studied / "reports/metrics/predictor.json").read_text())
     predictor_keys = {k for k in stage if k.startswith("pgnn/")}  # beside them, the physics reference's
-    assert {f"pgnn/{k}" for k in trained} >= predictor_keys  # one name per quantity: the stage's
+    assert {contract_name(k.removeprefix("pgnn/")) for k in predictor_keys} <= set(trained)  # every one
     assert (studied / "reports/figures/predictor_study/test_recording.png").stat().st_size > 0
     assert "| 800 | pgnn_lstm |" in (studied / "reports/predictor_comparison.md").read_text()
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import pytest
+
+from aerofdi.studies.predictors import contract_json, summarise
 from aerofdi.studies.targets import FAULTS, HEADLINE, HEALTHY, MONO_CHECK, target_table
 
 PHYSICS = {HEADLINE: 0.10, HEALTHY: 0.08, FAULTS: 0.12}
@@ -40,3 +43,27 @@ def test_the_paper_size_targets_are_not_applied_to_other_sizes():
     assert got[("full", "healthy ≤ 0.5 × physics")] == "**not met**"  # 0.045 / 0.08 = 0.56
     assert not any("lstm_data (the paper" in target for _, target in got)
     assert got[("full", "during faults ≤ 1.1 × physics, every seed")] == "met"
+
+
+def test_the_json_has_issue_15s_shape_the_paper_size_as_paper_and_the_means_by_their_contract_names():
+    runs = [
+        run(size, "pgnn_lstm", seed, 0.05 + seed / 100, 0.04, 0.06)
+        for size in ("5300", "20000")
+        for seed in (0, 1)
+    ]
+    for r in runs:
+        r["metrics"] |= {"test/mono_violation_pct": 0.0, "test/rmse_true_norm_N1": 0.03, "val/rmse_norm": 0.1}
+    report = contract_json(summarise(runs, {HEADLINE: 0.10, HEALTHY: 0.08, FAULTS: 0.12}))
+    assert set(report) == {"paper", "20000"} and set(report["paper"]) == {"pgnn_lstm", "physics"}
+    method = report["paper"]["pgnn_lstm"]
+    assert {
+        "test_rmse_true_mean",
+        "test_rmse_true_healthy",
+        "test_rmse_true_faults",
+        "test_mono_violation_pct",
+    } <= set(method)
+    mean = method["test_rmse_true_mean"]
+    assert mean["mean"] == pytest.approx(0.055) and mean["std"] > 0 and mean["n"] == 2
+    assert method["test_rmse_true_healthy"]["mean"] == pytest.approx(0.04)
+    assert {"test_rmse_true_norm_N1", "val_rmse_mean", "test_mono_violation_pct_check"} <= set(method)
+    assert report["20000"]["physics"]["test_rmse_true_faults"] == {"mean": 0.12, "std": 0.0, "n": 1}

@@ -3,8 +3,10 @@
 Every variant x seed x training-set size of `studies.predictors`, each trained by `aerofdi.studies.train`
 on the pipeline's split. Sizes are healthy training samples: 5300 is the paper's training set (4 fault-free
 stretches of different recordings), `full` the whole healthy training split. The linear model alone is the
-`physics` row; it depends on neither size nor seed (its std is 0). Writes predictor_comparison.{json,md},
-{size: {variant: {metric: {"mean", "std", "n"}}}} under the stage's metric names, and the figures.
+`physics` row; it depends on neither size nor seed (its std is 0). Writes predictor_comparison.{json,md}
+and the figures. The JSON is issue 15's contract, {"paper" | size | "full": {variant: {metric: {"mean",
+"std", "n"}}}}, whose metric names are the stage's with `_` for `/` and the six sensors' means as
+`test_rmse_true_mean`, `test_rmse_true_healthy`, `test_rmse_true_faults` (`contract_json`).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from aerofdi.predictor.plots import example_recording, plot_predictions, plot_si
 from aerofdi.studies import layout
 from aerofdi.studies.provenance import provenance
 from aerofdi.studies.scores import physics_metrics, read_outcome, spread_by_metric
-from aerofdi.studies.targets import FAULTS, HEADLINE, HEALTHY, METHOD, MONO_CHECK, target_table
+from aerofdi.studies.targets import FAULTS, HEADLINE, HEALTHY, METHOD, MONO_CHECK, PAPER, target_table
 from aerofdi.studies.tracking import resumed_study_run
 
 STUDY = "predictors"
@@ -44,6 +46,28 @@ def summarise(runs: Sequence[Mapping], reference: Mapping[str, float]) -> dict:
     return {
         size: {variant: spread_by_metric(seeds) for variant, seeds in variants.items()} | {REFERENCE: physics}
         for size, variants in groups.items()
+    }
+
+
+def contract_name(metric: str) -> str:
+    """A stage metric's name in the report's JSON: `test/rmse_true_norm` is `test_rmse_true_mean`, its
+    healthy and during-fault parts `test_rmse_true_healthy` and `test_rmse_true_faults`, and every other
+    name has `_` for `/` (`test/mono_violation_pct` is `test_mono_violation_pct`)."""
+    name = metric.replace("/", "_")
+    suffixes = (("_norm_during_faults", "_faults"), ("_norm_healthy", "_healthy"), ("_norm", "_mean"))
+    for stage, contract in suffixes if "_rmse" in name else ():
+        if name.endswith(stage):
+            return name.removesuffix(stage) + contract
+    return name
+
+
+def contract_json(summary: Mapping) -> dict:
+    """The summary as issue 15's JSON: the paper's size as `paper`, the metrics under `contract_name`."""
+    return {
+        ("paper" if size == PAPER else size): {
+            variant: {contract_name(k): v for k, v in row.items()} for variant, row in variants.items()
+        }
+        for size, variants in summary.items()
     }
 
 
@@ -149,7 +173,9 @@ def main() -> None:
             figures / "test_recording.png",
             f"test recording {recording}, size {largest}, seed {grid.seeds[0]}",
         )
-    atomic_write_text(REPORT.with_suffix(".json"), json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    atomic_write_text(
+        REPORT.with_suffix(".json"), json.dumps(contract_json(summary), indent=1, sort_keys=True) + "\n"
+    )
     atomic_write_text(
         REPORT.with_suffix(".md"),
         markdown(
