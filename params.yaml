@@ -86,7 +86,7 @@ predictor:
   steps: 800                 # optimiser steps; chosen with w_phy on validation RMSE (see issue 3's note)
   val_every: 100             # steps between validations; the best val/rmse checkpoint is kept
   train_samples: null        # cap on healthy training samples (null: all); the study's "paper" size is 5300
-  train_segments: 4          # ... taken as this many fault-free stretches of different recordings
+  train_segments: 4          # ... taken as this many fault-free stretches of different recordings (more where too short)
   network: {hidden: [128, 64], dropout: [0.2, 0.1], fc: 50}     # Table 3
   optimiser: {lr: 0.005, decay: 0.2, period: 250}              # x0.2 every 250 steps (the paper: 125 of 400)
   window: {length: 240, stride: 120, burn_in: 40, batch_size: 32, val_batch_size: 256}

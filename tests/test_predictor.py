@@ -739,8 +739,12 @@ def test_training_subset_keeps_fault_free_stretches_of_different_recordings(rig)
     stretches = subset.groupby("recording")["time"]
     assert stretches.ngroups == 3  # one stretch per recording
     assert (stretches.apply(lambda t: np.allclose(np.diff(t), DT))).all()  # each contiguous
-    with pytest.raises(ValueError, match="fault-free samples in a row"):
-        training_subset(frame, 2000, 2)  # 1000 in a row: no 400-sample recording has them
+    recordings = frame["recording"].nunique()
+    wider = training_subset(frame, 1200, 2)  # 600 in a row: no 400-sample recording has them
+    assert len(wider) == 1200 and healthy_mask(wider).all()
+    assert wider.groupby("recording").ngroups == 3  # the fewest stretches that fit: 3 of 400
+    with pytest.raises(ValueError, match="too few fault-free samples in a row"):
+        training_subset(frame, 400 * recordings + 1, 2)  # more than every recording holds
 
 
 def pipeline_workspace(rig: dict, root: Path, monkeypatch, params: PredictorParams) -> None:

@@ -69,24 +69,33 @@ def training_subset(frame: pd.DataFrame, samples: int, segments: int) -> pd.Data
     """About `samples` healthy rows as `segments` stretches, one per recording, spread over the recordings.
 
     Each stretch is the middle of its recording's longest fault-free run, so every kept row is healthy;
-    the recordings are taken evenly from those (in id order) whose run is long enough. The choice does
-    not depend on the training seed: seeds then vary the initialisation and window order only.
+    the recordings are taken evenly from those (in id order) whose run is long enough. Where fewer than
+    `segments` recordings run fault-free for samples / segments (a size beyond the paper's, from short
+    recordings), the rows are split into the fewest more stretches that fit. The choice does not depend
+    on the training seed: seeds then vary the initialisation and window order only.
     """
-    length = -(-samples // segments)
     bounds, ids = recording_bounds(frame["recording"].to_numpy())
     healthy = healthy_mask(frame)
-    stretches = []
+    runs = []  # per recording in id order: (first row of its longest fault-free run, the run's length)
     for (start, end), _rec in sorted(zip(bounds, ids), key=lambda item: item[1]):
         run_start, run_length = _longest_run(healthy[start:end])
-        if run_length >= length:
-            first = int(start) + run_start + (run_length - length) // 2
-            stretches.append((first, first + length))
-    if len(stretches) < segments:
+        runs.append((int(start) + run_start, run_length))
+    for count in range(segments, max(segments, len(runs)) + 1):
+        length = -(-samples // count)
+        stretches = [
+            (first + (n - length) // 2, first + (n - length) // 2 + length)
+            for first, n in runs
+            if n >= length
+        ]
+        if len(stretches) >= count:
+            break
+    else:
+        longest = max((n for _, n in runs), default=0)
         raise ValueError(
-            f"train_samples {samples} in {segments} segments: only {len(stretches)} training recordings "
-            f"have {length} fault-free samples in a row"
+            f"train_samples {samples} in {segments} or more segments: the {len(runs)} training recordings "
+            f"have too few fault-free samples in a row (the longest run {longest})"
         )
-    picks = np.unique(np.linspace(0, len(stretches) - 1, segments).round().astype(int))
+    picks = np.unique(np.linspace(0, len(stretches) - 1, count).round().astype(int))
     rows = np.concatenate([np.arange(*stretches[i]) for i in picks])
     return frame.iloc[rows].reset_index(drop=True)
 
