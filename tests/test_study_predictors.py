@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
-from aerofdi.studies.predictors import contract_json, summarise
+from aerofdi.studies import layout
+from aerofdi.studies.params import PredictorStudy
+from aerofdi.studies.predictors import contract_json, grid_outcomes, summarise
 from aerofdi.studies.targets import FAULTS, HEADLINE, HEALTHY, MONO_CHECK, target_table
 
 PHYSICS = {HEADLINE: 0.10, HEALTHY: 0.08, FAULTS: 0.12}
@@ -67,3 +71,17 @@ def test_the_json_has_issue_15s_shape_the_paper_size_as_paper_and_the_means_by_t
     assert method["test_rmse_true_healthy"]["mean"] == pytest.approx(0.04)
     assert {"test_rmse_true_norm_N1", "val_rmse_mean", "test_mono_violation_pct_check"} <= set(method)
     assert report["20000"]["physics"]["test_rmse_true_faults"] == {"mean": 0.12, "std": 0.0, "n": 1}
+
+
+def test_a_grid_stopped_part_way_reports_the_trainings_it_has_and_names_the_rest(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    grid = PredictorStudy(variants=["pgnn_lstm", "lstm_data"], seeds=[0, 1], sizes=[5300, "full"])
+    done = run("5300", "pgnn_lstm", 1, 0.06, 0.04, 0.09)
+    folder = layout.predictor_run("pgnn_lstm", 1, "5300")
+    folder.mkdir(parents=True)
+    (folder / layout.RUN_METRICS).write_text(json.dumps(done))
+    layout.predictor_run("lstm_data", 0, "full").mkdir(parents=True)  # a folder without its outcome
+    runs, missing = grid_outcomes(grid)
+    assert runs == [done]
+    assert len(missing) == 7 and "predictors@pgnn_lstm-1-5300" not in missing
+    assert "predictors@lstm_data-0-full" in missing

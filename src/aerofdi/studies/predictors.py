@@ -26,6 +26,7 @@ from aerofdi.predictor.data import load_split
 from aerofdi.predictor.loss import gain_table
 from aerofdi.predictor.plots import example_recording, plot_predictions, plot_size_curve
 from aerofdi.studies import layout
+from aerofdi.studies.params import PredictorStudy
 from aerofdi.studies.provenance import provenance
 from aerofdi.studies.scores import physics_metrics, read_outcome, spread_by_metric
 from aerofdi.studies.targets import FAULTS, HEADLINE, HEALTHY, METHOD, MONO_CHECK, PAPER, target_table
@@ -35,6 +36,22 @@ STUDY = "predictors"
 REPORT = paths.REPORTS / "predictor_comparison"  # .json and .md
 FIGURES = paths.FIGURES / "predictor_study"
 REFERENCE = "physics"
+
+
+def grid_outcomes(grid: PredictorStudy) -> tuple[list[dict], list[str]]:
+    """The outcomes of the grid's trainings that have run, and the stage names of those that have not: the
+    report of a study that stopped part-way says what its figures rest on (each cell's n) and what is
+    left, rather than waiting for all of it."""
+    runs, missing = [], []
+    for size in grid.sizes:
+        for variant in grid.variants:
+            for seed in grid.seeds:
+                folder = layout.predictor_run(variant, seed, str(size))
+                if (folder / layout.RUN_METRICS).is_file():
+                    runs.append(read_outcome(folder))
+                else:
+                    missing.append(f"predictors@{folder.name}")
+    return runs, missing
 
 
 def summarise(runs: Sequence[Mapping], reference: Mapping[str, float]) -> dict:
@@ -144,12 +161,7 @@ def markdown(
 def main() -> None:
     params = load_params(paths.PARAMS)
     grid = params.studies.predictors
-    runs = [
-        read_outcome(layout.predictor_run(v, s, str(size)))
-        for size in grid.sizes
-        for v in grid.variants
-        for s in grid.seeds
-    ]
+    runs, missing = grid_outcomes(grid)
     scaler = Scaler.from_json(paths.SCALER)
     linear_model = load_linear_model(paths.LINEAR_MODEL)
     frames = {s: load_split(paths.PROCESSED, paths.PHYSICS, s, scaler) for s in ("val", "test")}
@@ -164,6 +176,12 @@ def main() -> None:
     first = {v: layout.predictor_run(v, grid.seeds[0], largest) / layout.EXAMPLE for v in grid.variants}
     written = provenance(paths.PROCESSED, paths.PHYSICS)
     written += " DVC reruns a training whose code, params or data differ from these."
+    if missing:
+        written += (
+            f"\n\n**{len(missing)} of the grid's {len(runs) + len(missing)} trainings have not run**, so their "
+            "cells rest on fewer seeds (n) or are absent: " + ", ".join(f"`{m}`" for m in missing) + ". "
+            "`dvc repro studies/dvc.yaml:predictors_report` runs them and this report."
+        )
     with atomic_dir(FIGURES) as figures:
         plot_size_curve(summary, samples, figures / "rmse_vs_size.png", HEADLINE)
         plot_predictions(
