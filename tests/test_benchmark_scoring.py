@@ -15,6 +15,7 @@ from aerofdi.benchmark.scoring import (
     calibration_error,
     cohen_kappa,
     detectable_amplitude,
+    false_alarm_table,
     false_alarms,
     headline,
     healthy_hours,
@@ -100,6 +101,24 @@ def test_an_interval_on_another_sensor_during_a_fault_is_that_sensor_s_false_ala
     told = reports({"sensor": "N2"})
     assert false_alarms(events({}), told)["sensor"].tolist() == ["N2"]
     assert match_events(events({}), told).iloc[0]["reported"] == MISSED
+
+
+def test_the_false_alarm_list_names_the_faults_elsewhere_that_overlap_each_and_none_in_healthy_running():
+    truth = events({}, {"sensor": "N2", "kind": "short_circuit", "onset_s": 140.0, "end_s": 350.0})
+    told = reports(
+        {"sensor": "P31"},  # during both faults
+        {"sensor": "P31", "start_time": 400.0, "end_time": 420.0},  # after them: healthy running
+        {"start_time": 300.0, "end_time": 320.0},  # on N1 after its own fault, during N2's
+        {"recording": "r2", "sensor": "P31"},  # another recording, at the same times
+    )
+    table = false_alarm_table(truth, false_alarms(truth, told))
+    assert table["fault_elsewhere"].tolist() == ["N1 bias, N2 short_circuit", "", "N2 short_circuit", ""]
+    assert table[["recording", "sensor"]].values.tolist() == [
+        ["r1", "P31"],
+        ["r1", "P31"],
+        ["r1", "N1"],
+        ["r2", "P31"],
+    ]
 
 
 def test_an_interval_opened_within_the_grace_after_the_end_detects_beyond_it_alarms():

@@ -122,6 +122,8 @@ def markdown(summary: dict, provenance: dict) -> str:
         )
     lines += [
         "",
+        "Each false alarm, with the faults on other sensors it overlapped: `benchmark_false_alarms.csv`.",
+        "",
         "## Per fault type",
         "",
         "| type | detection | isolation | delay median (s) | delay p90 (s) |",

@@ -21,7 +21,7 @@ from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.benchmark.campaign import RECORDINGS, CampaignParams, check_seed, write_campaign
 from aerofdi.benchmark.injected import write_injected
 from aerofdi.benchmark.report import FIGURE_FILES, figures, markdown
-from aerofdi.benchmark.scoring import Scores, paired_difference, score
+from aerofdi.benchmark.scoring import Scores, false_alarm_table, paired_difference, score
 from aerofdi.channels import SENSORS, physics_column, true_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.config import Params
@@ -29,7 +29,7 @@ from aerofdi.diagnoser.core import Diagnoser
 from aerofdi.physics.predict import predict_recordings as predict_physics
 from aerofdi.tracking import input_md5
 
-REPORT_FILES = ("benchmark.json", "benchmark.md", "benchmark_events.csv")
+REPORT_FILES = ("benchmark.json", "benchmark.md", "benchmark_events.csv", "benchmark_false_alarms.csv")
 DRIFT_VISIBLE_K = 2.0  # drift delay also counted from when its deviation reaches k x the healthy spread
 
 
@@ -141,8 +141,8 @@ def benchmark(
     progress=None,
     resamples: int = 1000,
     rows: Mapping[str, Diagnoser] | None = None,
-) -> tuple[dict, pd.DataFrame]:
-    """The benchmark's summary (issue 14's JSON shape) and its per-event table; each reference row's
+) -> tuple[dict, Scores]:
+    """The benchmark's summary (issue 14's JSON shape) and the model's scores; each reference row's
     diagnoser scored on the same campaign by the same code, under `rows`."""
     started = time.perf_counter()
     summary, scores = _scored(diagnoser, folder, seed, progress, resamples)
@@ -155,7 +155,7 @@ def benchmark(
             MODEL_MINUS_ROW: paired_difference(scores.resampled, theirs.resampled)
         }
         seconds[name] = time.perf_counter() - started
-    return summary | {"diagnosis_seconds": seconds}, scores.events
+    return summary | {"diagnosis_seconds": seconds}, scores
 
 
 # what a reference row reports, and the model's headline less the row's (paired over the same resamples)
@@ -205,21 +205,24 @@ def registered_version(model: str) -> dict:
     return info | {"name": name, "version": int(version.version), "run_id": version.run_id}
 
 
-def write_reports(summary: dict, events: pd.DataFrame, folder: Path, out_dir: Path, git: dict) -> dict:
-    """benchmark.json, benchmark.md, the per-event CSV and the figures, atomically; returns the provenance.
+def write_reports(summary: dict, scores: Scores, folder: Path, out_dir: Path, git: dict) -> dict:
+    """benchmark.json, benchmark.md, the per-event and false-alarm CSVs and the figures, atomically;
+    returns the provenance.
 
     `git` is `git_state()` as the run began: the code that ran is that commit's, whatever another run's
     reports have changed in the tree since."""
     provenance = git | {"campaign_md5": input_md5(folder)[folder.as_posix()]}
     summary = summary | {"provenance": provenance}
     out_dir.mkdir(parents=True, exist_ok=True)
-    json_file, md_file, events_file = REPORT_FILES
+    json_file, md_file, events_file, alarms_file = REPORT_FILES
     atomic_write_text(out_dir / json_file, summary_json(summary))
     atomic_write_text(out_dir / md_file, markdown(summary, provenance))
-    with atomic_write(out_dir / events_file) as temp:
-        events.to_csv(temp, index=False)
+    alarms = false_alarm_table(pd.read_csv(folder / "truth.csv"), scores.alarms, summary["grace_s"])
+    for name, table in ((events_file, scores.events), (alarms_file, alarms)):
+        with atomic_write(out_dir / name) as temp:
+            table.to_csv(temp, index=False)
     # beside the reports: reports/figures/ belongs to the pipeline
-    figures(events, out_dir, summary["confidence"]["bins"])
+    figures(scores.events, out_dir, summary["confidence"]["bins"])
     return provenance
 
 

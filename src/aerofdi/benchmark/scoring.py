@@ -142,6 +142,26 @@ def false_alarms(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float = 
     return intervals.reset_index(drop=True).drop(index=matched)
 
 
+def false_alarm_table(truth: pd.DataFrame, alarms: pd.DataFrame, grace_s: float = GRACE_S) -> pd.DataFrame:
+    """The false alarms as an engineer reads them: recording, sensor, what was said and when, and
+    `fault_elsewhere`, the faults on other sensors of that recording overlapping it ("" in healthy
+    running). A false alarm during another sensor's fault is the spill-over that isolation must stop."""
+    truth = _truth(truth)
+    columns = ["recording", "sensor", "kind", "start_time", "end_time", "confidence"]
+    table = alarms.reset_index(drop=True)[columns]
+    pairs = table.assign(alarm=np.arange(len(table))).merge(
+        truth[["recording", "sensor", "kind", "onset_s", "end_s"]], on="recording", suffixes=("", "_fault")
+    )
+    near = (
+        (pairs["sensor_fault"] != pairs["sensor"])
+        & (pairs["start_time"] < pairs["end_s"] + grace_s)
+        & (pairs["end_time"] >= pairs["onset_s"])
+    )
+    named = pairs[near].assign(fault=lambda p: p["sensor_fault"] + " " + p["kind_fault"])
+    elsewhere = named.groupby("alarm")["fault"].agg(lambda f: ", ".join(sorted(set(f))))
+    return table.assign(fault_elsewhere=elsewhere.reindex(np.arange(len(table)), fill_value="").to_numpy())
+
+
 def alarm_right(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float = GRACE_S) -> np.ndarray:
     """Per reported interval (in order), whether what it says is so: a fault of the type it names
     overlaps it on its sensor, or, for `unknown`, any fault does (unknown claims only a fault of no
