@@ -110,15 +110,22 @@ def markdown(summary: dict, provenance: dict) -> str:
         *_rows_table(summary),
         "## Per sensor",
         "",
-        "| sensor | detection | isolation | false alarms / h (upper 95 %) |",
-        "|---|---|---|---|",
+        "| sensor | detection | isolation | false alarms / h (upper 95 %) | in healthy running | during "
+        "faults elsewhere (hours) |",
+        "|---|---|---|---|---|---|",
     ]
+
+    def rate(alarms: dict, hours: bool = False) -> str:
+        shown = f"{_num(alarms.get('value'), 3)} ({_num(alarms.get('upper95'), 3)})"
+        return shown + (f" ({_num(alarms.get('hours'), 1)} h)" if hours else "")
+
     for s in SENSORS:
         row = summary["per_sensor"].get(s, {})
-        alarms = row.get("false_alarms_per_hour", {})
         lines.append(
             f"| {s} | {_pct(row.get('detection_rate'))} | {_pct(row.get('isolation_accuracy'))} | "
-            f"{_num(alarms.get('value'), 3)} ({_num(alarms.get('upper95'), 3)}) |"
+            f"{rate(row.get('false_alarms_per_hour', {}))} | "
+            f"{rate(row.get('false_alarms_per_hour_healthy_running', {}))} | "
+            f"{rate(row.get('false_alarms_per_hour_faults_elsewhere', {}), hours=True)} |"
         )
     lines += [
         "",

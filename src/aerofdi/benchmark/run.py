@@ -21,7 +21,7 @@ from aerofdi.atomic import atomic_write, atomic_write_text
 from aerofdi.benchmark.campaign import RECORDINGS, CampaignParams, check_seed, write_campaign
 from aerofdi.benchmark.injected import write_injected
 from aerofdi.benchmark.report import FIGURE_FILES, figures, markdown
-from aerofdi.benchmark.scoring import Scores, false_alarm_table, paired_difference, score
+from aerofdi.benchmark.scoring import Scores, paired_difference, score
 from aerofdi.channels import SENSORS, physics_column, true_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.config import Params
@@ -217,8 +217,7 @@ def write_reports(summary: dict, scores: Scores, folder: Path, out_dir: Path, gi
     json_file, md_file, events_file, alarms_file = REPORT_FILES
     atomic_write_text(out_dir / json_file, summary_json(summary))
     atomic_write_text(out_dir / md_file, markdown(summary, provenance))
-    alarms = false_alarm_table(pd.read_csv(folder / "truth.csv"), scores.alarms, summary["grace_s"])
-    for name, table in ((events_file, scores.events), (alarms_file, alarms)):
+    for name, table in ((events_file, scores.events), (alarms_file, scores.alarms)):
         with atomic_write(out_dir / name) as temp:
             table.to_csv(temp, index=False)
     # beside the reports: reports/figures/ belongs to the pipeline

@@ -41,7 +41,9 @@ class Scores:
 
     summary: dict  # issue 14's JSON shape; floats, None where a figure cannot be had
     events: pd.DataFrame  # the truth plus expected, reported, detected, isolated, delays, headline, band
-    alarms: pd.DataFrame  # the reported intervals that overlap none of their sensor's events
+    alarms: (
+        pd.DataFrame
+    )  # the reported intervals that overlap none of their sensor's events (`false_alarm_table`)
     resampled: Resampled  # the headline figures of each bootstrap resample, for paired comparisons
 
 
@@ -455,20 +457,31 @@ def headline(figures: Resampled, alarms: pd.DataFrame, hours: pd.DataFrame) -> d
     return found
 
 
-def _per_sensor(events: pd.DataFrame, alarms: pd.DataFrame, hours: pd.DataFrame) -> dict:
-    """Per sensor, its events' rates and its false alarms over its own healthy hours."""
+def _rate(count: int, hours: float, hours_key: str = "healthy_hours") -> dict:
+    poisson = poisson_rate(count, hours)
+    return {
+        "value": _num(poisson["value"]),
+        "upper95": _num(poisson["upper95"]),
+        "count": count,
+        hours_key: hours,
+    }
+
+
+def _per_sensor(events: pd.DataFrame, alarms: pd.DataFrame, hours: pd.DataFrame, quiet: pd.DataFrame) -> dict:
+    """Per sensor, its events' rates and its false alarms over its own healthy hours; and apart, those
+    in healthy running (`quiet`: no sensor faulty) and those during another sensor's fault, each over
+    its own hours (issue 16 bounds both)."""
     found = {}
     for sensor in SENSORS:
         row = rates(events[events["sensor"] == sensor])
-        count = int((alarms["sensor"] == sensor).sum())
+        mine = alarms[alarms["sensor"] == sensor]
         exposure = float(hours.loc[hours["sensor"] == sensor, "hours"].sum())
-        poisson = poisson_rate(count, exposure)
-        row["false_alarms_per_hour"] = {
-            "value": _num(poisson["value"]),
-            "upper95": _num(poisson["upper95"]),
-            "count": count,
-            "healthy_hours": exposure,
-        }
+        running = float(quiet.loc[quiet["sensor"] == sensor, "hours"].sum())
+        elsewhere = int((mine["fault_elsewhere"] != "").sum())
+        row["false_alarms_per_hour"] = _rate(len(mine), exposure)
+        row["false_alarms_per_hour_healthy_running"] = _rate(len(mine) - elsewhere, running, "hours")
+        beside = exposure - running if exposure - running > 1e-9 else 0.0  # no round-off hours
+        row["false_alarms_per_hour_faults_elsewhere"] = _rate(elsewhere, beside, "hours")
         found[sensor] = {k: v for k, v in row.items() if not k.startswith("delay")}
     return found
 
@@ -495,7 +508,10 @@ def score(
     events = events.assign(
         headline=~sized | (events["amplitude"] >= headline_min_amplitude), band=band.where(sized, None)
     )
-    alarms, hours = false_alarms(truth, intervals, grace_s), healthy_hours(truth, durations_s, grace_s)
+    alarms = false_alarm_table(truth, false_alarms(truth, intervals, grace_s), grace_s)
+    hours = healthy_hours(truth, durations_s, grace_s)
+    # every event on every sensor: what is left is where no sensor was faulty
+    quiet = healthy_hours(pd.concat([truth.assign(sensor=s) for s in SENSORS]), durations_s, grace_s)
     top = events[events["headline"]]
     figures = resampled(top, alarms, hours, resamples, seed)
     right = alarm_right(truth, intervals, grace_s)
@@ -508,7 +524,7 @@ def score(
         "bootstrap": {"resamples": resamples, "seed": seed, "recordings": int(hours["recording"].nunique())},
         "headline": headline(figures, alarms, hours),
         "confidence": calibration_error(intervals["confidence"].to_numpy(float), right),
-        "per_sensor": _per_sensor(top, alarms, hours),
+        "per_sensor": _per_sensor(top, alarms, hours, quiet),
         "per_type": {kind: rates(group) for kind, group in top.groupby("kind")},
         "per_sensor_type": {
             sensor: {kind: rates(g) for kind, g in group.groupby("kind")}
