@@ -31,6 +31,18 @@ def test_the_isotonic_map_makes_an_overconfident_classifier_calibrated_on_new_al
     assert mapping(np.array([0.9]))[0] == pytest.approx(0.9**3, abs=0.06)
 
 
+def test_a_map_of_alarms_that_were_all_right_states_the_rule_of_succession_not_certainty():
+    mapping = isotonic_map(np.array([0.6, 0.8, 1.0, 1.0]), np.ones(4, bool))
+    assert mapping.probability == [pytest.approx(5 / 6)] * len(mapping.probability)
+    # a small confident step that shrinks below a large one beneath it is pooled with it
+    raw = np.r_[np.full(98, 0.5), 0.9, 0.9]
+    right = np.r_[np.ones(90, bool), np.zeros(8, bool), True, True]
+    mapping = isotonic_map(raw, right)
+    assert np.all(np.diff(mapping.probability) >= 0)
+    pooled = ((90 + 1) / (98 + 2) * 98 + (2 + 1) / (2 + 2) * 2) / 100  # 0.91 and 0.75, by their alarms
+    assert mapping.probability == [pytest.approx(pooled)] * len(mapping.probability)
+
+
 def test_each_group_with_enough_alarms_gets_its_own_map_and_the_rest_the_map_over_all():
     rng = np.random.default_rng(1)
     window, right = overconfident(rng, 200)
@@ -72,7 +84,7 @@ def test_with_a_spike_path_spike_alarms_get_their_own_map():
     alarms = pd.concat([window, spikes], ignore_index=True)
     outcome = np.r_[right, np.arange(50) % 10 < 6]
     own = fit_confidence(alarms, outcome, spike_path=True)
-    assert own["spike"](np.array([1.0]))[0] == pytest.approx(0.6)
+    assert own["spike"](np.array([1.0]))[0] == pytest.approx((30 + 1) / (50 + 2))  # 30 of 50 right
     # without the path a spike is a window type, pooled with the windows' surest alarms, right nearly always
     shared = fit_confidence(alarms, outcome)
     assert "spike" not in shared and shared["window"](np.array([1.0]))[0] > 0.7

@@ -5,7 +5,7 @@ The diagnoser diagnoses each validation recording whole, as `aerofdi diagnose` w
 monitor takes the lowest threshold whose false alarms in healthy time keep within
 `diagnoser.monitor.false_alarm_budget` (`aerofdi.diagnoser.monitor.calibrate`). Then the alarms it
 raises on validation, each right or not (`benchmark.scoring.alarm_right`), fit the maps from raw to
-calibrated confidence (`fit_confidence`).
+calibrated confidence (`fit_confidence`), never to certainty from a finite count (`isotonic_map`).
 """
 
 from __future__ import annotations
@@ -69,10 +69,20 @@ def calibrated(
 
 
 def isotonic_map(raw: np.ndarray, right: np.ndarray) -> ConfidenceMap:
-    """The isotonic (monotone, least-squares) fit of outcomes on raw confidence, as knots."""
+    """The isotonic (monotone, least-squares) fit of outcomes on raw confidence, each of its steps then
+    estimated by the rule of succession, (right + 1) / (alarms + 2), as knots.
+
+    Validation holds tens of alarms per group: a step whose every alarm was right is evidence of a high
+    rate, not of certainty, and stating 1.0 makes every wrong alarm of a new campaign the full error.
+    """
     frame = pd.DataFrame({"raw": np.asarray(raw, float), "right": np.asarray(right, float)})
     tried = frame.groupby("raw")["right"].agg(["mean", "size"])
-    fit = np.clip(pava(tried["mean"].to_numpy(), tried["size"].to_numpy()), 0.0, 1.0)
+    size = tried["size"].to_numpy(float)
+    fit = pava(tried["mean"].to_numpy(), size)
+    step = np.cumsum(np.r_[True, fit[1:] != fit[:-1]])  # the fit's steps, numbered
+    alarms = np.bincount(step, weights=size)[step]
+    # Larger steps move less, so the estimates can cross: pooled again where they do.
+    fit = np.clip(pava((fit * alarms + 1) / (alarms + 2), size), 0.0, 1.0)
     # The fit is flat between its steps: each step's first and last raw value are knots enough.
     step = np.r_[True, fit[1:] != fit[:-1]]
     keep = step | np.r_[step[1:], True]
