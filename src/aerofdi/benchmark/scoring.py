@@ -41,9 +41,7 @@ class Scores:
 
     summary: dict  # issue 14's JSON shape; floats, None where a figure cannot be had
     events: pd.DataFrame  # the truth plus expected, reported, detected, isolated, delays, headline, band
-    alarms: (
-        pd.DataFrame
-    )  # the reported intervals that overlap none of their sensor's events (`false_alarm_table`)
+    alarms: pd.DataFrame  # the intervals that overlap none of their sensor's events (`false_alarm_table`)
     resampled: Resampled  # the headline figures of each bootstrap resample, for paired comparisons
 
 
