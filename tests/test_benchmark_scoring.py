@@ -310,11 +310,13 @@ def test_a_sensor_s_false_alarms_in_healthy_running_and_during_another_sensor_s_
     p31 = score(truth, told, {"r1": 3600.0, "r2": 3600.0}, resamples=20).summary["per_sensor"]["P31"]
     running, elsewhere = (p31[f"false_alarms_per_hour_{k}"] for k in ("healthy_running", "faults_elsewhere"))
     assert p31["false_alarms_per_hour"]["count"] == 3 and p31["false_alarms_per_hour"]["healthy_hours"] == 2.0
-    assert running["count"] == 2 and running["hours"] == pytest.approx(2.0 - 302 / 3600)
-    assert elsewhere["count"] == 1 and elsewhere["hours"] == pytest.approx(302 / 3600)
+    assert running["count"] == 2 and running["healthy_hours"] == pytest.approx(2.0 - 302 / 3600)
+    assert elsewhere["count"] == 1 and elsewhere["healthy_hours"] == pytest.approx(302 / 3600)
     assert elsewhere["value"] == pytest.approx(3600 / 302)
     n2 = score(truth, told, {"r1": 3600.0, "r2": 3600.0}, resamples=20).summary["per_sensor"]["N2"]
-    assert n2["false_alarms_per_hour_faults_elsewhere"]["hours"] == 0.0  # its own fault is the only one
+    assert (
+        n2["false_alarms_per_hour_faults_elsewhere"]["healthy_hours"] == 0.0
+    )  # its own fault is the only one
 
 
 def test_amplitude_curve_finds_a_sharp_threshold_between_the_tried_amplitudes():

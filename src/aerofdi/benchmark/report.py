@@ -117,7 +117,7 @@ def markdown(summary: dict, provenance: dict) -> str:
 
     def rate(alarms: dict, hours: bool = False) -> str:
         shown = f"{_num(alarms.get('value'), 3)} ({_num(alarms.get('upper95'), 3)})"
-        return shown + (f" ({_num(alarms.get('hours'), 1)} h)" if hours else "")
+        return shown + (f" ({_num(alarms.get('healthy_hours'), 1)} h)" if hours else "")
 
     for s in SENSORS:
         row = summary["per_sensor"].get(s, {})

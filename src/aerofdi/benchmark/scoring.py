@@ -100,8 +100,12 @@ def overlaps(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float) -> pd
         known_at=reports["detected_at"].fillna(reports["end_time"]),
     )
     pairs = events.merge(reports, on=KEYS)
-    hit = (pairs["start_time"] < pairs["end_s"] + grace_s) & (pairs["end_time"] >= pairs["onset_s"])
-    return pairs[hit]
+    return pairs[_overlapping(pairs, grace_s)]
+
+
+def _overlapping(pairs: pd.DataFrame, grace_s: float) -> pd.Series:
+    """Where each pair's reported interval overlaps its event's [onset, end + grace_s)."""
+    return (pairs["start_time"] < pairs["end_s"] + grace_s) & (pairs["end_time"] >= pairs["onset_s"])
 
 
 def match_events(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float = GRACE_S) -> pd.DataFrame:
@@ -152,11 +156,7 @@ def false_alarm_table(truth: pd.DataFrame, alarms: pd.DataFrame, grace_s: float 
     pairs = table.assign(alarm=np.arange(len(table))).merge(
         truth[["recording", "sensor", "kind", "onset_s", "end_s"]], on="recording", suffixes=("", "_fault")
     )
-    near = (
-        (pairs["sensor_fault"] != pairs["sensor"])
-        & (pairs["start_time"] < pairs["end_s"] + grace_s)
-        & (pairs["end_time"] >= pairs["onset_s"])
-    )
+    near = (pairs["sensor_fault"] != pairs["sensor"]) & _overlapping(pairs, grace_s)
     named = pairs[near].assign(fault=lambda p: p["sensor_fault"] + " " + p["kind_fault"])
     elsewhere = named.groupby("alarm")["fault"].agg(lambda f: ", ".join(sorted(set(f))))
     return table.assign(fault_elsewhere=elsewhere.reindex(np.arange(len(table)), fill_value="").to_numpy())
@@ -455,13 +455,13 @@ def headline(figures: Resampled, alarms: pd.DataFrame, hours: pd.DataFrame) -> d
     return found
 
 
-def _rate(count: int, hours: float, hours_key: str = "healthy_hours") -> dict:
+def _rate(count: int, hours: float) -> dict:
     poisson = poisson_rate(count, hours)
     return {
         "value": _num(poisson["value"]),
         "upper95": _num(poisson["upper95"]),
         "count": count,
-        hours_key: hours,
+        "healthy_hours": hours,
     }
 
 
@@ -477,9 +477,9 @@ def _per_sensor(events: pd.DataFrame, alarms: pd.DataFrame, hours: pd.DataFrame,
         running = float(quiet.loc[quiet["sensor"] == sensor, "hours"].sum())
         elsewhere = int((mine["fault_elsewhere"] != "").sum())
         row["false_alarms_per_hour"] = _rate(len(mine), exposure)
-        row["false_alarms_per_hour_healthy_running"] = _rate(len(mine) - elsewhere, running, "hours")
+        row["false_alarms_per_hour_healthy_running"] = _rate(len(mine) - elsewhere, running)
         beside = exposure - running if exposure - running > 1e-9 else 0.0  # no round-off hours
-        row["false_alarms_per_hour_faults_elsewhere"] = _rate(elsewhere, beside, "hours")
+        row["false_alarms_per_hour_faults_elsewhere"] = _rate(elsewhere, beside)
         found[sensor] = {k: v for k, v in row.items() if not k.startswith("delay")}
     return found
 

@@ -79,8 +79,8 @@ def isotonic_map(raw: np.ndarray, right: np.ndarray) -> ConfidenceMap:
     tried = frame.groupby("raw")["right"].agg(["mean", "size"])
     size = tried["size"].to_numpy(float)
     fit = pava(tried["mean"].to_numpy(), size)
-    step = np.cumsum(np.r_[True, fit[1:] != fit[:-1]])  # the fit's steps, numbered
-    alarms = np.bincount(step, weights=size)[step]
+    block = np.cumsum(np.r_[True, fit[1:] != fit[:-1]])  # the fit's steps, numbered
+    alarms = np.bincount(block, weights=size)[block]
     # Larger steps move less, so the estimates can cross: pooled again where they do.
     fit = np.clip(pava((fit * alarms + 1) / (alarms + 2), size), 0.0, 1.0)
     # The fit is flat between its steps: each step's first and last raw value are knots enough.

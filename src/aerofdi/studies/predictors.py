@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
+from itertools import product
 
 import mlflow
 import pandas as pd
@@ -43,14 +44,12 @@ def grid_outcomes(grid: PredictorStudy) -> tuple[list[dict], list[str]]:
     report of a study that stopped part-way says what its figures rest on (each cell's n) and what is
     left, rather than waiting for all of it."""
     runs, missing = [], []
-    for size in grid.sizes:
-        for variant in grid.variants:
-            for seed in grid.seeds:
-                folder = layout.predictor_run(variant, seed, str(size))
-                if (folder / layout.RUN_METRICS).is_file():
-                    runs.append(read_outcome(folder))
-                else:
-                    missing.append(f"predictors@{folder.name}")
+    for size, variant, seed in product(grid.sizes, grid.variants, grid.seeds):
+        folder = layout.predictor_run(variant, seed, str(size))
+        if (folder / layout.RUN_METRICS).is_file():
+            runs.append(read_outcome(folder))
+        else:
+            missing.append(f"predictors@{folder.name}")
     return runs, missing
 
 
