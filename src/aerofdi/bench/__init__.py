@@ -15,6 +15,7 @@ from aerofdi.bench.diagnosis import HOURS, diagnosis_speed
 from aerofdi.bench.physics import physics_simulation
 from aerofdi.bench.pipeline import pipeline, scratch_clone, stage_order
 from aerofdi.bench.training import predictor_training
+from aerofdi.tracking import git_state
 
 
 def machine() -> dict:
@@ -42,7 +43,7 @@ def run_bench(root: Path, work: Path, with_pipeline: bool = True, hours=HOURS, s
     """Every section that can run here, with the machine; the pipeline one takes minutes."""
     from aerofdi.physics.model_file import load_linear_model
 
-    report: dict = {}
+    report: dict = {"git": git_state()}  # the code measured: a scratch clone copies this working tree
     trained = root  # the folder whose data and models the speed sections use
     if with_pipeline:
         trained = scratch_clone(root, work)
@@ -55,8 +56,15 @@ def run_bench(root: Path, work: Path, with_pipeline: bool = True, hours=HOURS, s
 
 def format_table(report: dict) -> str:
     m = report["machine"]
+    git = report.get("git", {})
+    commit = (
+        git["git.commit"][:10] + (" (tree dirty)" if git["git.dirty"] == "true" else "")
+        if git
+        else "not recorded"
+    )
     lines = [
         f"machine: {m['cpu']}, {m['cores']} cores, torch {m['torch']} with {m['torch_threads']} threads",
+        f"commit: {commit}",
         "",
     ]
     lines.append(f"{'figure':48s} {'value':>14s}")
