@@ -137,14 +137,16 @@ def describe(
 
 @app.command()
 def bench(
-    out: Path = typer.Option(paths.REPORTS / "bench.json", help="Where to write the figures (JSON)."),
+    out: Path = typer.Option(
+        paths.REPORTS / "bench.json", help="Where to write the figures (JSON; the table beside it as .md)."
+    ),
     pipeline: bool = typer.Option(
         True, help="Also run the default `dvc repro` from a clean state (minutes)."
     ),
     hours: str = typer.Option("0.1667,1,10", help="Recording lengths (hours) the diagnosis is timed on."),
     steps: int = typer.Option(100, help="Optimiser steps of each predictor-training measurement."),
 ) -> None:
-    """Measure what the pipeline costs and how fast its parts run; print a table, write JSON."""
+    """Measure what the pipeline costs and how fast its parts run; print a table, write it and the JSON."""
     import json
     import tempfile
 
@@ -159,9 +161,12 @@ def bench(
             hours=[float(h) for h in hours.split(",")],
             steps=steps,
         )
-    typer.echo(format_table(report))
+    table = format_table(report)
+    typer.echo(table)
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, json.dumps(report, indent=2) + "\n")
+    heading = "# What the pipeline and diagnosis cost (`aerofdi bench`)\n\n"
+    atomic_write_text(out.with_suffix(".md"), f"{heading}```\n{table}\n```\n")
 
 
 @app.command()
