@@ -307,16 +307,15 @@ def test_a_sensor_s_false_alarms_in_healthy_running_and_during_another_sensor_s_
         {"sensor": "P31", "start_time": 1000.0, "end_time": 1010.0},  # healthy running
         {"recording": "r2", "sensor": "P31", "start_time": 50.0, "end_time": 60.0},  # a healthy recording
     )
-    p31 = score(truth, told, {"r1": 3600.0, "r2": 3600.0}, resamples=20).summary["per_sensor"]["P31"]
+    per_sensor = score(truth, told, {"r1": 3600.0, "r2": 3600.0}, resamples=20).summary["per_sensor"]
+    p31 = per_sensor["P31"]
     running, elsewhere = (p31[f"false_alarms_per_hour_{k}"] for k in ("healthy_running", "faults_elsewhere"))
     assert p31["false_alarms_per_hour"]["count"] == 3 and p31["false_alarms_per_hour"]["healthy_hours"] == 2.0
     assert running["count"] == 2 and running["healthy_hours"] == pytest.approx(2.0 - 302 / 3600)
     assert elsewhere["count"] == 1 and elsewhere["healthy_hours"] == pytest.approx(302 / 3600)
     assert elsewhere["value"] == pytest.approx(3600 / 302)
-    n2 = score(truth, told, {"r1": 3600.0, "r2": 3600.0}, resamples=20).summary["per_sensor"]["N2"]
-    assert (
-        n2["false_alarms_per_hour_faults_elsewhere"]["healthy_hours"] == 0.0
-    )  # its own fault is the only one
+    # N2's own fault is the only one: it is never beside another sensor's
+    assert per_sensor["N2"]["false_alarms_per_hour_faults_elsewhere"]["healthy_hours"] == 0.0
 
 
 def test_amplitude_curve_finds_a_sharp_threshold_between_the_tried_amplitudes():
