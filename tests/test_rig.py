@@ -14,7 +14,13 @@ from aerofdi.physics.virtual import linearise_rig, virtual_linear_model
 from aerofdi.rig import engine, plant
 from aerofdi.rig.faults import FaultEvent, fault_overlay, inject
 from aerofdi.rig.linearise import jacobians, operating_point
-from aerofdi.rig.scenario import plan_scenario, simulate_scenario
+from aerofdi.rig.scenario import (
+    BATCH_SAMPLES,
+    balanced_batches,
+    plan_scenario,
+    simulate_scenario,
+    write_scenario,
+)
 from aerofdi.rig.sensors import relative_noise
 from aerofdi.rig.simulate import Conditions, simulate_batch
 from aerofdi.rig.throttle import pla_profile
@@ -397,3 +403,32 @@ def test_faulty_labels_and_truth_columns_of_a_scenario_recording(params):
         labels = frame[fault_column(event.sensor)]
         assert set(labels) == {NORMAL, event.kind}
     assert all(true_column(s) in frame for s in SENSORS)
+
+
+def test_balanced_batches_keep_the_order_within_the_memory_bound_in_a_multiple_of_the_workers():
+    plans = list(range(572))
+    batches = balanced_batches(plans, 12_000, 2)
+    assert [p for b in batches for p in b] == plans
+    assert len(batches) % 2 == 0 and max(map(len, batches)) <= BATCH_SAMPLES // 12_000
+    assert max(map(len, batches)) - min(map(len, batches)) <= 1
+    assert [len(b) for b in balanced_batches(plans[:3], 12_000, 4)] == [1, 1, 1]  # no empty batch
+    assert balanced_batches([], 12_000, 2) == []
+
+
+def test_a_scenario_written_by_two_processes_is_the_bits_one_process_writes(params, tmp_path):
+    few = {"train": 1, "val": 0, "test": 0, "holdout": 0}
+    rig = params.rig.model_copy(
+        update={
+            "duration_s": 30.0,
+            "warmup_s": 5.0,
+            "recordings_per_fault": params.rig.recordings_per_fault.model_copy(update=few),
+            "healthy_recordings": params.rig.healthy_recordings.model_copy(update=few | {"holdout": 1}),
+        }
+    )
+    written = {}
+    for workers in (1, 2):
+        out = tmp_path / str(workers)
+        plans = write_scenario(rig, params.faults, params.contract, params.ingest.split, out, workers=workers)
+        written[workers] = {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*.parquet"))}
+    assert len(written[1]) == len(plans) > 2
+    assert written[2] == written[1]

@@ -13,7 +13,7 @@ from pathlib import Path
 from aerofdi import paths
 from aerofdi.bench.diagnosis import HOURS, diagnosis_speed
 from aerofdi.bench.physics import physics_simulation
-from aerofdi.bench.pipeline import pipeline, scratch_clone, stage_order
+from aerofdi.bench.pipeline import pipeline, scratch_clone
 from aerofdi.bench.training import predictor_training
 from aerofdi.tracking import git_state
 
@@ -47,7 +47,7 @@ def run_bench(root: Path, work: Path, with_pipeline: bool = True, hours=HOURS, s
     trained = root  # the folder whose data and models the speed sections use
     if with_pipeline:
         trained = scratch_clone(root, work)
-        report["pipeline"] = pipeline(trained, stage_order(trained))
+        report["pipeline"] = pipeline(trained)
     report["physics_simulation"] = physics_simulation(load_linear_model(trained / paths.LINEAR_MODEL))
     report["predictor_training"] = predictor_training(trained, steps)
     report["diagnosis"] = diagnosis_speed(trained, hours)

@@ -1,11 +1,17 @@
-"""What `dvc repro` costs: wall time and peak memory per stage from a clean state, and with nothing changed."""
+"""What `dvc repro` costs: wall time and peak memory per stage from a clean state, and with nothing changed.
+
+One `dvc repro`, as a user runs it: a stage at a time (`--single-item`) would add DVC's start and its
+reading of the pipeline to every stage (seconds each).
+"""
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -36,25 +42,74 @@ def scratch_clone(root: Path, target: Path) -> Path:
     return target
 
 
-def pipeline(clone: Path, stages: list[str]) -> dict:
-    """`dvc repro` from a clean state, one stage at a time in order, then a `dvc repro` with nothing changed."""
+def pipeline(clone: Path) -> dict:
+    """`dvc repro` from a clean state as a user runs it, one command, each stage's share of its wall time
+    and peak memory; then a `dvc repro` with nothing changed."""
     dvc = [sys.executable, "-m", "dvc"]
-    per_stage = {}
-    for stage in stages:
-        wall, peak, _ = _timed([*dvc, "repro", "--single-item", stage], clone)
-        per_stage[stage] = {"wall_s": round(wall, 2), "peak_mib": round(peak, 1)}
+    wall, stages = _watched([*dvc, "repro"], clone)
     noop, _, out = _timed([*dvc, "repro"], clone)
     return {
-        "stages": per_stage,
-        "total_wall_s": round(sum(s["wall_s"] for s in per_stage.values()), 2),
-        "peak_mib": max(s["peak_mib"] for s in per_stage.values()),
+        "stages": stages,
+        "total_wall_s": round(wall, 2),
+        "peak_mib": max((s["peak_mib"] for s in stages.values()), default=0.0),
         "noop_repro_s": round(noop, 2),
         "noop_ran_nothing": "Running stage" not in out,
     }
 
 
-def stage_order(clone: Path) -> list[str]:
-    """Stage names in the order dvc.yaml lists them (its order is topological)."""
-    import yaml
+RUNNING = re.compile(r"^Running stage '(?P<stage>[^']+)':")
 
-    return list(yaml.safe_load((clone / "dvc.yaml").read_text())["stages"])
+
+def stage_spans(starts: list[tuple[float, str]], end: float) -> dict[str, float]:
+    """Each stage's wall seconds from the times its "Running stage" line came: until the next one, the last
+    until `end`. What DVC does before the first stage (reading the pipeline) counts to none."""
+    ends = [t for t, _ in starts[1:]] + [end]
+    return {stage: round(stop - t, 2) for (t, stage), stop in zip(starts, ends)}
+
+
+def _watched(command: list[str], cwd: Path, period_s: float = 0.25) -> tuple[float, dict]:
+    """Wall seconds of the command; per stage it runs, wall seconds and the peak resident memory (MiB) of its
+    largest process, sampled every `period_s` (a peak shorter than that can be missed)."""
+    import psutil  # dvc's own dependency
+
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    start = time.perf_counter()
+    proc = subprocess.Popen(
+        command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    lines: list[str] = []
+    starts: list[tuple[float, str]] = []
+    reader = threading.Thread(target=_read_stages, args=(proc.stdout, lines, starts, start), daemon=True)
+    reader.start()
+    peaks: dict[str, float] = {}
+    root = psutil.Process(proc.pid)
+    while proc.poll() is None:
+        if starts:
+            rss = max((_rss(p) for p in root.children(recursive=True)), default=0)
+            peaks[starts[-1][1]] = max(peaks.get(starts[-1][1], 0.0), rss / 2**20)
+        time.sleep(period_s)
+    wall = time.perf_counter() - start
+    reader.join()
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(command)} failed:\n{''.join(lines)}")
+    spans = stage_spans(starts, wall)
+    return wall, {s: {"wall_s": w, "peak_mib": round(peaks.get(s, 0.0), 1)} for s, w in spans.items()}
+
+
+def _read_stages(stream, lines: list[str], starts: list[tuple[float, str]], start: float) -> None:
+    """Collects the output, and the time each stage's "Running stage" line came."""
+    for line in stream:
+        lines.append(line)
+        match = RUNNING.match(line)
+        if match:
+            starts.append((time.perf_counter() - start, match["stage"]))
+
+
+def _rss(process) -> int:
+    """Resident bytes of a process, 0 once it has ended."""
+    import psutil
+
+    try:
+        return process.memory_info().rss
+    except psutil.Error:
+        return 0

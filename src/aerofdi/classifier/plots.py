@@ -11,9 +11,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-from sklearn.decomposition import PCA
-from sklearn.manifold import TSNE
-from threadpoolctl import threadpool_limits
 
 from aerofdi.channels import CLASSES
 from aerofdi.classifier.metrics import row_normalised
@@ -84,6 +81,8 @@ def _subsample(X: np.ndarray, y: np.ndarray, limit: int, seed: int):
 
 def plot_pca(X: np.ndarray, y: np.ndarray, path: str | Path, title: str = "PCA", seed: int = 0) -> Path:
     """First two principal components of the windows, coloured by class."""
+    from sklearn.decomposition import PCA  # here: the classify stages draw no map (1.6 s of their start)
+
     flat, y = _subsample(X, y, 5000, seed)
     return _scatter(PCA(n_components=2, random_state=seed).fit_transform(flat), y, path, title, CLASSES)
 
@@ -101,6 +100,9 @@ def plot_tsne(
     OpenMP is held to one thread: on a loaded 2-core machine the Barnes-Hut threads spin, and
     30 points took 32 s instead of 0.1 s; 2000 windows of 500 take about 17 s on one thread.
     """
+    from sklearn.manifold import TSNE
+    from threadpoolctl import threadpool_limits
+
     flat, y = _subsample(X, y, max_points, seed)
     perplexity = min(30.0, max(2.0, (len(flat) - 1) / 3))
     with threadpool_limits(1, user_api="openmp"):

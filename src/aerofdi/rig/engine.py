@@ -21,11 +21,14 @@ the nominal engine on the standard day, are what the physics model linearises.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from aerofdi.channels import INPUTS, SENSORS, STANDARD_DAY
+
+if TYPE_CHECKING:
+    import control
 
 N1_DESIGN = 10500.0  # rpm at the design point (maximum dry thrust)
 N2_DESIGN = 14000.0
@@ -145,7 +148,10 @@ def rk4_step(x, u, h, health: Health = NOMINAL, t2=T2, p2=P2):
 
 def engine_system(health: Health = NOMINAL, t2: float = T2, p2: float = P2) -> control.NonlinearIOSystem:
     """The engine as a python-control `nlsys`, for `find_operating_point` and `linearize`; the defaults,
-    the nominal engine on the standard day, are the physics model's plant."""
+    the nominal engine on the standard day, are the physics model's plant. python-control is imported
+    here: simulating the rig does not need it (2 s of each simulating process's start)."""
+    import control
+
     return control.nlsys(
         lambda t, x, u, params: derivatives(np.asarray(x), np.asarray(u), health, t2, p2),
         lambda t, x, u, params: outputs(np.asarray(x), np.asarray(u), health, t2, p2),

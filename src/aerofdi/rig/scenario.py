@@ -14,7 +14,11 @@ under `holdout/`.
 from __future__ import annotations
 
 import hashlib
+import itertools
+import multiprocessing
+import os
 from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -157,15 +161,58 @@ def write_scenario(
     split_params: SplitParams,
     out_dir: Path,
     progress=None,
+    workers: int | None = None,
 ) -> list[RecordingPlan]:
-    """Simulate the scenario and write one Parquet rig file per recording under out_dir."""
+    """Simulate the scenario and write one Parquet rig file per recording under out_dir.
+
+    The batches run in `workers` processes (default: the cores this process may use). A recording's
+    file does not depend on its batch (each draws from its own seed, and the batch is computed
+    element-wise across recordings), so the files are the same bits for any number of workers.
+    """
+    plans = plan_scenario(rig, faults, split_params)
+    workers = workers or len(os.sched_getaffinity(0))
+    batches = balanced_batches(plans, round(rig.duration_s * SAMPLE_RATE_HZ), workers)
+    if workers == 1 or len(batches) == 1:
+        written = (_write_batch(batch, rig, faults, contract, out_dir) for batch in batches)
+        _report(written, len(plans), progress)
+        return plans
+    # spawn, not fork: the stage's MLflow run may hold threads, which a forked child would inherit locked
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(min(workers, len(batches)), mp_context=context) as pool:
+        futures = [pool.submit(_write_batch, batch, rig, faults, contract, out_dir) for batch in batches]
+        _report((future.result() for future in as_completed(futures)), len(plans), progress)
+    return plans
+
+
+def balanced_batches(plans: list, n_t: int, workers: int) -> list[list]:
+    """`plans` cut into equal consecutive batches of at most BATCH_SAMPLES samples each, as many as a
+    multiple of `workers`, so that the workers finish together."""
+    if not plans:
+        return []
+    size = max(1, BATCH_SAMPLES // n_t)
+    needed = -(-len(plans) // size)  # the fewest batches within the memory bound
+    count = min(len(plans), -(-needed // workers) * workers)
+    edges = np.linspace(0, len(plans), count + 1).round().astype(int)
+    return [plans[a:b] for a, b in itertools.pairwise(edges)]
+
+
+def _write_batch(
+    plans: list[RecordingPlan], rig: RigParams, faults: FaultParams, contract: ContractParams, out_dir: Path
+) -> int:
+    """Simulate one batch and write its files; how many it wrote."""
     from aerofdi.data.recordings import write_recording
 
-    plans = plan_scenario(rig, faults, split_params)
-    for i, (plan, frame) in enumerate(simulate_scenario(plans, rig, faults, contract)):
+    for plan, frame in simulate_scenario(plans, rig, faults, contract):
         path = out_dir / f"{plan.recording_id}.parquet"
         path.parent.mkdir(parents=True, exist_ok=True)
         write_recording(frame, path)
+    return len(plans)
+
+
+def _report(written: Iterator[int], total: int, progress) -> None:
+    """Calls progress(done, total) as each batch's files are written."""
+    done = 0
+    for count in written:
+        done += count
         if progress:
-            progress(i + 1, len(plans))
-    return plans
+            progress(done, total)

@@ -34,8 +34,7 @@ def main() -> None:
 
 
 def _progress(done: int, total: int) -> None:
-    if done == total or done % 16 == 0:
-        print(f"simulate: {done}/{total} recordings", flush=True)
+    print(f"simulate: {done}/{total} recordings", flush=True)  # once a batch
 
 
 if __name__ == "__main__":
