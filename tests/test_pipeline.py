@@ -569,3 +569,33 @@ def test_another_engines_rig_folder_and_linear_model_run_the_pipeline_after_desc
     assert not list((repo / "data").glob(".interim*"))  # nothing half-written
     sh(repo, sys.executable, "-m", "dvc", "checkout", "data/interim")
     assert tree_md5(repo / "data/interim") == before
+
+
+def test_a_campaign_generated_and_diagnosed_by_two_processes_is_the_one_a_single_process_makes(
+    repo, tmp_path
+):
+    from aerofdi.benchmark.campaign import CampaignParams, write_campaign
+    from aerofdi.benchmark.run import diagnose_campaign
+    from aerofdi.config import load_params
+    from aerofdi.diagnoser.files import load_diagnoser, settings_from_params
+
+    params = load_params(repo / "params.yaml")
+    campaign = CampaignParams(seed=778, events_per_combo=1, unknown_events=0, healthy_hours=0.05)
+    folders = {workers: tmp_path / f"workers-{workers}" for workers in (1, 2)}
+    truth = {w: write_campaign(params, campaign, folder, workers=w) for w, folder in folders.items()}
+    assert tree_md5(folders[2]) == tree_md5(folders[1]) and len(truth[1]) >= 6 * 7
+    settings = settings_from_params(
+        params.residuals, params.diagnoser, params.predictor.predict, params.contract
+    )
+    diagnoser = load_diagnoser(repo / "models", settings)
+    alone, shared = (diagnose_campaign(diagnoser, folders[1], truth[1], workers=w) for w in (1, 2))
+    assert len(alone.intervals) > 0
+    key = ["recording", "sensor", "kind", "start", "end"]
+    pd.testing.assert_frame_equal(
+        alone.intervals[key], shared.intervals[key]
+    )  # each in the recordings' order
+    assert shared.intervals["confidence"].to_numpy() == pytest.approx(alone.intervals["confidence"], abs=1e-6)
+    assert shared.residual_spread == pytest.approx(alone.residual_spread, rel=1e-6)
+    assert shared.reconstruction.keys() == alone.reconstruction.keys()
+    for sensor, rmse in alone.reconstruction.items():
+        assert shared.reconstruction[sensor] == pytest.approx(rmse, rel=1e-6)

@@ -320,7 +320,13 @@ def benchmark(
     params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml of the rig and models."),
     resamples: int = typer.Option(1000, min=1, help="Bootstrap resamples of whole recordings."),
     track: bool = typer.Option(True, help="Log an MLflow run and tag the model version with the headline."),
-    threads: int | None = typer.Option(None, min=1, help="torch CPU threads."),
+    threads: int | None = typer.Option(None, min=1, help="torch CPU threads (with one worker)."),
+    workers: int | None = typer.Option(
+        None,
+        min=1,
+        help="Processes that generate and diagnose the recordings side by side, one torch thread each "
+        "[default: the cores this process may use]. The scores do not depend on it.",
+    ),
 ) -> None:
     """A blind campaign of the rig, diagnosed whole and scored as an operator meets it."""
     from aerofdi.benchmark import run
@@ -329,6 +335,7 @@ def benchmark(
     from aerofdi.benchmark.rows import ROWS, reference_diagnoser
     from aerofdi.config import load_params
     from aerofdi.tracking import git_state
+    from aerofdi.workers import available_cores
 
     git = git_state()  # the commit whose code runs, before any report of this or another run is written
     params = load_params(params_file)
@@ -359,7 +366,7 @@ def benchmark(
     )
     started = time.perf_counter()
     try:
-        folder = run.campaign_folder(data_dir, campaign, params, _every("generated", 32))
+        folder = run.campaign_folder(data_dir, campaign, params, _every("generated", 32), workers)
     except CampaignSourceError as error:
         raise typer.BadParameter(str(error), param_hint="--recordings") from error
     except ValueError as error:
@@ -378,7 +385,14 @@ def benchmark(
         except FileNotFoundError as error:
             raise typer.BadParameter(str(error), param_hint="--rows") from error
     summary, scored = run.benchmark(
-        diagnoser, folder, run.registered_version(uri), seed, _every("diagnosed", 32), resamples, references
+        diagnoser,
+        folder,
+        run.registered_version(uri),
+        seed,
+        _every("diagnosed", 32),
+        resamples,
+        references,
+        workers or available_cores(),
     )
     provenance = run.write_reports(summary, scored, folder, out_dir, git)
     h = summary["headline"]
@@ -394,9 +408,14 @@ def benchmark(
 
 
 def _every(what: str, step: int):
+    """Progress printed each time `step` more recordings are done (they may come a batch at a time)."""
+    last = 0
+
     def progress(done: int, total: int) -> None:
-        if done == total or done % step == 0:
+        nonlocal last
+        if done == total or done // step > last // step:
             typer.echo(f"{what} {done}/{total} recordings")
+        last = done
 
     return progress
 

@@ -31,10 +31,10 @@ import pandas as pd
 from pydantic import Field, model_validator
 
 from aerofdi.atomic import atomic_dir
-from aerofdi.channels import FAULT_TYPES, SENSORS, fault_column
+from aerofdi.channels import FAULT_TYPES, SENSORS
 from aerofdi.config import FaultParams, Params, RigParams
 from aerofdi.rig.faults import UNTRAINED_KINDS, FaultEvent, draw_fault
-from aerofdi.rig.scenario import GAP_S, SIGNED, RecordingPlan, place_faults, simulate_scenario
+from aerofdi.rig.scenario import GAP_S, SIGNED, RecordingPlan, place_faults, write_plans
 from aerofdi.schema import Interval, Strict
 
 KINDS: tuple[str, ...] = FAULT_TYPES + UNTRAINED_KINDS
@@ -283,24 +283,21 @@ def check_unique(plans: list[RecordingPlan]) -> None:
         raise ValueError("two recordings of the campaign drew the same id: choose another seed")
 
 
-def write_campaign(params: Params, campaign: CampaignParams, out_dir: Path, progress=None) -> pd.DataFrame:
-    """Simulate the campaign and replace `out_dir` whole with it; returns the truth.
+def write_campaign(
+    params: Params, campaign: CampaignParams, out_dir: Path, progress=None, workers: int | None = None
+) -> pd.DataFrame:
+    """Simulate the campaign (in `workers` processes) and replace `out_dir` whole with it; returns the truth.
 
     `out_dir` gets `recordings/<id>.parquet` (blind: no `fault_*` columns), `truth.csv` (the events),
     `recordings.csv` (per recording: hours, duration_s, healthy, two_sensor, events) and `campaign.json`.
     """
-    from aerofdi.data.recordings import write_recording
-
     plans, truth = plan_campaign(params, campaign)
     rig = campaign_rig(params.rig, campaign)
-    labels = [fault_column(s) for s in SENSORS]
     with atomic_dir(Path(out_dir)) as tmp:
         (tmp / RECORDINGS).mkdir()
-        frames = simulate_scenario(plans, rig, params.faults, params.contract)
-        for i, (plan, frame) in enumerate(frames):
-            write_recording(frame.drop(columns=labels), tmp / RECORDINGS / f"{plan.recording_id}.parquet")
-            if progress:
-                progress(i + 1, len(plans))
+        write_plans(
+            plans, rig, params.faults, params.contract, tmp / RECORDINGS, progress, workers, blind=True
+        )
         truth.to_csv(tmp / "truth.csv", index=False)
         recordings_table(plans, rig.duration_s).to_csv(tmp / "recordings.csv", index=False)
         (tmp / "campaign.json").write_text(campaign.model_dump_json(indent=2) + "\n")

@@ -8,9 +8,11 @@ params.yaml is picked on it.
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from collections.abc import Callable, Mapping
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,14 +30,18 @@ from aerofdi.config import Params
 from aerofdi.diagnoser.core import Diagnoser
 from aerofdi.physics.predict import predict_recordings as predict_physics
 from aerofdi.tracking import input_md5
+from aerofdi.workers import process_pool
 
 REPORT_FILES = ("benchmark.json", "benchmark.md", "benchmark_events.csv", "benchmark_false_alarms.csv")
 DRIFT_VISIBLE_K = 2.0  # drift delay also counted from when its deviation reaches k x the healthy spread
 
 
-def campaign_folder(root: Path, campaign: CampaignParams, params: Params, progress=None) -> Path:
+def campaign_folder(
+    root: Path, campaign: CampaignParams, params: Params, progress=None, workers: int | None = None
+) -> Path:
     """The campaign's folder, generated unless one with the same settings (and source files) is there:
-    `seed-<N>` of the virtual rig, `<source folder>-seed-<N>` of a rig's recordings."""
+    `seed-<N>` of the virtual rig (simulated in `workers` processes), `<source folder>-seed-<N>` of a
+    rig's recordings."""
     check_seed(campaign.seed, params)
     if campaign.source is None:
         folder = Path(root) / f"seed-{campaign.seed}"
@@ -46,7 +52,7 @@ def campaign_folder(root: Path, campaign: CampaignParams, params: Params, progre
     saved = folder / "campaign.json"
     if not (saved.is_file() and CampaignParams.model_validate_json(saved.read_text()) == campaign):
         if campaign.source is None:
-            write_campaign(params, campaign, folder, progress)
+            write_campaign(params, campaign, folder, progress, workers)
         else:
             write_injected(params, campaign, Path(campaign.source), folder, progress)
     return folder
@@ -71,42 +77,40 @@ def diagnose_campaign(
     folder: Path,
     truth: pd.DataFrame,
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> CampaignDiagnosis:
-    """Every recording diagnosed whole, as `aerofdi diagnose` does, and the physics-only prediction beside."""
-    from aerofdi.data.recordings import read_recording
+    """Every recording diagnosed whole, as `aerofdi diagnose` does, and the physics-only prediction beside.
 
+    With `workers` > 1 the recordings are diagnosed in that many processes of one torch thread each (the
+    LSTM's recurrence gains little from a second thread, a second process doubles the rest); the results
+    are gathered in the recordings' order, so the sums are the serial run's.
+    """
     recordings = pd.read_csv(folder / "recordings.csv")
     healthy = set(recordings.loc[recordings["healthy"], "recording"])
+    events = truth.groupby("recording").groups
+    jobs = [
+        (name, name in healthy, truth.loc[events[name]] if name in events else truth.iloc[:0])
+        for name in recordings["recording"]
+    ]
     intervals, level = [], pd.Series(np.nan, index=truth.index)
     moments = {s: np.zeros(3) for s in SENSORS}  # n, sum, sum of squares of healthy residuals
     squares = {s: dict.fromkeys((*ESTIMATES, "samples"), 0.0) for s in SENSORS}
-    events = truth.groupby("recording").groups
-    for i, name in enumerate(recordings["recording"]):
-        frame = read_recording(folder / RECORDINGS / f"{name}.parquet")
-        diagnosis = diagnoser.diagnose(frame, name=name)
-        intervals.append(diagnosis.intervals.assign(recording=name))
-        time, samples = diagnosis.samples["time"].to_numpy(), diagnosis.samples
-        if name in healthy:
-            for s in SENSORS:
-                r = samples[residual_column(s)].to_numpy(float)
-                moments[s] += (r.size, r.sum(), (r**2).sum())
-        if name in events:
-            physics = predict_physics(diagnoser.linear_model, diagnoser.check(frame, name))
-            for row in events[name]:
-                event = truth.loc[row]
-                s, inside = event["sensor"], (time >= event["onset_s"]) & (time < event["end_s"])
-                true = frame[true_column(s)].to_numpy(float)[inside]
-                level[row] = true.mean()
-                estimates = {
-                    "reconstructed": samples[f"reconstructed_{s}"].to_numpy(float)[inside],
-                    "physics": physics[physics_column(s)].to_numpy(float)[inside],
-                    "reading": samples[s].to_numpy(float)[inside],
-                }
-                for estimate, values in estimates.items():
-                    squares[s][estimate] += float(((values - true) ** 2).sum())
-                squares[s]["samples"] += float(inside.sum())
-        if progress:
-            progress(i + 1, len(recordings))
+    with ExitStack() as stack:
+        if workers > 1:
+            pool = stack.enter_context(process_pool(workers, _start_worker, (diagnoser,)))
+            results = pool.map(_diagnosed_in_worker, itertools.repeat(folder), jobs, chunksize=4)
+        else:
+            results = (diagnose_recording(diagnoser, folder, *job) for job in jobs)
+        for i, result in enumerate(results):
+            intervals.append(result.intervals)
+            for s, m in result.moments.items():
+                moments[s] += m
+            for row, sensor, true_level, errors in result.events:
+                level[row] = true_level
+                for estimate, value in errors.items():
+                    squares[sensor][estimate] += value
+            if progress:
+                progress(i + 1, len(jobs))
     spread = {s: _std(*m) for s, m in moments.items()}
     rmse = {
         s: {e: float(np.sqrt(sq[e] / sq["samples"])) for e in ESTIMATES} | {"samples": int(sq["samples"])}
@@ -114,6 +118,59 @@ def diagnose_campaign(
         if sq["samples"]
     }
     return CampaignDiagnosis(pd.concat(intervals, ignore_index=True), spread, level, rmse)
+
+
+@dataclass(frozen=True)
+class RecordingResult:
+    """What the campaign's scores keep of one diagnosed recording."""
+
+    intervals: pd.DataFrame  # the diagnosis's, with a recording column
+    moments: dict[str, np.ndarray]  # per sensor, healthy recordings only: n, sum, sum of squares of residuals
+    events: list[tuple[int, str, float, dict[str, float]]]  # truth row, sensor, true level, squared errors
+
+
+def diagnose_recording(
+    diagnoser: Diagnoser, folder: Path, name: str, healthy: bool, events: pd.DataFrame
+) -> RecordingResult:
+    """One campaign recording diagnosed whole; its truth rows `events` scored against the truth."""
+    from aerofdi.data.recordings import read_recording
+
+    frame = read_recording(folder / RECORDINGS / f"{name}.parquet")
+    diagnosis = diagnoser.diagnose(frame, name=name)
+    time, samples = diagnosis.samples["time"].to_numpy(), diagnosis.samples
+    moments = {}
+    if healthy:
+        for s in SENSORS:
+            r = samples[residual_column(s)].to_numpy(float)
+            moments[s] = np.array([r.size, r.sum(), (r**2).sum()])
+    scored = []
+    if len(events):
+        physics = predict_physics(diagnoser.linear_model, diagnoser.check(frame, name))
+        for row, event in events.iterrows():
+            s, inside = event["sensor"], (time >= event["onset_s"]) & (time < event["end_s"])
+            true = frame[true_column(s)].to_numpy(float)[inside]
+            estimates = {
+                "reconstructed": samples[f"reconstructed_{s}"].to_numpy(float)[inside],
+                "physics": physics[physics_column(s)].to_numpy(float)[inside],
+                "reading": samples[s].to_numpy(float)[inside],
+            }
+            errors = {e: float(((values - true) ** 2).sum()) for e, values in estimates.items()}
+            scored.append((row, s, true.mean(), errors | {"samples": float(inside.sum())}))
+    return RecordingResult(diagnosis.intervals.assign(recording=name), moments, scored)
+
+
+_WORKER: dict = {}  # a worker process's diagnoser, set once when it starts
+
+
+def _start_worker(diagnoser: Diagnoser) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    _WORKER["diagnoser"] = diagnoser
+
+
+def _diagnosed_in_worker(folder: Path, job: tuple) -> RecordingResult:
+    return diagnose_recording(_WORKER["diagnoser"], folder, *job)
 
 
 def _std(n: float, total: float, squares: float) -> float:
@@ -141,16 +198,17 @@ def benchmark(
     progress=None,
     resamples: int = 1000,
     rows: Mapping[str, Diagnoser] | None = None,
+    workers: int = 1,
 ) -> tuple[dict, Scores]:
     """The benchmark's summary (issue 14's JSON shape) and the model's scores; each reference row's
-    diagnoser scored on the same campaign by the same code, under `rows`."""
+    diagnoser scored on the same campaign by the same code, under `rows`; `workers` processes diagnose."""
     started = time.perf_counter()
-    summary, scores = _scored(diagnoser, folder, seed, progress, resamples)
+    summary, scores = _scored(diagnoser, folder, seed, progress, resamples, workers)
     seconds = {"model": time.perf_counter() - started}
     summary = {"model": model, "seed": seed, "campaign": _campaign(folder)} | summary
     for name, row in (rows or {}).items():
         started = time.perf_counter()
-        scored, theirs = _scored(row, folder, seed, progress, resamples)
+        scored, theirs = _scored(row, folder, seed, progress, resamples, workers)
         summary.setdefault("rows", {})[name] = {k: v for k, v in scored.items() if k in ROW_KEYS} | {
             MODEL_MINUS_ROW: paired_difference(scores.resampled, theirs.resampled)
         }
@@ -168,10 +226,12 @@ def _campaign(folder: Path) -> dict:
     return json.loads((folder / "campaign.json").read_text())
 
 
-def _scored(diagnoser: Diagnoser, folder: Path, seed: int, progress, resamples: int) -> tuple[dict, Scores]:
+def _scored(
+    diagnoser: Diagnoser, folder: Path, seed: int, progress, resamples: int, workers: int = 1
+) -> tuple[dict, Scores]:
     truth = pd.read_csv(folder / "truth.csv")
     recordings = pd.read_csv(folder / "recordings.csv")
-    diagnosed = diagnose_campaign(diagnoser, folder, truth, progress)
+    diagnosed = diagnose_campaign(diagnoser, folder, truth, progress, workers)
     truth["drift_visible_s"] = drift_visible(truth, diagnosed, diagnoser.scaler.std)
     durations = dict(zip(recordings["recording"], recordings["duration_s"]))
     scores = score(truth, diagnosed.intervals, durations, resamples=resamples, seed=seed)

@@ -15,17 +15,15 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import multiprocessing
-import os
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from aerofdi.channels import SAMPLE_RATE_HZ, SENSORS
+from aerofdi.channels import SAMPLE_RATE_HZ, SENSORS, fault_column
 from aerofdi.config import SPLITS, ContractParams, FaultParams, RigParams, SplitParams
 from aerofdi.data.splits import HOLDOUT_FOLDER, split_of
 from aerofdi.rig import plant
@@ -33,6 +31,7 @@ from aerofdi.rig.faults import FaultEvent, draw_fault, fault_overlay
 from aerofdi.rig.sensors import relative_noise
 from aerofdi.rig.simulate import Conditions, recordings_frames, simulate_batch
 from aerofdi.rig.throttle import pla_profile
+from aerofdi.workers import available_cores, process_pool
 
 SIGNED = {"bias", "drift", "spike", "periodic"}
 # Recordings are simulated together, as many as make about this many samples: the loop's cost per time
@@ -163,25 +162,38 @@ def write_scenario(
     progress=None,
     workers: int | None = None,
 ) -> list[RecordingPlan]:
-    """Simulate the scenario and write one Parquet rig file per recording under out_dir.
+    """Simulate the scenario and write one Parquet rig file per recording under out_dir."""
+    plans = plan_scenario(rig, faults, split_params)
+    write_plans(plans, rig, faults, contract, out_dir, progress, workers)
+    return plans
+
+
+def write_plans(
+    plans: list[RecordingPlan],
+    rig: RigParams,
+    faults: FaultParams,
+    contract: ContractParams,
+    out_dir: Path,
+    progress=None,
+    workers: int | None = None,
+    blind: bool = False,
+) -> None:
+    """Simulate `plans` and write `<out_dir>/<recording id>.parquet` of each (`blind`: without the fault
+    labels), calling progress(done, total) as each batch is written.
 
     The batches run in `workers` processes (default: the cores this process may use). A recording's
     file does not depend on its batch (each draws from its own seed, and the batch is computed
     element-wise across recordings), so the files are the same bits for any number of workers.
     """
-    plans = plan_scenario(rig, faults, split_params)
-    workers = workers or len(os.sched_getaffinity(0))
+    workers = workers or available_cores()
     batches = balanced_batches(plans, round(rig.duration_s * SAMPLE_RATE_HZ), workers)
-    if workers == 1 or len(batches) == 1:
-        written = (_write_batch(batch, rig, faults, contract, out_dir) for batch in batches)
-        _report(written, len(plans), progress)
-        return plans
-    # spawn, not fork: the stage's MLflow run may hold threads, which a forked child would inherit locked
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(min(workers, len(batches)), mp_context=context) as pool:
-        futures = [pool.submit(_write_batch, batch, rig, faults, contract, out_dir) for batch in batches]
+    job = (rig, faults, contract, out_dir, blind)
+    if workers == 1 or len(batches) <= 1:
+        _report((_write_batch(batch, *job) for batch in batches), len(plans), progress)
+        return
+    with process_pool(min(workers, len(batches))) as pool:
+        futures = [pool.submit(_write_batch, batch, *job) for batch in batches]
         _report((future.result() for future in as_completed(futures)), len(plans), progress)
-    return plans
 
 
 def balanced_batches(plans: list, n_t: int, workers: int) -> list[list]:
@@ -197,15 +209,21 @@ def balanced_batches(plans: list, n_t: int, workers: int) -> list[list]:
 
 
 def _write_batch(
-    plans: list[RecordingPlan], rig: RigParams, faults: FaultParams, contract: ContractParams, out_dir: Path
+    plans: list[RecordingPlan],
+    rig: RigParams,
+    faults: FaultParams,
+    contract: ContractParams,
+    out_dir: Path,
+    blind: bool,
 ) -> int:
     """Simulate one batch and write its files; how many it wrote."""
     from aerofdi.data.recordings import write_recording
 
+    labels = [fault_column(s) for s in SENSORS] if blind else []
     for plan, frame in simulate_scenario(plans, rig, faults, contract):
         path = out_dir / f"{plan.recording_id}.parquet"
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_recording(frame, path)
+        write_recording(frame.drop(columns=labels), path)
     return len(plans)
 
 
