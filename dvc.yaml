@@ -38,6 +38,7 @@ stages:
       - src/aerofdi/studies/__init__.py
       - src/aerofdi/studies/params.py
       - src/aerofdi/tracking.py
+      - src/aerofdi/workers.py
     params:
       - contract
       - faults
