@@ -24,6 +24,7 @@ from aerofdi.rig.scenario import (
 from aerofdi.rig.sensors import relative_noise
 from aerofdi.rig.simulate import Conditions, simulate_batch
 from aerofdi.rig.throttle import pla_profile
+from aerofdi.workers import available_cores, process_pool
 
 DT = 0.025
 VANES = (-8.0, -15.0)
@@ -432,3 +433,16 @@ def test_a_scenario_written_by_two_processes_is_the_bits_one_process_writes(para
         written[workers] = {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*.parquet"))}
     assert len(written[1]) == len(plans) > 2
     assert written[2] == written[1]
+
+
+def test_a_pool_runs_this_checkouts_code_though_a_stale_copy_of_the_package_is_first_on_the_path(
+    tmp_path, monkeypatch
+):
+    """A model loaded from the registry puts its own copy of aerofdi first on sys.path (MLflow's code
+    paths); a spawned worker must still import the one this process runs."""
+    stale = tmp_path / "code"
+    (stale / "aerofdi").mkdir(parents=True)
+    (stale / "aerofdi" / "__init__.py").write_text("")  # an older copy: no aerofdi.workers in it
+    monkeypatch.syspath_prepend(str(stale))
+    with process_pool(2) as pool:
+        assert pool.submit(available_cores).result() >= 1  # unpickled from the running package's module

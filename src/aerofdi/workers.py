@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from pathlib import Path
+
+import aerofdi
 
 
 def available_cores() -> int:
@@ -14,8 +20,22 @@ def available_cores() -> int:
     return os.cpu_count() or 1
 
 
-def process_pool(workers: int, initializer=None, initargs: tuple = ()) -> ProcessPoolExecutor:
-    """A pool of `workers` processes, started by spawn, not fork: the caller may hold threads (an MLflow
-    run's, torch's), which a forked child would inherit mid-lock."""
-    context = multiprocessing.get_context("spawn")
-    return ProcessPoolExecutor(workers, mp_context=context, initializer=initializer, initargs=initargs)
+@contextmanager
+def process_pool(workers: int, initializer=None, initargs: tuple = ()) -> Iterator[ProcessPoolExecutor]:
+    """A pool of `workers` processes that run the code this process runs.
+
+    Started by spawn, not fork: the caller may hold threads (an MLflow run's, torch's), which a forked
+    child would inherit mid-lock. A spawned child imports afresh along the parent's sys.path, and a model
+    loaded from the registry puts its own copy of this package first there (MLflow's code paths): while
+    the pool starts, the package this process imported goes first, so a worker never runs other code.
+    """
+    saved = list(sys.path)
+    sys.path.insert(0, str(Path(aerofdi.__file__).resolve().parents[1]))
+    try:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(
+            workers, mp_context=context, initializer=initializer, initargs=initargs
+        ) as pool:
+            yield pool
+    finally:
+        sys.path[:] = saved
