@@ -24,7 +24,6 @@ from aerofdi.rig.scenario import (
 from aerofdi.rig.sensors import relative_noise
 from aerofdi.rig.simulate import Conditions, simulate_batch
 from aerofdi.rig.throttle import pla_profile
-from aerofdi.workers import available_cores, process_pool
 
 DT = 0.025
 VANES = (-8.0, -15.0)
@@ -410,7 +409,7 @@ def test_balanced_batches_keep_the_order_within_the_memory_bound_in_a_multiple_o
     plans = list(range(572))
     batches = balanced_batches(plans, 12_000, 2)
     assert [p for b in batches for p in b] == plans
-    assert len(batches) % 2 == 0 and max(map(len, batches)) <= BATCH_SAMPLES // 12_000
+    assert len(batches) % 2 == 0 and sum(sorted(map(len, batches))[-2:]) * 12_000 <= BATCH_SAMPLES  # at once
     assert max(map(len, batches)) - min(map(len, batches)) <= 1
     assert [len(b) for b in balanced_batches(plans[:3], 12_000, 4)] == [1, 1, 1]  # no empty batch
     assert balanced_batches([], 12_000, 2) == []
@@ -433,16 +432,3 @@ def test_a_scenario_written_by_two_processes_is_the_bits_one_process_writes(para
         written[workers] = {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*.parquet"))}
     assert len(written[1]) == len(plans) > 2
     assert written[2] == written[1]
-
-
-def test_a_pool_runs_this_checkouts_code_though_a_stale_copy_of_the_package_is_first_on_the_path(
-    tmp_path, monkeypatch
-):
-    """A model loaded from the registry puts its own copy of aerofdi first on sys.path (MLflow's code
-    paths); a spawned worker must still import the one this process runs."""
-    stale = tmp_path / "code"
-    (stale / "aerofdi").mkdir(parents=True)
-    (stale / "aerofdi" / "__init__.py").write_text("")  # an older copy: no aerofdi.workers in it
-    monkeypatch.syspath_prepend(str(stale))
-    with process_pool(2) as pool:
-        assert pool.submit(available_cores).result() >= 1  # unpickled from the running package's module

@@ -320,12 +320,15 @@ def benchmark(
     params_file: Path = typer.Option(paths.PARAMS, "--params", help="params.yaml of the rig and models."),
     resamples: int = typer.Option(1000, min=1, help="Bootstrap resamples of whole recordings."),
     track: bool = typer.Option(True, help="Log an MLflow run and tag the model version with the headline."),
-    threads: int | None = typer.Option(None, min=1, help="torch CPU threads (with one worker)."),
+    threads: int | None = typer.Option(
+        None, min=1, help="torch CPU threads of one process (alone, it means --workers 1)."
+    ),
     workers: int | None = typer.Option(
         None,
         min=1,
         help="Processes that generate and diagnose the recordings side by side, one torch thread each "
-        "[default: the cores this process may use]. The scores do not depend on it.",
+        "[default: the cores this process may use, or 1 with --threads]. The campaign's files are the "
+        "same bits for any number, the diagnoses the same up to float rounding.",
     ),
 ) -> None:
     """A blind campaign of the rig, diagnosed whole and scored as an operator meets it."""
@@ -392,7 +395,7 @@ def benchmark(
         _every("diagnosed", 32),
         resamples,
         references,
-        workers or available_cores(),
+        workers or (1 if threads else available_cores()),
     )
     provenance = run.write_reports(summary, scored, folder, out_dir, git)
     h = summary["headline"]

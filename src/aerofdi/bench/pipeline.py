@@ -44,7 +44,7 @@ def scratch_clone(root: Path, target: Path) -> Path:
 
 def pipeline(clone: Path) -> dict:
     """`dvc repro` from a clean state as a user runs it, one command, each stage's share of its wall time
-    and peak memory; then a `dvc repro` with nothing changed."""
+    and its peak memory; then a `dvc repro` with nothing changed."""
     dvc = [sys.executable, "-m", "dvc"]
     wall, stages = _watched([*dvc, "repro"], clone)
     noop, _, out = _timed([*dvc, "repro"], clone)
@@ -69,13 +69,20 @@ def stage_spans(starts: list[tuple[float, str]], end: float) -> dict[str, float]
 
 def _watched(command: list[str], cwd: Path, period_s: float = 0.25) -> tuple[float, dict]:
     """Wall seconds of the command; per stage it runs, wall seconds and the peak resident memory (MiB) of its
-    largest process, sampled every `period_s` (a peak shorter than that can be missed)."""
+    processes together (DVC's own aside), sampled every `period_s` (a peak shorter than that can be
+    missed; pages the processes share count in each)."""
     import psutil  # dvc's own dependency
 
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
     start = time.perf_counter()
     proc = subprocess.Popen(
-        command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        command,
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        encoding="utf-8",
+        errors="replace",  # an undecodable byte must not stop the reader and fill the pipe
     )
     lines: list[str] = []
     starts: list[tuple[float, str]] = []
@@ -83,11 +90,15 @@ def _watched(command: list[str], cwd: Path, period_s: float = 0.25) -> tuple[flo
     reader.start()
     peaks: dict[str, float] = {}
     root = psutil.Process(proc.pid)
-    while proc.poll() is None:
-        if starts:
-            rss = max((_rss(p) for p in root.children(recursive=True)), default=0)
-            peaks[starts[-1][1]] = max(peaks.get(starts[-1][1], 0.0), rss / 2**20)
-        time.sleep(period_s)
+    try:
+        while proc.poll() is None:
+            if starts:  # the stage's processes together: a stage may run workers side by side
+                rss = sum(_rss(p) for p in root.children(recursive=True))
+                peaks[starts[-1][1]] = max(peaks.get(starts[-1][1], 0.0), rss / 2**20)
+            time.sleep(period_s)
+    except BaseException:
+        proc.kill()
+        raise
     wall = time.perf_counter() - start
     reader.join()
     if proc.returncode != 0:

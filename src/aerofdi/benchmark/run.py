@@ -83,7 +83,8 @@ def diagnose_campaign(
 
     With `workers` > 1 the recordings are diagnosed in that many processes of one torch thread each (the
     LSTM's recurrence gains little from a second thread, a second process doubles the rest); the results
-    are gathered in the recordings' order, so the sums are the serial run's.
+    are gathered in the recordings' order, so the sums are the serial run's up to float rounding (a
+    worker's one torch thread against the serial run's several).
     """
     recordings = pd.read_csv(folder / "recordings.csv")
     healthy = set(recordings.loc[recordings["healthy"], "recording"])

@@ -36,7 +36,8 @@ from aerofdi.workers import available_cores, process_pool
 SIGNED = {"bias", "drift", "spike", "periodic"}
 # Recordings are simulated together, as many as make about this many samples: the loop's cost per time
 # step is mostly Python's, the same for 64 recordings as for 256 (252 five-minute recordings: 57 s in
-# batches of 64, 27 s in one); the bound on samples bounds the memory (2.6 GB at this size).
+# batches of 64, 27 s in one); the bound on samples bounds the memory (2.6 GB at this size), shared
+# among the processes that simulate batches side by side.
 BATCH_SAMPLES = 256 * 12_000
 GAP_S = 5.0  # margin between fault slots
 FAULTY, HEALTHY = 0, 1  # the kinds of recording in a seed's key
@@ -197,11 +198,12 @@ def write_plans(
 
 
 def balanced_batches(plans: list, n_t: int, workers: int) -> list[list]:
-    """`plans` cut into equal consecutive batches of at most BATCH_SAMPLES samples each, as many as a
-    multiple of `workers`, so that the workers finish together."""
+    """`plans` cut into equal consecutive batches, as many as a multiple of `workers` (one each where the
+    plans are fewer), so that the workers finish together; the `workers` batches that run at once hold
+    at most BATCH_SAMPLES samples together."""
     if not plans:
         return []
-    size = max(1, BATCH_SAMPLES // n_t)
+    size = max(1, BATCH_SAMPLES // n_t // workers)
     needed = -(-len(plans) // size)  # the fewest batches within the memory bound
     count = min(len(plans), -(-needed // workers) * workers)
     edges = np.linspace(0, len(plans), count + 1).round().astype(int)
