@@ -16,19 +16,6 @@ import time
 from pathlib import Path
 
 
-def _timed(command: list[str], cwd: Path) -> tuple[float, float, str]:
-    """Wall seconds, peak resident memory (MiB) of the command and its children, and its output."""
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    start = time.perf_counter()
-    proc = subprocess.Popen(command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    output = proc.stdout.read().decode()
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - start
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f"{' '.join(command)} failed:\n{output}")
-    return wall, usage.ru_maxrss / 1024, output
-
-
 def scratch_clone(root: Path, target: Path) -> Path:
     """The working tree's tracked and unignored files in a fresh folder, with no DVC outputs or cache."""
     files = subprocess.run(
@@ -47,13 +34,13 @@ def pipeline(clone: Path) -> dict:
     and its peak memory; then a `dvc repro` with nothing changed."""
     dvc = [sys.executable, "-m", "dvc"]
     wall, stages = _watched([*dvc, "repro"], clone)
-    noop, _, out = _timed([*dvc, "repro"], clone)
+    noop, ran = _watched([*dvc, "repro"], clone)
     return {
         "stages": stages,
         "total_wall_s": round(wall, 2),
         "peak_mib": max((s["peak_mib"] for s in stages.values()), default=0.0),
         "noop_repro_s": round(noop, 2),
-        "noop_ran_nothing": "Running stage" not in out,
+        "noop_ran_nothing": not ran,
     }
 
 
