@@ -225,7 +225,8 @@ def test_while_a_loop_sensor_is_pinned_and_as_it_settles_no_other_sensor_raises_
     other = track(p)
     rules = monitor().model_copy(update={"loop_sensors": ["N2"], "settle_samples": 50})
     quiet = track(np.zeros(40))
-    for pinned_from, raised in ((100, True), (150, False), (195, True)):  # P31's alarm: samples 190-200
+    # P31's alarm: samples 190-200, its onset the stride 190-199 (its first window's new samples)
+    for pinned_from, raised in ((100, True), (150, False), (199, False), (200, True)):
         reading = quiet.reading.copy()
         reading[pinned_from : pinned_from + 30] = SPAN.max  # N2 open circuit, 30 samples
         tracks = dict.fromkeys(SENSORS, quiet) | {
@@ -234,7 +235,8 @@ def test_while_a_loop_sensor_is_pinned_and_as_it_settles_no_other_sensor_raises_
         }
         events = recording_events(tracks, dict.fromkeys(SENSORS, SPAN), rules)
         assert events["N2"]["kind"].tolist() == ["open_circuit"]
-        # masked 100-180 (settled before P31 started at 190), 150-230 (inside), 195-275 (P31 started first)
+        # masked 100-180 (settled before P31 started at 190), 150-230 (inside), 190-279 (the onset
+        # stride holds N2's first pinned sample: P31's first window saw it), 191-280 (P31 started first)
         assert (len(events["P31"]) == 1) == raised
     unmasked = recording_events(
         tracks, dict.fromkeys(SENSORS, SPAN), rules.model_copy(update={"loop_sensors": []})

@@ -47,7 +47,8 @@ type decided on the event's whole course (issue 16):
   fast path's, are one event (`merged`): of the reading's type where it decided one, else of the
   type told first;
 - isolation across sensors: while a sensor the controller reads (`loop_sensors`) is pinned or frozen,
-  and for `settle_samples` after, no other sensor raises an alarm (`loop_masks`);
+  and for `settle_samples` after, no other sensor raises an alarm whose onset (to a stride) falls then
+  (`loop_masks`);
 - confidence: the probability that the alarm is right (its type, or for `unknown` a fault, is there),
   mapped from the event's raw confidence by the isotonic fit of validation's outcomes (`confidence`);
   the reading's fast paths, spikes (with a spike path), the other window types and `unknown` are right
@@ -651,9 +652,11 @@ def loop_masks(
     A pinned or frozen reading of a sensor the controller reads (`loop_sensors`) is certain, and the
     controller acts on it: the engine runs where the model was never fitted, and every other residual
     moves. An alarm of another sensor then, or within `settle_samples` after, is that fault's
-    consequence (alarm suppression by root cause, as ISA-18.2 has it), not a fault of its own. The cost:
-    a second, independent fault that starts in that time is told only when the masking ends, and only if
-    it lasts beyond (`unmasked`).
+    consequence (alarm suppression by root cause, as ISA-18.2 has it), not a fault of its own. The
+    masking starts a stride less one sample early: a window event's onset is known to a stride (the new
+    samples of its first window), and one whose onset stride holds the fault's first sample was raised
+    by windows that saw it. The cost: a second, independent fault that starts in that time is told only
+    when the masking ends, and only if it lasts beyond (`unmasked`).
     """
     n = len(next(iter(tracks.values())).reading)
     masks = {s: np.zeros(n, bool) for s in tracks}
@@ -662,8 +665,14 @@ def loop_masks(
         for start, end in events[["start", "end"]].to_numpy(np.int64):
             for sensor, mask in masks.items():
                 if sensor != loop:
-                    mask[start : end + monitor.settle_samples] = True
+                    lead = max(_stride(tracks[sensor]) - 1, 0)
+                    mask[max(start - lead, 0) : end + monitor.settle_samples] = True
     return masks
+
+
+def _stride(track: SensorTrack) -> int:
+    """Samples between window ends (0 with fewer than two windows): a window event's onset resolution."""
+    return int(track.ends[1] - track.ends[0]) if len(track.ends) > 1 else 0
 
 
 def sensor_events(
