@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import os
@@ -228,12 +229,34 @@ def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_
         windows = stream.feed(faulty.iloc[first : first + chunk])
         before, fed = fed, min(fed + chunk, SAMPLES)
         assert ((windows["end"] > before) & (windows["end"] <= fed)).all()  # no earlier, no later
-        p = diagnoser.settings.predict  # the work per chunk: the rows one prediction reads, not the past
-        assert stream.retained_rows <= p.warmup + p.chunk + chunk < SAMPLES
+        # the work per chunk: its rows, twice as the next batch chunk's pass warms up, never the past
+        p = diagnoser.settings.predict
+        assert stream.predicted_rows <= 2 * (fed - before) + (p.warmup if before == 0 else 0)
         emitted.append(windows)
     result = stream.close()
     assert sum(len(w) for w in emitted) == len(result.windows) - len(SENSORS)  # close adds the end window
     assert_same_diagnosis(result, diagnosis)
+
+
+def test_a_stream_carries_the_predictors_state_from_feed_to_feed_as_one_batch_pass(diagnoser, faulty):
+    """An LSTM whose output counts (the fixture's fully connected layer is dead: ReLU of negatives) and
+    that remembers (its forget gates open): a pass restarted at each feed, or the next batch chunk's pass
+    not warmed up on the rows before it, would predict other residuals."""
+    forgetful = copy.deepcopy(diagnoser.predictor)
+    with torch.no_grad():
+        forgetful.net.fc.bias.fill_(1.0)
+    remembering = copy.deepcopy(forgetful)
+    with torch.no_grad():
+        for lstm in remembering.net.layers:
+            lstm.bias_hh_l0[lstm.hidden_size : 2 * lstm.hidden_size] = 5.0
+    remembering = dataclasses.replace(diagnoser, predictor=remembering)
+    batch = remembering.diagnose(faulty, "faulty").samples[RESIDUALS]
+    stream = StreamingDiagnoser(remembering, "faulty")
+    for first in range(0, SAMPLES, 37):  # parts that straddle the batch chunks (100) and warm-ups (30)
+        stream.feed(faulty.iloc[first : first + 37])
+    np.testing.assert_allclose(stream.close().samples[RESIDUALS], batch, rtol=0, atol=1e-5)
+    forgot = dataclasses.replace(diagnoser, predictor=forgetful).diagnose(faulty, "faulty").samples[RESIDUALS]
+    assert np.abs(forgot - batch).to_numpy().max() > 1e-2  # the memory matters to the residuals
 
 
 @pytest.mark.parametrize("context", ["residuals", "prediction"])

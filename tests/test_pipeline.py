@@ -439,10 +439,7 @@ def test_bench_measures_training_and_diagnosis_on_the_pipeline_models(repo):
     assert report["diagnosis"]["every_core"]["1h"]["samples"] == 144_000  # the goal's hour, on every core
     streaming = report["diagnosis"]["streaming_1s_chunk"]
     assert set(streaming) == {"0.02h", "0.04h"} and all(row["median_ms"] > 0 for row in streaming.values())
-    predict = yaml.safe_load((repo / "params.yaml").read_text())["predictor"]["predict"]
-    assert all(
-        row["retained_rows"] <= predict["warmup"] + predict["chunk"] + 40 for row in streaming.values()
-    )
+    assert all(row["predicted_rows"] <= 2 * 40 for row in streaming.values())  # a 1-s chunk's rows
 
 
 @pytest.mark.slow

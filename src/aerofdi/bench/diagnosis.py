@@ -134,7 +134,7 @@ def streaming_chunk_ms(
         result[f"{hours:g}h"] = {
             "median_ms": round(float(np.median(ms)), 2),
             "p90_ms": round(float(np.percentile(ms, 90)), 2),
-            "retained_rows": stream.retained_rows,
+            "predicted_rows": stream.predicted_rows,  # of the last chunk: its rows, not the history's
         }
     return result
 

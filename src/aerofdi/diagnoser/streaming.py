@@ -4,28 +4,58 @@ Latency: a window's decision comes with the chunk that brings its last sample, s
 `window` samples before it (12.5 s at the defaults) and arrives at most one chunk after its last sample.
 `close()` adds the window that ends at the last sample and returns the same Diagnosis as the batch run.
 
-Why the results equal the batch run's: the predictor's output at a sample depends only on the rows of its
-chunk (`predictor.predict`: chunks of `chunk` samples, each run from `warmup` samples before it) up to that
-sample, because the recurrent network is causal; so each fed sample is predicted from the same rows as in
-the batch run, and the predictor reruns at most `warmup + chunk` samples per fed chunk. The linear model
-runs on from the state the last chunk left it in (`physics.simulation.simulate_from`), equal to the
+Why the results equal the batch run's: the batch run predicts in chunks of `chunk` samples
+(`predictor.predict`), each from a pass of the recurrent network that starts `warmup` samples before it
+from a zero state. A stream keeps each such pass open (`_Pass`): the rows a feed brings run on from the
+state the last feed left, and an LSTM is causal, so each sample gets the batch run's prediction up to
+float rounding, for the cost of the new rows (twice, while the next chunk's pass warms up). The linear
+model runs on from the state the last chunk left it in (`physics.simulation.simulate_from`), equal to the
 batch run's simulation up to float rounding. So a chunk costs the same after ten hours as after ten
-seconds: the stream keeps only the rows the next prediction reads (`retained_rows`) besides the parts
-`close()` assembles.
+seconds (`predicted_rows`); the stream keeps the residuals' last window for the classifiers besides the
+parts `close()` assembles.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pandas as pd
+import torch
 
 from aerofdi.channels import INPUTS, SAMPLE_RATE_HZ, SENSORS, physics_column
 from aerofdi.data.contract import ContractError, Problem
 from aerofdi.diagnoser.core import WINDOW_COLUMNS, Diagnoser, Diagnosis
 from aerofdi.physics.linear_model import discretise
 from aerofdi.physics.simulation import simulate_from
-from aerofdi.predictor.data import FEATURES, window_rows
-from aerofdi.predictor.predict import PREDICTIONS, predict_features
+from aerofdi.predictor.data import FEATURES
+from aerofdi.predictor.model import Predictor
+from aerofdi.predictor.predict import PREDICTIONS
+
+
+@dataclass
+class _Pass:
+    """One batch chunk's pass of the predictor, kept open from feed to feed: it predicts rows
+    [keep, keep + chunk) and reads from `keep - warmup` (before the recording, its first row repeated, as
+    `predictor.data.window_rows` has it)."""
+
+    keep: int
+    at: int  # the next row it reads
+    state: list | None = None  # each recurrent layer's (h, c) after the rows read (None: zero)
+
+
+def _stepped(predictor: Predictor, x: torch.Tensor, state: list | None) -> tuple[torch.Tensor, list]:
+    """`Predictor.forward` in eval mode over the rows `x` (1, T, 12), the recurrent layers run on from
+    `state`, and the state after them: what a pass fed in parts needs (an MLP's layers carry none)."""
+    net, h, after = predictor.net, x.index_select(-1, predictor.columns), []
+    for i, layer in enumerate(net.layers):
+        if net.recurrent:
+            h, carried = layer(h, None if state is None else state[i])
+            after.append(carried)
+        else:
+            h = torch.relu(layer(h))
+    y = net.out(torch.relu(net.fc(h)))
+    return (y + predictor.start(x) if predictor.resolved.residual else y), after
 
 
 class StreamingDiagnoser:
@@ -35,6 +65,10 @@ class StreamingDiagnoser:
     """
 
     def __init__(self, diagnoser: Diagnoser, name: str = "stream"):
+        if not isinstance(diagnoser.predictor, Predictor):
+            raise TypeError(
+                f"streaming needs the pipeline's predictor, not {type(diagnoser.predictor).__name__}"
+            )
         self.diagnoser, self.name = diagnoser, name
         # Discretised once, not at every chunk: the batch run discretises the same way.
         self._physics = discretise(diagnoser.linear_model, 1.0 / SAMPLE_RATE_HZ)
@@ -43,7 +77,9 @@ class StreamingDiagnoser:
         self._last_row = pd.DataFrame()  # the last row checked, as received
         self._checked: list[pd.DataFrame] = []  # every checked row, in parts: assembled once, at close
         self._rows = 0  # rows checked so far
-        self._tail = pd.DataFrame()  # the normalised rows the next prediction reads (its chunk and warm-up)
+        self._passes: list[_Pass] = []  # the predictor's passes still open, in row order
+        self._next_keep = 0  # the first row of the next batch chunk without a pass
+        self._predicted_rows = 0  # rows the last feed ran through the predictor
         self._predicted: list[pd.DataFrame] = []
         self._residuals: list[pd.DataFrame] = []
         self._baseline = diagnoser.settings.baseline_of_recording()  # the healthy level, carried
@@ -51,9 +87,10 @@ class StreamingDiagnoser:
         self._next_start = 0  # the first window on the stride grid not yet decided
 
     @property
-    def retained_rows(self) -> int:
-        """Rows kept to predict the next chunk from: at most `warmup + chunk` plus the last chunk fed."""
-        return len(self._tail)
+    def predicted_rows(self) -> int:
+        """Rows the last feed ran through the predictor: the rows it brought, twice where the next batch
+        chunk's pass warms up on them, and the first feed the warm-up before the recording."""
+        return self._predicted_rows
 
     def feed(self, chunk: pd.DataFrame) -> pd.DataFrame:
         """Check, predict and classify the next rows; the windows they complete (WINDOW_COLUMNS)."""
@@ -70,10 +107,7 @@ class StreamingDiagnoser:
         normalised = self.diagnoser.normalised(
             checked, pd.DataFrame(physics, columns=[physics_column(s) for s in SENSORS])
         )
-        p = settings.predict
-        first = max(0, done - done % p.chunk - p.warmup)  # the first row a new prediction reads
-        self._tail = pd.concat([self._tail, normalised], ignore_index=True).iloc[first - n :]
-        predicted = self._predict(self._tail, first, done)
+        predicted = self._predict(normalised, done)
         self._predicted.append(predicted)
         self._residuals.append(self.diagnoser.residuals(normalised, predicted, self._baseline))
         if n - settings.window < self._next_start:
@@ -118,19 +152,27 @@ class StreamingDiagnoser:
         self._pending, self._last_row = [], raw.iloc[-1:]
         return checked.iloc[len(before) :].reset_index(drop=True)
 
-    def _predict(self, normalised: pd.DataFrame, first: int, done: int) -> pd.DataFrame:
-        """Predictions of rows [done, n) from the normalised rows [first, n), as the batch run makes them."""
+    def _predict(self, normalised: pd.DataFrame, done: int) -> pd.DataFrame:
+        """Predictions of the new rows [done, n) (`normalised`), each by its batch chunk's pass."""
         p = self.diagnoser.settings.predict
         x = normalised[list(FEATURES)].to_numpy(dtype=np.float32)
-        n, parts = first + len(x), []
-        for keep in range(done - done % p.chunk, n, p.chunk):
-            rows = window_rows(keep - p.warmup, p.warmup + min(p.chunk, n - keep), 0, n) - first
-            # The chunk's rows as one recording without a warm-up of its own: its first `warmup` rows are it.
-            y = predict_features(self.diagnoser.predictor, x[rows], np.array([[0, len(rows)]]), len(rows), 0)
-            parts.append(y[p.warmup + max(done - keep, 0) :])
-        y = np.concatenate(parts)
+        n = done + len(x)
+        while self._next_keep - p.warmup < n:  # a pass opens with the first row it reads
+            self._passes.append(_Pass(self._next_keep, self._next_keep - p.warmup))
+            self._next_keep += p.chunk
+        y, self._predicted_rows = np.empty((len(x), len(PREDICTIONS)), np.float32), 0
+        with torch.inference_mode():
+            for run in self._passes:
+                rows = np.arange(run.at, min(n, run.keep + p.chunk))
+                out, run.state = _stepped(
+                    self.diagnoser.predictor, torch.from_numpy(x[np.maximum(rows, 0) - done])[None], run.state
+                )
+                kept = rows >= run.keep
+                y[rows[kept] - done] = out[0].numpy()[kept]
+                run.at, self._predicted_rows = rows[-1] + 1, self._predicted_rows + len(rows)
+        self._passes = [run for run in self._passes if run.at < run.keep + p.chunk]
         return pd.DataFrame(
-            {"recording": self.name, "time": normalised["time"].to_numpy()[done - first :]}
+            {"recording": self.name, "time": normalised["time"].to_numpy()}
             | {c: y[:, j] for j, c in enumerate(PREDICTIONS)}
         )
 
