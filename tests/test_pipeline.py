@@ -452,12 +452,17 @@ def test_a_tiny_benchmark_scores_the_champion_and_its_references_on_a_blind_camp
     assert refused.returncode != 0 and "rig.seed" in refused.stderr  # a pipeline seed is never a campaign's
     args = ["--seed", "777", "--healthy-hours", "0.1", "--events", "1", "--unknown-events", "1"]
     refused = sh(repo, "aerofdi", "benchmark", *args, "--rows", "physics_svm", check=False)
-    assert refused.returncode != 0 and "physics_svm: the rows are physics_rf, pgnn_rf" in words(
+    assert refused.returncode != 0 and "physics_svm: a row is one of physics_rf, pgnn_rf" in words(
         refused.stderr
     )
-    sh(repo, "aerofdi", "benchmark", *args, "--resamples", "50", "--rows", "physics_rf,pgnn_rf")
+    itself = "models:/aerofdi-diagnoser/1"  # a row may be a model: here the champion itself
+    sh(repo, "aerofdi", "benchmark", *args, "--resamples", "50", "--rows", f"physics_rf,pgnn_rf,{itself}")
     report = json.loads((repo / "reports/benchmark.json").read_text())
-    assert sorted(report["rows"]) == ["pgnn_rf", "physics_rf"] and report["campaign"]["seed"] == 777
+    assert sorted(report["rows"]) == [itself, "pgnn_rf", "physics_rf"] and report["campaign"]["seed"] == 777
+    same = report["rows"].pop(itself)["model_minus_row"]
+    assert (
+        same["isolation_accuracy"] == same["false_alarms_per_sensor_hour"] == {"value": 0.0, "ci95": [0, 0]}
+    )
     for row in report["rows"].values():
         assert set(row["headline"]) == set(report["headline"]) and set(row["per_sensor"]) == set(SENSORS)
         isolation = row["model_minus_row"]["isolation_accuracy"]  # paired over the same resamples
@@ -490,6 +495,7 @@ def test_a_tiny_benchmark_scores_the_champion_and_its_references_on_a_blind_camp
     assert logged["benchmark/pgnn_rf/kappa"] == pytest.approx(
         report["rows"]["pgnn_rf"]["headline"]["kappa"]["value"]
     )
+    assert logged["benchmark/models_/aerofdi-diagnoser/1/model_minus_row/kappa"] == 0.0
     assert logged["benchmark/pgnn_rf/model_minus_row/isolation_accuracy"] == pytest.approx(
         report["rows"]["pgnn_rf"]["model_minus_row"]["isolation_accuracy"]["value"]
     )

@@ -310,8 +310,9 @@ def benchmark(
     rows: list[str] = typer.Option(
         [],
         "--rows",
-        help="Reference diagnosers scored beside the model (physics_rf, pgnn_rf; repeat or comma-separate): "
-        "fitted on this checkout's pipeline data, calibrated on its validation recordings.",
+        help="Diagnosers scored beside the model (repeat or comma-separate): the reference rows physics_rf "
+        "and pgnn_rf, fitted on this checkout's pipeline data and calibrated on its validation recordings, "
+        "or another model as --model takes it (models:/name/version, a folder): say, the version before.",
     ),
     out_dir: Path = typer.Option(paths.REPORTS, help="Folder for benchmark.json, .md and the figures."),
     data_dir: Path = typer.Option(
@@ -375,13 +376,19 @@ def benchmark(
     except ValueError as error:
         raise typer.BadParameter(str(error), param_hint="--seed") from error
     names = [name.strip() for value in rows for name in value.split(",") if name.strip()]
-    unknown = sorted(set(names) - set(ROWS))
+    unknown = sorted(n for n in set(names) - set(ROWS) if not _is_model(n))
     if unknown:
-        raise typer.BadParameter(f"{', '.join(unknown)}: the rows are {', '.join(ROWS)}", param_hint="--rows")
+        raise typer.BadParameter(
+            f"{', '.join(unknown)}: a row is one of {', '.join(ROWS)}, a models:/ URI or a model folder",
+            param_hint="--rows",
+        )
     typer.echo(f"campaign ready in {time.perf_counter() - started:.0f} s: {folder}")
     diagnoser, uri = _open_diagnoser("benchmark", model, params_file, threads)
     references = {}
     for name in dict.fromkeys(names):
+        if name not in ROWS:
+            references[name] = _open_diagnoser("benchmark", name, params_file, threads)[0]
+            continue
         typer.echo(f"fitting and calibrating the reference row {name}")
         try:
             references[name] = reference_diagnoser(name, diagnoser, params)
@@ -408,6 +415,11 @@ def benchmark(
     )
     if track:
         run.track(summary, provenance, out_dir, params.tracking.experiment)
+
+
+def _is_model(name: str) -> bool:
+    """Whether a --rows name is a model as --model takes it: a registry URI or a folder."""
+    return name.startswith("models:/") or Path(name).is_dir()
 
 
 def _every(what: str, step: int):

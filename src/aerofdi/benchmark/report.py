@@ -40,8 +40,9 @@ def _rows_table(summary: dict) -> list[str]:
     lines = [
         "## Against the reference diagnosers",
         "",
-        "Each row is the model with the study's random forest as its window classifier (physics_rf: on "
-        "the physics residual), its monitor calibrated on validation as the model's was. The last two "
+        "A reference row is the model with the study's random forest as its window classifier (physics_rf: "
+        "on the physics residual), its monitor calibrated on validation as the model's was; a row named "
+        "by a model URI or folder is that model as it was registered or saved. The last two "
         "columns are the model's figure less the row's, with the 95 % interval of that difference over "
         "the same resamples (the events and hours are shared, so it is narrower than the two intervals "
         "side by side suggest): a difference is claimed where it excludes 0.",

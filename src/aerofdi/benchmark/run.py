@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import re
 import time
 from collections.abc import Callable, Mapping
 from contextlib import ExitStack
@@ -319,7 +320,8 @@ def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> st
     run_id = run.info.run_id
     headline = _headline(summary)
     metrics = dict(headline)  # and each reference row's, as benchmark/<row>/<metric>
-    for name, row in summary.get("rows", {}).items():
+    for row_name, row in summary.get("rows", {}).items():
+        name = re.sub(r"[^\w\-. /]", "_", row_name)  # what an MLflow metric's name may hold ("models:/...")
         metrics |= {k.replace("benchmark/", f"benchmark/{name}/"): v for k, v in _headline(row).items()}
         metrics |= {
             f"benchmark/{name}/{MODEL_MINUS_ROW}/{k}": v["value"] for k, v in row[MODEL_MINUS_ROW].items()
