@@ -86,6 +86,8 @@ def diagnoser(rig, params) -> Diagnoser:
     torch.manual_seed(0)
     network = {"hidden": [8, 4], "dropout": [0.0, 0.0], "fc": 4}
     predictor = Predictor(PredictorParams(variant="lstm_hybrid", network=network)).eval()
+    with torch.no_grad():  # at this seed every fully connected unit is below 0: ReLU would hide the LSTM
+        predictor.net.fc.bias.fill_(1.0)
     settings = DiagnoserSettings(
         window=WINDOW,
         stride=STRIDE,
@@ -239,13 +241,9 @@ def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_
 
 
 def test_a_stream_carries_the_predictors_state_from_feed_to_feed_as_one_batch_pass(diagnoser, faulty):
-    """An LSTM whose output counts (the fixture's fully connected layer is dead: ReLU of negatives) and
-    that remembers (its forget gates open): a pass restarted at each feed, or the next batch chunk's pass
-    not warmed up on the rows before it, would predict other residuals."""
-    forgetful = copy.deepcopy(diagnoser.predictor)
-    with torch.no_grad():
-        forgetful.net.fc.bias.fill_(1.0)
-    remembering = copy.deepcopy(forgetful)
+    """An LSTM that remembers (its forget gates open): a pass restarted at each feed, or the next batch
+    chunk's pass not warmed up on the rows before it, would predict other residuals."""
+    remembering = copy.deepcopy(diagnoser.predictor)
     with torch.no_grad():
         for lstm in remembering.net.layers:
             lstm.bias_hh_l0[lstm.hidden_size : 2 * lstm.hidden_size] = 5.0
@@ -255,8 +253,8 @@ def test_a_stream_carries_the_predictors_state_from_feed_to_feed_as_one_batch_pa
     for first in range(0, SAMPLES, 37):  # parts that straddle the batch chunks (100) and warm-ups (30)
         stream.feed(faulty.iloc[first : first + 37])
     np.testing.assert_allclose(stream.close().samples[RESIDUALS], batch, rtol=0, atol=1e-5)
-    forgot = dataclasses.replace(diagnoser, predictor=forgetful).diagnose(faulty, "faulty").samples[RESIDUALS]
-    assert np.abs(forgot - batch).to_numpy().max() > 1e-2  # the memory matters to the residuals
+    forgetful = diagnoser.diagnose(faulty, "faulty").samples[RESIDUALS]
+    assert np.abs(forgetful - batch).to_numpy().max() > 1e-2  # the memory matters to the residuals
 
 
 @pytest.mark.parametrize("context", ["residuals", "prediction"])
