@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from aerofdi.benchmark.rows import ForestDiagnoser, PhysicsPrediction, reference_diagnoser
+from aerofdi.benchmark.run import metric_names
 from aerofdi.channels import CLASSES, NORMAL
 from aerofdi.classifier.forest import fit_rf
 from aerofdi.classifier.params import RFParams
@@ -55,3 +56,23 @@ def test_the_physics_row_predicts_the_physics_inputs_themselves():
 def test_an_unknown_row_is_refused(forest_diagnoser, params):
     with pytest.raises(ValueError, match="unknown reference row 'physics_svm': one of physics_rf, pgnn_rf"):
         reference_diagnoser("physics_svm", forest_diagnoser, params)
+
+
+def test_a_row_named_by_a_model_is_one_segment_of_a_metric_name_that_mlflow_takes():
+    from mlflow.utils.validation import _validate_metric_name
+
+    rows = [
+        "pgnn_rf",
+        "models:/aerofdi-diagnoser/9",
+        "./models/",
+        "../v9",
+        "/abs/m",
+        "models:/a@b",
+        "models:/a_b",
+        "..",
+    ]
+    names = metric_names(rows)
+    assert names[:2] == ["pgnn_rf", "models_aerofdi-diagnoser_9"] and len(set(names)) == len(names)
+    for name in names:
+        assert "/" not in name
+        _validate_metric_name(f"benchmark/{name}/model_minus_row/kappa")  # raises where MLflow would

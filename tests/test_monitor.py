@@ -244,6 +244,31 @@ def test_while_a_loop_sensor_is_pinned_and_as_it_settles_no_other_sensor_raises_
     assert len(unmasked["P31"]) == 1
 
 
+def test_a_pinned_reading_is_its_own_fault_whatever_a_loop_sensor_does():
+    """N1 and N2 pinned within a stride of each other, P31 pinned while they are: three circuit faults
+    (a window event's onset lead must not swallow a reading's exact one)."""
+    rules = monitor().model_copy(update={"loop_sensors": ["N1", "N2"], "settle_samples": 50})
+    quiet = track(np.zeros(40))
+
+    def pinned(first: int, at=SPAN.max) -> SensorTrack:
+        reading = quiet.reading.copy()
+        reading[first : first + 30] = at
+        return replace(quiet, reading=reading)
+
+    tracks = dict.fromkeys(SENSORS, quiet) | {
+        "N1": pinned(100),
+        "N2": pinned(100 + STRIDE // 2),
+        "P31": pinned(110, SPAN.min),
+    }
+    events = recording_events(tracks, dict.fromkeys(SENSORS, SPAN), rules)
+    told = {s: e[["kind", "start"]].values.tolist() for s, e in events.items() if len(e)}
+    assert told == {
+        "N1": [["open_circuit", 100]],
+        "N2": [["open_circuit", 105]],
+        "P31": [["short_circuit", 110]],
+    }
+
+
 def test_windows_alone_never_call_a_sensor_stuck_or_a_circuit_fault():
     p = np.zeros(40)
     p[10:20] = 0.9

@@ -495,7 +495,7 @@ def test_a_tiny_benchmark_scores_the_champion_and_its_references_on_a_blind_camp
     assert logged["benchmark/pgnn_rf/kappa"] == pytest.approx(
         report["rows"]["pgnn_rf"]["headline"]["kappa"]["value"]
     )
-    assert logged["benchmark/models_/aerofdi-diagnoser/1/model_minus_row/kappa"] == 0.0
+    assert logged["benchmark/models_aerofdi-diagnoser_1/model_minus_row/kappa"] == 0.0
     assert logged["benchmark/pgnn_rf/model_minus_row/isolation_accuracy"] == pytest.approx(
         report["rows"]["pgnn_rf"]["model_minus_row"]["isolation_accuracy"]["value"]
     )

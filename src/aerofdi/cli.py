@@ -312,7 +312,8 @@ def benchmark(
         "--rows",
         help="Diagnosers scored beside the model (repeat or comma-separate): the reference rows physics_rf "
         "and pgnn_rf, fitted on this checkout's pipeline data and calibrated on its validation recordings, "
-        "or another model as --model takes it (models:/name/version, a folder): say, the version before.",
+        "or another model as --model takes it (models:/name/version, a folder): say, the version before "
+        "(opened before any row is fitted).",
     ),
     out_dir: Path = typer.Option(paths.REPORTS, help="Folder for benchmark.json, .md and the figures."),
     data_dir: Path = typer.Option(
@@ -384,10 +385,11 @@ def benchmark(
         )
     typer.echo(f"campaign ready in {time.perf_counter() - started:.0f} s: {folder}")
     diagnoser, uri = _open_diagnoser("benchmark", model, params_file, threads)
+    models = {n: _open_diagnoser("benchmark", n, params_file, threads)[0] for n in names if n not in ROWS}
     references = {}
     for name in dict.fromkeys(names):
-        if name not in ROWS:
-            references[name] = _open_diagnoser("benchmark", name, params_file, threads)[0]
+        if name in models:
+            references[name] = models[name]
             continue
         typer.echo(f"fitting and calibrating the reference row {name}")
         try:
@@ -418,8 +420,8 @@ def benchmark(
 
 
 def _is_model(name: str) -> bool:
-    """Whether a --rows name is a model as --model takes it: a registry URI or a folder."""
-    return name.startswith("models:/") or Path(name).is_dir()
+    """Whether a --rows name is a model as --model takes it: a URI (models:/, runs:/, ...) or a folder."""
+    return ":/" in name or Path(name).is_dir()
 
 
 def _every(what: str, step: int):

@@ -300,6 +300,18 @@ def _headline(scored: dict) -> dict[str, float | None]:
     }
 
 
+def metric_names(rows) -> list[str]:
+    """Each row's name as one segment of an MLflow metric key: a reference row's as it is, a model's
+    ("models:/aerofdi-diagnoser/9", "../v9/") with each run of other characters than letters, digits, "-"
+    and "." as one "_", numbered where two would read the same."""
+    names = []
+    for row in rows:
+        name = re.sub(r"[^\w\-.]+", "_", row).strip("_")
+        name = name if name.strip(".") else "row"
+        names.append(name if name not in names else f"{name}_{len(names)}")
+    return names
+
+
 def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> str:
     """An MLflow run with the headline and the reports, linked to the model version, whose tags get the
     headline too; returns the run id."""
@@ -320,8 +332,7 @@ def track(summary: dict, provenance: dict, out_dir: Path, experiment: str) -> st
     run_id = run.info.run_id
     headline = _headline(summary)
     metrics = dict(headline)  # and each reference row's, as benchmark/<row>/<metric>
-    for row_name, row in summary.get("rows", {}).items():
-        name = re.sub(r"[^\w\-. /]", "_", row_name)  # what an MLflow metric's name may hold ("models:/...")
+    for name, row in zip(metric_names(summary.get("rows", {})), summary.get("rows", {}).values()):
         metrics |= {k.replace("benchmark/", f"benchmark/{name}/"): v for k, v in _headline(row).items()}
         metrics |= {
             f"benchmark/{name}/{MODEL_MINUS_ROW}/{k}": v["value"] for k, v in row[MODEL_MINUS_ROW].items()

@@ -47,8 +47,8 @@ type decided on the event's whole course (issue 16):
   fast path's, are one event (`merged`): of the reading's type where it decided one, else of the
   type told first;
 - isolation across sensors: while a sensor the controller reads (`loop_sensors`) is pinned or frozen,
-  and for `settle_samples` after, no other sensor raises an alarm whose onset (to a stride) falls then
-  (`loop_masks`);
+  and for `settle_samples` after, no other sensor's residual raises an alarm whose onset (to a stride,
+  for the windows) falls then (`loop_masks`); a pinned or frozen reading is always its own fault;
 - confidence: the probability that the alarm is right (its type, or for `unknown` a fault, is there),
   mapped from the event's raw confidence by the isotonic fit of validation's outcomes (`confidence`);
   the reading's fast paths, spikes (with a spike path), the other window types and `unknown` are right
@@ -651,11 +651,9 @@ def loop_masks(
 
     A pinned or frozen reading of a sensor the controller reads (`loop_sensors`) is certain, and the
     controller acts on it: the engine runs where the model was never fitted, and every other residual
-    moves. An alarm of another sensor then, or within `settle_samples` after, is that fault's
-    consequence (alarm suppression by root cause, as ISA-18.2 has it), not a fault of its own. The
-    masking starts a stride less one sample early: a window event's onset is known to a stride (the new
-    samples of its first window), and one whose onset stride holds the fault's first sample was raised
-    by windows that saw it. The cost: a second, independent fault that starts in that time is told only
+    moves. An alarm that another sensor's residual raises then, or within `settle_samples` after, is
+    that fault's consequence (alarm suppression by root cause, as ISA-18.2 has it), not a fault of its
+    own (`sensor_events`). The cost: a second, independent fault that starts in that time is told only
     when the masking ends, and only if it lasts beyond (`unmasked`).
     """
     n = len(next(iter(tracks.values())).reading)
@@ -665,14 +663,21 @@ def loop_masks(
         for start, end in events[["start", "end"]].to_numpy(np.int64):
             for sensor, mask in masks.items():
                 if sensor != loop:
-                    lead = max(_stride(tracks[sensor]) - 1, 0)
-                    mask[max(start - lead, 0) : end + monitor.settle_samples] = True
+                    mask[start : end + monitor.settle_samples] = True
     return masks
 
 
 def _stride(track: SensorTrack) -> int:
     """Samples between window ends (0 with fewer than two windows): a window event's onset resolution."""
     return int(track.ends[1] - track.ends[0]) if len(track.ends) > 1 else 0
+
+
+def _earlier(mask: np.ndarray, lead: int) -> np.ndarray:
+    """`mask` with each of its runs starting `lead` samples earlier."""
+    out = mask.copy()
+    for start in _runs(mask)[0]:
+        out[max(start - lead, 0) : start] = True
+    return out
 
 
 def sensor_events(
@@ -682,11 +687,22 @@ def sensor_events(
     monitor: Monitor,
     mask: np.ndarray | None = None,
 ) -> pd.DataFrame:
-    """Every event of one sensor (EVENT_COLUMNS), in order of onset, as told outside `mask`."""
+    """Every event of one sensor (EVENT_COLUMNS), in order of onset, those of its residual as told
+    outside `mask` (`loop_masks`).
+
+    The reading's own events (pinned, frozen) are never masked: no engine response pins or freezes
+    another sensor's reading, so they are a fault of their own, as is each of two loop sensors' faults.
+    A spike's onset is exact; a window event's is known to a stride (the new samples of its first
+    window), so for the windows the masking starts a stride less one sample early: an event whose onset
+    stride holds the masking's first sample was raised by windows that saw the other fault.
+    """
     fast = fast_events(track, span, calibration, monitor)
-    events = merged(fast, window_events(track, calibration.threshold, monitor))
-    if mask is not None and len(events):
-        events = unmasked(events, mask)
+    windowed = window_events(track, calibration.threshold, monitor)
+    if mask is not None:
+        spikes = ~fast["kind"].isin(READING_KINDS)
+        fast = pd.concat([fast[~spikes], unmasked(fast[spikes], mask)], ignore_index=True)
+        windowed = unmasked(windowed, _earlier(mask, _stride(track) - 1))
+    events = merged(fast, windowed)
     events = events[departed(events, calibration, monitor)].reset_index(drop=True)
     called = unknown(events, calibration, monitor)
     moved = ~(events["spread"].to_numpy(float) < calibration.unknown_spread)  # NaN: kept

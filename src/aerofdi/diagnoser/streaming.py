@@ -8,7 +8,8 @@ Why the results equal the batch run's: the batch run predicts in chunks of `chun
 (`predictor.predict`), each from a pass of the recurrent network that starts `warmup` samples before it
 from a zero state. A stream keeps each such pass open (`_Pass`): the rows a feed brings run on from the
 state the last feed left, and an LSTM is causal, so each sample gets the batch run's prediction up to
-float rounding, for the cost of the new rows (twice, while the next chunk's pass warms up). The linear
+float rounding, for the cost of the new rows once per pass that reads them (twice while the next
+chunk's pass warms up, where `warmup` is under `chunk`, as at the defaults). The linear
 model runs on from the state the last chunk left it in (`physics.simulation.simulate_from`), equal to the
 batch run's simulation up to float rounding. So a chunk costs the same after ten hours as after ten
 seconds (`predicted_rows`); the stream keeps the residuals' last window for the classifiers besides the
@@ -88,8 +89,9 @@ class StreamingDiagnoser:
 
     @property
     def predicted_rows(self) -> int:
-        """Rows the last feed ran through the predictor: the rows it brought, twice where the next batch
-        chunk's pass warms up on them, and the first feed the warm-up before the recording."""
+        """Rows the last feed ran through the predictor: the rows it brought, once per pass that reads
+        them (twice where the next batch chunk's pass warms up on them, with `warmup` under `chunk`),
+        and the first feed the warm-up before the recording."""
         return self._predicted_rows
 
     def feed(self, chunk: pd.DataFrame) -> pd.DataFrame:
