@@ -385,9 +385,10 @@ def benchmark(
         )
     typer.echo(f"campaign ready in {time.perf_counter() - started:.0f} s: {folder}")
     diagnoser, uri = _open_diagnoser("benchmark", model, params_file, threads)
+    names = list(dict.fromkeys(names))  # each row once, in the order given
     models = {n: _open_diagnoser("benchmark", n, params_file, threads)[0] for n in names if n not in ROWS}
     references = {}
-    for name in dict.fromkeys(names):
+    for name in names:
         if name in models:
             references[name] = models[name]
             continue
