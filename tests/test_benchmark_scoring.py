@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from aerofdi.benchmark import report
 from aerofdi.benchmark.scoring import (
     MISSED,
     UNKNOWN,
@@ -186,6 +187,22 @@ def test_poisson_bound_matches_the_chi_square_table(count, hours, upper, two_sid
 
 def test_no_alarm_in_thirty_hours_bounds_the_rate_near_a_tenth():
     assert poisson_rate(0, 30.0)["upper95"] == pytest.approx(-np.log(0.05) / 30.0)
+
+
+def test_the_report_says_which_bound_the_fewest_hours_allow_with_no_alarm_at_all():
+    """A campaign whose fewest hours during faults elsewhere are 6.3 cannot show a bound under 3.0 / 6.3."""
+    per_sensor = {
+        s: {
+            "false_alarms_per_hour_healthy_running": {"healthy_hours": 40.0 + i},
+            "false_alarms_per_hour_faults_elsewhere": {"healthy_hours": 6.3 + i},
+        }
+        for i, s in enumerate(SENSORS)
+    }
+    line = report._least_bounds(per_sensor)[0]
+    assert f"{-np.log(0.05) / 40.0:.3f} per hour in healthy running (40.0 h)" in line
+    assert f"{-np.log(0.05) / 6.3:.3f} per hour during faults elsewhere (6.3 h)" in line
+    per_sensor["N1"]["false_alarms_per_hour_faults_elsewhere"]["healthy_hours"] = 0.0  # no such running
+    assert "during faults elsewhere" not in report._least_bounds(per_sensor)[0]
 
 
 def test_kappa_is_one_for_perfect_agreement_and_zero_at_chance():

@@ -305,7 +305,9 @@ def benchmark(
     healthy_hours: float | None = typer.Option(
         None, min=0, help="Hours of healthy recordings the virtual rig simulates [default: 30]."
     ),
-    events: int = typer.Option(10, min=1, help="Events per (sensor, fault type)."),
+    events: int | None = typer.Option(
+        None, min=1, help="Events per (sensor, fault type) [default: 40, enough to bound a rate of 0.3]."
+    ),
     unknown_events: int = typer.Option(10, min=0, help="Events per (sensor, kind no model was trained on)."),
     rows: list[str] = typer.Option(
         [],
@@ -364,8 +366,8 @@ def benchmark(
         healthy_hours = 0.0  # none simulated
     campaign = CampaignParams(
         seed=seed,
-        events_per_combo=events,
         unknown_events=unknown_events,
+        **({} if events is None else {"events_per_combo": events}),
         source=None if recordings is None else recordings.as_posix(),
         **({} if healthy_hours is None else {"healthy_hours": healthy_hours}),
     )

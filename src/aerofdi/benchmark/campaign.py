@@ -61,10 +61,13 @@ TRUTH_COLUMNS: tuple[str, ...] = (
 
 
 class CampaignParams(Strict):
-    """What a blind campaign holds; the defaults are issue 14's benchmark."""
+    """What a blind campaign holds; the defaults are issue 14's benchmark with four times its events."""
 
     seed: int = Field(ge=0)  # of the whole campaign; no pipeline seed (check_seed)
-    events_per_combo: int = Field(default=10, ge=1)  # per (sensor, fault type)
+    # per (sensor, fault type). At 40 each sensor has about 21 hours of faults on other sensors, so a
+    # bound of 0.3 false alarms an hour there can be shown with one of them (0.23); at 10 (6.3 h), even
+    # none bounds it at 0.48.
+    events_per_combo: int = Field(default=40, ge=1)
     unknown_events: int = Field(default=10, ge=0)  # per (sensor, untrained kind)
     amplitude: Interval = Interval(min=0.0025, max=0.05)  # relative, log-uniform, below training's too
     healthy_hours: float = Field(default=30.0, ge=0)  # of simulated healthy recordings (0 for a rig's)

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from aerofdi.benchmark.scoring import poisson_rate
 from aerofdi.channels import SENSORS
 
 FIGURE_FILES = ("benchmark_detection.png", "benchmark_delays.png", "benchmark_reliability.png")
@@ -31,6 +32,29 @@ def _made_by(campaign: dict) -> str:
     if campaign.get("source") is None:
         return "simulated by the virtual rig"
     return f"its events injected open-loop into the recordings of `{campaign['source']}` (no spill-over)"
+
+
+def _least_bounds(per_sensor: dict) -> list[str]:
+    """What the campaign's hours can show: the upper bound of a sensor that raised no false alarm at all,
+    in each kind of running, at the fewest hours of the six sensors. A bar below it cannot be met on this
+    campaign, however good the diagnoser (a larger campaign, `--events`, `--healthy-hours`, can)."""
+    shown = []
+    for key, label in (
+        ("false_alarms_per_hour_healthy_running", "in healthy running"),
+        ("false_alarms_per_hour_faults_elsewhere", "during faults elsewhere"),
+    ):
+        hours = [row[key]["healthy_hours"] for row in per_sensor.values() if key in row]
+        if hours and min(hours) > 0:
+            least = poisson_rate(0, min(hours))["upper95"]
+            shown.append(f"{_num(least, 3)} per hour {label} ({_num(min(hours), 1)} h)")
+    if not shown:
+        return []
+    return [
+        "With no false alarm at all, a sensor's upper 95 % bound would still be "
+        + " and ".join(shown)
+        + ", at the fewest hours of the six sensors: no bar below these can be shown on this campaign.",
+        "",
+    ]
 
 
 def _rows_table(summary: dict) -> list[str]:
@@ -130,6 +154,7 @@ def markdown(summary: dict, provenance: dict) -> str:
         )
     lines += [
         "",
+        *_least_bounds(summary["per_sensor"]),
         "Each false alarm, with the faults on other sensors it overlapped: `benchmark_false_alarms.csv`.",
         "",
         "## Per fault type",

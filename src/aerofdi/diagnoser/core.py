@@ -168,25 +168,25 @@ class Diagnoser:
         """Every window on the stride grid of `residuals` (whose first row is sample `offset`), classified."""
         w = self.settings.window
         time = residuals["time"].to_numpy(float)
-        parts = []
+        firsts, classes, probabilities = [], [], []
         for sensor in SENSORS:
             table = stream_starts(residuals, sensor, w, self.settings.stride, cover_end)
-            classes, probabilities = self.window_probabilities(
-                sensor, residuals, table["row"].to_numpy(np.int64)
-            )
-            first = table["start"].to_numpy(int)
-            part = pd.DataFrame(
-                {
-                    "sensor": sensor,
-                    "start": first + offset,
-                    "end": first + offset + w,
-                    "start_time": time[first],
-                    "end_time": time[first + w - 1],
-                    "class": np.asarray(CLASSES, dtype=object)[classes],
-                }
-            )
-            parts.append(pd.concat([part, pd.DataFrame(probabilities, columns=PROBABILITIES)], axis=1))
-        return pd.concat(parts, ignore_index=True)[WINDOW_COLUMNS]
+            c, p = self.window_probabilities(sensor, residuals, table["row"].to_numpy(np.int64))
+            firsts.append(table["start"].to_numpy(np.int64))
+            classes.append(c)
+            probabilities.append(p)
+        # One frame from the six sensors' arrays: a frame per sensor and their concatenation were half
+        # of a streamed chunk's classification.
+        first, p = np.concatenate(firsts), np.concatenate(probabilities)
+        columns = {
+            "sensor": np.repeat(SENSORS, [len(f) for f in firsts]).astype(object),
+            "start": first + offset,
+            "end": first + offset + w,
+            "start_time": time[first],
+            "end_time": time[first + w - 1],
+            "class": np.asarray(CLASSES, dtype=object)[np.concatenate(classes).astype(np.int64)],
+        }
+        return pd.DataFrame(columns | dict(zip(PROBABILITIES, p.T)))[WINDOW_COLUMNS]
 
     def window_probabilities(
         self, sensor: str, residuals: pd.DataFrame, starts: np.ndarray

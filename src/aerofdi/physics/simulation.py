@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.optimize
-import scipy.signal
 
 from aerofdi.channels import INPUTS, SENSORS
 from aerofdi.physics.linear_model import (
@@ -88,7 +87,11 @@ def _simulate_point(
 
     A complex pair runs as one complex filter (its twin is the conjugate). Time is cut into chunks that
     stay in cache, the filter states carried across. About 1.5e7 samples/s on one core for 4 states.
+    scipy.signal is imported here, not with the module: it costs `aerofdi diagnose` 0.5-0.9 s, and a
+    scheduled model (the pipeline's) never runs this path.
     """
+    import scipy.signal
+
     lam, vec = np.linalg.eig(p.A)
     if np.linalg.cond(vec) > _MAX_MODAL_COND:
         return _simulate_recursion(p, u, x_init)
