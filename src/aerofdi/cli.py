@@ -232,7 +232,8 @@ def _open_diagnoser(command: str, model: str | None, params_file: Path, threads:
         if model is None and "not found" in str(error):  # a store that never saw this clone's `register`
             hint = (
                 "\nThis MLflow store has no champion. On a fresh clone `dvc repro` skips `register` when the "
-                "models match dvc.lock: `dvc repro -f register` registers them here, or pass --model models."
+                "models match dvc.lock: `dvc repro -f -s register` registers them here (without -s, -f "
+                "re-runs every stage before it), or pass --model models."
             )
         typer.echo(f"aerofdi {command}: {error}{hint}", err=True)
         raise typer.Exit(1) from None
