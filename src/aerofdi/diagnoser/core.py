@@ -175,8 +175,8 @@ class Diagnoser:
             firsts.append(table["start"].to_numpy(np.int64))
             classes.append(c)
             probabilities.append(p)
-        # One frame from the six sensors' arrays: a frame per sensor and their concatenation were half
-        # of a streamed chunk's classification.
+        # One frame from the six sensors' arrays: a frame per sensor, concatenated, cost a streamed 1-s
+        # chunk 3-11 ms more (of 19-37 ms for its classification, on a machine whose pace drifted).
         first, p = np.concatenate(firsts), np.concatenate(probabilities)
         columns = {
             "sensor": np.repeat(SENSORS, [len(f) for f in firsts]).astype(object),
