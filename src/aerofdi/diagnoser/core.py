@@ -184,7 +184,7 @@ class Diagnoser:
             "end": first + offset + w,
             "start_time": time[first],
             "end_time": time[first + w - 1],
-            "class": np.asarray(CLASSES, dtype=object)[np.concatenate(classes).astype(np.int64)],
+            "class": np.asarray(CLASSES, dtype=object)[np.concatenate(classes)],
         }
         return pd.DataFrame(columns | dict(zip(PROBABILITIES, p.T)))[WINDOW_COLUMNS]
 

@@ -701,7 +701,7 @@ def sensor_events(
     if mask is not None:
         spikes = ~fast["kind"].isin(READING_KINDS)
         fast = pd.concat([fast[~spikes], unmasked(fast[spikes], mask)], ignore_index=True)
-        windowed = unmasked(windowed, _earlier(mask, _stride(track) - 1))
+        windowed = unmasked(windowed, _earlier(mask, max(_stride(track) - 1, 0)))
     events = merged(fast, windowed)
     events = events[departed(events, calibration, monitor)].reset_index(drop=True)
     called = unknown(events, calibration, monitor)
