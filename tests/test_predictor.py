@@ -245,6 +245,11 @@ def test_lambda_auto_is_the_std_ratio_and_a_fixed_lambda_is_that_number():
     assert not balance_weight(y, y_hat, weight, "auto").requires_grad  # detached
 
 
+def health(healthy: torch.Tensor) -> dict[str, torch.Tensor]:
+    """A batch's health where every fault is on every sensor: `normal` a view of `healthy` (B, T)."""
+    return {"healthy": healthy, "normal": healthy[..., None].expand(*healthy.shape, len(SENSORS))}
+
+
 def unit_scaler() -> Scaler:
     return Scaler(mean=dict.fromkeys([*INPUTS, *SENSORS], 0.0), std=dict.fromkeys([*INPUTS, *SENSORS], 1.0))
 
@@ -356,7 +361,7 @@ def test_the_day_correction_recovers_how_the_day_moves_each_sensor_and_adds_it_t
 def test_the_physics_loss_holds_the_correction_to_the_day_corrected_physics_not_the_physics_alone():
     table = gain_table(hand_model(), unit_scaler()).to_dict()
     x, y = probe_inputs(batch=2, steps=10), torch.randn(2, 10, 6)
-    batch = {"x": x, "y": y, "healthy": torch.zeros(2, 10), "valid": torch.ones(2, 10)}  # all unlabelled
+    batch = {"x": x, "y": y, **health(torch.zeros(2, 10)), "valid": torch.ones(2, 10)}  # all unlabelled
     module = PredictorModule(tiny(loss={"consistency": "unlabelled"}), table)
     with torch.no_grad():
         module.predictor.day.coef[:, 0] = 0.3  # the day moves every sensor by 0.3
@@ -381,7 +386,7 @@ def test_the_physics_deviation_counts_only_unscored_samples_for_the_residual_for
     table = gain_table(hand_model(), unit_scaler()).to_dict()
     x, y = probe_inputs(batch=2, steps=10), torch.randn(2, 10, 6)
     healthy = torch.ones(2, 10)
-    batch = {"x": x, "y": y, "healthy": healthy, "valid": torch.ones(2, 10)}
+    batch = {"x": x, "y": y, **health(healthy), "valid": torch.ones(2, 10)}
     residual = PredictorModule(tiny(loss={"consistency": "unlabelled"}), table)
     with torch.no_grad():
         residual.predictor.net.out.bias.fill_(0.5)  # a correction of 0.5 everywhere
@@ -391,7 +396,7 @@ def test_the_physics_deviation_counts_only_unscored_samples_for_the_residual_for
     _, terms, _ = residual.loss_terms(batch, with_mono=False)
     assert terms["phy"].item() == pytest.approx(0.25)
     paper = PredictorModule(tiny(variant="pgnn_lstm_paper"), table)
-    _, terms, _ = paper.loss_terms(batch | {"healthy": torch.ones(2, 10)}, with_mono=False)
+    _, terms, _ = paper.loss_terms(batch | health(torch.ones(2, 10)), with_mono=False)
     assert terms["phy"].item() > 0  # Eq. 8: on every sample
 
 
@@ -399,26 +404,66 @@ def test_the_envelope_consistency_holds_only_unscored_samples_whose_inputs_leave
     table = gain_table(hand_model(), unit_scaler()).to_dict()
     x, y = probe_inputs(batch=2, steps=10), torch.randn(2, 10, 6)
     healthy = torch.ones(2, 10)
-    healthy[:, :5] = 0.0  # a fault in the first half of both windows
-    labelled = healthy.bool().reshape(-1).numpy()
+    healthy[:, :5] = 0.0  # a fault on every sensor in the first half of both windows
+    labelled = health(healthy)["normal"].reshape(20, 6).bool().numpy()
     envelope = Envelope.of(x.reshape(20, -1).numpy(), labelled)
-    inside = envelope.outside(x)[~healthy.bool()] == 0
-    x[0, :5, 6] = envelope.high[6] + 1.0  # the fault drives one input past anything labelled, in window 0
-    batch = {"x": x, "y": y, "healthy": healthy, "valid": torch.ones(2, 10)}
+    inside = envelope.outside(x)[~healthy.bool()] == 0  # (10, 6), the same for every sensor
+    x[0, :5, 6] = envelope.high[0, 6] + 1.0  # the fault drives one input past anything labelled, in window 0
+    batch = {"x": x, "y": y, **health(healthy), "valid": torch.ones(2, 10)}
     module = PredictorModule(tiny(loss={"consistency": "envelope"}), table, envelope)
     with torch.no_grad():
         module.predictor.net.out.bias.fill_(0.5)  # a correction of 0.5 everywhere
-    weight = module.consistency_weight(x, batch["valid"], healthy)
-    expected = torch.zeros(2, 10)
+    weight = module.consistency_weight(x, batch["valid"], batch["normal"])
+    expected = torch.zeros(2, 10, 6)
     expected[0, :5] = 1.0
-    expected[1, :5] = 1.0 - inside.reshape(2, 5)[1].float()  # window 1's faulty inputs, where inside
+    expected[1, :5] = 1.0 - inside.reshape(2, 5, 6)[1].float()  # window 1's faulty inputs, where inside
     assert torch.equal(weight, expected)  # the faulty samples out of range are held to the physics
     _, terms, _ = module.loss_terms(batch, with_mono=False)
     assert terms["phy"].item() == pytest.approx(0.25)  # the mean over the samples it holds
-    _, terms, _ = module.loss_terms(batch | {"healthy": torch.ones(2, 10)}, with_mono=False)
+    _, terms, _ = module.loss_terms(batch | health(torch.ones(2, 10)), with_mono=False)
     assert terms["phy"].item() == 0.0  # every sample labelled: nothing held, however far out
     with pytest.raises(ValueError, match="envelope"):
-        PredictorModule(tiny(loss={"consistency": "envelope"}), table).consistency_weight(x, healthy, healthy)
+        PredictorModule(tiny(loss={"consistency": "envelope"}), table).consistency_weight(
+            x, healthy, expected
+        )
+
+
+def test_a_fault_on_one_sensor_leaves_the_others_readings_labels_unless_labels_are_healthy_only():
+    table = gain_table(hand_model(), unit_scaler()).to_dict()
+    x, y = probe_inputs(batch=2, steps=10), torch.zeros(2, 10, 6)
+    y[:, :5] = 1.0  # the engine moves while N1 is faulty; the other five sensors measure it
+    normal = torch.ones(2, 10, 6)
+    normal[:, :5, 0] = 0.0  # N1 faulty in the first half
+    batch = {"x": x, "y": y, "healthy": normal.amin(dim=-1), "normal": normal, "valid": torch.ones(2, 10)}
+    by_sensor = PredictorModule(tiny(loss={"consistency": "unlabelled"}), table)
+    healthy_only = PredictorModule(tiny(loss={"consistency": "unlabelled", "labels": "healthy"}), table)
+    for module in (by_sensor, healthy_only):
+        with torch.no_grad():
+            module.predictor.net.out.bias.zero_()
+            module.predictor.day.coef.zero_()
+    _, by_terms, y_hat = by_sensor.loss_terms(batch, with_mono=False)
+    _, healthy_terms, _ = healthy_only.loss_terms(batch, with_mono=False)
+    start = x[..., :6]  # an untrained residual PGNN predicts the physics
+    assert torch.allclose(y_hat, start)
+    error = (start - y) ** 2
+    assert by_terms["mse"].item() == pytest.approx(error[normal.bool()].mean().item(), rel=1e-5)
+    assert healthy_terms["mse"].item() == pytest.approx(error[:, 5:].mean().item(), rel=1e-5)
+    # The physics deviation holds only what is unlabelled: N1's readings under its fault, or every sensor there.
+    deviation = by_sensor.consistency_weight(x, batch["valid"], by_sensor.labelled(batch))
+    assert torch.equal(deviation, 1.0 - normal)
+    held = healthy_only.consistency_weight(x, batch["valid"], healthy_only.labelled(batch))
+    assert torch.equal(held[:, :5], torch.ones(2, 5, 6)) and not held[:, 5:].any()
+
+
+def test_each_sensor_has_its_own_envelope_of_the_samples_where_it_is_labelled():
+    x = np.array([[0.0], [1.0], [5.0]], np.float32)
+    labelled = np.ones((3, 6), bool)
+    labelled[2, 1] = False  # N2 faulty at the third sample
+    envelope = Envelope.of(x, labelled)
+    assert envelope.high[:, 0].tolist() == [5.0, 1.0, 5.0, 5.0, 5.0, 5.0]
+    assert envelope.outside(torch.tensor([[3.0]])).tolist() == [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]]
+    with pytest.raises(ValueError, match="no labelled sample of N2"):
+        Envelope.of(x, labelled & np.array([True, False, True, True, True, True]))
 
 
 # ---------------------------------------------------------------- data
@@ -548,12 +593,12 @@ def test_the_label_free_terms_see_the_whole_training_split_beside_a_capped_super
         round(float(item["x"][20, 6]), 4) for item in items
     }  # inputs the capped set never holds
     table = gain_table(rig["model"], rig["scaler"])
-    module = PredictorModule(tiny(), table.to_dict(), data.envelope())
+    module = PredictorModule(tiny(), table.to_dict(), data.envelope("sensor"))
     batch = torch.utils.data.default_collate(items[:4])
     _, terms, _ = module.loss_terms(batch, with_mono=True)
     assert {"phy", "mono"} <= set(terms)
     # The envelope is the capped set's: free samples beyond it are held to the physics, if unlabelled.
-    outside = data.envelope().outside(torch.from_numpy(split_arrays(full).x))
+    outside = data.envelope("sensor").outside(torch.from_numpy(split_arrays(full).x))
     assert 0 < outside.mean() < 1
 
 

@@ -35,7 +35,7 @@ def predictor_training(root: Path, steps: int = 100, repeats: int = 2) -> dict:
     def module(**mono):
         p = params.model_copy(update={"mono": params.mono.model_copy(update=mono)})
         L.seed_everything(params.seed, verbose=False)
-        return PredictorModule(p, table.to_dict(), data.envelope())
+        return PredictorModule(p, table.to_dict(), data.envelope(params.loss.labels))
 
     def lightning(net) -> float:
         trainer = L.Trainer(

@@ -6,13 +6,16 @@ probes perturb one layout whatever the variant. The ambient inputs T2 and P2 (th
 rig file lacks them, see `data.contract`) tell the network the day the linear model does not know; the
 probes move only the actuator inputs.
 
-Faulty samples stay in the windows and are masked out of the supervised loss (weight `healthy`) rather
-than dropped: the inputs are actuator positions and the physics model's response to them, which a sensor
-fault does not corrupt, so the LSTM's state runs on through a fault and every window keeps its length.
-The label-free terms (physics deviation, monotonicity) use every sample (weight `valid`). That matters:
-a fault on a sensor the controller reads (N1, N2) drives the actuators far outside the healthy range,
-where only those terms teach the network anything (on the default profile w_phy 0.1 brought the
-validation RMSE from 0.157 to 0.092, mostly on such samples).
+Faulty readings stay in the windows and are masked out of the supervised loss rather than dropped: the
+inputs are actuator positions and the physics model's response to them, which a sensor fault does not
+corrupt, so the LSTM's state runs on through a fault and every window keeps its length. A reading is a
+label wherever its own sensor is normal (`labelled`, `loss.labels` "sensor"). That matters: a fault on a
+sensor the controller reads (N1, N2) drives the actuators far outside the healthy range, and the other
+sensors measure the engine's real response there. Trained on samples with every sensor normal (`healthy`),
+the network missed it: on the default rig's validation split its P31 error was 4.5 times its healthy error
+during faults on other sensors, 7 times during N1 and N2 faults (session 25), and the diagnoser's false
+alarms during faults elsewhere came from it. The label-free terms (physics deviation, monotonicity) use
+every sample (weight `valid`).
 """
 
 from __future__ import annotations
@@ -124,6 +127,13 @@ class SplitArrays:
     recordings: tuple[str, ...]
 
 
+def labelled(healthy, normal, labels: str):
+    """Where each reading is a label of the supervised loss (`loss.labels`), shaped like `normal` (..., 6):
+    where its own sensor is normal ("sensor"), or only where every sensor is ("healthy"). Arrays or
+    tensors; healthy implies normal, so the product is `healthy` on every sensor."""
+    return normal if labels == "sensor" else normal * healthy[..., None]
+
+
 def recording_bounds(recording: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
     """[start, end) of each run of equal ids; an id in two runs is an error (recordings must be contiguous)."""
     recording = np.asarray(recording, dtype=str)
@@ -183,9 +193,10 @@ def window_rows(first: int, length: int, start: int, end: int) -> np.ndarray:
 class WindowDataset(Dataset):
     """Fixed-length windows of the features with their readings and weights.
 
-    Each item: x (L, 12), y (L, 6), healthy (L,) weight of the supervised loss, valid (L,) weight of the
-    label-free terms, normal (L, 6) weight of each sensor's validation error. A window's first `burn_in`
-    samples have weight 0: the LSTM starts each window from a zero state and has settled by then.
+        Each item: x (L, 12), y (L, 6), healthy (L,) every sensor normal, valid (L,) weight of the
+        label-free terms, normal (L, 6) that sensor normal (both make the supervised loss's `labelled`; normal
+    weighs each sensor's validation error). A window's first `burn_in`
+        samples have weight 0: the LSTM starts each window from a zero state and has settled by then.
     """
 
     def __init__(self, arrays: SplitArrays, length: int, stride: int, burn_in: int):

@@ -115,9 +115,16 @@ def check_priors(priors: Sequence, table: GainTable, force: bool = False, tol: f
 # ---------------------------------------------------------------- the loss terms
 
 
+def _per_output(weight: Tensor, like: Tensor) -> Tensor:
+    """A weight (B, T) of every output, or (B, T, O) of each, as (B, T, O) like `like`."""
+    return (weight if weight.ndim == like.ndim else weight[..., None]).expand_as(like)
+
+
 def masked_mse(y_hat: Tensor, y: Tensor, weight: Tensor) -> Tensor:
-    """Mean squared error over the samples of weight 1 (weight (B, T)) and all outputs."""
-    return (((y_hat - y) ** 2) * weight[..., None]).sum() / (weight.sum() * y.shape[-1]).clamp_min(1.0)
+    """Mean squared error over the values of weight 1: weight (B, T) weighs a sample's outputs alike,
+    (B, T, O) each output on its own."""
+    w = _per_output(weight, y)
+    return (((y_hat - y) ** 2) * w).sum() / w.sum().clamp_min(1.0)
 
 
 def physics_deviation(y_hat: Tensor, y_phy: Tensor, weight: Tensor) -> Tensor:
@@ -127,28 +134,33 @@ def physics_deviation(y_hat: Tensor, y_phy: Tensor, weight: Tensor) -> Tensor:
 
 @dataclass(frozen=True)
 class Envelope:
-    """The range of each feature over the labelled training samples: where a correction was learnt."""
+    """The range of each feature over each sensor's labelled training samples: where its correction was learnt."""
 
-    low: Tensor  # (F,)
-    high: Tensor  # (F,)
+    low: Tensor  # (O, F)
+    high: Tensor  # (O, F)
 
     @classmethod
     def of(cls, x: np.ndarray, labelled: np.ndarray) -> Envelope:
-        """The envelope of the rows of `x` (N, F) where `labelled` (N,) is true."""
-        if not labelled.any():
-            raise ValueError("no labelled sample to take the envelope of")
-        inside = torch.from_numpy(np.ascontiguousarray(x[labelled]))
-        return cls(inside.amin(dim=0), inside.amax(dim=0))
+        """The envelopes of the rows of `x` (N, F) where each column of `labelled` (N, O) is true."""
+        bounds = []
+        for o, column in enumerate(np.asarray(labelled, bool).T):
+            if not column.any():
+                raise ValueError(f"no labelled sample of {SENSORS[o]} to take the envelope of")
+            inside = torch.from_numpy(np.ascontiguousarray(x[column]))
+            bounds.append((inside.amin(dim=0), inside.amax(dim=0)))
+        return cls(*(torch.stack(side) for side in zip(*bounds)))
 
     def outside(self, x: Tensor) -> Tensor:
-        """(..., ) 1.0 where any feature of x (..., F) lies outside the envelope, else 0.0."""
+        """(..., O) 1.0 where any feature of x (..., F) lies outside that output's envelope, else 0.0."""
         low, high = self.low.to(x), self.high.to(x)
+        x = x[..., None, :]
         return ((x < low) | (x > high)).any(dim=-1).to(x.dtype)
 
 
 def _weighted_std(v: Tensor, weight: Tensor) -> Tensor:
-    w = weight[..., None]
-    n = w.sum().clamp_min(1.0)
+    """Per output, the std of v (B, T, O) over the values of weight 1 (weight (B, T) or (B, T, O))."""
+    w = _per_output(weight, v)
+    n = w.sum(dim=(0, 1)).clamp_min(1.0)
     mean = (v * w).sum(dim=(0, 1)) / n
     return (((v - mean) ** 2) * w).sum(dim=(0, 1)).div(n).sqrt()
 

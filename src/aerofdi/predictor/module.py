@@ -16,7 +16,7 @@ from torch.utils.data import DataLoader
 
 from aerofdi.channels import SENSORS
 from aerofdi.data.normalise import Scaler
-from aerofdi.predictor.data import WindowDataset, WithFreeWindows, load_split, split_arrays
+from aerofdi.predictor.data import WindowDataset, WithFreeWindows, labelled, load_split, split_arrays
 from aerofdi.predictor.loss import (
     Envelope,
     GainTable,
@@ -63,7 +63,7 @@ class PredictorModule(L.LightningModule):
         """Under a Trainer the envelope comes from the PredictorDataModule's training samples."""
         datamodule = getattr(self.trainer, "datamodule", None)
         if self.envelope is None and isinstance(datamodule, PredictorDataModule):
-            self.envelope = datamodule.envelope()
+            self.envelope = datamodule.envelope(self.params.loss.labels)
 
     def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
         return self.predictor(x, dropout=dropout)
@@ -81,21 +81,21 @@ class PredictorModule(L.LightningModule):
         The label-free terms (physics deviation, R_mono) run on the batch's `free` windows when it has
         them (windows of the whole training split beside a capped supervised set), else on the batch.
         """
-        x, y, healthy, valid = batch["x"], batch["y"], batch["healthy"], batch["valid"]
+        x, y, labelled = batch["x"], batch["y"], self.labelled(batch)
         y_hat = self(x)
-        free = batch.get("free")
-        fx, f_valid, f_healthy = (free["x"], free["valid"], free["healthy"]) if free else (x, valid, healthy)
-        f_hat = self(fx) if free else y_hat
-        deviation = self.consistency_weight(fx, f_valid, f_healthy)
+        free = batch.get("free") or batch
+        fx, f_valid = free["x"], free["valid"]
+        f_hat = self(fx) if free is not batch else y_hat
+        deviation = self.consistency_weight(fx, f_valid, self.labelled(free))
         terms = {
-            "mse": masked_mse(y_hat, y, healthy),
+            "mse": masked_mse(y_hat, y, labelled),
             "phy": physics_deviation(f_hat, self.predictor.start(fx), deviation),
         }
         loss = terms["mse"] + self.resolved.w_phy * terms["phy"]
         if with_mono and self.priors:
             k, mono = min(len(fx), self.mono_windows), self.params.mono
             terms["lambda"] = balance_weight(
-                y, y_hat, healthy, self.params.loss.lam, self.params.loss.lam_max
+                y, y_hat, labelled, self.params.loss.lam, self.params.loss.lam_max
             )
             terms["mono"] = monotonicity_penalty(
                 lambda v: self(v, dropout=False),
@@ -108,13 +108,18 @@ class PredictorModule(L.LightningModule):
             loss = loss + terms["lambda"] * terms["mono"]
         return loss, terms, y_hat
 
-    def consistency_weight(self, x: Tensor, valid: Tensor, healthy: Tensor) -> Tensor:
-        """(B, L) weight of the physics deviation: every sample ("all"), the unlabelled ones, where a
-        fault makes the readings untrusted ("unlabelled"), or those of them outside the envelope."""
+    def labelled(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, L, 6) where each reading of the batch is a label of the MSE."""
+        return labelled(batch["healthy"], batch["normal"], self.params.loss.labels)
+
+    def consistency_weight(self, x: Tensor, valid: Tensor, labelled: Tensor) -> Tensor:
+        """Weight of the physics deviation: every sample ("all", (B, L)), or per sensor (B, L, 6) its
+        unlabelled readings, which a fault makes untrusted ("unlabelled"), or those of them outside that
+        sensor's envelope."""
         kind = self.resolved.consistency
         if kind == "all":
             return valid
-        unlabelled = valid * (1.0 - healthy)
+        unlabelled = valid[..., None] * (1.0 - labelled)
         if kind == "unlabelled":
             return unlabelled
         if self.envelope is None:
@@ -189,9 +194,11 @@ class PredictorDataModule(L.LightningDataModule):
     ) -> PredictorDataModule:
         return cls(*(load_split(data_dir, physics_dir, s, scaler) for s in ("train", "val")), window)
 
-    def envelope(self) -> Envelope:
-        """The range of the supervised training samples' inputs (consistency "envelope")."""
-        return Envelope.of(self.train_arrays.x, self.train_arrays.healthy)
+    def envelope(self, labels: str) -> Envelope:
+        """Per sensor, the range of its supervised training samples' inputs (consistency "envelope") under
+        `loss.labels`."""
+        a = self.train_arrays
+        return Envelope.of(a.x, labelled(a.healthy, a.normal, labels))
 
     def setup(self, stage: str | None = None) -> None:
         w = self.window

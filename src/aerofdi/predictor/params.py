@@ -90,6 +90,10 @@ class LossParams(Strict):
     """MSE + w_phy * mean (Y_hat - Y_phy)^2 + lam * R_mono; lam "auto" is std(Y)/std(Y_hat) per batch."""
 
     w_phy: float = Field(default=1.0, ge=0)
+    # Where a reading is a label of the MSE: "sensor", wherever its own sensor is normal (a fault on another
+    # sensor moves the engine, and the healthy sensors measure that response), "healthy", only where every
+    # sensor is (the paper's healthy training data).
+    labels: Literal["sensor", "healthy"] = "sensor"
     # Where the residual PGNNs' physics deviation counts (see Setup.consistency).
     consistency: Literal["unlabelled", "envelope"] = "envelope"
     lam: Literal["auto"] | float = "auto"
@@ -182,9 +186,9 @@ class Setup(Strict):
     # Y_hat = Y_phy + correction, the correction's head zero at the start (the method), else the network's
     # output alone (the paper's form and the baselines).
     residual: bool
-    # Where the physics deviation counts: "unlabelled", the samples the supervised loss does not score (a
-    # fault on any sensor), so it does not cap the correction on healthy samples; "envelope", those of them
-    # whose inputs leave the labelled samples' range: a fault the inputs do not show has the same
+    # Where the physics deviation counts, per sensor: "unlabelled", the readings the supervised loss does not
+    # score (`loss.labels`), so it does not cap the correction on labelled ones; "envelope", those of them
+    # whose inputs leave that sensor's labelled samples' range: a fault the inputs do not show has the same
     # correction as a healthy sample, and keeping it at zero there shrinks the correction everywhere;
     # "all" every sample (the paper's Eq. 8, which halves the physics error at best).
     consistency: Literal["unlabelled", "envelope", "all"]
