@@ -90,9 +90,10 @@ predictor:
   network: {hidden: [128, 64], dropout: [0.2, 0.1], fc: 50}     # Table 3
   optimiser: {lr: 0.005, decay: 0.2, period: 250}              # x0.2 every 250 steps (the paper: 125 of 400)
   window: {length: 240, stride: 120, burn_in: 40, batch_size: 32, val_batch_size: 256}
-  loss: {w_phy: 1.0, labels: sensor, consistency: envelope, lam: auto, lam_max: 2.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
-  #                          labels: sensor, a reading is a label wherever its own sensor is normal (healthy: only
-  #                          where every sensor is, as before session 25)
+  loss: {w_phy: 1.0, labels: healthy, consistency: envelope, lam: auto, lam_max: 2.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
+  #                          labels: healthy, a reading is a label only where every sensor is normal; sensor, wherever
+  #                          its own sensor is: val RMSE 0.0387 against 0.0481, but the monitor calibrated on it
+  #                          raised 0.290 false alarms per sensor-hour on the aged engine against 0.077 (session 25)
   #                          w_phy 1.0 against 0.1 on 3-point physics: val RMSE 0.0533 against 0.0555 (issue 8's note)
   #                          consistency (the residual PGNNs'): envelope, on faulty samples whose inputs leave the
   #                          labelled range, against unlabelled, on every faulty sample: val RMSE 0.0486 against

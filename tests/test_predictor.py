@@ -435,7 +435,7 @@ def test_a_fault_on_one_sensor_leaves_the_others_readings_labels_unless_labels_a
     normal = torch.ones(2, 10, 6)
     normal[:, :5, 0] = 0.0  # N1 faulty in the first half
     batch = {"x": x, "y": y, "healthy": normal.amin(dim=-1), "normal": normal, "valid": torch.ones(2, 10)}
-    by_sensor = PredictorModule(tiny(loss={"consistency": "unlabelled"}), table)
+    by_sensor = PredictorModule(tiny(loss={"consistency": "unlabelled", "labels": "sensor"}), table)
     healthy_only = PredictorModule(tiny(loss={"consistency": "unlabelled", "labels": "healthy"}), table)
     for module in (by_sensor, healthy_only):
         with torch.no_grad():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.optimize
 
 from aerofdi.channels import INPUTS, SENSORS
 from aerofdi.physics.linear_model import (
@@ -290,6 +289,10 @@ def _scheduled_equilibrium(model: LinearEngineModel, u_first: np.ndarray, blend,
     if kind == "input":
         return at(u_first[:, col], u_first)
     # Scheduled by a state: find s with x_eq(s)[col] == s; a clamped end holds if x_eq there lies beyond it.
+    # scipy.optimize is imported here, not with the module: it costs `aerofdi diagnose` 0.25-0.5 s, and a
+    # model scheduled by an input (the pipeline's) never comes here.
+    import scipy.optimize
+
     sv = schedule_values(model)
     result = []
     for u_r in u_first:

@@ -8,14 +8,15 @@ probes move only the actuator inputs.
 
 Faulty readings stay in the windows and are masked out of the supervised loss rather than dropped: the
 inputs are actuator positions and the physics model's response to them, which a sensor fault does not
-corrupt, so the LSTM's state runs on through a fault and every window keeps its length. A reading is a
-label wherever its own sensor is normal (`labelled`, `loss.labels` "sensor"). That matters: a fault on a
+corrupt, so the LSTM's state runs on through a fault and every window keeps its length. A fault on a
 sensor the controller reads (N1, N2) drives the actuators far outside the healthy range, and the other
-sensors measure the engine's real response there. Trained on samples with every sensor normal (`healthy`),
-the network missed it: on the default rig's validation split its P31 error was 4.5 times its healthy error
-during faults on other sensors, 7 times during N1 and N2 faults (session 25), and the diagnoser's false
-alarms during faults elsewhere came from it. The label-free terms (physics deviation, monotonicity) use
-every sample (weight `valid`).
+sensors measure the engine's real response there: `loss.labels` "sensor" makes a reading a label wherever
+its own sensor is normal, "healthy" (the default) only where every sensor is (`labelled`). On the default
+rig (session 25, seed 0) "sensor" halved the validation error against the truth during faults (0.0229
+against 0.0455; P31's had been 4.5 times its healthy error during faults on other sensors), but the
+monitor calibrated on its residuals raised four times the false alarms on the benchmark's older engine
+(docs/pipeline.md). The label-free terms (physics deviation, monotonicity) use every sample (weight
+`valid`).
 """
 
 from __future__ import annotations

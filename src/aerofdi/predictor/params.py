@@ -93,7 +93,7 @@ class LossParams(Strict):
     # Where a reading is a label of the MSE: "sensor", wherever its own sensor is normal (a fault on another
     # sensor moves the engine, and the healthy sensors measure that response), "healthy", only where every
     # sensor is (the paper's healthy training data).
-    labels: Literal["sensor", "healthy"] = "sensor"
+    labels: Literal["sensor", "healthy"] = "healthy"
     # Where the residual PGNNs' physics deviation counts (see Setup.consistency).
     consistency: Literal["unlabelled", "envelope"] = "envelope"
     lam: Literal["auto"] | float = "auto"
