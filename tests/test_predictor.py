@@ -424,7 +424,7 @@ def test_the_envelope_consistency_holds_only_unscored_samples_whose_inputs_leave
     assert terms["phy"].item() == 0.0  # every sample labelled: nothing held, however far out
     with pytest.raises(ValueError, match="envelope"):
         PredictorModule(tiny(loss={"consistency": "envelope"}), table).consistency_weight(
-            x, healthy, expected
+            x, healthy, batch["normal"]
         )
 
 
@@ -593,12 +593,13 @@ def test_the_label_free_terms_see_the_whole_training_split_beside_a_capped_super
         round(float(item["x"][20, 6]), 4) for item in items
     }  # inputs the capped set never holds
     table = gain_table(rig["model"], rig["scaler"])
-    module = PredictorModule(tiny(), table.to_dict(), data.envelope("sensor"))
+    params = tiny()
+    module = PredictorModule(params, table.to_dict(), data.envelope(params.loss.labels))
     batch = torch.utils.data.default_collate(items[:4])
     _, terms, _ = module.loss_terms(batch, with_mono=True)
     assert {"phy", "mono"} <= set(terms)
     # The envelope is the capped set's: free samples beyond it are held to the physics, if unlabelled.
-    outside = data.envelope("sensor").outside(torch.from_numpy(split_arrays(full).x))
+    outside = data.envelope(params.loss.labels).outside(torch.from_numpy(split_arrays(full).x))
     assert 0 < outside.mean() < 1
 
 

@@ -194,10 +194,10 @@ def window_rows(first: int, length: int, start: int, end: int) -> np.ndarray:
 class WindowDataset(Dataset):
     """Fixed-length windows of the features with their readings and weights.
 
-        Each item: x (L, 12), y (L, 6), healthy (L,) every sensor normal, valid (L,) weight of the
-        label-free terms, normal (L, 6) that sensor normal (both make the supervised loss's `labelled`; normal
-    weighs each sensor's validation error). A window's first `burn_in`
-        samples have weight 0: the LSTM starts each window from a zero state and has settled by then.
+    Each item: x (L, 12), y (L, 6), healthy (L,) every sensor normal, valid (L,) weight of the label-free
+    terms, normal (L, 6) that sensor normal (the two make the supervised loss's `labelled`; normal also
+    weighs each sensor's validation error). A window's first `burn_in` samples have weight 0: the LSTM
+    starts each window from a zero state and has settled by then.
     """
 
     def __init__(self, arrays: SplitArrays, length: int, stride: int, burn_in: int):

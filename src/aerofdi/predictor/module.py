@@ -81,22 +81,20 @@ class PredictorModule(L.LightningModule):
         The label-free terms (physics deviation, R_mono) run on the batch's `free` windows when it has
         them (windows of the whole training split beside a capped supervised set), else on the batch.
         """
-        x, y, labelled = batch["x"], batch["y"], self.labelled(batch)
+        x, y, scored = batch["x"], batch["y"], self.labelled(batch)
         y_hat = self(x)
         free = batch.get("free") or batch
         fx, f_valid = free["x"], free["valid"]
         f_hat = self(fx) if free is not batch else y_hat
         deviation = self.consistency_weight(fx, f_valid, self.labelled(free))
         terms = {
-            "mse": masked_mse(y_hat, y, labelled),
+            "mse": masked_mse(y_hat, y, scored),
             "phy": physics_deviation(f_hat, self.predictor.start(fx), deviation),
         }
         loss = terms["mse"] + self.resolved.w_phy * terms["phy"]
         if with_mono and self.priors:
             k, mono = min(len(fx), self.mono_windows), self.params.mono
-            terms["lambda"] = balance_weight(
-                y, y_hat, labelled, self.params.loss.lam, self.params.loss.lam_max
-            )
+            terms["lambda"] = balance_weight(y, y_hat, scored, self.params.loss.lam, self.params.loss.lam_max)
             terms["mono"] = monotonicity_penalty(
                 lambda v: self(v, dropout=False),
                 fx[:k],
