@@ -100,6 +100,7 @@ stages:
       - src/aerofdi/data/normalise.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/params.py
@@ -182,6 +183,7 @@ stages:
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/figures.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py
@@ -240,6 +242,7 @@ stages:
       - src/aerofdi/data/normalise.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/ambient.py
@@ -292,6 +295,7 @@ stages:
         - src/aerofdi/diagnoser/__init__.py
         - src/aerofdi/diagnoser/params.py
         - src/aerofdi/figures.py
+        - src/aerofdi/frames.py
         - src/aerofdi/paths.py
         - src/aerofdi/predictor/__init__.py
         - src/aerofdi/predictor/params.py
@@ -361,6 +365,7 @@ stages:
       - src/aerofdi/diagnoser/files.py
       - src/aerofdi/diagnoser/monitor.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py
@@ -427,6 +432,7 @@ stages:
       - src/aerofdi/diagnoser/monitor.py
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/diagnoser/pyfunc.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py

@@ -31,6 +31,7 @@ stages:
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/figures.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py
@@ -85,6 +86,7 @@ stages:
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/figures.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py
@@ -143,6 +145,7 @@ stages:
       - src/aerofdi/data/normalise.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py
@@ -202,6 +205,7 @@ stages:
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/figures.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py
@@ -253,6 +257,7 @@ stages:
       - src/aerofdi/data/normalise.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py
@@ -313,6 +318,7 @@ stages:
       - src/aerofdi/data/normalise.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py
@@ -368,6 +374,7 @@ stages:
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
       - src/aerofdi/figures.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/params.py
@@ -408,6 +415,7 @@ stages:
       - src/aerofdi/config.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/params.py
@@ -448,6 +456,7 @@ stages:
       - src/aerofdi/config.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/params.py
@@ -490,6 +499,7 @@ stages:
       - src/aerofdi/config.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/params.py
@@ -538,6 +548,7 @@ stages:
       - src/aerofdi/data/normalise.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py
@@ -580,6 +591,7 @@ stages:
       - src/aerofdi/config.py
       - src/aerofdi/diagnoser/__init__.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/predictor/__init__.py
       - src/aerofdi/predictor/params.py
@@ -639,6 +651,7 @@ stages:
       - src/aerofdi/diagnoser/files.py
       - src/aerofdi/diagnoser/monitor.py
       - src/aerofdi/diagnoser/params.py
+      - src/aerofdi/frames.py
       - src/aerofdi/paths.py
       - src/aerofdi/physics/__init__.py
       - src/aerofdi/physics/linear_model.py

@@ -44,12 +44,13 @@ from aerofdi.classifier.training import (
 from aerofdi.classifier.windows import (
     Baseline,
     class_counts,
+    diagnosis_starts,
     drift_deviation,
+    finite_windows,
     healthy_spread,
     remove_baseline,
     residual_column,
     sensor_windows,
-    stream_starts,
 )
 from conftest import ROOT
 from test_predictor import md5s
@@ -135,8 +136,19 @@ def test_windows_lie_wholly_inside_one_interval_and_straddlers_are_excluded():
     assert w.X[:, 0, 0].tolist() == expected  # each window starts at its own sample
     assert w.table["time"].tolist() == [s / 40.0 for s in expected]
     assert w.excluded["straddling"] == 2  # starts 35 and 65 cross a boundary
-    table = stream_starts(frame, "N1", window=10, stride=5)  # streaming keeps the straddlers
-    assert table["start"].tolist() == list(range(0, 91, 5)) and table["row"].tolist() == list(range(0, 91, 5))
+    assert diagnosis_starts(len(frame), window=10, stride=5).tolist() == list(
+        range(0, 91, 5)
+    )  # straddlers kept
+
+
+def test_diagnosis_covers_the_end_and_leaves_out_windows_with_a_gap():
+    assert diagnosis_starts(23, window=10, stride=5).tolist() == [0, 5, 10]
+    assert diagnosis_starts(23, window=10, stride=5, cover_end=True).tolist() == [0, 5, 10, 13]
+    assert diagnosis_starts(9, window=10, stride=5, cover_end=True).tolist() == []
+    finite = np.ones(23, bool)
+    finite[12] = False  # the last sample of the window that starts at 3, the first after the one at 2
+    starts = np.array([0, 2, 3, 5, 10, 13])
+    assert finite_windows(finite, starts, 10).tolist() == [True, True, False, False, False, True]
 
 
 def test_normal_windows_use_their_own_stride():

@@ -32,6 +32,7 @@ from aerofdi.channels import (
     true_column,
 )
 from aerofdi.classifier.params import Context, ResidualParams
+from aerofdi.frames import with_columns
 
 CLASS_INDEX = {name: i for i, name in enumerate(CLASSES)}
 DRIFT = "drift"
@@ -84,11 +85,12 @@ def residual_frame(
         or not (measured["recording"].to_numpy() == predicted["recording"].to_numpy()).all()
     ):
         raise ValueError("measured and predicted frames are not row-aligned by recording")
-    out = measured[["recording", "time"]].copy()
-    for s in sensors:
-        out[residual_column(s)] = measured[s].to_numpy() - predicted[predicted_column(s)].to_numpy()
+    residuals = {
+        residual_column(s): measured[s].to_numpy() - predicted[predicted_column(s)].to_numpy()
+        for s in sensors
+    }
     kept = [c for s in sensors for c in (fault_column(s), s, true_column(s)) if c in measured.columns]
-    return pd.concat([out, measured[kept]], axis=1)
+    return with_columns(measured[["recording", "time"]], residuals | {c: measured[c] for c in kept})
 
 
 @dataclass
@@ -125,7 +127,7 @@ class Baseline:
         """`remove` on the residual_* columns of the recording's next rows."""
         columns = [residual_column(s) for s in SENSORS]
         removed = self.remove(frame[columns].to_numpy(float))
-        return frame.assign(**dict(zip(columns, removed.T, strict=True)))
+        return with_columns(frame, dict(zip(columns, removed.T, strict=True)))
 
 
 def remove_baseline(frame: pd.DataFrame, samples: int, limit: float) -> pd.DataFrame:
@@ -221,13 +223,9 @@ def label_windows(
     if n < window:
         return np.empty(0, int), np.empty(0, object), excluded
     run_id, _ = _runs(labels)
-    bad = np.r_[0, np.cumsum(~finite)] if finite is not None else None
 
     def pure(starts: np.ndarray) -> np.ndarray:
         return run_id[starts] == run_id[starts + window - 1]
-
-    def clean(starts: np.ndarray) -> np.ndarray:
-        return np.ones(len(starts), bool) if bad is None else bad[starts + window] == bad[starts]
 
     grid = np.arange(0, n - window + 1, stride)
     fault = grid[labels[grid] != NORMAL]
@@ -240,7 +238,7 @@ def label_windows(
     normal = np.arange(0, n - window + 1, normal_stride)
     normal = normal[(labels[normal] == NORMAL) & pure(normal)]
     starts = np.sort(np.r_[fault, normal])
-    ok = clean(starts)
+    ok = np.ones(len(starts), bool) if finite is None else finite_windows(finite, starts, window)
     excluded["nonfinite"] = int((~ok).sum())
     starts = starts[ok]
     return starts, labels[starts], excluded
@@ -332,39 +330,20 @@ def sensor_windows(
     return Windows(np.concatenate(X).astype(np.float32), y, table, excluded)
 
 
-def stream_starts(
-    frame: pd.DataFrame, sensor: str, window: int, stride: int, cover_end: bool = False
-) -> pd.DataFrame:
-    """Every window on the stride grid, unlabelled and unfiltered (non-finite windows aside): for streaming.
+def diagnosis_starts(samples: int, window: int, stride: int, cover_end: bool = False) -> np.ndarray:
+    """Every window start on the stride grid of one recording of `samples` samples, unlabelled: what
+    diagnosis classifies. `cover_end` adds the window that ends at the last sample, so that every sample
+    is covered."""
+    if samples < window:
+        return np.empty(0, np.int64)
+    starts = np.arange(0, samples - window + 1, stride)
+    return np.r_[starts, samples - window] if cover_end and starts[-1] != samples - window else starts
 
-    One row per window: recording, start (in its recording), time, row (of its first sample in `frame`).
-    `cover_end` adds the window that ends at each recording's last sample, so that every sample is covered.
-    """
-    residual = frame[residual_column(sensor)].to_numpy(float)
-    times = frame["time"].to_numpy(float)
-    tables = []
-    for rows in _recordings(frame):
-        r = residual[rows]
-        if len(r) < window:
-            continue
-        starts = np.arange(0, len(r) - window + 1, stride)
-        if cover_end and starts[-1] != len(r) - window:
-            starts = np.r_[starts, len(r) - window]
-        bad = np.r_[0, np.cumsum(~np.isfinite(r))]
-        starts = starts[bad[starts + window] == bad[starts]]
-        tables.append(
-            pd.DataFrame(
-                {
-                    "recording": frame["recording"].iat[rows[0]],
-                    "start": starts,
-                    "time": times[rows][starts],
-                    "row": rows[starts],
-                }
-            )
-        )
-    if not tables:
-        return pd.DataFrame(columns=["recording", "start", "time", "row"])
-    return pd.concat(tables, ignore_index=True)
+
+def finite_windows(finite: np.ndarray, starts: np.ndarray, window: int) -> np.ndarray:
+    """Whether each window that begins at a row of `starts` holds finite samples only (`finite`: per sample)."""
+    bad = np.r_[0, np.cumsum(~finite)]
+    return bad[starts + window] == bad[starts]
 
 
 def class_counts(y: np.ndarray) -> dict[str, int]:

@@ -101,7 +101,7 @@ def validate_recording(
     df: pd.DataFrame, file: str, contract: ContractParams, check_plausibility: bool = True
 ) -> pd.DataFrame:
     """The recording in the form every stage relies on: channels float64, all six labels as str, and
-    the ambient inputs, at the standard day where the file lacks them (`with_ambient`).
+    the ambient inputs, at the standard day where the file lacks them (`absent_ambient`).
 
     Raises:
         ContractError: with every problem found, if the contract does not hold.
@@ -109,24 +109,39 @@ def validate_recording(
     problems, numbers = _checked(df, file, contract, check_plausibility)
     if problems:
         raise ContractError(problems)
-    out = df.reset_index(drop=True)
-    for name, values in numbers.items():
-        if out[name].dtype != np.float64:
-            out[name] = values
-    for sensor in SENSORS:
-        label = fault_column(sensor)
-        out[label] = out[label].astype(str) if label in out.columns else NORMAL
-    return with_ambient(out)
+    # One frame built from the columns' arrays: a copy set column by column cost a streamed 1-s chunk
+    # (41 rows) 8 ms of its diagnosis.
+    labels = [fault_column(s) for s in SENSORS]
+    columns = {
+        name: numbers[name]
+        if name in numbers
+        else (df[name].astype(str) if name in labels else df[name]).array
+        for name in df.columns
+    }
+    columns |= {label: np.full(len(df), NORMAL, dtype=object) for label in labels if label not in columns}
+    columns |= {name: np.full(len(df), STANDARD_DAY[name]) for name in absent_ambient(df)}
+    out = pd.DataFrame(columns)
+    out.attrs = dict(df.attrs)
+    return out
+
+
+def recording_channels(df: pd.DataFrame, file: str, contract: ContractParams) -> dict[str, np.ndarray]:
+    """A recording to diagnose, checked for structure (columns, types, time base), never for plausibility,
+    with its fault labels ignored: each numeric channel as float64, the absent ambient inputs at the
+    standard day.
+
+    Raises:
+        ContractError: with every problem found, if the structure does not hold.
+    """
+    problems, numbers = _checked(df, file, contract, check_plausibility=False, labelled=False)
+    if problems:
+        raise ContractError(problems)
+    return numbers | {name: np.full(len(df), STANDARD_DAY[name]) for name in absent_ambient(df)}
 
 
 def absent_ambient(frame: pd.DataFrame) -> list[str]:
     """The ambient inputs `frame` lacks: those it was taken at the standard day for."""
     return [name for name in AMBIENT if name not in frame.columns]
-
-
-def with_ambient(frame: pd.DataFrame) -> pd.DataFrame:
-    """`frame` with each absent ambient input at its standard-day value (ingest and diagnosis alike)."""
-    return frame.assign(**{name: STANDARD_DAY[name] for name in absent_ambient(frame)})
 
 
 def format_report(problems_by_file: Mapping[str, list[Problem]]) -> str:
@@ -138,9 +153,10 @@ def format_report(problems_by_file: Mapping[str, list[Problem]]) -> str:
 
 
 def _checked(
-    df: pd.DataFrame, file: str, contract: ContractParams, check_plausibility: bool
+    df: pd.DataFrame, file: str, contract: ContractParams, check_plausibility: bool, labelled: bool = True
 ) -> tuple[list[Problem], dict[str, np.ndarray]]:
-    """The problems of `df`, and its numeric channels as float64 arrays for the caller to keep."""
+    """The problems of `df`, and its numeric channels as float64 arrays for the caller to keep; without
+    `labelled`, its fault labels are not read."""
     problems: list[Problem] = []
     if len(df) < 2:
         problems.append(Problem(file, f"{len(df)} data rows: a recording needs at least 2"))
@@ -156,7 +172,7 @@ def _checked(
             problems += found
     if "time" in numbers:
         problems += _time_problems(numbers["time"], file, contract)
-    labels = {s: df[fault_column(s)] for s in SENSORS if fault_column(s) in present}
+    labels = {s: df[fault_column(s)] for s in SENSORS if labelled and fault_column(s) in present}
     for sensor, label in labels.items():
         problems += _unknown_labels(label, file, fault_column(sensor))
     problems += _unit_problems(df.attrs.get(UNITS_ATTR, {}), file, present)

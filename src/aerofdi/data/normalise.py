@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from aerofdi.channels import AMBIENT, INPUTS, SENSORS, physics_column, prediction_column, true_column
+from aerofdi.frames import with_columns
 
 CHANNELS = (*INPUTS, *AMBIENT, *SENSORS)
 
@@ -27,17 +28,24 @@ class Scaler:
 
     def transform(self, frame: pd.DataFrame) -> pd.DataFrame:
         """Z-score the channels; a sensor's truth and its physics and predictor estimates share its scale."""
-        out = frame.copy()
-        for column, name in self._scaled(out):
-            out[column] = (out[column] - self.mean[name]) / self.std[name]
-        return out
+        return with_columns(
+            frame, {c: self.normalise(name, frame[c].to_numpy()) for c, name in self._scaled(frame)}
+        )
 
     def to_physical(self, frame: pd.DataFrame) -> pd.DataFrame:
         """The inverse of `transform`: the same columns back in physical units."""
-        out = frame.copy()
-        for column, name in self._scaled(out):
-            out[column] = out[column].astype("float64") * self.std[name] + self.mean[name]
-        return out
+        return with_columns(
+            frame,
+            {
+                c: frame[c].to_numpy().astype(np.float64) * self.std[name] + self.mean[name]
+                for c, name in self._scaled(frame)
+            },
+        )
+
+    def normalise(self, channel: str, values: np.ndarray) -> np.ndarray:
+        """Values on `channel`'s scale (the reading, its truth, or its physics or predictor estimate),
+        z-scored: `transform` of one column, for a stream that carries arrays."""
+        return (values - self.mean[channel]) / self.std[channel]
 
     @staticmethod
     def _scaled(frame: pd.DataFrame) -> list[tuple[str, str]]:

@@ -11,7 +11,7 @@ the prediction in physical units, elsewhere the reading.
 A recording's structure is checked as the rig-data contract says (columns, types, time base), but never
 its plausibility: an implausible reading is what the diagnoser is there to find. Fault labels are ignored.
 A recording without the ambient inputs T2, P2 is taken at the standard day, as ingestion takes it (the
-contract's `validate_recording` fills them for both).
+contract's `recording_channels` fills them, as `validate_recording` does for ingestion).
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ from aerofdi.channels import (
     INPUTS,
     NORMAL,
     SENSORS,
-    fault_column,
     physics_column,
     prediction_column,
 )
@@ -42,13 +41,14 @@ from aerofdi.classifier.reconstruction import reconstruct, vote_shares
 from aerofdi.classifier.windows import (
     CLASS_INDEX,
     Baseline,
+    diagnosis_starts,
+    finite_windows,
     input_series,
     residual_column,
     residual_frame,
-    stream_starts,
 )
 from aerofdi.config import ContractParams
-from aerofdi.data.contract import ContractError, Problem, validate_recording
+from aerofdi.data.contract import ContractError, Problem, recording_channels
 from aerofdi.data.normalise import Scaler
 from aerofdi.diagnoser.monitor import Monitor, SensorTrack, recording_events
 from aerofdi.physics.linear_model import LinearEngineModel
@@ -99,6 +99,11 @@ class Scored(NamedTuple):
     windows: pd.DataFrame  # WINDOW_COLUMNS
 
 
+def checked_frame(name: str, channels: Mapping[str, np.ndarray]) -> pd.DataFrame:
+    """A checked recording (`Diagnoser.check_channels`) as the frame the diagnosis reads."""
+    return pd.DataFrame({"recording": name} | {c: channels[c] for c in READ[1:]})
+
+
 def sample_columns(sensor: str) -> list[str]:
     """The per-sample columns of one sensor in `Diagnosis.samples`."""
     return [
@@ -129,12 +134,13 @@ class Diagnoser:
         return checked
 
     def check_structure(self, frame: pd.DataFrame, name: str) -> pd.DataFrame:
-        """Columns, types and time base (of a whole recording or a streamed part); the channels it reads."""
-        labels = [fault_column(s) for s in SENSORS if fault_column(s) in frame.columns]
-        checked = validate_recording(
-            frame.drop(columns=labels), name, self.settings.contract, check_plausibility=False
-        )
-        return checked.assign(recording=name)[READ]
+        """Columns, types and time base (of a whole recording); the channels it reads."""
+        return checked_frame(name, self.check_channels(frame, name))
+
+    def check_channels(self, frame: pd.DataFrame, name: str) -> dict[str, np.ndarray]:
+        """`check_structure` of a whole recording or a streamed part, as float64 arrays: time and channels."""
+        channels = recording_channels(frame, name, self.settings.contract)
+        return {c: channels[c] for c in READ[1:]}
 
     def check_length(self, rows: int, name: str) -> None:
         """A recording shorter than one window cannot be diagnosed."""
@@ -155,24 +161,24 @@ class Diagnoser:
         phys = [physics_column(s) for s in SENSORS]
         return self.scaler.transform(pd.concat([checked, physics[phys].set_index(checked.index)], axis=1))
 
-    def residuals(
-        self, normalised: pd.DataFrame, predicted: pd.DataFrame, baseline: Baseline | None = None
-    ) -> pd.DataFrame:
+    def residuals(self, normalised: pd.DataFrame, predicted: pd.DataFrame) -> pd.DataFrame:
         """residual_* (normalised reading - prediction, less the recording's healthy level), as the
-        classifiers were trained on. `baseline` carries a stream's level from part to part; without it the
-        rows are a whole recording."""
-        level = baseline or self.settings.baseline_of_recording()
-        return level.remove_frame(residual_frame(normalised, predicted, predicted_column=prediction_column))
+        classifiers were trained on."""
+        frame = residual_frame(normalised, predicted, predicted_column=prediction_column)
+        return self.settings.baseline_of_recording().remove_frame(frame)
 
     def classify(self, residuals: pd.DataFrame, offset: int = 0, cover_end: bool = False) -> pd.DataFrame:
-        """Every window on the stride grid of `residuals` (whose first row is sample `offset`), classified."""
+        """Every window on the stride grid of `residuals` (one recording's, from sample `offset`), classified."""
         w = self.settings.window
         time = residuals["time"].to_numpy(float)
+        grid = diagnosis_starts(len(residuals), w, self.settings.stride, cover_end)
         firsts, classes, probabilities = [], [], []
         for sensor in SENSORS:
-            table = stream_starts(residuals, sensor, w, self.settings.stride, cover_end)
-            c, p = self.window_probabilities(sensor, residuals, table["row"].to_numpy(np.int64))
-            firsts.append(table["start"].to_numpy(np.int64))
+            starts = grid[
+                finite_windows(np.isfinite(residuals[residual_column(sensor)].to_numpy(float)), grid, w)
+            ]
+            c, p = self.window_probabilities(sensor, residuals, starts)
+            firsts.append(starts)
             classes.append(c)
             probabilities.append(p)
         # One frame from the six sensors' arrays: a frame per sensor, concatenated, cost a streamed 1-s

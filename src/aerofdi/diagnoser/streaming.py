@@ -14,6 +14,11 @@ model runs on from the state the last chunk left it in (`physics.simulation.simu
 batch run's simulation up to float rounding. So a chunk costs the same after ten hours as after ten
 seconds (`predicted_rows`); the stream keeps the residuals' last window for the classifiers besides the
 parts `close()` assembles.
+
+A chunk is carried as arrays, not frames, from its check to its classification: the frames a batch run
+builds once per recording cost a 1-s chunk (40 rows) more than its arithmetic (about 20 ms of 53 on a
+2-core machine). The arrays are the frames' columns, computed by the same functions (the contract's
+`recording_channels`, `Scaler.normalise`, `Baseline.remove`), and `close()` builds the frames once.
 """
 
 from __future__ import annotations
@@ -25,8 +30,9 @@ import pandas as pd
 import torch
 
 from aerofdi.channels import INPUTS, SAMPLE_RATE_HZ, SENSORS, physics_column
+from aerofdi.classifier.windows import residual_column
 from aerofdi.data.contract import ContractError, Problem
-from aerofdi.diagnoser.core import WINDOW_COLUMNS, Diagnoser, Diagnosis
+from aerofdi.diagnoser.core import WINDOW_COLUMNS, Diagnoser, Diagnosis, checked_frame
 from aerofdi.physics.linear_model import discretise
 from aerofdi.physics.simulation import simulate_from
 from aerofdi.predictor.data import FEATURES
@@ -76,13 +82,11 @@ class StreamingDiagnoser:
         self._state = None  # the physics model's state after the last checked row (None: not started)
         self._pending: list[pd.DataFrame] = []  # rows received but not yet checked (a check needs two rows)
         self._last_row = pd.DataFrame()  # the last row checked, as received
-        self._checked: list[pd.DataFrame] = []  # every checked row, in parts: assembled once, at close
         self._rows = 0  # rows checked so far
         self._passes: list[_Pass] = []  # the predictor's passes still open, in row order
         self._next_keep = 0  # the first row of the next batch chunk without a pass
         self._predicted_rows = 0  # rows the last feed ran through the predictor
-        self._predicted: list[pd.DataFrame] = []
-        self._residuals: list[pd.DataFrame] = []
+        self._parts: list[_Part] = []  # every checked row, in parts: assembled once, at close
         self._baseline = diagnoser.settings.baseline_of_recording()  # the healthy level, carried
         self._windows: list[pd.DataFrame] = []
         self._next_start = 0  # the first window on the stride grid not yet decided
@@ -96,23 +100,23 @@ class StreamingDiagnoser:
 
     def feed(self, chunk: pd.DataFrame) -> pd.DataFrame:
         """Check, predict and classify the next rows; the windows they complete (WINDOW_COLUMNS)."""
-        checked = self._check(chunk)
-        settings = self.diagnoser.settings
-        if checked is None:
+        channels = self._check(chunk)
+        settings, scaler = self.diagnoser.settings, self.diagnoser.scaler
+        if channels is None:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
-        done, n = self._rows, self._rows + len(checked)
-        self._checked.append(checked)
-        self._rows = n
+        done = self._rows
+        self._rows += len(channels["time"])
         physics, self._state = simulate_from(
-            self._physics, checked[list(INPUTS)].to_numpy(), 1.0 / SAMPLE_RATE_HZ, self._state
+            self._physics, np.column_stack([channels[c] for c in INPUTS]), 1.0 / SAMPLE_RATE_HZ, self._state
         )
-        normalised = self.diagnoser.normalised(
-            checked, pd.DataFrame(physics, columns=[physics_column(s) for s in SENSORS])
-        )
-        predicted = self._predict(normalised, done)
-        self._predicted.append(predicted)
-        self._residuals.append(self.diagnoser.residuals(normalised, predicted, self._baseline))
-        if n - settings.window < self._next_start:
+        # The predictor's features and the readings, normalised as `Diagnoser.normalised` normalises them.
+        named = channels | {physics_column(s): physics[:, j] for j, s in enumerate(SENSORS)}
+        features = np.column_stack([scaler.normalise(_channel(c), named[c]) for c in FEATURES])
+        readings = np.column_stack([scaler.normalise(s, channels[s]) for s in SENSORS])
+        predicted = self._predict(features.astype(np.float32), done)
+        residuals = self._baseline.remove(readings - predicted)  # as `Diagnoser.residuals`
+        self._parts.append(_Part(channels, predicted, residuals, readings))
+        if self._rows - settings.window < self._next_start:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
         windows = self.diagnoser.classify(self._residuals_from(self._next_start), offset=self._next_start)
         self._next_start = int(windows["start"].max()) + settings.stride
@@ -126,23 +130,30 @@ class StreamingDiagnoser:
         end = n - self.diagnoser.settings.window
         if end % self.diagnoser.settings.stride:  # off the grid: the batch run's last window
             self._windows.append(self.diagnoser.classify(self._residuals_from(end), offset=end))
+        channels = {
+            c: np.concatenate([part.channels[c] for part in self._parts]) for c in self._parts[0].channels
+        }
+        predicted = np.concatenate([part.predicted for part in self._parts])
         return self.diagnoser.assemble(
-            pd.concat(self._checked, ignore_index=True),
-            pd.concat(self._predicted, ignore_index=True),
-            pd.concat(self._residuals, ignore_index=True),
+            checked_frame(self.name, channels),
+            pd.DataFrame(
+                {"recording": self.name, "time": channels["time"]}
+                | {c: predicted[:, j] for j, c in enumerate(PREDICTIONS)}
+            ),
+            self._residual_frame(self._parts),
             pd.concat(self._windows, ignore_index=True),
         )
 
-    def _check(self, chunk: pd.DataFrame) -> pd.DataFrame | None:
-        """New rows checked together with the last checked row (the time step across chunks); a problem's
-        row counts from the recording's first row."""
+    def _check(self, chunk: pd.DataFrame) -> dict[str, np.ndarray] | None:
+        """New rows checked together with the last checked row (the time step across chunks), as
+        `Diagnoser.check_channels` gives them; a problem's row counts from the recording's first row."""
         self._pending.append(chunk)
         raw = pd.concat(self._pending, ignore_index=True)
         before = self._last_row[[c for c in raw.columns if c in self._last_row.columns]]
         if len(before) + len(raw) < 2:
             return None
         try:
-            checked = self.diagnoser.check_structure(pd.concat([before, raw], ignore_index=True), self.name)
+            checked = self.diagnoser.check_channels(pd.concat([before, raw], ignore_index=True), self.name)
         except ContractError as error:  # the bad rows are dropped: corrected rows may follow
             self._pending, shift = [], self._rows - len(before)
             raise ContractError(
@@ -152,12 +163,11 @@ class StreamingDiagnoser:
                 ]
             ) from None
         self._pending, self._last_row = [], raw.iloc[-1:]
-        return checked.iloc[len(before) :].reset_index(drop=True)
+        return {c: values[len(before) :] for c, values in checked.items()}
 
-    def _predict(self, normalised: pd.DataFrame, done: int) -> pd.DataFrame:
-        """Predictions of the new rows [done, n) (`normalised`), each by its batch chunk's pass."""
+    def _predict(self, x: np.ndarray, done: int) -> np.ndarray:
+        """Predictions (rows, sensors) of the new rows [done, n), features `x`, each by its batch chunk's pass."""
         p = self.diagnoser.settings.predict
-        x = normalised[list(FEATURES)].to_numpy(dtype=np.float32)
         n = done + len(x)
         while self._next_keep - p.warmup < n:  # a pass opens with the first row it reads
             self._passes.append(_Pass(self._next_keep, self._next_keep - p.warmup))
@@ -173,17 +183,40 @@ class StreamingDiagnoser:
                 y[rows[kept] - done] = out[0].numpy()[kept]
                 run.at, self._predicted_rows = rows[-1] + 1, self._predicted_rows + len(rows)
         self._passes = [run for run in self._passes if run.at < run.keep + p.chunk]
-        return pd.DataFrame(
-            {"recording": self.name, "time": normalised["time"].to_numpy()}
-            | {c: y[:, j] for j, c in enumerate(PREDICTIONS)}
-        )
+        return y
 
     def _residuals_from(self, start: int) -> pd.DataFrame:
-        """The residuals of samples [start, n), from the last parts only."""
+        """The residual frame of samples [start, n), from the last parts only."""
         parts, first = [], self._rows
-        for part in reversed(self._residuals):
+        for part in reversed(self._parts):
             if first <= start:
                 break
             parts.append(part)
-            first -= len(part)
-        return pd.concat(parts[::-1], ignore_index=True).iloc[start - first :].reset_index(drop=True)
+            first -= len(part.predicted)
+        return self._residual_frame(parts[::-1]).iloc[start - first :].reset_index(drop=True)
+
+    def _residual_frame(self, parts: list[_Part]) -> pd.DataFrame:
+        """The parts' rows framed as `Diagnoser.residuals` frames them: time, residual_*, normalised readings."""
+        residuals = np.concatenate([part.residuals for part in parts])
+        readings = np.concatenate([part.readings for part in parts])
+        return pd.DataFrame(
+            {"recording": self.name, "time": np.concatenate([part.channels["time"] for part in parts])}
+            | {residual_column(s): residuals[:, j] for j, s in enumerate(SENSORS)}
+            | {s: readings[:, j] for j, s in enumerate(SENSORS)}
+        )
+
+
+@dataclass
+class _Part:
+    """One feed's checked rows: channels (`Diagnoser.check_channels`), predictions (rows, sensors, float32),
+    residuals less the healthy level, and the normalised readings (rows, sensors)."""
+
+    channels: dict[str, np.ndarray]
+    predicted: np.ndarray
+    residuals: np.ndarray
+    readings: np.ndarray
+
+
+def _channel(feature: str) -> str:
+    """The channel whose scale a predictor feature is on: a physics estimate is on its sensor's."""
+    return next((s for s in SENSORS if physics_column(s) == feature), feature)
