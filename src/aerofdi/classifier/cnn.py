@@ -178,7 +178,9 @@ def predict_series(
     x = x[None] if x.ndim == 1 else x
     if x.shape[0] != net.in_channels:
         raise ValueError(f"the series has {x.shape[0]} channels, the CNN reads {net.in_channels}")
-    if net.params.scaling != "raw" or not len(starts):  # a standardised window is not a slice of the series
+    # A standardised window is not a slice of the series; and one window (a stream's feed) gains nothing
+    # from sharing convolutions, while their bookkeeping costs it a third more than the network alone.
+    if net.params.scaling != "raw" or len(starts) < 2:
         cut = x[:, torch.from_numpy(starts[:, None] + np.arange(window))]  # (channels, windows, L)
         return predict_cnn(net, cut.transpose(0, 1).numpy(), batch_size)
     net.eval()
