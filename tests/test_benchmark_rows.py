@@ -46,6 +46,7 @@ def test_a_forest_row_classifies_the_windows_at_their_starts_with_every_class_a_
     assert (classes[starts + WINDOW <= 200] == CLASS_INDEX[NORMAL]).all()
     assert (classes[starts >= 200] == CLASS_INDEX["bias"]).all()
     assert forest_diagnoser.window_probabilities("N1", residuals, starts[:0])[1].shape == (0, len(CLASSES))
+    assert forest_diagnoser.bank is None  # a stream's feed is classified by the forests, not the model's CNNs
 
 
 def test_the_physics_row_predicts_the_physics_inputs_themselves():

@@ -12,7 +12,15 @@ import torch
 from scipy.special import softmax
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS, fault_column, true_column
-from aerofdi.classifier.cnn import LeNet1d, ModelFileError, load_cnn, predict_cnn, predict_series, save_cnn
+from aerofdi.classifier.cnn import (
+    CNNBank,
+    LeNet1d,
+    ModelFileError,
+    load_cnn,
+    predict_cnn,
+    predict_series,
+    save_cnn,
+)
 from aerofdi.classifier.features import FEATURES
 from aerofdi.classifier.injection import inject_faults
 from aerofdi.classifier.metrics import (
@@ -483,6 +491,39 @@ def test_series_prediction_equals_cutting_the_windows_out(section):
     classes, probabilities = predict_series(net, series, starts, batch_size=5)
     np.testing.assert_allclose(probabilities, expected, rtol=0, atol=1e-5)
     assert np.isfinite(probabilities).all() and np.array_equal(classes, expected_classes)
+
+
+@pytest.mark.parametrize(
+    "section",
+    [
+        {"features": True},
+        {"features": False},
+        {"scaling": "window", "features": True, "context": "residuals"},
+        {"features": True, "context": "prediction"},
+    ],
+)
+def test_a_bank_of_cnns_gives_each_the_probabilities_it_gives_its_own_window(section):
+    X, y = tiny_windows()
+    nets = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        net = cnn(**section).eval()
+        if net.params.features:
+            net.calibrate_features(X * (1 + seed), y)  # feature scales of its own
+        net.temperature.fill_(1 + 0.5 * seed)
+        nets.append(net)
+    rng = np.random.default_rng(3)
+    windows = rng.standard_normal((3, nets[0].in_channels, 64)).astype(np.float32)
+    windows *= np.arange(1, 4, dtype=np.float32)[:, None, None]
+    expected = np.concatenate([predict_cnn(net, windows[i : i + 1])[1] for i, net in enumerate(nets)])
+    probabilities = CNNBank.of(nets).probabilities(torch.from_numpy(windows)).numpy()
+    np.testing.assert_allclose(probabilities, expected, rtol=0, atol=1e-6)
+    assert len({tuple(p.round(3)) for p in probabilities}) == 3  # three networks, three answers
+
+
+def test_cnns_of_different_sections_share_no_bank():
+    assert CNNBank.of([cnn(features=True), cnn(features=False)]) is None
+    assert CNNBank.of([cnn(), cnn(window=72)]) is None
 
 
 def test_only_a_cnn_with_context_tells_a_fault_from_the_same_step_seen_on_every_sensor(tmp_path):

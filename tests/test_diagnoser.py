@@ -221,10 +221,11 @@ def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_
 # --- streaming -----------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("chunk", [40, 37])
+@pytest.mark.parametrize("chunk", [40, 37, STRIDE])  # a stride: one window a sensor, the CNNs' bank
 def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_run(
     diagnoser, faulty, diagnosis, chunk
 ):
+    assert diagnoser.bank is not None
     stream = StreamingDiagnoser(diagnoser, "faulty")
     fed, emitted = 0, []
     for first in range(0, SAMPLES, chunk):

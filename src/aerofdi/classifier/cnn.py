@@ -110,18 +110,28 @@ class LeNet1d(nn.Module):
 
     def convolved(self, x: torch.Tensor) -> torch.Tensor:
         """The flattened output of the convolution blocks."""
+        return self.features(self.scaled(x))
+
+    def scaled(self, x: torch.Tensor) -> torch.Tensor:
+        """x (..., in_channels, L) as the convolution blocks read it: compressed, and with `window`
+        scaling each window standardised."""
         x = self.compressed(x)
         if self.params.scaling == "window":
             mean, std = x.mean(dim=-1, keepdim=True), x.std(dim=-1, keepdim=True)
             x = (x - mean) / (std + EPS)
-        return self.features(x)
+        return x
+
+    def levels(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """With `window` scaling, each window's level and log-spread, which its standardised
+        convolutions no longer see; nothing otherwise."""
+        if self.params.scaling != "window":
+            return []
+        compressed = self.compressed(x)
+        return [compressed.mean(dim=-1), torch.log(compressed.std(dim=-1) + EPS)]
 
     def extras(self, x: torch.Tensor, raw_features: torch.Tensor | None = None) -> list[torch.Tensor]:
         """What the fully connected layer sees beside the convolutions: level, spread, features."""
-        out = []
-        if self.params.scaling == "window":
-            compressed = self.compressed(x)
-            out += [compressed.mean(dim=-1), torch.log(compressed.std(dim=-1) + EPS)]
+        out = self.levels(x)
         if self.params.features:
             f = self.raw_features(x) if raw_features is None else raw_features
             out.append(torch.asinh((f - self.feature_mean) / self.feature_std))  # asinh: circuits' extremes
@@ -207,6 +217,76 @@ def predict_series(
                 )
         p[mine] = torch.softmax(rest(h) / net.temperature, dim=1).numpy()
     return p.argmax(axis=1), p
+
+
+class CNNBank:
+    """Several CNNs of one architecture run as one network, each on its own window: a stream's feed
+    brings one window per sensor, and six passes of a small network cost six times its fixed cost per
+    operation (about 1.3 ms a pass on a 2-core machine) for little arithmetic. Their convolutions run
+    grouped and their fully connected layers as batched products, layer by layer as each network is
+    built (a layer this does not know leaves the networks unbanked: `of` gives None). Equal to each
+    network on its window up to float rounding.
+    """
+
+    def __init__(self, nets: list[LeNet1d]):
+        self.nets, first = nets, nets[0]
+        if any(net.arch != first.arch for net in nets):
+            raise ValueError("a bank holds networks of one architecture")
+        self.features = [_stacked(layers) for layers in zip(*(net.features for net in nets))]
+        self.head = [_stacked(layers) for layers in zip(*(net.head for net in nets))]
+        if first.params.features:
+            spread, noise = torch.stack([net.feature_scales for net in nets]).T[:, :, None]
+            self.scales = spread, noise
+            self.feature_mean = torch.stack([net.feature_mean for net in nets])
+            self.feature_std = torch.stack([net.feature_std for net in nets])
+        self.temperature = torch.stack([net.temperature for net in nets])[:, None]
+
+    @classmethod
+    def of(cls, nets: list[LeNet1d]) -> CNNBank | None:
+        """The bank of `nets`, or None where they cannot share one (architectures or layers)."""
+        if not all(isinstance(net, LeNet1d) for net in nets):
+            return None
+        try:
+            return cls(nets)
+        except ValueError:
+            return None
+
+    @torch.no_grad()
+    def probabilities(self, x: torch.Tensor) -> torch.Tensor:
+        """Softmax probabilities (networks, n_classes) at each network's temperature of its window x[i]
+        (networks, in_channels, L): what `predict_cnn` gives each network for its one window."""
+        first, g = self.nets[0], len(self.nets)
+        h = first.scaled(x).reshape(1, -1, x.shape[-1])  # the networks' channels side by side
+        for layer in self.features:
+            h = layer(h, g)
+        parts = [h, *first.levels(x)]
+        if first.params.features:
+            f = features_of(x[:, 0, :], *self.scales, first.outlier_k)
+            parts.append(torch.asinh((f - self.feature_mean) / self.feature_std))
+        h = torch.cat(parts, dim=1)
+        for layer in self.head:
+            h = layer(h, g)
+        return torch.softmax(h / self.temperature, dim=1)
+
+
+def _stacked(layers: tuple[nn.Module, ...]):
+    """One layer of every network of a bank as a function of (its input, the number of networks): the
+    input side by side, (1, networks x channels, L), through the convolution blocks; one row a network,
+    (networks, width), through the fully connected layers."""
+    first = layers[0]
+    if isinstance(first, nn.Conv1d) and first.groups == 1:
+        weight, bias = torch.cat([c.weight for c in layers]), torch.cat([c.bias for c in layers])
+        return lambda h, g: torch.nn.functional.conv1d(h, weight, bias, groups=g)
+    if isinstance(first, nn.Linear):
+        weight, bias = torch.stack([c.weight for c in layers]), torch.stack([c.bias for c in layers])
+        return lambda h, g: torch.baddbmm(bias[:, :, None], weight, h[:, :, None])[:, :, 0]
+    if isinstance(first, nn.Flatten):
+        return lambda h, g: h.reshape(g, -1)
+    if isinstance(first, nn.Dropout):  # off when predicting
+        return lambda h, g: h
+    if isinstance(first, nn.ReLU | nn.MaxPool1d):  # no weights: the same for every network
+        return lambda h, g: first(h)
+    raise ValueError(f"a bank cannot stack {type(first).__name__} layers")
 
 
 def save_cnn(net: LeNet1d, directory: str | Path) -> None:

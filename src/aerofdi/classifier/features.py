@@ -61,7 +61,9 @@ def features_of(
     """(n, len(FEATURES)) features of windows x (n, L), in FEATURES order, in x's dtype.
 
     One implementation for the forest (float64, through `window_features`) and the CNN's head (float32,
-    inside its forward pass, so a saved CNN needs nothing else). No gradient flows through it.
+    inside its forward pass, so a saved CNN needs nothing else). No gradient flows through it. `spread`
+    and `noise` are floats, or (n, 1) tensors of each window's own (several sensors' CNNs in one pass,
+    `cnn.CNNBank`).
     """
     x = x.detach()
     length = x.shape[1]
@@ -85,7 +87,9 @@ def features_of(
     low, high = x.min(dim=1).values, x.max(dim=1).values
     step = x[:, 1:] - x[:, :-1]
     # median absolute deviation of the steps: a throttle step or ramp in the prediction does not move it
-    roughness = (step - step.median(dim=1, keepdim=True).values).abs().median(dim=1).values / noise
+    roughness = (step - step.median(dim=1, keepdim=True).values).abs().median(
+        dim=1, keepdim=True
+    ).values / noise
     return torch.stack(
         [
             mean,
@@ -101,7 +105,7 @@ def features_of(
             dominant_hz,
             dominant_share,
             x[:, -quarter:].mean(dim=1) - x[:, :quarter].mean(dim=1),
-            roughness,
+            roughness[:, 0],
         ],
         dim=1,
     )

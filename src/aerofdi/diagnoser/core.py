@@ -19,10 +19,12 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
+import torch
 from pydantic import Field
 from torch import nn
 
@@ -35,7 +37,7 @@ from aerofdi.channels import (
     physics_column,
     prediction_column,
 )
-from aerofdi.classifier.cnn import predict_series
+from aerofdi.classifier.cnn import CNNBank, predict_series
 from aerofdi.classifier.params import BaselineParams
 from aerofdi.classifier.reconstruction import reconstruct, vote_shares
 from aerofdi.classifier.windows import (
@@ -172,15 +174,13 @@ class Diagnoser:
         w = self.settings.window
         time = residuals["time"].to_numpy(float)
         grid = diagnosis_starts(len(residuals), w, self.settings.stride, cover_end)
-        firsts, classes, probabilities = [], [], []
-        for sensor in SENSORS:
-            starts = grid[
-                finite_windows(np.isfinite(residuals[residual_column(sensor)].to_numpy(float)), grid, w)
-            ]
-            c, p = self.window_probabilities(sensor, residuals, starts)
-            firsts.append(starts)
-            classes.append(c)
-            probabilities.append(p)
+        starts = {
+            s: grid[finite_windows(np.isfinite(residuals[residual_column(s)].to_numpy(float)), grid, w)]
+            for s in SENSORS
+        }
+        found = self.sensor_probabilities(residuals, starts)
+        firsts = [starts[s] for s in SENSORS]
+        classes, probabilities = [found[s][0] for s in SENSORS], [found[s][1] for s in SENSORS]
         # One frame from the six sensors' arrays: a frame per sensor, concatenated, cost a streamed 1-s
         # chunk 3-11 ms more (of 19-37 ms for its classification, on a machine whose pace drifted).
         first, p = np.concatenate(firsts), np.concatenate(probabilities)
@@ -193,6 +193,31 @@ class Diagnoser:
             "class": np.asarray(CLASSES, dtype=object)[np.concatenate(classes)],
         }
         return pd.DataFrame(columns | dict(zip(PROBABILITIES, p.T)))[WINDOW_COLUMNS]
+
+    def sensor_probabilities(
+        self, residuals: pd.DataFrame, starts: Mapping[str, np.ndarray]
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Per sensor, `window_probabilities` of its windows `starts[sensor]`; where each sensor has one
+        window (a stream's feed) and they are the CNNs', the six in one pass (`CNNBank`)."""
+        if self.bank is None or any(len(rows) != 1 for rows in starts.values()):
+            return {s: self.window_probabilities(s, residuals, starts[s]) for s in SENSORS}
+        w = self.settings.window
+        x = np.stack(
+            [
+                input_series(residuals, s, self.cnns[s].params.context)[:, starts[s][0] : starts[s][0] + w]
+                for s in SENSORS
+            ]
+        )
+        p = self.bank.probabilities(torch.as_tensor(x, dtype=torch.float32)).numpy()
+        return {s: (p[i : i + 1].argmax(axis=1), p[i : i + 1]) for i, s in enumerate(SENSORS)}
+
+    @cached_property
+    def bank(self) -> CNNBank | None:
+        """The six CNNs as one network, where they share an architecture and classify the windows (a
+        reference row of the benchmark brings another classifier)."""
+        if type(self).window_probabilities is not Diagnoser.window_probabilities:
+            return None
+        return CNNBank.of([self.cnns[s] for s in SENSORS])
 
     def window_probabilities(
         self, sensor: str, residuals: pd.DataFrame, starts: np.ndarray
