@@ -148,8 +148,10 @@ class StreamingDiagnoser:
         """New rows checked together with the last checked row (the time step across chunks), as
         `Diagnoser.check_channels` gives them; a problem's row counts from the recording's first row."""
         self._pending.append(chunk)
-        raw = pd.concat(self._pending, ignore_index=True)
-        before = self._last_row[[c for c in raw.columns if c in self._last_row.columns]]
+        raw = self._pending[0] if len(self._pending) == 1 else pd.concat(self._pending, ignore_index=True)
+        before = self._last_row  # its columns selected only where the chunks' columns differ (0.9 ms)
+        if not before.columns.equals(raw.columns):
+            before = before[[c for c in raw.columns if c in before.columns]]
         if len(before) + len(raw) < 2:
             return None
         try:
@@ -193,14 +195,16 @@ class StreamingDiagnoser:
                 break
             parts.append(part)
             first -= len(part.predicted)
-        return self._residual_frame(parts[::-1]).iloc[start - first :].reset_index(drop=True)
+        return self._residual_frame(parts[::-1], start - first)
 
-    def _residual_frame(self, parts: list[_Part]) -> pd.DataFrame:
-        """The parts' rows framed as `Diagnoser.residuals` frames them: time, residual_*, normalised readings."""
-        residuals = np.concatenate([part.residuals for part in parts])
-        readings = np.concatenate([part.readings for part in parts])
+    def _residual_frame(self, parts: list[_Part], skip: int = 0) -> pd.DataFrame:
+        """The parts' rows but their first `skip`, framed as `Diagnoser.residuals` frames them: time,
+        residual_*, normalised readings."""
+        residuals = np.concatenate([part.residuals for part in parts])[skip:]
+        readings = np.concatenate([part.readings for part in parts])[skip:]
+        time = np.concatenate([part.channels["time"] for part in parts])[skip:]
         return pd.DataFrame(
-            {"recording": self.name, "time": np.concatenate([part.channels["time"] for part in parts])}
+            {"recording": self.name, "time": time}
             | {residual_column(s): residuals[:, j] for j, s in enumerate(SENSORS)}
             | {s: readings[:, j] for j, s in enumerate(SENSORS)}
         )
