@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 import tempfile
 
 import numpy as np
@@ -516,7 +517,8 @@ def test_a_bank_of_cnns_gives_each_the_probabilities_it_gives_its_own_window(sec
     windows = rng.standard_normal((3, nets[0].in_channels, 64)).astype(np.float32)
     windows *= np.arange(1, 4, dtype=np.float32)[:, None, None]
     expected = np.concatenate([predict_cnn(net, windows[i : i + 1])[1] for i, net in enumerate(nets)])
-    probabilities = CNNBank.of(nets).probabilities(torch.from_numpy(windows)).numpy()
+    bank = pickle.loads(pickle.dumps(CNNBank.of(nets)))  # a banked diagnoser goes to the benchmark's workers
+    probabilities = bank.probabilities(torch.from_numpy(windows)).numpy()
     np.testing.assert_allclose(probabilities, expected, rtol=0, atol=1e-6)
     assert len({tuple(p.round(3)) for p in probabilities}) == 3  # three networks, three answers
 

@@ -21,6 +21,7 @@ features head still reads the sensor's own residual alone.
 from __future__ import annotations
 
 import json
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -225,7 +226,8 @@ class CNNBank:
     operation (about 1.3 ms a pass on a 2-core machine) for little arithmetic. Their convolutions run
     grouped and their fully connected layers as batched products, layer by layer as each network is
     built (a layer this does not know leaves the networks unbanked: `of` gives None). Equal to each
-    network on its window up to float rounding.
+    network on its window up to float rounding. The weights are stacked when the bank is made: a
+    network changed in place afterwards is not seen.
     """
 
     def __init__(self, nets: list[LeNet1d]):
@@ -272,22 +274,43 @@ class CNNBank:
 def _stacked(layers: tuple[nn.Module, ...]):
     """One layer of every network of a bank as a function of (its input, the number of networks): the
     input side by side, (1, networks x channels, L), through the convolution blocks; one row a network,
-    (networks, width), through the fully connected layers."""
+    (networks, width), through the fully connected layers. Partials of module functions, so that a
+    diagnoser that has banked its CNNs still pickles (the benchmark sends it to its workers)."""
     first = layers[0]
     if isinstance(first, nn.Conv1d) and first.groups == 1:
-        weight, bias = torch.cat([c.weight for c in layers]), torch.cat([c.bias for c in layers])
-        return lambda h, g: torch.nn.functional.conv1d(h, weight, bias, groups=g)
+        return partial(_grouped, torch.cat([c.weight for c in layers]), torch.cat([c.bias for c in layers]))
     if isinstance(first, nn.Linear):
-        weight, bias = torch.stack([c.weight for c in layers]), torch.stack([c.bias for c in layers])
-        # einsum: on one thread 0.3 ms for the first layer of six CNNs, where baddbmm took 2.4
-        return lambda h, g: torch.einsum("gi,goi->go", h, weight) + bias
+        return partial(
+            _batched, torch.stack([c.weight for c in layers]), torch.stack([c.bias for c in layers])
+        )
     if isinstance(first, nn.Flatten):
-        return lambda h, g: h.reshape(g, -1)
+        return _flattened
     if isinstance(first, nn.Dropout):  # off when predicting
-        return lambda h, g: h
+        return _unchanged
     if isinstance(first, nn.ReLU | nn.MaxPool1d):  # no weights: the same for every network
-        return lambda h, g: first(h)
+        return partial(_shared, first)
     raise ValueError(f"a bank cannot stack {type(first).__name__} layers")
+
+
+def _grouped(weight: torch.Tensor, bias: torch.Tensor, h: torch.Tensor, g: int) -> torch.Tensor:
+    return torch.nn.functional.conv1d(h, weight, bias, groups=g)
+
+
+def _batched(weight: torch.Tensor, bias: torch.Tensor, h: torch.Tensor, g: int) -> torch.Tensor:
+    # einsum: on one thread 0.3 ms for the first layer of six CNNs, where baddbmm took 2.4
+    return torch.einsum("gi,goi->go", h, weight) + bias
+
+
+def _flattened(h: torch.Tensor, g: int) -> torch.Tensor:
+    return h.reshape(g, -1)
+
+
+def _unchanged(h: torch.Tensor, g: int) -> torch.Tensor:
+    return h
+
+
+def _shared(layer: nn.Module, h: torch.Tensor, g: int) -> torch.Tensor:
+    return layer(h)
 
 
 def save_cnn(net: LeNet1d, directory: str | Path) -> None:
