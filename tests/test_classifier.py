@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import pickle
 import tempfile
@@ -523,9 +524,15 @@ def test_a_bank_of_cnns_gives_each_the_probabilities_it_gives_its_own_window(sec
     assert len({tuple(p.round(3)) for p in probabilities}) == 3  # three networks, three answers
 
 
-def test_cnns_of_different_sections_share_no_bank():
+def test_cnns_of_different_sections_or_unknown_layers_share_no_bank():
     assert CNNBank.of([cnn(features=True), cnn(features=False)]) is None
     assert CNNBank.of([cnn(), cnn(window=72)]) is None
+    padded = [cnn(), cnn()]
+    for net in padded:
+        net.features[0].padding = (2,)
+    assert CNNBank.of(padded) is None
+    bank = CNNBank.of([cnn(), cnn()])
+    assert copy.deepcopy(bank).temperature.grad_fn is None  # stacked for predicting: no gradient history
 
 
 def test_only_a_cnn_with_context_tells_a_fault_from_the_same_step_seen_on_every_sensor(tmp_path):

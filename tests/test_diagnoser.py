@@ -25,7 +25,7 @@ import yaml
 from typer.testing import CliRunner
 
 from aerofdi.channels import AMBIENT, CLASSES, NORMAL, SENSORS, STANDARD_DAY, fault_column
-from aerofdi.classifier.cnn import LeNet1d, predict_cnn
+from aerofdi.classifier.cnn import CNNBank, LeNet1d, predict_cnn
 from aerofdi.classifier.params import BaselineParams, CNNParams
 from aerofdi.classifier.windows import CLASS_INDEX, input_series, residual_column
 from aerofdi.cli import app
@@ -216,6 +216,30 @@ def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_
         validate_recording(implausible.drop(columns="fault_N1"), "rig.csv", params.contract)
     samples = diagnoser.diagnose(implausible, "rig.csv").samples
     assert (samples["class_N1"][500:701] == "open_circuit").all()  # beyond the range's 12,000: pinned
+    twice = pd.concat([implausible, implausible[["fault_N1"]]], axis=1)  # a label column twice: ignored too
+    assert twice.columns.duplicated().any()
+    assert diagnoser.diagnose(twice, "rig.csv").intervals.equals(
+        diagnoser.diagnose(implausible, "rig.csv").intervals
+    )
+
+
+@pytest.fixture
+def bank_passes(monkeypatch) -> list[int]:
+    """The windows each pass of a CNNs' bank classifies, as the real bank classifies them."""
+    passes, real = [], CNNBank.probabilities
+
+    def counted(bank, x):
+        passes.append(len(x))
+        return real(bank, x)
+
+    monkeypatch.setattr(CNNBank, "probabilities", counted)
+    return passes
+
+
+def test_a_batch_run_never_banks_its_cnns_not_even_with_one_window_a_sensor(diagnoser, rig, bank_passes):
+    """The bank is equal up to float rounding: a batch run stays the per-sensor CNNs' bits."""
+    assert len(diagnoser.diagnose(rig.iloc[:WINDOW], "short").windows) == len(SENSORS)
+    assert bank_passes == []
 
 
 # --- streaming -----------------------------------------------------------------------------------------
@@ -223,9 +247,8 @@ def test_structure_is_checked_with_file_column_and_row_but_implausible_readings_
 
 @pytest.mark.parametrize("chunk", [40, 37, STRIDE])  # a stride: one window a sensor, the CNNs' bank
 def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_run(
-    diagnoser, faulty, diagnosis, chunk
+    diagnoser, faulty, diagnosis, chunk, bank_passes
 ):
-    assert diagnoser.bank is not None
     stream = StreamingDiagnoser(diagnoser, "faulty")
     fed, emitted = 0, []
     for first in range(0, SAMPLES, chunk):
@@ -239,6 +262,8 @@ def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_
     result = stream.close()
     assert sum(len(w) for w in emitted) == len(result.windows) - len(SENSORS)  # close adds the end window
     assert_same_diagnosis(result, diagnosis)
+    if chunk == STRIDE:  # each feed's six windows, one pass (but the first feeds, before a whole window)
+        assert len(bank_passes) == (SAMPLES - WINDOW) // STRIDE + 1 and set(bank_passes) == {len(SENSORS)}
 
 
 def test_a_stream_carries_the_predictors_state_from_feed_to_feed_as_one_batch_pass(diagnoser, faulty):

@@ -7,6 +7,7 @@ columns, 2 ms as one construction).
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 
 import numpy as np
@@ -17,5 +18,5 @@ def with_columns(frame: pd.DataFrame, columns: Mapping[str, np.ndarray | pd.Seri
     """`frame` with `columns` in place of its own of those names, the others appended; as `assign`."""
     merged = {c: columns[c] if c in columns else frame[c] for c in frame.columns}
     out = pd.DataFrame(merged | {c: v for c, v in columns.items() if c not in merged}, index=frame.index)
-    out.attrs = dict(frame.attrs)
+    out.attrs = copy.deepcopy(frame.attrs)  # as pandas copies them
     return out

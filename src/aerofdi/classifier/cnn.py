@@ -230,10 +230,11 @@ class CNNBank:
     network changed in place afterwards is not seen.
     """
 
+    @torch.no_grad()  # the stacks are copies for predicting: no gradient history (they deep-copy)
     def __init__(self, nets: list[LeNet1d]):
         self.nets, first = nets, nets[0]
-        if any(net.arch != first.arch for net in nets):
-            raise ValueError("a bank holds networks of one architecture")
+        if any(type(net) is not LeNet1d or net.arch != first.arch for net in nets):
+            raise ValueError("a bank holds LeNet1d networks of one architecture")
         self.features = [_stacked(layers) for layers in zip(*(net.features for net in nets))]
         self.head = [_stacked(layers) for layers in zip(*(net.head for net in nets))]
         if first.params.features:
@@ -246,8 +247,6 @@ class CNNBank:
     @classmethod
     def of(cls, nets: list[LeNet1d]) -> CNNBank | None:
         """The bank of `nets`, or None where they cannot share one (architectures or layers)."""
-        if not all(isinstance(net, LeNet1d) for net in nets):
-            return None
         try:
             return cls(nets)
         except ValueError:
@@ -277,7 +276,11 @@ def _stacked(layers: tuple[nn.Module, ...]):
     (networks, width), through the fully connected layers. Partials of module functions, so that a
     diagnoser that has banked its CNNs still pickles (the benchmark sends it to its workers)."""
     first = layers[0]
-    if isinstance(first, nn.Conv1d) and first.groups == 1:
+    if isinstance(first, nn.Conv1d | nn.Linear) and first.bias is None:
+        raise ValueError("a bank stacks layers with a bias")
+    if isinstance(first, nn.Conv1d):
+        if (first.groups, first.stride, first.padding, first.dilation) != (1, (1,), (0,), (1,)):
+            raise ValueError("a bank stacks plain convolutions: no groups, stride, padding or dilation")
         return partial(_grouped, torch.cat([c.weight for c in layers]), torch.cat([c.bias for c in layers]))
     if isinstance(first, nn.Linear):
         return partial(

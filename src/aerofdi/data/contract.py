@@ -37,6 +37,7 @@ rows; a time step is reported at the row it arrives at).
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -121,7 +122,7 @@ def validate_recording(
     columns |= {label: np.full(len(df), NORMAL, dtype=object) for label in labels if label not in columns}
     columns |= {name: np.full(len(df), STANDARD_DAY[name]) for name in absent_ambient(df)}
     out = pd.DataFrame(columns)
-    out.attrs = dict(df.attrs)
+    out.attrs = copy.deepcopy(df.attrs)  # as pandas copies them
     return out
 
 
@@ -160,7 +161,8 @@ def _checked(
     problems: list[Problem] = []
     if len(df) < 2:
         problems.append(Problem(file, f"{len(df)} data rows: a recording needs at least 2"))
-    duplicated = set(df.columns[df.columns.duplicated()])
+    ignored = set() if labelled else {fault_column(s) for s in SENSORS}  # labels not read: not checked
+    duplicated = set(df.columns[df.columns.duplicated()]) - ignored
     problems += [Problem(file, "appears more than once", column=str(name)) for name in duplicated]
     problems += [Problem(file, "missing required column", column=name) for name in REQUIRED if name not in df]
     present = [name for name in df.columns if name not in duplicated]

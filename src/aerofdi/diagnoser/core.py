@@ -169,8 +169,11 @@ class Diagnoser:
         frame = residual_frame(normalised, predicted, predicted_column=prediction_column)
         return self.settings.baseline_of_recording().remove_frame(frame)
 
-    def classify(self, residuals: pd.DataFrame, offset: int = 0, cover_end: bool = False) -> pd.DataFrame:
-        """Every window on the stride grid of `residuals` (one recording's, from sample `offset`), classified."""
+    def classify(
+        self, residuals: pd.DataFrame, offset: int = 0, cover_end: bool = False, banked: bool = False
+    ) -> pd.DataFrame:
+        """Every window on the stride grid of `residuals` (one recording's, from sample `offset`), classified;
+        `banked`: a stream's feed, whose one window a sensor the CNNs may classify as one network."""
         w = self.settings.window
         time = residuals["time"].to_numpy(float)
         grid = diagnosis_starts(len(residuals), w, self.settings.stride, cover_end)
@@ -178,7 +181,7 @@ class Diagnoser:
             s: grid[finite_windows(np.isfinite(residuals[residual_column(s)].to_numpy(float)), grid, w)]
             for s in SENSORS
         }
-        found = self.sensor_probabilities(residuals, starts)
+        found = self.sensor_probabilities(residuals, starts, banked)
         firsts = [starts[s] for s in SENSORS]
         classes, probabilities = [found[s][0] for s in SENSORS], [found[s][1] for s in SENSORS]
         # One frame from the six sensors' arrays: a frame per sensor, concatenated, cost a streamed 1-s
@@ -195,11 +198,12 @@ class Diagnoser:
         return pd.DataFrame(columns | dict(zip(PROBABILITIES, p.T)))[WINDOW_COLUMNS]
 
     def sensor_probabilities(
-        self, residuals: pd.DataFrame, starts: Mapping[str, np.ndarray]
+        self, residuals: pd.DataFrame, starts: Mapping[str, np.ndarray], banked: bool = False
     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Per sensor, `window_probabilities` of its windows `starts[sensor]`; where each sensor has one
-        window (a stream's feed) and they are the CNNs', the six in one pass (`CNNBank`)."""
-        if self.bank is None or any(len(rows) != 1 for rows in starts.values()):
+        """Per sensor, `window_probabilities` of its windows `starts[sensor]`. With `banked` (a stream's
+        feed), where each sensor has one window and they are the CNNs', the six in one pass (`CNNBank`,
+        equal up to float rounding: a batch run never takes it, so that it gives the same bits)."""
+        if not banked or self.bank is None or any(len(rows) != 1 for rows in starts.values()):
             return {s: self.window_probabilities(s, residuals, starts[s]) for s in SENSORS}
         w = self.settings.window
         x = np.stack(

@@ -118,7 +118,9 @@ class StreamingDiagnoser:
         self._parts.append(_Part(channels, predicted, residuals, readings))
         if self._rows - settings.window < self._next_start:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
-        windows = self.diagnoser.classify(self._residuals_from(self._next_start), offset=self._next_start)
+        windows = self.diagnoser.classify(
+            self._residuals_from(self._next_start), offset=self._next_start, banked=True
+        )
         self._next_start = int(windows["start"].max()) + settings.stride
         self._windows.append(windows)
         return windows
@@ -165,7 +167,8 @@ class StreamingDiagnoser:
                 ]
             ) from None
         self._pending, self._last_row = [], raw.iloc[-1:]
-        return {c: values[len(before) :] for c, values in checked.items()}
+        # Copies: a slice would keep the chunk's whole float block (every column it came with) alive.
+        return {c: values[len(before) :].copy() for c, values in checked.items()}
 
     def _predict(self, x: np.ndarray, done: int) -> np.ndarray:
         """Predictions (rows, sensors) of the new rows [done, n), features `x`, each by its batch chunk's pass."""
