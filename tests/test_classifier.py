@@ -531,8 +531,9 @@ def test_cnns_of_different_sections_or_unknown_layers_share_no_bank():
     for net in padded:
         net.features[0].padding = (2,)
     assert CNNBank.of(padded) is None
-    bank = CNNBank.of([cnn(), cnn()])
-    assert copy.deepcopy(bank).temperature.grad_fn is None  # stacked for predicting: no gradient history
+    bank, x = CNNBank.of([cnn(), cnn()]), torch.randn(2, 1, 64)
+    # stacked for predicting, without gradient history: a banked diagnoser deep-copies
+    assert torch.equal(copy.deepcopy(bank).probabilities(x), bank.probabilities(x))
 
 
 def test_only_a_cnn_with_context_tells_a_fault_from_the_same_step_seen_on_every_sensor(tmp_path):

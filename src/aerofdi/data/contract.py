@@ -102,7 +102,7 @@ def validate_recording(
     df: pd.DataFrame, file: str, contract: ContractParams, check_plausibility: bool = True
 ) -> pd.DataFrame:
     """The recording in the form every stage relies on: channels float64, all six labels as str, and
-    the ambient inputs, at the standard day where the file lacks them (`absent_ambient`).
+    the ambient inputs, at the standard day where the file lacks them (`standard_day`).
 
     Raises:
         ContractError: with every problem found, if the contract does not hold.
@@ -120,8 +120,7 @@ def validate_recording(
         for name in df.columns
     }
     columns |= {label: np.full(len(df), NORMAL, dtype=object) for label in labels if label not in columns}
-    columns |= {name: np.full(len(df), STANDARD_DAY[name]) for name in absent_ambient(df)}
-    out = pd.DataFrame(columns)
+    out = pd.DataFrame(columns | standard_day(df))
     out.attrs = copy.deepcopy(df.attrs)  # as pandas copies them
     return out
 
@@ -137,12 +136,17 @@ def recording_channels(df: pd.DataFrame, file: str, contract: ContractParams) ->
     problems, numbers = _checked(df, file, contract, check_plausibility=False, labelled=False)
     if problems:
         raise ContractError(problems)
-    return numbers | {name: np.full(len(df), STANDARD_DAY[name]) for name in absent_ambient(df)}
+    return numbers | standard_day(df)
 
 
 def absent_ambient(frame: pd.DataFrame) -> list[str]:
     """The ambient inputs `frame` lacks: those it was taken at the standard day for."""
     return [name for name in AMBIENT if name not in frame.columns]
+
+
+def standard_day(frame: pd.DataFrame) -> dict[str, np.ndarray]:
+    """Each ambient input `frame` lacks, at its standard-day value on every row (ingest and diagnosis alike)."""
+    return {name: np.full(len(frame), STANDARD_DAY[name]) for name in absent_ambient(frame)}
 
 
 def format_report(problems_by_file: Mapping[str, list[Problem]]) -> str:

@@ -1,6 +1,6 @@
 """Ingestion: every rig file of a source validated, consolidated and split by recording.
 
-A file without the ambient inputs T2 and P2 is taken at the standard day (`contract.validate_recording`), so
+A file without the ambient inputs T2 and P2 is taken at the standard day (`contract.standard_day`), so
 every split has both; the manifest lists per recording the ones filled (`standard_day`), and the split
 summary counts those recordings.
 """

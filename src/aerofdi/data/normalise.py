@@ -29,7 +29,7 @@ class Scaler:
     def transform(self, frame: pd.DataFrame) -> pd.DataFrame:
         """Z-score the channels; a sensor's truth and its physics and predictor estimates share its scale."""
         return with_columns(
-            frame, {c: self.normalise(name, frame[c].to_numpy()) for c, name in self._scaled(frame)}
+            frame, {c: self.normalise(name, frame[c].to_numpy()) for c, name in self.scaled(frame.columns)}
         )
 
     def to_physical(self, frame: pd.DataFrame) -> pd.DataFrame:
@@ -38,7 +38,7 @@ class Scaler:
             frame,
             {
                 c: frame[c].to_numpy().astype(np.float64) * self.std[name] + self.mean[name]
-                for c, name in self._scaled(frame)
+                for c, name in self.scaled(frame.columns)
             },
         )
 
@@ -48,10 +48,10 @@ class Scaler:
         return (values - self.mean[channel]) / self.std[channel]
 
     @staticmethod
-    def _scaled(frame: pd.DataFrame) -> list[tuple[str, str]]:
-        """(column, channel) of every column of `frame` that is on a channel's scale."""
+    def scaled(columns) -> list[tuple[str, str]]:
+        """(column, channel) of every one of `columns` that is on a channel's scale."""
         families = (lambda c: c, true_column, physics_column, prediction_column)
-        return [(f(name), name) for name in CHANNELS for f in families if f(name) in frame.columns]
+        return [(f(name), name) for name in CHANNELS for f in families if f(name) in columns]
 
     def to_json(self) -> str:
         return json.dumps({"mean": self.mean, "std": self.std}, indent=2) + "\n"

@@ -79,6 +79,9 @@ class StreamingDiagnoser:
         self.diagnoser, self.name = diagnoser, name
         # Discretised once, not at every chunk: the batch run discretises the same way.
         self._physics = discretise(diagnoser.linear_model, 1.0 / SAMPLE_RATE_HZ)
+        self._scales = dict(
+            diagnoser.scaler.scaled(FEATURES)
+        )  # each feature's channel (a physics: its sensor)
         self._state = None  # the physics model's state after the last checked row (None: not started)
         self._pending: list[pd.DataFrame] = []  # rows received but not yet checked (a check needs two rows)
         self._last_row = pd.DataFrame()  # the last row checked, as received
@@ -111,7 +114,7 @@ class StreamingDiagnoser:
         )
         # The predictor's features and the readings, normalised as `Diagnoser.normalised` normalises them.
         named = channels | {physics_column(s): physics[:, j] for j, s in enumerate(SENSORS)}
-        features = np.column_stack([scaler.normalise(_channel(c), named[c]) for c in FEATURES])
+        features = np.column_stack([scaler.normalise(self._scales[c], named[c]) for c in FEATURES])
         readings = np.column_stack([scaler.normalise(s, channels[s]) for s in SENSORS])
         predicted = self._predict(features.astype(np.float32), done)
         residuals = self._baseline.remove(readings - predicted)  # as `Diagnoser.residuals`
@@ -222,8 +225,3 @@ class _Part:
     predicted: np.ndarray
     residuals: np.ndarray
     readings: np.ndarray
-
-
-def _channel(feature: str) -> str:
-    """The channel whose scale a predictor feature is on: a physics estimate is on its sensor's."""
-    return next((s for s in SENSORS if physics_column(s) == feature), feature)
