@@ -20,6 +20,7 @@ from aerofdi.data.contract import (
     absent_ambient,
     check_recording,
     format_report,
+    recording_channels,
     validate_recording,
 )
 from aerofdi.data.recordings import (
@@ -173,6 +174,21 @@ def test_unknown_label_is_named_with_its_row_and_value(contract):
 def test_fewer_than_two_rows_is_a_problem(contract):
     _problem, message = only_problem(check_recording(rig_frame(rows=1), FILE, contract))
     assert message == f"{FILE}: 1 data rows: a recording needs at least 2"
+
+
+def test_a_part_that_continues_a_recording_is_checked_from_the_row_before_it(contract):
+    whole = rig_frame(rows=3)
+    part = whole.iloc[2:]  # one row: a recording's part, not a recording
+    channels = recording_channels(part, FILE, contract, after=whole["time"].iloc[1])
+    assert channels["N1"].tolist() == part["N1"].tolist()
+    with pytest.raises(ContractError) as late:  # its first step, from the row before, off the rate
+        recording_channels(part, FILE, contract, after=whole["time"].iloc[0])
+    (problem,) = late.value.problems
+    assert (problem.column, problem.row) == ("time", 0) and "time step 0.05 s" in problem.reason
+    with pytest.raises(ContractError, match="not strictly increasing: 0.05 s after 0.06 s"):
+        recording_channels(part, FILE, contract, after=0.06)
+    with pytest.raises(ContractError, match="1 data rows"):  # without `after`, a recording of one row
+        recording_channels(part, FILE, contract)
 
 
 def test_every_problem_of_every_file_is_in_one_report(contract, tmp_path):

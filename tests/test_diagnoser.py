@@ -327,6 +327,25 @@ def test_a_streamed_chunk_with_a_bad_time_step_is_reported_at_its_row_in_the_rec
         stream.feed(late)
 
 
+def test_a_stream_fed_row_by_row_checks_each_row_against_the_last(diagnoser, rig):
+    """Single rows (a part of one row continues the recording) and a column a later part lacks."""
+    stream = StreamingDiagnoser(diagnoser, "live")
+    for row in range(WINDOW + 1):
+        stream.feed(rig.iloc[row : row + 1])
+    assert len(stream.close().windows) == 2 * len(SENSORS)  # the first window and the one at the end
+    stream = StreamingDiagnoser(diagnoser, "live")
+    stream.feed(rig.iloc[:1])
+    assert stream.feed(rig.iloc[1:2]).empty  # checked, as a recording of two rows
+    back = rig.iloc[2:3].copy()
+    back["time"] = rig["time"].iloc[0]
+    with pytest.raises(ContractError, match="live: column time, row 2: not strictly increasing"):
+        stream.feed(back)
+    with pytest.raises(ContractError, match="live: column N1: missing required column"):
+        stream.feed(rig.iloc[2:3].drop(columns="N1"))
+    stream.feed(rig.iloc[2:WINDOW])  # the bad parts were dropped: the recording goes on
+    assert len(stream.close().windows) == len(SENSORS)
+
+
 # --- the folder -----------------------------------------------------------------------------------------
 
 

@@ -13,6 +13,10 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
+# A frame, or its columns as arrays by name: what a reader of columns takes, so that a streamed chunk
+# need not frame the rows it only reads (framing a 1-s chunk's residual window cost more than reading it).
+Columns = pd.DataFrame | Mapping[str, np.ndarray]
+
 
 def with_columns(frame: pd.DataFrame, columns: Mapping[str, np.ndarray | pd.Series]) -> pd.DataFrame:
     """`frame` with `columns` in place of its own of those names, the others appended; as `assign`."""

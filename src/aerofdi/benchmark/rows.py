@@ -24,6 +24,7 @@ from aerofdi.channels import CLASSES, SENSORS
 from aerofdi.classifier.windows import residual_column
 from aerofdi.config import Params
 from aerofdi.diagnoser.core import Diagnoser
+from aerofdi.frames import Columns
 from aerofdi.predictor.data import PHYSICS_SLICE
 
 Row = Literal["physics_rf", "pgnn_rf"]
@@ -44,9 +45,9 @@ class ForestDiagnoser(Diagnoser):
 
     forests: Mapping[str, object] = field(default_factory=dict)
 
-    def window_probabilities(self, sensor: str, residuals: pd.DataFrame, starts: np.ndarray):
+    def window_probabilities(self, sensor: str, residuals: Columns, starts: np.ndarray):
         starts = np.asarray(starts, np.int64)
-        series = residuals[residual_column(sensor)].to_numpy(np.float32)
+        series = np.asarray(residuals[residual_column(sensor)], dtype=np.float32)
         windows = series[starts[:, None] + np.arange(self.settings.window)]
         forest = self.forests[sensor]
         p = np.zeros((len(starts), len(CLASSES)), np.float32)

@@ -32,7 +32,7 @@ from aerofdi.channels import (
     true_column,
 )
 from aerofdi.classifier.params import Context, ResidualParams
-from aerofdi.frames import with_columns
+from aerofdi.frames import Columns, with_columns
 
 CLASS_INDEX = {name: i for i, name in enumerate(CLASSES)}
 DRIFT = "drift"
@@ -43,15 +43,15 @@ def residual_column(sensor: str) -> str:
     return f"residual_{sensor}"
 
 
-def input_series(frame: pd.DataFrame, sensor: str, context: Context = "none") -> np.ndarray:
-    """A sensor's classifier input over the rows of a residual frame, (channels, samples): its residual,
-    then its `context` (`classifier.params.Context`) with a non-finite sample taken as 0 (a gap there is
-    no reason to stop here)."""
-    own = frame[residual_column(sensor)].to_numpy(float)
+def input_series(frame: Columns, sensor: str, context: Context = "none") -> np.ndarray:
+    """A sensor's classifier input over the rows of a residual frame (or its columns), (channels,
+    samples): its residual, then its `context` (`classifier.params.Context`) with a non-finite sample
+    taken as 0 (a gap there is no reason to stop here)."""
+    own = np.asarray(frame[residual_column(sensor)], dtype=float)
     if context == "residuals":
-        extra = [frame[residual_column(s)].to_numpy(float) for s in SENSORS if s != sensor]
+        extra = [np.asarray(frame[residual_column(s)], dtype=float) for s in SENSORS if s != sensor]
     elif context == "prediction":
-        extra = [frame[sensor].to_numpy(float) - own]
+        extra = [np.asarray(frame[sensor], dtype=float) - own]
     else:
         extra = []
     return np.vstack([own, *(np.nan_to_num(e, nan=0.0, posinf=0.0, neginf=0.0) for e in extra)])

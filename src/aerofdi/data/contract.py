@@ -38,6 +38,7 @@ rows; a time step is reported at the row it arrives at).
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -125,15 +126,18 @@ def validate_recording(
     return out
 
 
-def recording_channels(df: pd.DataFrame, file: str, contract: ContractParams) -> dict[str, np.ndarray]:
+def recording_channels(
+    df: pd.DataFrame, file: str, contract: ContractParams, after: float | None = None
+) -> dict[str, np.ndarray]:
     """A recording to diagnose, checked for structure (columns, types, time base), never for plausibility,
     with its fault labels ignored: each numeric channel as float64, the absent ambient inputs at the
-    standard day.
+    standard day. With `after`, `df` continues a recording whose last row was at time `after` (a
+    streamed part): its first step is checked from there, and it may be a single row.
 
     Raises:
         ContractError: with every problem found, if the structure does not hold.
     """
-    problems, numbers = _checked(df, file, contract, check_plausibility=False, labelled=False)
+    problems, numbers = _checked(df, file, contract, check_plausibility=False, labelled=False, after=after)
     if problems:
         raise ContractError(problems)
     return numbers | standard_day(df)
@@ -158,12 +162,17 @@ def format_report(problems_by_file: Mapping[str, list[Problem]]) -> str:
 
 
 def _checked(
-    df: pd.DataFrame, file: str, contract: ContractParams, check_plausibility: bool, labelled: bool = True
+    df: pd.DataFrame,
+    file: str,
+    contract: ContractParams,
+    check_plausibility: bool,
+    labelled: bool = True,
+    after: float | None = None,
 ) -> tuple[list[Problem], dict[str, np.ndarray]]:
     """The problems of `df`, and its numeric channels as float64 arrays for the caller to keep; without
-    `labelled`, its fault labels are not read."""
+    `labelled`, its fault labels are not read; `after`: as `recording_channels` has it."""
     problems: list[Problem] = []
-    if len(df) < 2:
+    if after is None and len(df) < 2:
         problems.append(Problem(file, f"{len(df)} data rows: a recording needs at least 2"))
     ignored = set() if labelled else {fault_column(s) for s in SENSORS}  # labels not read: not checked
     duplicated = set(df.columns[df.columns.duplicated()]) - ignored
@@ -177,7 +186,7 @@ def _checked(
             numbers[name], found = _as_numbers(df[name], file, name)
             problems += found
     if "time" in numbers:
-        problems += _time_problems(numbers["time"], file, contract)
+        problems += _time_problems(numbers["time"], file, contract, after)
     labels = {s: df[fault_column(s)] for s in SENSORS if labelled and fault_column(s) in present}
     for sensor, label in labels.items():
         problems += _unknown_labels(label, file, fault_column(sensor))
@@ -226,8 +235,14 @@ def _unknown_labels(label: pd.Series, file: str, column: str) -> list[Problem]:
     )
 
 
-def _time_problems(time: np.ndarray, file: str, contract: ContractParams) -> list[Problem]:
-    """Steps that go backwards or off the nominal period, each reported at the row it arrives at."""
+def _time_problems(
+    time: np.ndarray, file: str, contract: ContractParams, after: float | None = None
+) -> list[Problem]:
+    """Steps that go backwards or off the nominal period, each reported at the row it arrives at; with
+    `after`, the time of the row before `time`'s first, that step too."""
+    if after is not None:
+        found = _time_problems(np.r_[after, time], file, contract)
+        return [dataclasses.replace(p, row=p.row - 1) for p in found]
     step = np.diff(time)
     forward = step > 0  # False for NaN steps, which the finiteness check already reports
     backward = np.isfinite(step) & ~forward

@@ -53,6 +53,7 @@ from aerofdi.config import ContractParams
 from aerofdi.data.contract import ContractError, Problem, recording_channels
 from aerofdi.data.normalise import Scaler
 from aerofdi.diagnoser.monitor import Monitor, SensorTrack, recording_events
+from aerofdi.frames import Columns
 from aerofdi.physics.linear_model import LinearEngineModel
 from aerofdi.physics.predict import predict_recordings as predict_physics
 from aerofdi.predictor.params import PredictParams
@@ -139,9 +140,12 @@ class Diagnoser:
         """Columns, types and time base (of a whole recording); the channels it reads."""
         return checked_frame(name, self.check_channels(frame, name))
 
-    def check_channels(self, frame: pd.DataFrame, name: str) -> dict[str, np.ndarray]:
-        """`check_structure` of a whole recording or a streamed part, as float64 arrays: time and channels."""
-        channels = recording_channels(frame, name, self.settings.contract)
+    def check_channels(
+        self, frame: pd.DataFrame, name: str, after: float | None = None
+    ) -> dict[str, np.ndarray]:
+        """`check_structure` of a whole recording, or of a streamed part that continues one whose last row
+        was at time `after`, as float64 arrays: time and channels."""
+        channels = recording_channels(frame, name, self.settings.contract, after)
         return {c: channels[c] for c in READ[1:]}
 
     def check_length(self, rows: int, name: str) -> None:
@@ -170,15 +174,18 @@ class Diagnoser:
         return self.settings.baseline_of_recording().remove_frame(frame)
 
     def classify(
-        self, residuals: pd.DataFrame, offset: int = 0, cover_end: bool = False, banked: bool = False
+        self, residuals: Columns, offset: int = 0, cover_end: bool = False, banked: bool = False
     ) -> pd.DataFrame:
-        """Every window on the stride grid of `residuals` (one recording's, from sample `offset`), classified;
-        `banked`: a stream's feed, whose one window a sensor the CNNs may classify as one network."""
+        """Every window on the stride grid of `residuals` (one recording's residual frame or its columns,
+        from sample `offset`), classified; `banked`: a stream's feed, whose one window a sensor the CNNs
+        may classify as one network."""
         w = self.settings.window
-        time = residuals["time"].to_numpy(float)
-        grid = diagnosis_starts(len(residuals), w, self.settings.stride, cover_end)
+        time = np.asarray(residuals["time"], dtype=float)
+        grid = diagnosis_starts(len(time), w, self.settings.stride, cover_end)
         starts = {
-            s: grid[finite_windows(np.isfinite(residuals[residual_column(s)].to_numpy(float)), grid, w)]
+            s: grid[
+                finite_windows(np.isfinite(np.asarray(residuals[residual_column(s)], dtype=float)), grid, w)
+            ]
             for s in SENSORS
         }
         found = self.sensor_probabilities(residuals, starts, banked)
@@ -195,10 +202,10 @@ class Diagnoser:
             "end_time": time[first + w - 1],
             "class": np.asarray(CLASSES, dtype=object)[np.concatenate(classes)],
         }
-        return pd.DataFrame(columns | dict(zip(PROBABILITIES, p.T)))[WINDOW_COLUMNS]
+        return pd.DataFrame(columns | dict(zip(PROBABILITIES, p.T)))  # WINDOW_COLUMNS, in order
 
     def sensor_probabilities(
-        self, residuals: pd.DataFrame, starts: Mapping[str, np.ndarray], banked: bool = False
+        self, residuals: Columns, starts: Mapping[str, np.ndarray], banked: bool = False
     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Per sensor, `window_probabilities` of its windows `starts[sensor]`. With `banked` (a stream's
         feed), where each sensor has one window and they are the CNNs', the six in one pass (`CNNBank`,
@@ -224,7 +231,7 @@ class Diagnoser:
         return CNNBank.of([self.cnns[s] for s in SENSORS])
 
     def window_probabilities(
-        self, sensor: str, residuals: pd.DataFrame, starts: np.ndarray
+        self, sensor: str, residuals: Columns, starts: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Class index and class probabilities of each window of `sensor` that begins at a row of `starts`
         of `residuals`: its CNN's, on the residuals it reads (a reference row of the benchmark brings

@@ -83,8 +83,10 @@ class StreamingDiagnoser:
             diagnoser.scaler.scaled(FEATURES)
         )  # each feature's channel (a physics: its sensor)
         self._state = None  # the physics model's state after the last checked row (None: not started)
-        self._pending: list[pd.DataFrame] = []  # rows received but not yet checked (a check needs two rows)
-        self._last_row = pd.DataFrame()  # the last row checked, as received
+        self._pending: list[
+            pd.DataFrame
+        ] = []  # rows received but not yet checked (the first check needs two)
+        self._last_time: float | None = None  # the time of the last row checked
         self._rows = 0  # rows checked so far
         self._passes: list[_Pass] = []  # the predictor's passes still open, in row order
         self._next_keep = 0  # the first row of the next batch chunk without a pass
@@ -145,33 +147,30 @@ class StreamingDiagnoser:
                 {"recording": self.name, "time": channels["time"]}
                 | {c: predicted[:, j] for j, c in enumerate(PREDICTIONS)}
             ),
-            self._residual_frame(self._parts),
+            pd.DataFrame({"recording": self.name} | _residual_columns(self._parts)),
             pd.concat(self._windows, ignore_index=True),
         )
 
     def _check(self, chunk: pd.DataFrame) -> dict[str, np.ndarray] | None:
-        """New rows checked together with the last checked row (the time step across chunks), as
-        `Diagnoser.check_channels` gives them; a problem's row counts from the recording's first row."""
+        """New rows checked as `Diagnoser.check_channels` gives them, their first time step from the last
+        checked row; a problem's row counts from the recording's first row."""
         self._pending.append(chunk)
         raw = self._pending[0] if len(self._pending) == 1 else pd.concat(self._pending, ignore_index=True)
-        before = self._last_row  # its columns selected only where the chunks' columns differ (0.9 ms)
-        if not before.columns.equals(raw.columns):
-            before = before[[c for c in raw.columns if c in before.columns]]
-        if len(before) + len(raw) < 2:
+        if len(raw) < (2 if self._last_time is None else 1):  # the first check needs a time step
             return None
         try:
-            checked = self.diagnoser.check_channels(pd.concat([before, raw], ignore_index=True), self.name)
+            checked = self.diagnoser.check_channels(raw, self.name, self._last_time)
         except ContractError as error:  # the bad rows are dropped: corrected rows may follow
-            self._pending, shift = [], self._rows - len(before)
+            self._pending = []
             raise ContractError(
                 [
-                    Problem(p.file, p.reason, p.column, None if p.row is None else p.row + shift)
+                    Problem(p.file, p.reason, p.column, None if p.row is None else p.row + self._rows)
                     for p in error.problems
                 ]
             ) from None
-        self._pending, self._last_row = [], raw.iloc[-1:]
-        # Copies: a slice would keep the chunk's whole float block (every column it came with) alive.
-        return {c: values[len(before) :].copy() for c, values in checked.items()}
+        self._pending, self._last_time = [], float(checked["time"][-1])
+        # Copies: a view would keep the chunk's whole float block (every column it came with) alive.
+        return {c: values.copy() for c, values in checked.items()}
 
     def _predict(self, x: np.ndarray, done: int) -> np.ndarray:
         """Predictions (rows, sensors) of the new rows [done, n), features `x`, each by its batch chunk's pass."""
@@ -193,27 +192,16 @@ class StreamingDiagnoser:
         self._passes = [run for run in self._passes if run.at < run.keep + p.chunk]
         return y
 
-    def _residuals_from(self, start: int) -> pd.DataFrame:
-        """The residual frame of samples [start, n), from the last parts only."""
+    def _residuals_from(self, start: int) -> dict[str, np.ndarray]:
+        """The residual columns of samples [start, n), from the last parts only: what `classify` reads,
+        not framed (framing them cost a 1-s chunk about 2 ms)."""
         parts, first = [], self._rows
         for part in reversed(self._parts):
             if first <= start:
                 break
             parts.append(part)
             first -= len(part.predicted)
-        return self._residual_frame(parts[::-1], start - first)
-
-    def _residual_frame(self, parts: list[_Part], skip: int = 0) -> pd.DataFrame:
-        """The parts' rows but their first `skip`, framed as `Diagnoser.residuals` frames them: time,
-        residual_*, normalised readings."""
-        residuals = np.concatenate([part.residuals for part in parts])[skip:]
-        readings = np.concatenate([part.readings for part in parts])[skip:]
-        time = np.concatenate([part.channels["time"] for part in parts])[skip:]
-        return pd.DataFrame(
-            {"recording": self.name, "time": time}
-            | {residual_column(s): residuals[:, j] for j, s in enumerate(SENSORS)}
-            | {s: readings[:, j] for j, s in enumerate(SENSORS)}
-        )
+        return _residual_columns(parts[::-1], start - first)
 
 
 @dataclass
@@ -225,3 +213,15 @@ class _Part:
     predicted: np.ndarray
     residuals: np.ndarray
     readings: np.ndarray
+
+
+def _residual_columns(parts: list[_Part], skip: int = 0) -> dict[str, np.ndarray]:
+    """The parts' rows but their first `skip`, as the columns of `Diagnoser.residuals`' frame: time,
+    residual_*, normalised readings."""
+    residuals = np.concatenate([part.residuals for part in parts])[skip:]
+    readings = np.concatenate([part.readings for part in parts])[skip:]
+    return (
+        {"time": np.concatenate([part.channels["time"] for part in parts])[skip:]}
+        | {residual_column(s): residuals[:, j] for j, s in enumerate(SENSORS)}
+        | {s: readings[:, j] for j, s in enumerate(SENSORS)}
+    )
