@@ -330,6 +330,25 @@ def test_the_pgnns_are_residual_and_start_as_the_physics_model_while_the_paper_v
         assert not torch.allclose(module(x), x[..., :6], atol=1e-2)
 
 
+@pytest.mark.parametrize("variant", ["pgnn_lstm", "pgnn_dnn"])
+def test_a_pass_run_on_in_parts_from_the_carried_state_is_the_pass_over_all_rows(variant):
+    """What a stream relies on (`Predictor.run`): the recurrent state after the first part, carried into
+    the second, gives the one pass's output; from a zero state the second part's would differ."""
+    torch.manual_seed(0)
+    predictor = Predictor(PredictorParams(variant=variant)).eval()
+    torch.nn.init.normal_(predictor.net.out.weight)  # a correction that is not zero
+    x = probe_inputs(batch=1, steps=50)
+    with torch.no_grad():
+        whole = predictor(x)
+        first, state = predictor.run(x[:, :20], dropout=False)
+        second, _ = predictor.run(x[:, 20:], dropout=False, state=state)
+        restarted, _ = predictor.run(x[:, 20:], dropout=False)
+    torch.testing.assert_close(torch.cat([first, second], dim=1), whole, rtol=0, atol=1e-6)
+    assert len(state) == (2 if variant == "pgnn_lstm" else 0)  # an MLP's layers carry none
+    if variant == "pgnn_lstm":
+        assert (restarted - whole[:, 20:]).abs().max() > 1e-4
+
+
 def day_features(n: int, seed: int = 0) -> np.ndarray:
     """Feature rows with the physics predictions and the day drawn at random, in normalised units."""
     return np.random.default_rng(seed).normal(size=(n, len(FEATURES)))

@@ -51,20 +51,6 @@ class _Pass:
     state: list | None = None  # each recurrent layer's (h, c) after the rows read (None: zero)
 
 
-def _stepped(predictor: Predictor, x: torch.Tensor, state: list | None) -> tuple[torch.Tensor, list]:
-    """`Predictor.forward` in eval mode over the rows `x` (1, T, 12), the recurrent layers run on from
-    `state`, and the state after them: what a pass fed in parts needs (an MLP's layers carry none)."""
-    net, h, after = predictor.net, x.index_select(-1, predictor.columns), []
-    for i, layer in enumerate(net.layers):
-        if net.recurrent:
-            h, carried = layer(h, None if state is None else state[i])
-            after.append(carried)
-        else:
-            h = torch.relu(layer(h))
-    y = net.out(torch.relu(net.fc(h)))
-    return (y + predictor.start(x) if predictor.resolved.residual else y), after
-
-
 class StreamingDiagnoser:
     """Feed one recording's rows in time order with `feed`; each call returns the windows its rows complete.
 
@@ -183,8 +169,8 @@ class StreamingDiagnoser:
         with torch.inference_mode():
             for run in self._passes:
                 rows = np.arange(run.at, min(n, run.keep + p.chunk))
-                out, run.state = _stepped(
-                    self.diagnoser.predictor, torch.from_numpy(x[np.maximum(rows, 0) - done])[None], run.state
+                out, run.state = self.diagnoser.predictor.run(
+                    torch.from_numpy(x[np.maximum(rows, 0) - done])[None], dropout=False, state=run.state
                 )
                 kept = rows >= run.keep
                 y[rows[kept] - done] = out[0].numpy()[kept]

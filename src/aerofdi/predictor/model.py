@@ -48,11 +48,20 @@ class PredictorNet(nn.Module):
         self.out = nn.Linear(network.fc, n_out)
 
     def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
-        h = x
-        for layer, p in zip(self.layers, self.rates):
-            h = layer(h)[0] if self.recurrent else torch.relu(layer(h))
+        return self.run(x, dropout)[0]
+
+    def run(self, x: Tensor, dropout: bool = True, state: list | None = None) -> tuple[Tensor, list]:
+        """The output over the rows x, with the recurrent layers run on from `state` (each one's (h, c);
+        None: zero), and the state after them: a stream runs a pass on from feed to feed."""
+        h, after = x, []
+        for i, (layer, p) in enumerate(zip(self.layers, self.rates)):
+            if self.recurrent:
+                h, carried = layer(h, None if state is None else state[i])
+                after.append(carried)
+            else:
+                h = torch.relu(layer(h))
             h = F.dropout(h, p, self.training and dropout)
-        return self.out(torch.relu(self.fc(h)))
+        return self.out(torch.relu(self.fc(h))), after
 
 
 class Predictor(nn.Module):
@@ -87,8 +96,12 @@ class Predictor(nn.Module):
     def forward(self, x: Tensor, dropout: bool = True) -> Tensor:
         """Predicted sensors (B, T, 6) from the full hybrid features (B, T, 12): the network's output, or
         (residual) the physics prediction, its day correction and the network's correction."""
-        y = self.net(x.index_select(-1, self.columns), dropout=dropout)
-        return y + self.start(x) if self.resolved.residual else y
+        return self.run(x, dropout)[0]
+
+    def run(self, x: Tensor, dropout: bool = True, state: list | None = None) -> tuple[Tensor, list]:
+        """`forward`, the network run on from `state`, and the state after x (`PredictorNet.run`)."""
+        y, after = self.net.run(x.index_select(-1, self.columns), dropout, state)
+        return (y + self.start(x) if self.resolved.residual else y), after
 
     def start(self, x: Tensor) -> Tensor:
         """What the network corrects and the physics loss holds it to: the physics prediction, on the
