@@ -69,9 +69,7 @@ class StreamingDiagnoser:
             diagnoser.scaler.scaled(FEATURES)
         )  # each feature's channel (a physics: its sensor)
         self._state = None  # the physics model's state after the last checked row (None: not started)
-        self._pending: list[
-            pd.DataFrame
-        ] = []  # rows received but not yet checked (the first check needs two)
+        self._pending: list[pd.DataFrame] = []  # rows not yet checked (the first check needs two)
         self._last_time: float | None = None  # the time of the last row checked
         self._rows = 0  # rows checked so far
         self._passes: list[_Pass] = []  # the predictor's passes still open, in row order
