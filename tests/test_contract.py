@@ -187,8 +187,10 @@ def test_a_part_that_continues_a_recording_is_checked_from_the_row_before_it(con
     assert (problem.column, problem.row) == ("time", 0) and "time step 0.05 s" in problem.reason
     with pytest.raises(ContractError, match="not strictly increasing: 0.05 s after 0.06 s"):
         recording_channels(part, FILE, contract, after=0.06)
-    with pytest.raises(ContractError, match="1 data rows"):  # without `after`, a recording of one row
+    with pytest.raises(ContractError, match="1 data rows: a recording needs at least 2"):  # no `after`
         recording_channels(part, FILE, contract)
+    with pytest.raises(ContractError, match="0 data rows: a part of a recording needs at least 1"):
+        recording_channels(part.iloc[:0], FILE, contract, after=whole["time"].iloc[1])
 
 
 def test_every_problem_of_every_file_is_in_one_report(contract, tmp_path):

@@ -31,7 +31,7 @@ from aerofdi.classifier.windows import CLASS_INDEX, input_series, residual_colum
 from aerofdi.cli import app
 from aerofdi.config import TrackingParams
 from aerofdi.data.contract import ContractError, validate_recording
-from aerofdi.diagnoser.core import PROBABILITIES, Diagnoser, DiagnoserSettings, Diagnosis
+from aerofdi.diagnoser.core import PROBABILITIES, WINDOW_COLUMNS, Diagnoser, DiagnoserSettings, Diagnosis
 from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_diagnoser
 from aerofdi.diagnoser.monitor import Monitor, SensorCalibration
 from aerofdi.diagnoser.params import DiagnoserParams
@@ -245,11 +245,15 @@ def test_a_batch_run_never_banks_its_cnns_not_even_with_one_window_a_sensor(diag
 # --- streaming -----------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("chunk", [40, 37, STRIDE])  # a stride: one window a sensor, the CNNs' bank
+@pytest.mark.parametrize(
+    "chunk, hold",
+    [(40, 256), (37, 256), (STRIDE, 256), (37, 3)],  # a stride: one window a sensor, the CNNs' bank
+)
 def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_run(
-    diagnoser, faulty, diagnosis, chunk, bank_passes
+    diagnoser, faulty, diagnosis, chunk, hold, bank_passes
 ):
-    stream = StreamingDiagnoser(diagnoser, "faulty")
+    """`hold` 3: the held feeds merged into blocks every 3, so that windows straddle the blocks."""
+    stream = StreamingDiagnoser(diagnoser, "faulty", hold=hold)
     fed, emitted = 0, []
     for first in range(0, SAMPLES, chunk):
         windows = stream.feed(faulty.iloc[first : first + chunk])
@@ -259,7 +263,10 @@ def test_streaming_decides_each_window_once_it_is_complete_and_equals_the_batch_
         p = diagnoser.settings.predict
         assert stream.predicted_rows <= 2 * (fed - before) + (p.warmup if before == 0 else 0)
         emitted.append(windows)
+    feeds = len(emitted)
+    assert stream.held == feeds // hold + feeds % hold  # one block per `hold` feeds
     result = stream.close()
+    assert list(result.windows.columns) == list(diagnosis.windows.columns) == WINDOW_COLUMNS
     assert sum(len(w) for w in emitted) == len(result.windows) - len(SENSORS)  # close adds the end window
     assert_same_diagnosis(result, diagnosis)
     if chunk == STRIDE:  # each feed's six windows, one pass (but the first feeds, before a whole window)
@@ -343,6 +350,21 @@ def test_a_stream_fed_row_by_row_checks_each_row_against_the_last(diagnoser, rig
     with pytest.raises(ContractError, match="live: column N1: missing required column"):
         stream.feed(rig.iloc[2:3].drop(columns="N1"))
     stream.feed(rig.iloc[2:WINDOW])  # the bad parts were dropped: the recording goes on
+    assert len(stream.close().windows) == len(SENSORS)
+
+
+def test_a_stream_refuses_an_optional_channel_that_starts_or_stops_within_the_recording(diagnoser, rig):
+    """The batch run of those rows would find the rows without it not a number."""
+    assert "T2" in rig.columns and "PLA" not in rig.columns
+    stream = StreamingDiagnoser(diagnoser, "live")
+    stream.feed(rig.iloc[:40])
+    with pytest.raises(ContractError, match="live: column T2, row 40: present in the recording's first rows"):
+        stream.feed(rig.iloc[40:80].drop(columns="T2"))
+    with pytest.raises(
+        ContractError, match="live: column PLA, row 40: absent from the recording's first rows"
+    ):
+        stream.feed(rig.iloc[40:80].assign(PLA=50.0))
+    stream.feed(rig.iloc[40:WINDOW])  # the recording goes on with its own channels
     assert len(stream.close().windows) == len(SENSORS)
 
 

@@ -50,7 +50,8 @@ from aerofdi.config import ContractParams
 from aerofdi.schema import Interval
 
 REQUIRED: tuple[str, ...] = ("time",) + INPUTS + SENSORS
-NUMERIC: tuple[str, ...] = REQUIRED + ("PLA",) + AMBIENT
+OPTIONAL: tuple[str, ...] = ("PLA",) + AMBIENT  # numeric where present
+NUMERIC: tuple[str, ...] = REQUIRED + OPTIONAL
 _LIMIT_WORDS = {"plausible": "plausible", "sensor_range": "the measuring range"}
 UNITS_ATTR = "units"  # key of `frame.attrs`: column -> unit as the file states it
 # Spellings of the contract's units that DAQ software writes, lower case (compared ignoring case).
@@ -131,8 +132,8 @@ def recording_channels(
 ) -> dict[str, np.ndarray]:
     """A recording to diagnose, checked for structure (columns, types, time base), never for plausibility,
     with its fault labels ignored: each numeric channel as float64, the absent ambient inputs at the
-    standard day. With `after`, `df` continues a recording whose last row was at time `after` (a
-    streamed part): its first step is checked from there, and it may be a single row.
+    standard day. With `after` (finite), `df` continues a recording whose last row was at time `after`
+    (a streamed part): its first step is checked from there, and one row is enough.
 
     Raises:
         ContractError: with every problem found, if the structure does not hold.
@@ -172,8 +173,9 @@ def _checked(
     """The problems of `df`, and its numeric channels as float64 arrays for the caller to keep; without
     `labelled`, its fault labels are not read; `after`: as `recording_channels` has it."""
     problems: list[Problem] = []
-    if after is None and len(df) < 2:
-        problems.append(Problem(file, f"{len(df)} data rows: a recording needs at least 2"))
+    if len(df) < (2 if after is None else 1):
+        whole = "a recording needs at least 2" if after is None else "a part of a recording needs at least 1"
+        problems.append(Problem(file, f"{len(df)} data rows: {whole}"))
     ignored = set() if labelled else {fault_column(s) for s in SENSORS}  # labels not read: not checked
     duplicated = set(df.columns[df.columns.duplicated()]) - ignored
     problems += [Problem(file, "appears more than once", column=str(name)) for name in duplicated]

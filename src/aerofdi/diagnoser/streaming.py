@@ -23,7 +23,9 @@ builds once per recording cost a 1-s chunk (40 rows) more than its arithmetic (a
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -31,7 +33,7 @@ import torch
 
 from aerofdi.channels import INPUTS, SAMPLE_RATE_HZ, SENSORS, physics_column
 from aerofdi.classifier.windows import residual_column
-from aerofdi.data.contract import ContractError, Problem
+from aerofdi.data.contract import OPTIONAL, ContractError, Problem
 from aerofdi.diagnoser.core import WINDOW_COLUMNS, Diagnoser, Diagnosis, checked_frame
 from aerofdi.physics.linear_model import discretise
 from aerofdi.physics.simulation import simulate_from
@@ -48,7 +50,7 @@ class _Pass:
 
     keep: int
     at: int  # the next row it reads
-    state: list | None = None  # each recurrent layer's (h, c) after the rows read (None: zero)
+    state: list | None = None  # each recurrent layer's (h, c) after the rows read (None: zero; an MLP: [])
 
 
 class StreamingDiagnoser:
@@ -57,7 +59,9 @@ class StreamingDiagnoser:
     Call `close()` once, at the end of the recording, for the last window and the whole Diagnosis.
     """
 
-    def __init__(self, diagnoser: Diagnoser, name: str = "stream"):
+    def __init__(self, diagnoser: Diagnoser, name: str = "stream", hold: int = 256):
+        """`hold`: feeds whose rows and windows are held apart before they are merged into one block
+        (`_Held`)."""
         if not isinstance(diagnoser.predictor, Predictor):
             raise TypeError(
                 f"streaming needs the pipeline's predictor, not {type(diagnoser.predictor).__name__}"
@@ -71,13 +75,14 @@ class StreamingDiagnoser:
         self._state = None  # the physics model's state after the last checked row (None: not started)
         self._pending: list[pd.DataFrame] = []  # rows not yet checked (the first check needs two)
         self._last_time: float | None = None  # the time of the last row checked
+        self._optional: frozenset[str] | None = None  # the optional channels the first rows brought
         self._rows = 0  # rows checked so far
         self._passes: list[_Pass] = []  # the predictor's passes still open, in row order
         self._next_keep = 0  # the first row of the next batch chunk without a pass
         self._predicted_rows = 0  # rows the last feed ran through the predictor
-        self._parts: list[_Part] = []  # every checked row, in parts: assembled once, at close
+        self._parts = _Held(_Part.merged, hold)  # every checked row, in parts: assembled at close
         self._baseline = diagnoser.settings.baseline_of_recording()  # the healthy level, carried
-        self._windows: list[pd.DataFrame] = []
+        self._windows = _Held(partial(pd.concat, ignore_index=True), hold)
         self._next_start = 0  # the first window on the stride grid not yet decided
 
     @property
@@ -86,6 +91,11 @@ class StreamingDiagnoser:
         them (twice where the next batch chunk's pass warms up on them, with `warmup` under `chunk`),
         and the first feed the warm-up before the recording."""
         return self._predicted_rows
+
+    @property
+    def held(self) -> int:
+        """Parts of the recording held for `close()`: a block per `hold` feeds, and the feeds since."""
+        return len(self._parts.items)
 
     def feed(self, chunk: pd.DataFrame) -> pd.DataFrame:
         """Check, predict and classify the next rows; the windows they complete (WINDOW_COLUMNS)."""
@@ -121,18 +131,15 @@ class StreamingDiagnoser:
         end = n - self.diagnoser.settings.window
         if end % self.diagnoser.settings.stride:  # off the grid: the batch run's last window
             self._windows.append(self.diagnoser.classify(self._residuals_from(end), offset=end))
-        channels = {
-            c: np.concatenate([part.channels[c] for part in self._parts]) for c in self._parts[0].channels
-        }
-        predicted = np.concatenate([part.predicted for part in self._parts])
+        whole = _Part.merged(self._parts.items)
         return self.diagnoser.assemble(
-            checked_frame(self.name, channels),
+            checked_frame(self.name, whole.channels),
             pd.DataFrame(
-                {"recording": self.name, "time": channels["time"]}
-                | {c: predicted[:, j] for j, c in enumerate(PREDICTIONS)}
+                {"recording": self.name, "time": whole.channels["time"]}
+                | {c: whole.predicted[:, j] for j, c in enumerate(PREDICTIONS)}
             ),
-            pd.DataFrame({"recording": self.name} | _residual_columns(self._parts)),
-            pd.concat(self._windows, ignore_index=True),
+            pd.DataFrame({"recording": self.name} | _residual_columns([whole])),
+            pd.concat(self._windows.items, ignore_index=True),
         )
 
     def _check(self, chunk: pd.DataFrame) -> dict[str, np.ndarray] | None:
@@ -142,7 +149,9 @@ class StreamingDiagnoser:
         raw = self._pending[0] if len(self._pending) == 1 else pd.concat(self._pending, ignore_index=True)
         if len(raw) < (2 if self._last_time is None else 1):  # the first check needs a time step
             return None
+        optional = frozenset(c for c in OPTIONAL if c in raw.columns)
         try:
+            self._check_optional(optional)
             checked = self.diagnoser.check_channels(raw, self.name, self._last_time)
         except ContractError as error:  # the bad rows are dropped: corrected rows may follow
             self._pending = []
@@ -152,9 +161,27 @@ class StreamingDiagnoser:
                     for p in error.problems
                 ]
             ) from None
-        self._pending, self._last_time = [], float(checked["time"][-1])
+        self._pending, self._last_time, self._optional = [], float(checked["time"][-1]), optional
         # Copies: a view would keep the chunk's whole float block (every column it came with) alive.
         return {c: values.copy() for c, values in checked.items()}
+
+    def _check_optional(self, optional: frozenset[str]) -> None:
+        """A part brings the optional channels (PLA, T2, P2) the first rows brought, no other: a batch run
+        of the whole recording would find the rows without one not a number, or fill the day in for all."""
+        if self._optional is None or optional == self._optional:
+            return
+        raise ContractError(
+            [
+                Problem(
+                    self.name,
+                    f"{'absent from' if c in optional else 'present in'} the recording's first rows: a "
+                    "channel cannot start or stop within a recording",
+                    column=c,
+                    row=0,
+                )
+                for c in sorted(optional ^ self._optional)
+            ]
+        )
 
     def _predict(self, x: np.ndarray, done: int) -> np.ndarray:
         """Predictions (rows, sensors) of the new rows [done, n), features `x`, each by its batch chunk's pass."""
@@ -180,12 +207,13 @@ class StreamingDiagnoser:
         """The residual columns of samples [start, n), from the last parts only: what `classify` reads,
         not framed (framing them cost a 1-s chunk about 2 ms)."""
         parts, first = [], self._rows
-        for part in reversed(self._parts):
+        for part in reversed(self._parts.items):
             if first <= start:
                 break
             parts.append(part)
             first -= len(part.predicted)
-        return _residual_columns(parts[::-1], start - first)
+        parts[-1] = parts[-1].after(start - first)  # sliced before the copy: it may be a merged block
+        return _residual_columns(parts[::-1])
 
 
 @dataclass
@@ -198,14 +226,52 @@ class _Part:
     residuals: np.ndarray
     readings: np.ndarray
 
+    def after(self, skip: int) -> _Part:
+        """Its rows but the first `skip` (views)."""
+        return _Part(
+            {c: v[skip:] for c, v in self.channels.items()},
+            self.predicted[skip:],
+            self.residuals[skip:],
+            self.readings[skip:],
+        )
 
-def _residual_columns(parts: list[_Part], skip: int = 0) -> dict[str, np.ndarray]:
-    """The parts' rows but their first `skip`, as the columns of `Diagnoser.residuals`' frame: time,
-    residual_*, normalised readings."""
-    residuals = np.concatenate([part.residuals for part in parts])[skip:]
-    readings = np.concatenate([part.readings for part in parts])[skip:]
+    @staticmethod
+    def merged(parts: list[_Part]) -> _Part:
+        """The parts' rows, in order, as one part."""
+        return _Part(
+            {c: np.concatenate([p.channels[c] for p in parts]) for c in parts[0].channels},
+            *(
+                np.concatenate([getattr(p, name) for p in parts])
+                for name in ("predicted", "residuals", "readings")
+            ),
+        )
+
+
+@dataclass
+class _Held:
+    """What a stream holds for `close()`, one item a feed: every `size` items merged into one block
+    (`merge`), so that a stream running for hours holds a few hundred blocks, not an object per feed.
+    Held apart, a 1-s feed's arrays and windows' table cost about 700 B a row (an hour: 100 MiB)."""
+
+    merge: Callable[[list], object]
+    size: int
+    items: list = field(default_factory=list)  # the merged blocks, then the feeds' items since
+    blocks: int = 0
+
+    def append(self, item) -> None:
+        self.items.append(item)
+        if len(self.items) - self.blocks >= self.size:
+            self.items[self.blocks :] = [self.merge(self.items[self.blocks :])]
+            self.blocks += 1
+
+
+def _residual_columns(parts: list[_Part]) -> dict[str, np.ndarray]:
+    """The parts' rows as the columns of `Diagnoser.residuals`' frame: time, residual_*, normalised
+    readings."""
+    residuals = np.concatenate([part.residuals for part in parts])
+    readings = np.concatenate([part.readings for part in parts])
     return (
-        {"time": np.concatenate([part.channels["time"] for part in parts])[skip:]}
+        {"time": np.concatenate([part.channels["time"] for part in parts])}
         | {residual_column(s): residuals[:, j] for j, s in enumerate(SENSORS)}
         | {s: readings[:, j] for j, s in enumerate(SENSORS)}
     )

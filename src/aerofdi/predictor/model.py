@@ -52,7 +52,8 @@ class PredictorNet(nn.Module):
 
     def run(self, x: Tensor, dropout: bool = True, state: list | None = None) -> tuple[Tensor, list]:
         """The output over the rows x, with the recurrent layers run on from `state` (each one's (h, c);
-        None: zero), and the state after them: a stream runs a pass on from feed to feed."""
+        None: zero), and the state after them: a stream runs a pass on from feed to feed. An MLP's
+        layers carry none: its state is [] and `state` is not read."""
         h, after = x, []
         for i, (layer, p) in enumerate(zip(self.layers, self.rates)):
             if self.recurrent:
