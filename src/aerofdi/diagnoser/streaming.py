@@ -251,7 +251,8 @@ class _Part:
 class _Held:
     """What a stream holds for `close()`, one item a feed: every `size` items merged into one block
     (`merge`), so that a stream running for hours holds a few hundred blocks, not an object per feed.
-    Held apart, a 1-s feed's arrays and windows' table cost about 700 B a row (an hour: 100 MiB)."""
+    Held apart, 1-s feeds grew the process by 107 MiB an hour (780 B a row); merged, by 44 (the arrays
+    themselves are 240 B a row)."""
 
     merge: Callable[[list], object]
     size: int
