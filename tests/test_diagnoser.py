@@ -353,6 +353,15 @@ def test_a_stream_fed_row_by_row_checks_each_row_against_the_last(diagnoser, rig
     assert len(stream.close().windows) == len(SENSORS)
 
 
+def test_a_stream_merges_its_held_feeds_every_hold_of_them_and_no_fewer_than_one(diagnoser, rig):
+    with pytest.raises(ValueError, match="hold is 0"):
+        StreamingDiagnoser(diagnoser, "live", hold=0)
+    stream = StreamingDiagnoser(diagnoser, "live", hold=1)  # every feed its own block: nothing held apart
+    for first in range(0, 3 * WINDOW, WINDOW):
+        stream.feed(rig.iloc[first : first + WINDOW])
+    assert stream.held == 3 and len(stream.close().windows) > 0
+
+
 def test_a_stream_refuses_an_optional_channel_that_starts_or_stops_within_the_recording(diagnoser, rig):
     """The batch run of those rows would find the rows without it not a number."""
     assert "T2" in rig.columns and "PLA" not in rig.columns

@@ -62,6 +62,8 @@ class StreamingDiagnoser:
     def __init__(self, diagnoser: Diagnoser, name: str = "stream", hold: int = 256):
         """`hold`: feeds whose rows and windows are held apart before they are merged into one block
         (`_Held`)."""
+        if hold < 1:
+            raise ValueError(f"hold is {hold}: a stream merges its held feeds every hold >= 1 of them")
         if not isinstance(diagnoser.predictor, Predictor):
             raise TypeError(
                 f"streaming needs the pipeline's predictor, not {type(diagnoser.predictor).__name__}"
