@@ -359,7 +359,8 @@ def test_a_stream_merges_its_held_feeds_every_hold_of_them_and_no_fewer_than_one
     stream = StreamingDiagnoser(diagnoser, "live", hold=1)  # every feed its own block: nothing held apart
     for first in range(0, 3 * WINDOW, WINDOW):
         stream.feed(rig.iloc[first : first + WINDOW])
-    assert stream.held == 3 and len(stream.close().windows) > 0
+    assert stream.held == 3
+    assert_same_diagnosis(stream.close(), diagnoser.diagnose(rig.iloc[: 3 * WINDOW], "live"))
 
 
 def test_a_stream_refuses_an_optional_channel_that_starts_or_stops_within_the_recording(diagnoser, rig):

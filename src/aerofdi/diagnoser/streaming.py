@@ -23,6 +23,7 @@ builds once per recording cost a 1-s chunk (40 rows) more than its arithmetic (a
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
@@ -71,9 +72,8 @@ class StreamingDiagnoser:
         self.diagnoser, self.name = diagnoser, name
         # Discretised once, not at every chunk: the batch run discretises the same way.
         self._physics = discretise(diagnoser.linear_model, 1.0 / SAMPLE_RATE_HZ)
-        self._scales = dict(
-            diagnoser.scaler.scaled(FEATURES)
-        )  # each feature's channel (a physics: its sensor)
+        # each feature's channel (a physics: its sensor)
+        self._scales = dict(diagnoser.scaler.scaled(FEATURES))
         self._state = None  # the physics model's state after the last checked row (None: not started)
         self._pending: list[pd.DataFrame] = []  # rows not yet checked (the first check needs two)
         self._last_time: float | None = None  # the time of the last row checked
@@ -159,7 +159,7 @@ class StreamingDiagnoser:
             self._pending = []
             raise ContractError(
                 [
-                    Problem(p.file, p.reason, p.column, None if p.row is None else p.row + self._rows)
+                    dataclasses.replace(p, row=None if p.row is None else p.row + self._rows)
                     for p in error.problems
                 ]
             ) from None
@@ -239,7 +239,9 @@ class _Part:
 
     @staticmethod
     def merged(parts: list[_Part]) -> _Part:
-        """The parts' rows, in order, as one part."""
+        """The parts' rows, in order, as one part (a single part itself)."""
+        if len(parts) == 1:
+            return parts[0]
         return _Part(
             {c: np.concatenate([p.channels[c] for p in parts]) for c in parts[0].channels},
             *(
@@ -270,11 +272,14 @@ class _Held:
 
 def _residual_columns(parts: list[_Part]) -> dict[str, np.ndarray]:
     """The parts' rows as the columns of `Diagnoser.residuals`' frame: time, residual_*, normalised
-    readings."""
-    residuals = np.concatenate([part.residuals for part in parts])
-    readings = np.concatenate([part.readings for part in parts])
+    readings (a single part's without a copy)."""
+
+    def joined(arrays: list[np.ndarray]) -> np.ndarray:
+        return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+
+    residuals, readings = joined([p.residuals for p in parts]), joined([p.readings for p in parts])
     return (
-        {"time": np.concatenate([part.channels["time"] for part in parts])}
+        {"time": joined([p.channels["time"] for p in parts])}
         | {residual_column(s): residuals[:, j] for j, s in enumerate(SENSORS)}
         | {s: readings[:, j] for j, s in enumerate(SENSORS)}
     )
