@@ -179,6 +179,8 @@ diagnoser:
                              # sensors' pooled gets its own, higher departure floors (never lower ones)
     unknown_spread: true     # an event that would be unknown raises no alarm unless its residual, beyond the
                              # operating point, moves more than healthy validation running's 1 - unknown_rate
+    causal: true             # a window event raises its alarm at the first window at which its course so far
+                             # passes the rules above (false: judged on its whole course, dated at the raise)
     spike:                   # fast path: a residual sample far off its running median, its neighbours quiet
       budget: 0.01           # false spike alarms per sensor-hour that healthy validation's extrapolated tail
                              # allows (0: no spike path)

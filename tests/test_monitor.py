@@ -35,10 +35,15 @@ WINDOW, STRIDE = 100, 10
 SPAN = Interval(min=0.0, max=1000.0)
 
 
-def monitor(raise_windows: int = 3, clear_windows: int = 2) -> Monitor:
-    calibration = SensorCalibration(
-        threshold=0.5, frozen_samples=20, healthy_hours=0.0, false_alarms=0, longest_repeat=0
+def over(threshold: float = 0.5) -> SensorCalibration:
+    """A sensor's rules with this threshold and no floors: every run of windows over it raises an alarm."""
+    return SensorCalibration(
+        threshold=threshold, frozen_samples=20, healthy_hours=0.0, false_alarms=0, longest_repeat=0
     )
+
+
+def monitor(raise_windows: int = 3, clear_windows: int = 2) -> Monitor:
+    calibration = over()
     return Monitor(
         raise_windows=raise_windows,
         clear_windows=clear_windows,
@@ -359,7 +364,7 @@ def labelled_bias():
         monitor = calibrate(
             [dict.fromkeys(SENSORS, typed)], [labelled], ranges, rules.model_copy(update=changes), 40.0
         )
-        return monitor, window_events(typed, 0.99, monitor)
+        return monitor, window_events(typed, over(0.99), monitor)
 
     return labels, fault, noise, calibrated
 
@@ -414,7 +419,7 @@ def test_a_sensor_whose_healthy_running_departs_further_than_the_pool_gets_highe
     # white noise alone departs by less than the pool (a sixth of it wanders): N2's own floor is lower
     assert white.sensors["N2"].departure_floors["bias"] < quiet
     # an event between the two floors is dropped where the sensor's own floor is higher, kept where lower
-    (event,) = window_events(quiet_track, 0.99, own).itertuples(index=False)
+    (event,) = window_events(quiet_track, over(0.99), own).itertuples(index=False)
     between = pd.DataFrame([event._asdict() | {"departure": (quiet + wandering) / 2}])
     assert departed(between, own.sensors["N2"], own).tolist() == [True]
     assert departed(between, own.sensors["P31"], own).tolist() == [False]
@@ -449,6 +454,51 @@ def test_an_unknown_whose_residual_moves_no_more_than_healthy_running_raises_no_
     # a typed event is its type's rules' to judge, not this one's, however little it moves
     strict = calibration.model_copy(update={"unknown_spread": 100.0})
     assert sensor_events(periodic, SPAN, strict, rules)["kind"].tolist() == ["periodic"]
+
+
+def torn_then_sure(torn: slice, sure: slice, windows: int) -> SensorTrack:
+    """Windows over the threshold (0.9) in `torn` and `sure`: in `torn` spread evenly over the seven fault
+    classes, in `sure` all on periodic; the residual unit noise, which moves no more than healthy running."""
+    p = np.zeros(windows)
+    p[torn], p[sure] = 0.9, 0.9
+    t = track(p, kind="periodic")
+    t.probabilities[torn, : len(CLASSES) - 1] = 0.9 / (len(CLASSES) - 1)
+    return t
+
+
+def test_a_causal_monitor_raises_an_alarm_once_its_course_so_far_passes_the_rules_and_looks_at_doubling_gaps():
+    """Torn windows first (share 1/7: unknown, and the residual does not move), then sure ones: the course
+    so far is periodic once 143 sure windows are in (window 352). The monitor looks at every window for
+    EVERY_LOOK (64) after the raise (window 12), then at doubling gaps: it is told at window 12 + 512."""
+    t = torn_then_sure(slice(10, 210), slice(210, 610), 620)
+    rules = monitor().model_copy(update={"causal": True})
+    calibration = rules.sensors["N1"].model_copy(update={"unknown_below": 0.5, "unknown_spread": 3.0})
+    (event,) = sensor_events(t, SPAN, calibration, rules).itertuples(index=False)
+    assert event.kind == "periodic" and event.start == t.ends[10] - STRIDE
+    assert event.known == t.ends[12 + 512] - 1 > t.ends[352] - 1
+    hindsight = rules.model_copy(update={"causal": False})  # the whole course judged, dated at the raise
+    (event,) = sensor_events(t, SPAN, calibration, hindsight).itertuples(index=False)
+    assert event.kind == "periodic" and event.known == t.ends[12] - 1
+
+
+def test_an_alarm_a_causal_monitor_raised_stands_though_its_whole_course_would_have_raised_none():
+    """Sure windows first (periodic, share 1), then torn ones: the whole course is unknown (share 0.31)
+    and does not move the residual, so judged whole it raises nothing; an operator saw it raised at
+    the third window, and it is reported, as the whole course types it."""
+    t = torn_then_sure(slice(20, 60), slice(10, 20), 70)
+    rules = monitor().model_copy(update={"causal": True})
+    calibration = rules.sensors["N1"].model_copy(update={"unknown_below": 0.5, "unknown_spread": 3.0})
+    (event,) = sensor_events(t, SPAN, calibration, rules).itertuples(index=False)
+    assert (event.kind, event.known) == ("unknown", t.ends[12] - 1)
+    assert sensor_events(t, SPAN, calibration, rules.model_copy(update={"causal": False})).empty
+
+
+def test_a_monitor_is_causal_when_calibrated_from_the_params_and_one_saved_before_it_is_not():
+    tracks, healthy = validation(np.random.default_rng(4), spikes=0)
+    calibrated = calibrate([tracks], [healthy], dict.fromkeys(SENSORS, SPAN), MonitorParams(), 40.0)
+    assert calibrated.causal
+    saved_before = calibrated.model_dump(exclude={"causal"})
+    assert not Monitor.model_validate(saved_before).causal
 
 
 LEVEL_ONSET = 30 * STRIDE + WINDOW - STRIDE  # the onset of an alarm whose first window is the 30th
@@ -551,16 +601,16 @@ def test_the_onset_tells_a_bias_from_a_drift_whichever_the_windows_voted_for():
     for voted in ("bias", "drift"):
         t = track(p, kind=voted)
         for residual, told in ((step, "bias"), (ramp, "drift")):
-            (event,) = window_events(replace(t, residual=residual), 0.5, rules).itertuples(index=False)
+            (event,) = window_events(replace(t, residual=residual), over(0.5), rules).itertuples(index=False)
             assert event.kind == told and event.confidence == pytest.approx(0.9) and event.share == 1.0
         # by the windows' vote where the monitor does not look at the shape
-        assert window_events(replace(t, residual=ramp), 0.5, monitor()).iloc[0]["kind"] == voted
+        assert window_events(replace(t, residual=ramp), over(0.5), monitor()).iloc[0]["kind"] == voted
 
 
 def test_a_short_alarm_lasts_until_it_was_raised_and_its_departure_is_taken_over_that():
     p, noise = level_alarm(5, windows=3)  # raised at the third window, then cleared
     windows, onset = track(p), LEVEL_ONSET
-    (event,) = window_events(replace(windows, residual=noise), 0.5, monitor()).itertuples(index=False)
+    (event,) = window_events(replace(windows, residual=noise), over(0.5), monitor()).itertuples(index=False)
     assert event.start == onset and event.known == onset + 3 * STRIDE - 1 and event.end == event.known + 1
     seen = noise[onset : event.known + 1]
     before = noise[onset - WINDOW : onset]

@@ -187,6 +187,9 @@ class Monitor(Strict):
     # per confidence group, and "all" for a group validation had too few alarms of (none: raw confidence)
     confidence: dict[str, ConfidenceMap] = {}
     spike: SpikeRule | None = None  # the spike fast path (none: monitors before it had none)
+    # whether a window event's alarm is raised when its course so far passes the rules (`told_at`) rather
+    # than judged on its whole course and dated at the raise (monitors before it)
+    causal: bool = False
 
     def model_post_init(self, _) -> None:
         missing = set(SENSORS) - set(self.sensors)
@@ -436,42 +439,85 @@ def alarm_spans(over: np.ndarray, raise_windows: int, clear_windows: int) -> lis
     return spans
 
 
-def window_events(track: SensorTrack, threshold: float, monitor: Monitor) -> pd.DataFrame:
-    """The alarms the windows raise (EVENT_COLUMNS)."""
-    spans = alarm_spans(track.fault_probability >= threshold, monitor.raise_windows, monitor.clear_windows)
+def window_events(track: SensorTrack, calibration: SensorCalibration, monitor: Monitor) -> pd.DataFrame:
+    """The alarms the windows raise (EVENT_COLUMNS), each decided on its whole course.
+
+    With `monitor.causal`, an alarm is raised (`known`) at the first window over the threshold at which
+    the event's course so far passes the rules an alarm must pass (`alarmed`, `told_at`), and a run of
+    windows whose course never passes them raises none; its type is still the whole course's, told at
+    the event's end. Without (monitors before it), the rules judge the whole course (`sensor_events`)
+    and the alarm is known at the raise, with hindsight an operator's monitor does not have.
+    """
+    over = track.fault_probability >= calibration.threshold
     rows = []
-    for first, raised, last in spans:
-        stride = (
-            track.ends[first] - track.ends[first - 1]
-            if first > 0
-            else track.ends[first] - track.starts[first]
-        )
-        onset = int(max(track.starts[first], track.ends[first] - stride))
-        faults = track.probabilities[first : last + 1][:, [CLASSES.index(c) for c in FAULT_CLASSES]]
-        summed = faults.sum(axis=0)
-        kind = FAULT_CLASSES[max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])]
-        known = int(track.ends[raised] - 1)
-        end = int(max(track.starts[last] + stride, known + 1))  # not before it was raised: it saw that far
-        chosen, departed = [kind], float("nan")
-        if kind in LEVEL_KINDS:
-            kind, departed = level_type(track, kind, onset, end, monitor)
-            if monitor.level_by_shape:  # the windows say the level changed, the onset how: one probability
-                chosen = list(LEVEL_KINDS)
-        columns = [FAULT_CLASSES.index(c) for c in chosen]
-        rows.append(
-            {
-                "kind": kind,
-                "start": onset,
-                "end": end,
-                "confidence": float(faults[:, columns].sum(axis=1).mean()),
-                "known": known,
-                "share": float(summed[columns].sum() / max(summed.sum(), 1e-12)),
-                "signature": signature(kind, track.residual[onset:end]),
-                "departure": departed,
-                "spread": spread(track, onset, end, monitor.gain_prior),
-            }
-        )
+    for first, raised, last in alarm_spans(over, monitor.raise_windows, monitor.clear_windows):
+        row = _window_event(track, first, raised, last, monitor)
+        if monitor.causal:
+            row["known"] = told_at(track, over, first, raised, last, calibration, monitor)
+            if row["known"] is None:
+                continue
+        rows.append(row)
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
+
+
+def _window_event(track: SensorTrack, first: int, raised: int, last: int, monitor: Monitor) -> dict:
+    """The event of windows [first, last], raised by the `raised`-th (one row of EVENT_COLUMNS)."""
+    stride = (
+        track.ends[first] - track.ends[first - 1] if first > 0 else track.ends[first] - track.starts[first]
+    )
+    onset = int(max(track.starts[first], track.ends[first] - stride))
+    faults = track.probabilities[first : last + 1][:, [CLASSES.index(c) for c in FAULT_CLASSES]]
+    summed = faults.sum(axis=0)
+    kind = FAULT_CLASSES[max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])]
+    known = int(track.ends[raised] - 1)
+    end = int(max(track.starts[last] + stride, known + 1))  # not before it was raised: it saw that far
+    chosen, departed = [kind], float("nan")
+    if kind in LEVEL_KINDS:
+        kind, departed = level_type(track, kind, onset, end, monitor)
+        if monitor.level_by_shape:  # the windows say the level changed, the onset how: one probability
+            chosen = list(LEVEL_KINDS)
+    columns = [FAULT_CLASSES.index(c) for c in chosen]
+    return {
+        "kind": kind,
+        "start": onset,
+        "end": end,
+        "confidence": float(faults[:, columns].sum(axis=1).mean()),
+        "known": known,
+        "share": float(summed[columns].sum() / max(summed.sum(), 1e-12)),
+        "signature": signature(kind, track.residual[onset:end]),
+        "departure": departed,
+        "spread": spread(track, onset, end, monitor.gain_prior),
+    }
+
+
+EVERY_LOOK = 64  # windows over the threshold after the raise at which a causal monitor looks at each one
+
+
+def told_at(
+    track: SensorTrack,
+    over: np.ndarray,
+    first: int,
+    raised: int,
+    last: int,
+    calibration: SensorCalibration,
+    monitor: Monitor,
+) -> int | None:
+    """The sample at which the event of windows [first, last] is first known to raise an alarm: the end
+    of the first window over the threshold, from the raise on, at which its course so far (windows
+    [first, that one], samples to its end) passes `alarmed`; None where it never does.
+
+    The course is looked at with each window over the threshold for the first EVERY_LOOK of them, then
+    at doubling gaps, and at the last (the whole course): a run that the CNN holds over the threshold for
+    hours and the rules keep rejecting (an aged engine's offset) costs a few dozen looks, not one per
+    second of it, and an alarm it raises late is told up to twice as late as it could have been.
+    """
+    windows = raised + np.flatnonzero(over[raised : last + 1])
+    looks = [p for p in range(len(windows)) if p < EVERY_LOOK or p & (p - 1) == 0] + [len(windows) - 1]
+    for k in windows[sorted(set(looks))]:
+        so_far = pd.DataFrame([_window_event(track, first, raised, int(k), monitor)], columns=EVENT_COLUMNS)
+        if alarmed(so_far, calibration, monitor)[0]:
+            return int(track.ends[k] - 1)
+    return None
 
 
 def pinned_events(reading: np.ndarray, span: Interval, monitor: Monitor) -> pd.DataFrame:
@@ -697,17 +743,24 @@ def sensor_events(
     stride holds the masking's first sample was raised by windows that saw the other fault.
     """
     fast = fast_events(track, span, calibration, monitor)
-    windowed = window_events(track, calibration.threshold, monitor)
+    windowed = window_events(track, calibration, monitor)
     if mask is not None:
         spikes = ~fast["kind"].isin(READING_KINDS)
         fast = pd.concat([fast[~spikes], unmasked(fast[spikes], mask)], ignore_index=True)
         windowed = unmasked(windowed, _earlier(mask, max(_stride(track) - 1, 0)))
     events = merged(fast, windowed)
-    events = events[departed(events, calibration, monitor)].reset_index(drop=True)
+    if not monitor.causal:  # causal: the window events that raise no alarm are gone already
+        events = events[alarmed(events, calibration, monitor)].reset_index(drop=True)
     called = unknown(events, calibration, monitor)
-    moved = ~(events["spread"].to_numpy(float) < calibration.unknown_spread)  # NaN: kept
-    events = events.assign(kind=events["kind"].where(~called, UNKNOWN))
-    return events[~called | moved].reset_index(drop=True)
+    return events.assign(kind=events["kind"].where(~called, UNKNOWN))
+
+
+def alarmed(events: pd.DataFrame, calibration: SensorCalibration, monitor: Monitor) -> np.ndarray:
+    """Which events raise an alarm: no mere offset (`departed`), and of a trained type or, unknown, moving
+    the residual more than healthy running does (`unknown_spread`; NaN: it moves). The fast paths' events
+    always do."""
+    moved = ~(events["spread"].to_numpy(float) < calibration.unknown_spread)
+    return departed(events, calibration, monitor) & (~unknown(events, calibration, monitor) | moved)
 
 
 def departed(events: pd.DataFrame, calibration: SensorCalibration, monitor: Monitor) -> np.ndarray:
@@ -811,6 +864,7 @@ def calibrate(
         level_by_shape=params.level_by_shape,
         operating_point_first=params.operating_point_first,
         spike=rule,
+        causal=params.causal,
         sensors={
             s: SensorCalibration(
                 threshold=1.0,
@@ -1070,7 +1124,7 @@ def _labelled_events(
     reading decides the type itself), each with the label most of its faulty samples carry. A spike the
     fast path saw stays in: the unknown rules are for the window events it does not see, a noise burst
     the windows call a spike among them, and its own events are what they are set from."""
-    windowed = window_events(track, calibration.threshold, monitor)
+    windowed = window_events(track, calibration, monitor)
     fast = reading_events(track, span, calibration.frozen_samples, monitor)
     labels = np.asarray(labels)
     covered = np.zeros(len(track.reading), bool)

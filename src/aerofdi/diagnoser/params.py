@@ -54,6 +54,7 @@ class MonitorParams(Strict):
     operating_point_first: bool = True  # the departure's fit: the operating point first, then the shape
     departure_per_sensor: bool = True  # a sensor's own healthy running may raise its departure floors
     unknown_spread: bool = True  # an unknown must move the residual more than healthy running does
+    causal: bool = True  # a window event raises its alarm when its course so far passes the rules
     spike: SpikeParams = SpikeParams()
 
 
