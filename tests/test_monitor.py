@@ -493,6 +493,43 @@ def test_an_alarm_a_causal_monitor_raised_stands_though_its_whole_course_would_h
     assert sensor_events(t, SPAN, calibration, rules.model_copy(update={"causal": False})).empty
 
 
+def cut(t: SensorTrack, at: int) -> SensorTrack:
+    """The track as a live monitor holds it at sample `at`: the windows that have ended, the samples in."""
+    done = t.ends <= at
+    return SensorTrack(
+        t.starts[done],
+        t.ends[done],
+        t.probabilities[done],
+        t.reading[:at],
+        t.residual[:at],
+        t.prediction[:at],
+    )
+
+
+def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_it_says():
+    """At every cut, the alarms the recording up to it raises are the whole recording's alarms known by
+    then, their onsets and raises the same: the batch run dates no alarm before a live monitor has it."""
+    rules = monitor().model_copy(update={"causal": True})
+    calibration = rules.sensors["N1"].model_copy(update={"unknown_below": 0.5, "unknown_spread": 3.0})
+
+    def told(t: SensorTrack, rules: Monitor) -> list[tuple[int, int]]:
+        return [(e.start, e.known) for e in sensor_events(t, SPAN, calibration, rules).itertuples()]
+
+    def live_as_batch(t: SensorTrack, rules: Monitor) -> bool:
+        whole = told(t, rules)
+        cuts = t.ends[::23].tolist() + [t.ends[400 % len(t.ends)], t.ends[-1]]
+        return all(told(cut(t, at), rules) == [e for e in whole if e[1] < at] for at in cuts)
+
+    late, withdrawn = (
+        torn_then_sure(slice(10, 210), slice(210, 610), 620),
+        torn_then_sure(slice(20, 60), slice(10, 20), 70),
+    )
+    assert told(late, rules) and told(withdrawn, rules)
+    assert live_as_batch(late, rules) and live_as_batch(withdrawn, rules)
+    hindsight = rules.model_copy(update={"causal": False})
+    assert not live_as_batch(withdrawn, hindsight)  # judged whole, it drops what was raised
+
+
 def test_a_monitor_is_causal_when_calibrated_from_the_params_and_one_saved_before_it_is_not():
     tracks, healthy = validation(np.random.default_rng(4), spikes=0)
     calibrated = calibrate([tracks], [healthy], dict.fromkeys(SENSORS, SPAN), MonitorParams(), 40.0)

@@ -10,6 +10,9 @@ type decided on the event's whole course (issue 16):
   start of its last window over it (a fault stays in view for a window after it ends), and not before
   the alarm was known: a short alarm's windows saw the fault up to then, and ending at the start of its
   last window would leave it one sample at its onset, before the fault it saw;
+- raised on what is known then (`causal`): the rules below that judge a window event (departure,
+  unknown spread) are applied to its course so far, at each window over the threshold from the raise
+  on (`told_at`); the alarm is known at the first that passes, and a run that never passes raises none;
 - type: of bias, spike, drift and periodic, the one with the largest probability summed over the
   event's windows; its confidence is that class's mean probability over them. Between bias and drift
   the onset decides: the shape that fits the residual over the window before the onset and the event
@@ -440,13 +443,14 @@ def alarm_spans(over: np.ndarray, raise_windows: int, clear_windows: int) -> lis
 
 
 def window_events(track: SensorTrack, calibration: SensorCalibration, monitor: Monitor) -> pd.DataFrame:
-    """The alarms the windows raise (EVENT_COLUMNS), each decided on its whole course.
+    """The alarms the windows raise (EVENT_COLUMNS), each typed on its whole course.
 
     With `monitor.causal`, an alarm is raised (`known`) at the first window over the threshold at which
     the event's course so far passes the rules an alarm must pass (`alarmed`, `told_at`), and a run of
-    windows whose course never passes them raises none; its type is still the whole course's, told at
-    the event's end. Without (monitors before it), the rules judge the whole course (`sensor_events`)
-    and the alarm is known at the raise, with hindsight an operator's monitor does not have.
+    windows whose course never passes them raises none: what is known at any sample is what the
+    recording up to it says. Its type is still the whole course's, told at the event's end. Without
+    (monitors before it), the rules judge the whole course (`sensor_events`) and the alarm is dated at
+    the raise, with hindsight an operator's monitor does not have.
     """
     over = track.fault_probability >= calibration.threshold
     rows = []
@@ -507,13 +511,14 @@ def told_at(
     [first, that one], samples to its end) passes `alarmed`; None where it never does.
 
     The course is looked at with each window over the threshold for the first EVERY_LOOK of them, then
-    at doubling gaps, and at the last (the whole course): a run that the CNN holds over the threshold for
-    hours and the rules keep rejecting (an aged engine's offset) costs a few dozen looks, not one per
-    second of it, and an alarm it raises late is told up to twice as late as it could have been.
+    at doubling gaps (the 128th, the 256th, ...): a run that the CNN holds over the threshold for hours
+    and the rules keep rejecting (an aged engine's offset) costs a few dozen looks, not one per second
+    of it, and an alarm it raises late is told up to twice as late as it could have been. Not at the
+    run's last window past them: while it runs, nothing says which is the last.
     """
     windows = raised + np.flatnonzero(over[raised : last + 1])
-    looks = [p for p in range(len(windows)) if p < EVERY_LOOK or p & (p - 1) == 0] + [len(windows) - 1]
-    for k in windows[sorted(set(looks))]:
+    looks = [p for p in range(len(windows)) if p < EVERY_LOOK or p & (p - 1) == 0]
+    for k in windows[looks]:
         so_far = pd.DataFrame([_window_event(track, first, raised, int(k), monitor)], columns=EVENT_COLUMNS)
         if alarmed(so_far, calibration, monitor)[0]:
             return int(track.ends[k] - 1)
