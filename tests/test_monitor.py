@@ -35,15 +35,15 @@ WINDOW, STRIDE = 100, 10
 SPAN = Interval(min=0.0, max=1000.0)
 
 
-def over(threshold: float = 0.5) -> SensorCalibration:
-    """A sensor's rules with this threshold and no floors: every run of windows over it raises an alarm."""
+def bare(threshold: float = 0.5) -> SensorCalibration:
+    """A sensor's rules with this threshold and none of its own floors."""
     return SensorCalibration(
         threshold=threshold, frozen_samples=20, healthy_hours=0.0, false_alarms=0, longest_repeat=0
     )
 
 
 def monitor(raise_windows: int = 3, clear_windows: int = 2) -> Monitor:
-    calibration = over()
+    calibration = bare()
     return Monitor(
         raise_windows=raise_windows,
         clear_windows=clear_windows,
@@ -364,7 +364,7 @@ def labelled_bias():
         monitor = calibrate(
             [dict.fromkeys(SENSORS, typed)], [labelled], ranges, rules.model_copy(update=changes), 40.0
         )
-        return monitor, window_events(typed, over(0.99), monitor)
+        return monitor, window_events(typed, bare(0.99), monitor.model_copy(update={"causal": False}))
 
     return labels, fault, noise, calibrated
 
@@ -419,7 +419,8 @@ def test_a_sensor_whose_healthy_running_departs_further_than_the_pool_gets_highe
     # white noise alone departs by less than the pool (a sixth of it wanders): N2's own floor is lower
     assert white.sensors["N2"].departure_floors["bias"] < quiet
     # an event between the two floors is dropped where the sensor's own floor is higher, kept where lower
-    (event,) = window_events(quiet_track, over(0.99), own).itertuples(index=False)
+    whole = own.model_copy(update={"causal": False})  # every window event, judged by `departed` below
+    (event,) = window_events(quiet_track, bare(0.99), whole).itertuples(index=False)
     between = pd.DataFrame([event._asdict() | {"departure": (quiet + wandering) / 2}])
     assert departed(between, own.sensors["N2"], own).tolist() == [True]
     assert departed(between, own.sensors["P31"], own).tolist() == [False]
@@ -508,26 +509,49 @@ def cut(t: SensorTrack, at: int) -> SensorTrack:
 
 def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_it_says():
     """At every cut, the alarms the recording up to it raises are the whole recording's alarms known by
-    then, their onsets and raises the same: the batch run dates no alarm before a live monitor has it."""
-    rules = monitor().model_copy(update={"causal": True})
-    calibration = rules.sensors["N1"].model_copy(update={"unknown_below": 0.5, "unknown_spread": 3.0})
+    then, their onsets and raises the same, and no event ends before it is known: the batch run dates
+    no alarm before a live monitor has it. Cases: a type told late (the unknown rule), an alarm the whole
+    course would drop, a drift that departs from its floor some windows after the raise, and spikes
+    (compared before the cut's last sample, which a spike nearer than its neighbours is clamped to)."""
+    causal = monitor().model_copy(update={"causal": True})
+    torn = causal.sensors["N1"].model_copy(update={"unknown_below": 0.5, "unknown_spread": 3.0})
+    p, noise = level_alarm(5)
+    ramp = noise + np.clip(np.arange(noise.size) - LEVEL_ONSET, 0, None) * 0.05
+    spiky = np.random.default_rng(21).normal(500.0, 5.0, 3000)
+    spiky[[1000, 1250, 2500]] += 75.0
+    spikes, spiked, spike_rules = spiking(spiky)
+    cases = {
+        "late": (torn_then_sure(slice(10, 210), slice(210, 610), 620), torn, causal),
+        "withdrawn": (torn_then_sure(slice(20, 60), slice(10, 20), 70), torn, causal),
+        "departs": (
+            replace(track(p, kind="drift"), residual=ramp),
+            causal.sensors["N1"],
+            causal.model_copy(update={"departure_floors": {"drift": 4.0}, "gain_prior": 0.5}),
+        ),
+        "spikes": (spikes, spiked, spike_rules.model_copy(update={"causal": True})),
+    }
 
-    def told(t: SensorTrack, rules: Monitor) -> list[tuple[int, int]]:
-        return [(e.start, e.known) for e in sensor_events(t, SPAN, calibration, rules).itertuples()]
+    def told(t: SensorTrack, calibration: SensorCalibration, rules: Monitor, before: int) -> list:
+        events = sensor_events(t, SPAN, calibration, rules)
+        assert (events["end"] > events["known"]).all()
+        return [(e.start, e.known) for e in events.itertuples() if e.known < before]
 
-    def live_as_batch(t: SensorTrack, rules: Monitor) -> bool:
-        whole = told(t, rules)
-        cuts = t.ends[::23].tolist() + [t.ends[400 % len(t.ends)], t.ends[-1]]
-        return all(told(cut(t, at), rules) == [e for e in whole if e[1] < at] for at in cuts)
+    def live_as_batch(t: SensorTrack, calibration: SensorCalibration, rules: Monitor) -> bool:
+        whole = told(t, calibration, rules, len(t.reading))
+        # evenly over the recording, and about each alarm's raise (at its known sample, the cut holds it)
+        near = np.array([e[1] + d for e in whole for d in (0, 1, 2)], int)
+        cuts = np.r_[np.linspace(t.ends[0], len(t.reading), 30).astype(int), near]
+        return all(
+            told(cut(t, at), calibration, rules, at - 1) == [e for e in whole if e[1] < at - 1] for at in cuts
+        )
 
-    late, withdrawn = (
-        torn_then_sure(slice(10, 210), slice(210, 610), 620),
-        torn_then_sure(slice(20, 60), slice(10, 20), 70),
-    )
-    assert told(late, rules) and told(withdrawn, rules)
-    assert live_as_batch(late, rules) and live_as_batch(withdrawn, rules)
-    hindsight = rules.model_copy(update={"causal": False})
-    assert not live_as_batch(withdrawn, hindsight)  # judged whole, it drops what was raised
+    for name, (t, calibration, rules) in cases.items():
+        assert told(t, calibration, rules, len(t.reading)), name  # each case raises an alarm
+        assert live_as_batch(t, calibration, rules), name
+    (drift,) = sensor_events(*cases["departs"][:1], SPAN, *cases["departs"][1:]).itertuples()
+    assert drift.kind == "drift" and drift.known > LEVEL_ONSET + 3 * STRIDE  # told after its raise
+    hindsight = causal.model_copy(update={"causal": False})
+    assert not live_as_batch(cases["withdrawn"][0], torn, hindsight)  # judged whole, it drops what was raised
 
 
 def test_a_monitor_is_causal_when_calibrated_from_the_params_and_one_saved_before_it_is_not():
@@ -638,16 +662,16 @@ def test_the_onset_tells_a_bias_from_a_drift_whichever_the_windows_voted_for():
     for voted in ("bias", "drift"):
         t = track(p, kind=voted)
         for residual, told in ((step, "bias"), (ramp, "drift")):
-            (event,) = window_events(replace(t, residual=residual), over(0.5), rules).itertuples(index=False)
+            (event,) = window_events(replace(t, residual=residual), bare(0.5), rules).itertuples(index=False)
             assert event.kind == told and event.confidence == pytest.approx(0.9) and event.share == 1.0
         # by the windows' vote where the monitor does not look at the shape
-        assert window_events(replace(t, residual=ramp), over(0.5), monitor()).iloc[0]["kind"] == voted
+        assert window_events(replace(t, residual=ramp), bare(0.5), monitor()).iloc[0]["kind"] == voted
 
 
 def test_a_short_alarm_lasts_until_it_was_raised_and_its_departure_is_taken_over_that():
     p, noise = level_alarm(5, windows=3)  # raised at the third window, then cleared
     windows, onset = track(p), LEVEL_ONSET
-    (event,) = window_events(replace(windows, residual=noise), over(0.5), monitor()).itertuples(index=False)
+    (event,) = window_events(replace(windows, residual=noise), bare(0.5), monitor()).itertuples(index=False)
     assert event.start == onset and event.known == onset + 3 * STRIDE - 1 and event.end == event.known + 1
     seen = noise[onset : event.known + 1]
     before = noise[onset - WINDOW : onset]
@@ -695,6 +719,8 @@ def test_a_lone_large_sample_is_a_spike_known_once_the_neighbours_after_it_are_i
         ["spike", 1000, 1391, 1010],
         ["spike", 2500, 2511, 2510],  # a lone spike's event lasts until it was known
     ]
+    causal = spike_events(t, calibration, rules.model_copy(update={"causal": True}))
+    assert causal["known"].tolist() == [1013, 2513]  # and the running median of the last neighbour's
     assert spike_events(t, calibration, monitor()).empty  # a monitor without the spike path: none
     assert spike_events(t, calibration.model_copy(update={"spike_scale": 0.0}), rules).empty
 

@@ -11,8 +11,12 @@ type decided on the event's whole course (issue 16):
   the alarm was known: a short alarm's windows saw the fault up to then, and ending at the start of its
   last window would leave it one sample at its onset, before the fault it saw;
 - raised on what is known then (`causal`): the rules below that judge a window event (departure,
-  unknown spread) are applied to its course so far, at each window over the threshold from the raise
-  on (`told_at`); the alarm is known at the first that passes, and a run that never passes raises none;
+  unknown spread) are applied to its course so far, at windows over the threshold from the raise on
+  (every one for EVERY_LOOK, then at doubling gaps: `told_at`); the alarm is known at the first that
+  passes, and a run that never passes raises none. A spike is known once the running median of its last
+  quiet neighbour is in. What remains of hindsight is the loop masking's: a masked event is dated where
+  the masking ends but kept only if its windows run on past it, and the masking starts at a pinned or
+  frozen reading's first sample, a few samples before that is certain;
 - type: of bias, spike, drift and periodic, the one with the largest probability summed over the
   event's windows; its confidence is that class's mean probability over them. Between bias and drift
   the onset decides: the shape that fits the residual over the window before the onset and the event
@@ -447,25 +451,26 @@ def window_events(track: SensorTrack, calibration: SensorCalibration, monitor: M
 
     With `monitor.causal`, an alarm is raised (`known`) at the first window over the threshold at which
     the event's course so far passes the rules an alarm must pass (`alarmed`, `told_at`), and a run of
-    windows whose course never passes them raises none: what is known at any sample is what the
-    recording up to it says. Its type is still the whole course's, told at the event's end. Without
+    windows whose course never passes them raises none: an alarm is dated where the recording up to then
+    raises it (but for the loop masking, `unmasked`). Its type and confidence are still the whole
+    course's, told at the event's end. Without
     (monitors before it), the rules judge the whole course (`sensor_events`) and the alarm is dated at
     the raise, with hindsight an operator's monitor does not have.
     """
     over = track.fault_probability >= calibration.threshold
     rows = []
     for first, raised, last in alarm_spans(over, monitor.raise_windows, monitor.clear_windows):
-        row = _window_event(track, first, raised, last, monitor)
+        known = int(track.ends[raised] - 1)
         if monitor.causal:
-            row["known"] = told_at(track, over, first, raised, last, calibration, monitor)
-            if row["known"] is None:
+            known = told_at(track, over, first, raised, last, calibration, monitor)
+            if known is None:
                 continue
-        rows.append(row)
+        rows.append(_window_event(track, first, last, known, monitor))
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
 
 
-def _window_event(track: SensorTrack, first: int, raised: int, last: int, monitor: Monitor) -> dict:
-    """The event of windows [first, last], raised by the `raised`-th (one row of EVENT_COLUMNS)."""
+def _window_event(track: SensorTrack, first: int, last: int, known: int, monitor: Monitor) -> dict:
+    """The event of windows [first, last], its alarm known at sample `known` (one row of EVENT_COLUMNS)."""
     stride = (
         track.ends[first] - track.ends[first - 1] if first > 0 else track.ends[first] - track.starts[first]
     )
@@ -473,7 +478,6 @@ def _window_event(track: SensorTrack, first: int, raised: int, last: int, monito
     faults = track.probabilities[first : last + 1][:, [CLASSES.index(c) for c in FAULT_CLASSES]]
     summed = faults.sum(axis=0)
     kind = FAULT_CLASSES[max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])]
-    known = int(track.ends[raised] - 1)
     end = int(max(track.starts[last] + stride, known + 1))  # not before it was raised: it saw that far
     chosen, departed = [kind], float("nan")
     if kind in LEVEL_KINDS:
@@ -506,9 +510,9 @@ def told_at(
     calibration: SensorCalibration,
     monitor: Monitor,
 ) -> int | None:
-    """The sample at which the event of windows [first, last] is first known to raise an alarm: the end
+    """The sample at which the event of windows [first, last] is first known to raise an alarm: the last
     of the first window over the threshold, from the raise on, at which its course so far (windows
-    [first, that one], samples to its end) passes `alarmed`; None where it never does.
+    [first, that one], samples to that one's last) passes `alarmed`; None where it never does.
 
     The course is looked at with each window over the threshold for the first EVERY_LOOK of them, then
     at doubling gaps (the 128th, the 256th, ...): a run that the CNN holds over the threshold for hours
@@ -519,9 +523,10 @@ def told_at(
     windows = raised + np.flatnonzero(over[raised : last + 1])
     looks = [p for p in range(len(windows)) if p < EVERY_LOOK or p & (p - 1) == 0]
     for k in windows[looks]:
-        so_far = pd.DataFrame([_window_event(track, first, raised, int(k), monitor)], columns=EVENT_COLUMNS)
+        seen = int(track.ends[k] - 1)
+        so_far = pd.DataFrame([_window_event(track, first, int(k), seen, monitor)], columns=EVENT_COLUMNS)
         if alarmed(so_far, calibration, monitor)[0]:
-            return int(track.ends[k] - 1)
+            return seen
     return None
 
 
@@ -665,7 +670,10 @@ def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Mo
         return pd.DataFrame(columns=EVENT_COLUMNS)
     breaks = np.flatnonzero(np.diff(at) >= rule.gap_samples)
     first, last = at[np.r_[0, breaks + 1]], at[np.r_[breaks, at.size - 1]]
-    known = np.minimum(first + rule.guard_samples, len(deviation) - 1)
+    # a causal monitor waits for the samples the running median of the last neighbour takes in too
+    known = np.minimum(
+        first + rule.guard_samples + (rule.median_samples // 2 if monitor.causal else 0), len(deviation) - 1
+    )
     return pd.DataFrame(
         {
             "kind": "spike",
