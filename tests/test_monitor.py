@@ -17,13 +17,16 @@ from aerofdi.diagnoser.monitor import (
     alarm_spans,
     calibrate,
     departed,
+    departure_floor,
     frozen_events,
+    looked_at,
     pinned_events,
     recording_events,
     sensor_events,
     signature,
     spike_deviation,
     spike_events,
+    spread_floors,
     tail_threshold,
     unmasked,
     window_events,
@@ -427,6 +430,29 @@ def test_a_sensor_whose_healthy_running_departs_further_than_the_pool_gets_highe
     assert departed(between, pooled.sensors["P31"], pooled).tolist() == [
         (quiet + wandering) / 2 >= pooled.departure_floors["bias"]
     ]
+
+
+def test_a_causal_monitors_floors_hold_healthy_running_at_every_look_it_takes():
+    """A causal monitor judges an event at many lengths from its onset: healthy running judged at each
+    departs and moves further at its worst than at one, so its floors, for events as long, are higher."""
+    tracks, _ = validation(np.random.default_rng(10), spikes=0)  # the residual white noise
+    noisy = [tracks]
+    clean = [dict.fromkeys(SENSORS, np.ones(tracks["N1"].reading.size, bool))]
+    typed = pd.DataFrame({"start": [0], "end": [800], "departure": [5.0]})  # events 20 s long
+    causal, whole = MonitorParams(), MonitorParams(causal=False)
+    for kind in ("bias", "drift"):
+        assert (
+            departure_floor(kind, typed, noisy, clean, causal)[0]
+            > departure_floor(kind, typed, noisy, clean, whole)[0]
+        )
+    assert min(spread_floors(noisy, clean, 800, causal).values()) > max(
+        spread_floors(noisy, clean, 800, whole).values()
+    )
+    rules = MonitorParams(raise_windows=3)
+    assert looked_at(1000, 40, rules) == list(range(120, 1001, 40))  # from the raise, every stride
+    long = looked_at(120 + 300 * 40, 40, rules)
+    assert long[63:] == [120 + j * 40 for j in (63, 64, 128, 256)]  # then at doubling gaps
+    assert looked_at(1000, 40, rules.model_copy(update={"causal": False})) == [1000]
 
 
 def test_each_sensors_unknown_spread_is_healthy_runnings_raised_where_the_sensor_moves_more():

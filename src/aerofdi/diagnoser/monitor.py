@@ -1021,7 +1021,8 @@ def departure_floor(
 ) -> tuple[float, dict[str, float]]:
     """The departure under which an event of a level type raises no alarm: healthy running's 1 -
     `unknown_rate` quantile over healthy segments as long as the type's validation events, each with a
-    window of healthy running before it; over all sensors, and per sensor the higher of that and its own
+    window of healthy running before it and judged as the monitor judges (`looked_at`); over all sensors,
+    and per sensor the higher of that and its own
     (`_raised`: healthy running departs by more on a sensor whose residual follows the operating point
     less closely; on the virtual rig P31's 95 % is three times N2's). The events' side is the types' own
     events' `unknown_rate` quantile, used only where there is no healthy segment.
@@ -1037,7 +1038,10 @@ def departure_floor(
         tracks,
         clean,
         length,
-        lambda t, a: departure(t, kind, a, a + length, params.gain_prior, params.operating_point_first),
+        lambda t, a: max(
+            departure(t, kind, a, a + n, params.gain_prior, params.operating_point_first)
+            for n in looked_at(length, _stride(t), params)
+        ),
     )
     rate = 1.0 - params.unknown_rate
     own = _lower(typed["departure"], params.unknown_rate)
@@ -1052,13 +1056,34 @@ def spread_floors(
 ) -> dict[str, float]:
     """Per sensor, the `spread` under which an event that would be unknown raises no alarm: the
     1 - `unknown_rate` quantile of healthy running's over segments `length` long, each with a window of
-    healthy running before it, the sensor's own where it is higher than all sensors' pooled. No
+    healthy running before it and judged as the monitor judges (`looked_at`), the sensor's own where it
+    is higher than all sensors' pooled. No
     validation event is of an untrained kind, so healthy running alone sets it."""
     healthy = _healthy_by_sensor(
-        tracks, clean, length, lambda t, a: spread(t, a, a + length, params.gain_prior)
+        tracks,
+        clean,
+        length,
+        lambda t, a: max(
+            spread(t, a, a + n, params.gain_prior) for n in looked_at(length, _stride(t), params)
+        ),
     )
     rate = 1.0 - params.unknown_rate
     return _raised(lambda values: float(np.quantile(values, rate)) if values else 0.0, healthy)[1]
+
+
+def looked_at(length: int, stride: int, params: MonitorParams) -> list[int]:
+    """The lengths from its onset at which a causal monitor judges an event `length` samples long
+    (`told_at`: from the raise, every stride for EVERY_LOOK, then at doubling gaps), or the whole length
+    for one that judges whole courses. A floor that holds healthy running at one look a segment lets
+    it through at one of the many a causal monitor takes, so healthy running is judged as they are."""
+    first = params.raise_windows * stride
+    if not params.causal or stride <= 0 or length < first:
+        return [length]
+    return [
+        first + j * stride
+        for j in range((length - first) // stride + 1)
+        if j < EVERY_LOOK or j & (j - 1) == 0
+    ]
 
 
 def _healthy_by_sensor(
