@@ -453,9 +453,9 @@ def window_events(track: SensorTrack, calibration: SensorCalibration, monitor: M
     the event's course so far passes the rules an alarm must pass (`alarmed`, `told_at`), and a run of
     windows whose course never passes them raises none: an alarm is dated where the recording up to then
     raises it (but for the loop masking, `unmasked`). Its type and confidence are still the whole
-    course's, told at the event's end. Without
-    (monitors before it), the rules judge the whole course (`sensor_events`) and the alarm is dated at
-    the raise, with hindsight an operator's monitor does not have.
+    course's, told at the event's end. Without (monitors before it), the rules judge the whole course
+    (`sensor_events`) and the alarm is dated at the raise, with hindsight an operator's monitor does
+    not have.
     """
     over = track.fault_probability >= calibration.threshold
     rows = []
@@ -501,6 +501,12 @@ def _window_event(track: SensorTrack, first: int, last: int, known: int, monitor
 EVERY_LOOK = 64  # windows over the threshold after the raise at which a causal monitor looks at each one
 
 
+def looks(count: int) -> list[int]:
+    """Of `count` windows over the threshold from the raise on, those a causal monitor looks at: each of
+    the first EVERY_LOOK, then the 128th, the 256th, ... (positions from 0, the raise)."""
+    return [p for p in range(count) if p < EVERY_LOOK or p & (p - 1) == 0]
+
+
 def told_at(
     track: SensorTrack,
     over: np.ndarray,
@@ -521,8 +527,7 @@ def told_at(
     run's last window past them: while it runs, nothing says which is the last.
     """
     windows = raised + np.flatnonzero(over[raised : last + 1])
-    looks = [p for p in range(len(windows)) if p < EVERY_LOOK or p & (p - 1) == 0]
-    for k in windows[looks]:
+    for k in windows[looks(len(windows))]:
         seen = int(track.ends[k] - 1)
         so_far = pd.DataFrame([_window_event(track, first, int(k), seen, monitor)], columns=EVENT_COLUMNS)
         if alarmed(so_far, calibration, monitor)[0]:
@@ -1022,10 +1027,10 @@ def departure_floor(
     """The departure under which an event of a level type raises no alarm: healthy running's 1 -
     `unknown_rate` quantile over healthy segments as long as the type's validation events, each with a
     window of healthy running before it and judged as the monitor judges (`looked_at`); over all sensors,
-    and per sensor the higher of that and its own
-    (`_raised`: healthy running departs by more on a sensor whose residual follows the operating point
-    less closely; on the virtual rig P31's 95 % is three times N2's). The events' side is the types' own
-    events' `unknown_rate` quantile, used only where there is no healthy segment.
+    and per sensor the higher of that and its own (`_raised`: healthy running departs by more on a
+    sensor whose residual follows the operating point less closely; on the virtual rig P31's 95 % is
+    three times N2's). The events' side is the types' own events' `unknown_rate` quantile, used only
+    where there is no healthy segment.
 
     Not the weaker of the two, as a signature's floor is: below a signature floor an event is still an
     alarm (unknown), below this one it is none, so this floor is what holds the false alarms on an engine
@@ -1038,10 +1043,8 @@ def departure_floor(
         tracks,
         clean,
         length,
-        lambda t, a: max(
-            departure(t, kind, a, a + n, params.gain_prior, params.operating_point_first)
-            for n in looked_at(length, _stride(t), params)
-        ),
+        lambda t, a, end: departure(t, kind, a, end, params.gain_prior, params.operating_point_first),
+        params,
     )
     rate = 1.0 - params.unknown_rate
     own = _lower(typed["departure"], params.unknown_rate)
@@ -1057,15 +1060,10 @@ def spread_floors(
     """Per sensor, the `spread` under which an event that would be unknown raises no alarm: the
     1 - `unknown_rate` quantile of healthy running's over segments `length` long, each with a window of
     healthy running before it and judged as the monitor judges (`looked_at`), the sensor's own where it
-    is higher than all sensors' pooled. No
-    validation event is of an untrained kind, so healthy running alone sets it."""
+    is higher than all sensors' pooled. No validation event is of an untrained kind, so healthy running
+    alone sets it."""
     healthy = _healthy_by_sensor(
-        tracks,
-        clean,
-        length,
-        lambda t, a: max(
-            spread(t, a, a + n, params.gain_prior) for n in looked_at(length, _stride(t), params)
-        ),
+        tracks, clean, length, lambda t, a, end: spread(t, a, end, params.gain_prior), params
     )
     rate = 1.0 - params.unknown_rate
     return _raised(lambda values: float(np.quantile(values, rate)) if values else 0.0, healthy)[1]
@@ -1079,23 +1077,24 @@ def looked_at(length: int, stride: int, params: MonitorParams) -> list[int]:
     first = params.raise_windows * stride
     if not params.causal or stride <= 0 or length < first:
         return [length]
-    return [
-        first + j * stride
-        for j in range((length - first) // stride + 1)
-        if j < EVERY_LOOK or j & (j - 1) == 0
-    ]
+    return [first + j * stride for j in looks((length - first) // stride + 1)]
 
 
 def _healthy_by_sensor(
     tracks: Sequence[dict[str, SensorTrack]],
     clean: Sequence[dict[str, np.ndarray]],
     length: int,
-    statistic: Callable[[SensorTrack, int], float],
+    statistic: Callable[[SensorTrack, int, int], float],
+    params: MonitorParams,
 ) -> dict[str, list[float]]:
-    """Per sensor, `statistic(track, first sample)` of each healthy validation segment `length` long
-    that has a window of healthy running before it."""
+    """Per sensor, `statistic(track, first sample, end)` of each healthy validation segment `length`
+    long that has a window of healthy running before it, at its worst over the ends the monitor judges
+    it at (`looked_at`)."""
     return {
-        sensor: [statistic(t, a) for t, a in _segments(tracks, clean, length, lead=True, sensors=(sensor,))]
+        sensor: [
+            max(statistic(t, a, a + n) for n in looked_at(length, _stride(t), params))
+            for t, a in _segments(tracks, clean, length, lead=True, sensors=(sensor,))
+        ]
         for sensor in SENSORS
     }
 
