@@ -33,7 +33,7 @@ from aerofdi.config import TrackingParams
 from aerofdi.data.contract import ContractError, validate_recording
 from aerofdi.diagnoser.core import PROBABILITIES, WINDOW_COLUMNS, Diagnoser, DiagnoserSettings, Diagnosis
 from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_diagnoser
-from aerofdi.diagnoser.monitor import Monitor, SensorCalibration
+from aerofdi.diagnoser.monitor import Monitor, SensorCalibration, SpikeRule, spike_deviation
 from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.diagnoser.pyfunc import log_diagnoser
 from aerofdi.diagnoser.report import envelope
@@ -323,6 +323,79 @@ def test_the_healthy_level_streamed_in_parts_is_removed_as_in_the_batch_run(diag
     # Held after its 80 samples: the residual moves by one constant per sensor, at most the limit.
     moved = (diagnosis.samples[RESIDUALS] - batch.samples[RESIDUALS]).to_numpy()
     assert np.ptp(moved[80:], axis=0).max() < 1e-12 and 0 < np.abs(moved[80]).max() <= 0.5
+
+
+LIVE_SAMPLES = 5400  # the last fault ends at 4500: a healthy stretch follows
+
+
+@pytest.fixture(scope="module")
+def live(diagnoser, params) -> tuple[Diagnoser, pd.DataFrame]:
+    """The diagnoser with a causal monitor (N1 and N2 the loop sensors, a spike path on T25 scaled on its
+    healthy residual), and a recording with a fault of each path: N1 bias (windows), P31 stuck, N2 short
+    circuit (a loop sensor: it masks the others for 37.5 s and a settling second), a P6 bias whose onset
+    that masks and that runs on past it, past the monitor's first 64 looks, a T25 spike, a PH bias."""
+    healthy = recording(np.random.default_rng(5), "live", LIVE_SAMPLES, fault=False)
+    rule = SpikeRule(median_samples=7, guard_samples=10, guard=2.0, lone=0.4, gap_samples=400)
+    residual = diagnoser.diagnose(healthy, "healthy").samples[residual_column("T25")].to_numpy()
+    t25 = {"spike_scale": float(np.median(spike_deviation(residual, rule))), "spike_threshold": 12.0}
+    rules = hand_monitor()
+    causal = rules.model_copy(
+        update={
+            "causal": True,
+            "loop_sensors": ["N1", "N2"],
+            "settle_samples": 40,
+            "spike": rule,
+            "sensors": rules.sensors | {"T25": rules.sensors["T25"].model_copy(update=t25)},
+        }
+    )
+    frame, size = healthy.copy(), healthy[list(SENSORS)].std()
+    frame.loc[600:1000, "N1"] += 6 * size["N1"]
+    frame.loc[1220, "T25"] += 40 * size["T25"]  # between two steps of the inputs (every 40 samples)
+    frame.loc[1500:1700, "P31"] = frame.loc[1500, "P31"]
+    frame.loc[2200:3700, "N2"] = params.contract.sensor_range["N2"].min
+    frame.loc[2230:4000, "P6"] += 6 * size["P6"]
+    frame.loc[4100:4500, "PH"] += 6 * size["PH"]
+    return replace(diagnoser, monitor=causal), frame
+
+
+@pytest.mark.parametrize("chunk", [40, 37, 333])
+def test_a_stream_raises_each_alarm_with_the_rows_that_bring_its_raise_as_the_batch_run_dates_it(live, chunk):
+    """Live, each alarm comes with the feed that holds the sample the batch run says it was known at, no
+    earlier and no later, with the batch run's onset; the P6 bias starts while N2's short circuit masks
+    the others, and is raised when it is seen to run on past the masking. The work: no evaluation of the
+    monitor in healthy running, and the samples held do not grow with the recording."""
+    diagnoser, frame = live
+    batch = diagnoser.diagnose(frame, "live").intervals
+    assert sorted(batch["sensor"] + " " + batch["kind"]) == [
+        "N1 bias", "N2 short_circuit", "P31 stuck", "P6 bias", "PH bias", "T25 spike"
+    ]  # fmt: skip
+    stream, raised, quiet = StreamingDiagnoser(diagnoser, "live"), [], []
+    for first in range(0, LIVE_SAMPLES, chunk):
+        rows = frame.iloc[first : first + chunk]
+        before = stream._live.evaluations
+        stream.feed(rows)
+        alarms = stream.alarms
+        assert alarms["detected_at"].between(rows["time"].iloc[0], rows["time"].iloc[-1]).all()
+        raised.append(alarms)
+        if first >= 4800 or first + chunk <= 500:  # healthy running, after the last fault has cleared
+            quiet.append(stream._live.evaluations - before)
+    live_alarms = pd.concat(raised, ignore_index=True)
+    key = ["sensor", "start", "start_time", "detected_at"]
+    pd.testing.assert_frame_equal(
+        live_alarms[key].sort_values(key, ignore_index=True), batch[key].sort_values(key, ignore_index=True)
+    )
+    masked = live_alarms[live_alarms["sensor"] == "P6"].iloc[0]
+    assert masked["start"] == 3701 + 40 and masked["detected_at"] > frame["time"].iloc[3741]
+    assert quiet and sum(quiet) == 0
+    assert stream._live.held <= stream._live.pad + WINDOW + 2 * STRIDE
+    assert_same_diagnosis(stream.close(), diagnoser.diagnose(frame, "live"))
+
+
+def test_a_stream_whose_monitor_judges_whole_courses_says_it_raises_no_live_alarms(diagnoser, rig):
+    stream = StreamingDiagnoser(diagnoser, "live")
+    stream.feed(rig.iloc[:100])
+    with pytest.raises(ValueError, match="whole course"):
+        _ = stream.alarms
 
 
 def test_a_streamed_chunk_with_a_bad_time_step_is_reported_at_its_row_in_the_recording(diagnoser, rig):

@@ -537,8 +537,10 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     """At every cut, the alarms the recording up to it raises are the whole recording's alarms known by
     then, their onsets and raises the same, and no event ends before it is known: the batch run dates
     no alarm before a live monitor has it. Cases: a type told late (the unknown rule), an alarm the whole
-    course would drop, a drift that departs from its floor some windows after the raise, and spikes
-    (compared before the cut's last sample, which a spike nearer than its neighbours is clamped to)."""
+    course would drop, a drift that departs from its floor some windows after the raise, spikes (one
+    whose neighbours have not all come is none yet), a spike while a window alarm stands (past the
+    event's end as the cut knows it, inside it as the whole course has it: part of the alarm either
+    way), and an event a loop sensor's fault masks (known once it is seen to run on past the masking)."""
     causal = monitor().model_copy(update={"causal": True})
     torn = causal.sensors["N1"].model_copy(update={"unknown_below": 0.5, "unknown_spread": 3.0})
     p, noise = level_alarm(5)
@@ -546,38 +548,57 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     spiky = np.random.default_rng(21).normal(500.0, 5.0, 3000)
     spiky[[1000, 1250, 2500]] += 75.0
     spikes, spiked, spike_rules = spiking(spiky)
+    spike_rules = spike_rules.model_copy(update={"causal": True})
+    standing = 500.0 + 5.0 * noise
+    standing[LEVEL_ONSET + 35] += 75.0  # the windows' alarm raised at 419; the spike at 425, known at 438
+    standing, standing_spike, _ = spiking(standing)
+    long, _ = level_alarm(6, windows=25)
+    masking = np.zeros(len(noise), bool)
+    masking[LEVEL_ONSET - 40 : LEVEL_ONSET + 90] = True  # the onset (390) inside, its end (480) too
     cases = {
-        "late": (torn_then_sure(slice(10, 210), slice(210, 610), 620), torn, causal),
-        "withdrawn": (torn_then_sure(slice(20, 60), slice(10, 20), 70), torn, causal),
+        "late": (torn_then_sure(slice(10, 210), slice(210, 610), 620), torn, causal, None),
+        "withdrawn": (torn_then_sure(slice(20, 60), slice(10, 20), 70), torn, causal, None),
         "departs": (
             replace(track(p, kind="drift"), residual=ramp),
             causal.sensors["N1"],
             causal.model_copy(update={"departure_floors": {"drift": 4.0}, "gain_prior": 0.5}),
+            None,
         ),
-        "spikes": (spikes, spiked, spike_rules.model_copy(update={"causal": True})),
+        "spikes": (spikes, spiked, spike_rules, None),
+        "standing": (
+            replace(standing, probabilities=track(p).probabilities),
+            standing_spike,
+            spike_rules,
+            None,
+        ),
+        "masked": (track(long), causal.sensors["N1"], causal, masking),
     }
 
-    def told(t: SensorTrack, calibration: SensorCalibration, rules: Monitor, before: int) -> list:
-        events = sensor_events(t, SPAN, calibration, rules)
+    def told(t: SensorTrack, calibration: SensorCalibration, rules: Monitor, mask: np.ndarray | None) -> list:
+        events = sensor_events(t, SPAN, calibration, rules, None if mask is None else mask[: len(t.reading)])
         assert (events["end"] > events["known"]).all()
-        return [(e.start, e.known) for e in events.itertuples() if e.known < before]
+        return [(e.start, e.known) for e in events.itertuples()]
 
-    def live_as_batch(t: SensorTrack, calibration: SensorCalibration, rules: Monitor) -> bool:
-        whole = told(t, calibration, rules, len(t.reading))
+    def live_as_batch(t: SensorTrack, calibration: SensorCalibration, rules: Monitor, mask=None) -> bool:
+        whole = told(t, calibration, rules, mask)
         # evenly over the recording, and about each alarm's raise (at its known sample, the cut holds it)
         near = np.array([e[1] + d for e in whole for d in (0, 1, 2)], int)
         cuts = np.r_[np.linspace(t.ends[0], len(t.reading), 30).astype(int), near]
         return all(
-            told(cut(t, at), calibration, rules, at - 1) == [e for e in whole if e[1] < at - 1] for at in cuts
+            told(cut(t, at), calibration, rules, mask) == [e for e in whole if e[1] < at] for at in cuts
         )
 
-    for name, (t, calibration, rules) in cases.items():
-        assert told(t, calibration, rules, len(t.reading)), name  # each case raises an alarm
-        assert live_as_batch(t, calibration, rules), name
-    (drift,) = sensor_events(*cases["departs"][:1], SPAN, *cases["departs"][1:]).itertuples()
+    for name, (t, calibration, rules, mask) in cases.items():
+        assert told(t, calibration, rules, mask), name  # each case raises an alarm
+        assert live_as_batch(t, calibration, rules, mask), name
+    (drift,) = sensor_events(*cases["departs"][:1], SPAN, *cases["departs"][1:3]).itertuples()
     assert drift.kind == "drift" and drift.known > LEVEL_ONSET + 3 * STRIDE  # told after its raise
+    assert told(*cases["standing"]) == [(LEVEL_ONSET, LEVEL_ONSET + 29)]  # one alarm: the spike is in it
+    # masked to 480: seen past it with the window that starts at 480, known at its end
+    assert told(*cases["masked"]) == [(480, 480 + WINDOW - 1)]
     hindsight = causal.model_copy(update={"causal": False})
     assert not live_as_batch(cases["withdrawn"][0], torn, hindsight)  # judged whole, it drops what was raised
+    assert not live_as_batch(cases["masked"][0], causal.sensors["N1"], hindsight, masking)  # dated at 480
 
 
 def test_a_monitor_is_causal_when_calibrated_from_the_params_and_one_saved_before_it_is_not():
@@ -799,6 +820,30 @@ def test_a_window_event_between_two_bursts_of_spikes_joins_them_into_one_alarm_t
     t = replace(t, reading=reading, residual=(reading - 500.0) / 5.0)
     events = sensor_events(t, SPAN, calibration, rules)
     assert events[["kind", "start", "end", "known"]].values.tolist()[0] == ["bias", 290, 500, 319]
+
+
+def test_a_sensor_in_alarm_raises_no_second_one_until_it_clears_but_a_pinned_reading_is_its_own():
+    """Windows over the threshold 10-19 (the event 190-200; two quiet windows clear it at 309): a spike
+    at 250, past the event's end but while its alarm stands, is part of it; one at 330, after it
+    cleared, is an alarm of its own, as is a reading pinned at 270-299 while it stands (certain)."""
+    p = np.zeros(40)
+    p[10:20] = 0.95
+    reading = np.random.default_rng(25).normal(500.0, 5.0, 39 * STRIDE + WINDOW)
+    reading[[250, 330]] += 100.0
+    t, calibration, rules = spiking(reading)
+    spikes = RULE.model_copy(update={"gap_samples": 50})
+    rules = rules.model_copy(update={"spike": spikes, "causal": True})
+    t = replace(t, probabilities=track(p).probabilities)
+
+    def told(rules: Monitor) -> list:
+        return sensor_events(t, SPAN, calibration, rules)[["kind", "start", "known"]].values.tolist()
+
+    assert told(rules) == [["bias", 190, 219], ["spike", 330, 343]]
+    # judged whole (monitors before it): the event reached to its end, and the spike at 250 was an alarm
+    assert len(told(rules.model_copy(update={"causal": False}))) == 3
+    reading[270:300] = SPAN.min
+    t = replace(t, reading=reading, residual=(reading - 500.0) / 5.0)
+    assert told(rules) == [["bias", 190, 219], ["short_circuit", 270, 272], ["spike", 330, 343]]
 
 
 def test_the_spike_threshold_extrapolates_the_exponential_tail_beyond_the_data():

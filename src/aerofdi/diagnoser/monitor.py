@@ -14,9 +14,14 @@ type decided on the event's whole course (issue 16):
   unknown spread) are applied to its course so far, at windows over the threshold from the raise on
   (every one for EVERY_LOOK, then at doubling gaps: `told_at`); the alarm is known at the first that
   passes, and a run that never passes raises none. A spike is known once the running median of its last
-  quiet neighbour is in. What remains of hindsight is the loop masking's: a masked event is dated where
-  the masking ends but kept only if its windows run on past it, and the masking starts at a pinned or
-  frozen reading's first sample, a few samples before that is certain;
+  quiet neighbour is in, and is none before. A sensor in alarm raises no second alarm until it clears
+  (`merged`: until `clear_windows` quiet windows, or `gap_samples` without a spike), where whether it
+  still stands is known, not until the end of its course; a pinned or frozen reading is always an alarm
+  of its own. An event that a loop sensor's fault masks (below) is known where it is first seen to run
+  on past the masking (`unmasked`), not where the masking ends. So the alarms of a recording cut at any
+  sample are the whole recording's known by then, which is what lets a stream raise them live
+  (`diagnoser.live`). What remains of hindsight: the masking starts at a pinned or frozen reading's
+  first sample, a few samples before that is certain;
 - type: of bias, spike, drift and periodic, the one with the largest probability summed over the
   event's windows; its confidence is that class's mean probability over them. Between bias and drift
   the onset decides: the shape that fits the residual over the window before the onset and the event
@@ -51,8 +56,8 @@ type decided on the event's whole course (issue 16):
   noise burst does not), known `guard_samples` after it (`spike_events`); the threshold is where the
   exponential tail of healthy validation's deviations is passed `spike.budget` times an hour, not
   validation's largest, which grows with the hours looked at. Events joined by overlaps, one of them a
-  fast path's, are one event (`merged`): of the reading's type where it decided one, else of the
-  type told first;
+  fast path's, are one event (`merged`; a causal monitor's window events and spikes reach as far as
+  their alarm stands): of the reading's type where it decided one, else of the type told first;
 - isolation across sensors: while a sensor the controller reads (`loop_sensors`) is pinned or frozen,
   and for `settle_samples` after, no other sensor's residual raises an alarm whose onset (to a stride,
   for the windows) falls then (`loop_masks`); a pinned or frozen reading is always its own fault;
@@ -92,8 +97,22 @@ WINDOW_KINDS = [c for c in FAULT_CLASSES if c not in READING_KINDS]
 # event looks like its type (`signature`; NaN for the fast paths); departure: how far it departs, in its
 # type's shape, from the level before its onset (`departure`; NaN for a kind that is no change of level,
 # and where too little precedes it); spread: how much more the residual moves than before its onset
-# (`spread`; NaN for the fast paths and where too little precedes it)
-EVENT_COLUMNS = ["kind", "start", "end", "confidence", "known", "share", "signature", "departure", "spread"]
+# (`spread`; NaN for the fast paths and where too little precedes it); clears: the sample the alarm of a
+# window event or a spike is known cleared at (`clear_windows` under the threshold, `gap_samples` without
+# a spike; the track's length where it stands at its end), until which another event that starts on the
+# sensor is part of it (`merged`; NaN: its end, as a pinned or frozen reading's is known at each sample)
+EVENT_COLUMNS = [
+    "kind",
+    "start",
+    "end",
+    "confidence",
+    "known",
+    "share",
+    "signature",
+    "departure",
+    "spread",
+    "clears",
+]
 LEVEL_KINDS = ("bias", "drift")  # a change of level, so it must depart from the level before its onset
 
 
@@ -465,7 +484,9 @@ def window_events(track: SensorTrack, calibration: SensorCalibration, monitor: M
             known = told_at(track, over, first, raised, last, calibration, monitor)
             if known is None:
                 continue
-        rows.append(_window_event(track, first, last, known, monitor))
+        cleared = last + monitor.clear_windows  # the window that clears it: its end, or none yet
+        clears = int(track.ends[cleared] - 1) if cleared < len(track.ends) else len(track.reading)
+        rows.append(_window_event(track, first, last, known, monitor) | {"clears": clears})
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
 
 
@@ -504,7 +525,12 @@ EVERY_LOOK = 64  # windows over the threshold after the raise at which a causal 
 def looks(count: int) -> list[int]:
     """Of `count` windows over the threshold from the raise on, those a causal monitor looks at: each of
     the first EVERY_LOOK, then the 128th, the 256th, ... (positions from 0, the raise)."""
-    return [p for p in range(count) if p < EVERY_LOOK or p & (p - 1) == 0]
+    return [p for p in range(count) if is_look(p)]
+
+
+def is_look(position: int) -> bool:
+    """Whether a causal monitor looks at the window over the threshold at `position` from the raise (0)."""
+    return position < EVERY_LOOK or position & (position - 1) == 0
 
 
 def told_at(
@@ -589,20 +615,28 @@ def frozen_events(reading: np.ndarray, span: Interval, frozen_samples: int, moni
     )
 
 
-def merged(fast: pd.DataFrame, windowed: pd.DataFrame) -> pd.DataFrame:
+def merged(fast: pd.DataFrame, windowed: pd.DataFrame, standing: bool = True) -> pd.DataFrame:
     """The window events, the fast paths' absorbing those they overlap: events joined by overlaps, where
-    one of them is a fast path's, are one event over their union, known when the first was. Its type is
-    the reading's where the reading decided one (pinned or frozen, which is certain), else that of the
-    event told first, a spike's on a tie: a spiking fault seen by the windows in between is one alarm,
-    not one per burst of spikes, and a spike late in a fault the windows typed does not retype it."""
+    one of them is a fast path's, are one event over their union, known when the first was. A window
+    event or a spike reaches as far as its alarm stands (`clears`): a sensor in alarm raises no second one
+    until it clears, and whether it stands at a sample is known then, where the event's end (the start of
+    its last window over the threshold and a stride, its last spike) is not. A pinned or frozen reading
+    is a fault of its own, never part of an alarm that stood before it. Its type is the reading's
+    where the reading decided one (pinned or frozen, which is certain), else that of the event told
+    first, a spike's on a tie: a spiking fault seen by the windows in between is one alarm, not one per
+    burst of spikes, and a spike late in a fault the windows typed does not retype it. Without `standing`
+    (monitors that judge whole courses), an event reaches to its end and a reading joins what it overlaps,
+    as they did: with hindsight, as how far an event runs on is not known when the next one starts."""
     if fast.empty:
         return windowed.reset_index(drop=True)
     events = pd.concat(
         [fast.assign(rank=np.where(fast["kind"].isin(READING_KINDS), 0, 1)), windowed.assign(rank=2)],
         ignore_index=True,
     ).sort_values(["start", "rank"], kind="stable")
-    start, end = events["start"].to_numpy(np.int64), events["end"].to_numpy(np.int64)
-    group = np.r_[0, np.cumsum(start[1:] >= np.maximum.accumulate(end)[:-1])]  # a new one past every end
+    start, reading = events["start"].to_numpy(np.int64), standing & (events["rank"].to_numpy() == 0)
+    reach = (events["clears"].fillna(events["end"]) if standing else events["end"]).to_numpy(np.int64)
+    # a new one past every reach, and at each pinned or frozen reading: a certain fault of its own
+    group = np.r_[0, np.cumsum((start[1:] >= np.maximum.accumulate(reach)[:-1]) | reading[1:])]
     rows = []
     for _, members in events.groupby(group, sort=True):
         if members["rank"].min() == 2:  # window events alone stay as they are
@@ -662,23 +696,34 @@ def quiet_around(deviation: np.ndarray, at: np.ndarray, rule: SpikeRule, scale: 
     return at[neighbour_scale(deviation, rule.guard_samples, at) <= rule.guard * scale]
 
 
-def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Monitor) -> pd.DataFrame:
-    """Spikes: samples whose `spike_deviation` passes the sensor's threshold and that stand alone
-    (`quiet_around`); spikes closer than `gap_samples` are one event, known once the neighbours after
-    its first have come."""
+def spike_wait(monitor: Monitor) -> int:
+    """Samples after a spike until it is known: its neighbours after it, and for a causal monitor the
+    samples the running median of the last of them takes in too."""
+    rule = monitor.spike
+    return rule.guard_samples + (rule.median_samples // 2 if monitor.causal else 0)
+
+
+def spike_samples(track: SensorTrack, calibration: SensorCalibration, monitor: Monitor) -> np.ndarray:
+    """The samples whose `spike_deviation` passes the sensor's threshold and that stand alone
+    (`quiet_around`); for a causal monitor, those known by the track's end (`spike_wait`): one whose
+    neighbours have not all come is no spike yet, nor does it join an event."""
     rule, scale = monitor.spike, calibration.spike_scale
     if rule is None or scale <= 0:
-        return pd.DataFrame(columns=EVENT_COLUMNS)
+        return np.empty(0, np.int64)
     deviation = spike_deviation(track.residual, rule)
     at = quiet_around(deviation, np.flatnonzero(deviation > calibration.spike_threshold * scale), rule, scale)
+    return at[at + spike_wait(monitor) < len(deviation)] if monitor.causal else at
+
+
+def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Monitor) -> pd.DataFrame:
+    """Spikes (`spike_samples`): those closer than `gap_samples` are one event, known once the neighbours
+    after its first have come (`spike_wait`)."""
+    at = spike_samples(track, calibration, monitor)
     if not at.size:
         return pd.DataFrame(columns=EVENT_COLUMNS)
-    breaks = np.flatnonzero(np.diff(at) >= rule.gap_samples)
+    breaks = np.flatnonzero(np.diff(at) >= monitor.spike.gap_samples)
     first, last = at[np.r_[0, breaks + 1]], at[np.r_[breaks, at.size - 1]]
-    # a causal monitor waits for the samples the running median of the last neighbour takes in too
-    known = np.minimum(
-        first + rule.guard_samples + (rule.median_samples // 2 if monitor.causal else 0), len(deviation) - 1
-    )
+    known = np.minimum(first + spike_wait(monitor), len(track.residual) - 1)
     return pd.DataFrame(
         {
             "kind": "spike",
@@ -688,6 +733,8 @@ def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Mo
             "known": known,
             "share": 1.0,
             "signature": float("nan"),
+            # its alarm stands until `gap_samples` pass without a spike (`merged`), as far as is known
+            "clears": np.minimum(last + monitor.spike.gap_samples, len(track.residual)),
         },
         columns=EVENT_COLUMNS,
     )
@@ -764,9 +811,12 @@ def sensor_events(
     windowed = window_events(track, calibration, monitor)
     if mask is not None:
         spikes = ~fast["kind"].isin(READING_KINDS)
-        fast = pd.concat([fast[~spikes], unmasked(fast[spikes], mask)], ignore_index=True)
-        windowed = unmasked(windowed, _earlier(mask, max(_stride(track) - 1, 0)))
-    events = merged(fast, windowed)
+        seen = monitor.causal and bool(mask.any())  # where a live monitor sees it run on past the masking
+        sightings = _spike_sightings(track, calibration, monitor) if seen else None
+        fast = pd.concat([fast[~spikes], unmasked(fast[spikes], mask, sightings)], ignore_index=True)
+        sightings = _window_sightings(track, calibration) if seen else None
+        windowed = unmasked(windowed, _earlier(mask, max(_stride(track) - 1, 0)), sightings)
+    events = merged(fast, windowed, monitor.causal)
     if not monitor.causal:  # causal: the window events that raise no alarm are gone already
         events = events[alarmed(events, calibration, monitor)].reset_index(drop=True)
     called = unknown(events, calibration, monitor)
@@ -796,16 +846,48 @@ def unknown(events: pd.DataFrame, calibration: SensorCalibration, monitor: Monit
     return (events["share"].to_numpy(float) < calibration.unknown_below) | lacking
 
 
-def unmasked(events: pd.DataFrame, mask: np.ndarray) -> pd.DataFrame:
-    """The events as told once `mask` is over: one that starts inside it starts (and is known) where it
-    ends, and one that ends inside it too is gone."""
+def unmasked(
+    events: pd.DataFrame, mask: np.ndarray, sightings: tuple[np.ndarray, np.ndarray] | None = None
+) -> pd.DataFrame:
+    """The events as told once `mask` is over: one that starts inside it starts where it ends, and is
+    known where a live monitor first sees it run on past that; one that ends inside it is gone.
+
+    `sightings` (reach, at), in order: where the event's course reaches (the last sample a window over
+    the threshold puts in its event, a spike) and when that is known. An event raised inside the masking
+    is known at the first sighting that reaches past the masking's end, one raised after it where it
+    was. Without them (monitors that judge whole courses), it is known where the masking ends if its
+    whole course runs past: with hindsight, as the course after the masking was not known then.
+    """
     start, end = events["start"].to_numpy(np.int64), events["end"].to_numpy(np.int64)
+    known = events["known"].to_numpy(np.int64)
     clear = np.r_[np.flatnonzero(~mask), len(mask)]  # unmasked samples, then the recording's end
     later = clear[np.searchsorted(clear, start)]  # the first unmasked sample from each start on
     kept = later < end
-    return events.assign(start=later, known=np.maximum(events["known"].to_numpy(np.int64), later))[
-        kept
-    ].reset_index(drop=True)
+    if sightings is None:
+        known = np.maximum(known, later)
+    else:
+        reach, at = (np.r_[a, np.iinfo(np.int64).max] for a in sightings)  # a sentinel past every end
+        first = np.searchsorted(reach, later)  # the first sighting that reaches `later`
+        raised_after = known >= later
+        kept &= raised_after | (reach[first] < end)  # seen in its own course, not the next event's
+        known = np.where(raised_after, known, at[first])
+        end = np.maximum(end, known + 1)  # it saw that far when it was told
+    return events.assign(start=later, end=end, known=known)[kept].reset_index(drop=True)
+
+
+def _window_sightings(track: SensorTrack, calibration: SensorCalibration) -> tuple[np.ndarray, np.ndarray]:
+    """`unmasked`'s sightings of window events: each window over the threshold puts the samples to its
+    start and a stride in its event, known at its end."""
+    over = track.fault_probability >= calibration.threshold
+    return track.starts[over] + _stride(track) - 1, track.ends[over] - 1
+
+
+def _spike_sightings(
+    track: SensorTrack, calibration: SensorCalibration, monitor: Monitor
+) -> tuple[np.ndarray, np.ndarray]:
+    """`unmasked`'s sightings of spike events: each spike, known `spike_wait` after it."""
+    at = spike_samples(track, calibration, monitor)
+    return at, at + (spike_wait(monitor) if monitor.spike is not None else 0)
 
 
 def recording_events(

@@ -36,6 +36,7 @@ from aerofdi.channels import INPUTS, SAMPLE_RATE_HZ, SENSORS, physics_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.data.contract import OPTIONAL, ContractError, Problem
 from aerofdi.diagnoser.core import WINDOW_COLUMNS, Diagnoser, Diagnosis, checked_frame
+from aerofdi.diagnoser.live import LiveMonitor, no_alarms
 from aerofdi.physics.linear_model import discretise
 from aerofdi.physics.simulation import simulate_from
 from aerofdi.predictor.data import FEATURES
@@ -86,6 +87,18 @@ class StreamingDiagnoser:
         self._baseline = diagnoser.settings.baseline_of_recording()  # the healthy level, carried
         self._windows = _Held(partial(pd.concat, ignore_index=True), hold)
         self._next_start = 0  # the first window on the stride grid not yet decided
+        monitor = diagnoser.monitor
+        self._live = (  # the alarms as they are raised: a monitor calibrated to judge whole courses has none
+            LiveMonitor(
+                monitor,
+                diagnoser.settings.contract.sensor_range,
+                diagnoser.settings.window,
+                diagnoser.settings.stride,
+            )
+            if monitor is not None and monitor.causal
+            else None
+        )
+        self._alarms = no_alarms()
 
     @property
     def predicted_rows(self) -> int:
@@ -99,10 +112,23 @@ class StreamingDiagnoser:
         """Parts of the recording held for `close()`: a block per `hold` feeds, and the feeds since."""
         return len(self._parts.items)
 
+    @property
+    def alarms(self) -> pd.DataFrame:
+        """The alarms the last feed raised (`live.ALARM_COLUMNS`), each with the feed that brings the sample it
+        is known at, typed on its course so far (`close()` types each event on its whole course)."""
+        if self._live is None:
+            raise ValueError(
+                "no live alarms: this diagnoser's monitor judges each event on its whole course, or it has "
+                "none (models/monitor.json); re-run the pipeline's `calibrate` stage for a causal one"
+            )
+        return self._alarms
+
     def feed(self, chunk: pd.DataFrame) -> pd.DataFrame:
-        """Check, predict and classify the next rows; the windows they complete (WINDOW_COLUMNS)."""
+        """Check, predict and classify the next rows; the windows they complete (WINDOW_COLUMNS). The alarms
+        they raise are `alarms`."""
         channels = self._check(chunk)
         settings, scaler = self.diagnoser.settings, self.diagnoser.scaler
+        self._alarms = no_alarms()  # none before the first rows are checked
         if channels is None:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
         done = self._rows
@@ -117,13 +143,16 @@ class StreamingDiagnoser:
         predicted = self._predict(features.astype(np.float32), done)
         residuals = self._baseline.remove(readings - predicted)  # as `Diagnoser.residuals`
         self._parts.append(_Part(channels, predicted, residuals, readings))
-        if self._rows - settings.window < self._next_start:
-            return pd.DataFrame(columns=WINDOW_COLUMNS)
-        windows = self.diagnoser.classify(
-            self._residuals_from(self._next_start), offset=self._next_start, banked=True
-        )
-        self._next_start = int(windows["start"].max()) + settings.stride
-        self._windows.append(windows)
+        windows = pd.DataFrame(columns=WINDOW_COLUMNS)
+        if self._rows - settings.window >= self._next_start:
+            windows = self.diagnoser.classify(
+                self._residuals_from(self._next_start), offset=self._next_start, banked=True
+            )
+            self._next_start = int(windows["start"].max()) + settings.stride
+            self._windows.append(windows)
+        if self._live is not None:
+            physical = np.column_stack([channels[s] for s in SENSORS])
+            self._alarms = self._live.feed(channels["time"], physical, residuals, predicted, windows)
         return windows
 
     def close(self) -> Diagnosis:
