@@ -38,6 +38,7 @@ from aerofdi.diagnoser.monitor import (
 )
 from aerofdi.schema import Interval
 
+PROBABILITIES = [f"p_{c}" for c in CLASSES]
 ALARM_COLUMNS = ["sensor", "kind", "start", "start_time", "confidence", "detected_at"]
 ALARM_TYPES = {"sensor": "str", "kind": "str", "start": np.int64} | dict.fromkeys(ALARM_COLUMNS[3:], float)
 
@@ -50,35 +51,36 @@ def no_alarms() -> pd.DataFrame:
 _NORMAL = CLASSES.index(NORMAL)
 
 
-@dataclass
 class _Rows:
-    """The fed samples from `first` on, in the blocks they came in: time, and per sensor (columns in
-    SENSORS order) the reading, the residual and the prediction."""
+    """The fed samples from `first` on, in one growing block: per sample the time and, per sensor
+    (SENSORS order), the reading, the residual and the prediction. Held in place, so that `get` is a
+    view; the block is compacted (and doubled where it must) when it is full."""
 
-    first: int = 0
-    blocks: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
-    n: int = 0  # samples fed
+    def __init__(self, capacity: int = 4096):
+        self.first = self.n = self._offset = 0  # first held, samples fed, the block's first sample
+        self._block = np.empty((capacity, 1 + 3 * len(SENSORS)))
 
     def append(
         self, time: np.ndarray, reading: np.ndarray, residual: np.ndarray, prediction: np.ndarray
     ) -> None:
-        self.blocks.append((self.n, time, reading, residual, prediction))
-        self.n += len(time)
+        rows = len(time)
+        if self.n + rows - self._offset > len(self._block):
+            kept = self._block[self.first - self._offset : self.n - self._offset]
+            size = max(len(self._block), 2 * (len(kept) + rows))
+            block = np.empty((size, self._block.shape[1])) if size > len(self._block) else self._block
+            block[: len(kept)] = kept  # moves down: a copy where the two overlap is still right
+            self._block, self._offset = block, self.first
+        at = self.n - self._offset
+        self._block[at : at + rows] = np.column_stack([time, reading, residual, prediction])
+        self.n += rows
 
     def get(self, lo: int, hi: int) -> tuple[np.ndarray, ...]:
-        """(time, reading, residual, prediction) of samples [lo, hi), lo not before `first`."""
-        parts = [b for b in self.blocks if b[0] < hi and b[0] + len(b[1]) > lo]
-        return tuple(
-            np.concatenate([b[k][max(lo - b[0], 0) : hi - b[0]] for b in parts]) for k in range(1, 5)
-        )
+        """(time, reading, residual, prediction) of samples [lo, hi), lo not before `first` (views)."""
+        rows, k = self._block[lo - self._offset : hi - self._offset], len(SENSORS)
+        return rows[:, 0], rows[:, 1 : 1 + k], rows[:, 1 + k : 1 + 2 * k], rows[:, 1 + 2 * k :]
 
     def drop_before(self, first: int) -> None:
-        """Forget the samples before `first`; the rest held as one block once they are many (one-row feeds)."""
         self.first = max(self.first, first)
-        self.blocks = [b for b in self.blocks if b[0] + len(b[1]) > self.first]
-        if len(self.blocks) > 64:
-            start = self.blocks[0][0]
-            self.blocks = [(start, *self.get(start, self.n))]
 
 
 @dataclass
@@ -116,6 +118,17 @@ class LiveMonitor:
         # running medians and the neighbours of its first
         gap = 0 if spike is None else spike.gap_samples
         self.pad = monitor.settle_samples + 2 * fast + 2 * gap + 2 * (self._spike_reach + 1) + stride
+        calibrations = [monitor.sensors[s] for s in SENSORS]
+        self._frozen = np.array([c.frozen_samples for c in calibrations])
+        margins = [monitor.range_margin * (ranges[s].max - ranges[s].min) for s in SENSORS]
+        self._low = np.array([ranges[s].min + m for s, m in zip(SENSORS, margins, strict=True)])
+        self._high = np.array([ranges[s].max - m for s, m in zip(SENSORS, margins, strict=True)])
+        self._spike_limit = np.array(  # the deviation that is a spike (inf: no spike path)
+            [
+                c.spike_threshold * c.spike_scale if spike and c.spike_scale > 0 else np.inf
+                for c in calibrations
+            ]
+        )
         self._rows = _Rows()
         self._windows = {s: _Windows() for s in SENSORS}
         # per loop sensor, the end of the last step whose reading touched a range end or repeated
@@ -134,35 +147,43 @@ class LiveMonitor:
         residual: np.ndarray,
         prediction: np.ndarray,
         windows: pd.DataFrame,
-    ) -> pd.DataFrame:
+    ) -> pd.DataFrame | None:
         """New rows (readings in physical units, residuals and predictions normalised, columns in SENSORS
-        order) and the windows they complete (WINDOW_COLUMNS; all end within the samples fed)."""
+        order) and the windows they complete (WINDOW_COLUMNS; all end within the samples fed); the
+        alarms they raise (ALARM_COLUMNS), None where they raise none (most feeds: a frame costs)."""
         done = self._rows.n
-        self._rows.append(
-            np.asarray(time, float), *(np.asarray(a, float) for a in (reading, residual, prediction))
-        )
-        for sensor, mine in windows.groupby("sensor", sort=False):
-            self._add_windows(str(sensor), mine.sort_values("start", kind="stable"))
+        self._rows.append(time, reading, residual, prediction)
+        if len(windows):
+            self._add_windows(windows)
         raised, a = [], done
         while a < self._rows.n:  # steps that end on the stride grid: one window end each at most
             b = min((a // self.stride + 1) * self.stride, self._rows.n)
-            for loop in self._loop_fault:  # where the controller's sensors last read a fault
-                if self._reading_fault(loop, a, b, self.monitor.sensors[loop].frozen_samples):
+            fast = self._fast_paths(a, b)
+            for loop in self._loop_fault:  # where the controller's sensors last read a fault (or spiked)
+                if fast[SENSORS.index(loop)]:
                     self._loop_fault[loop] = b
-            for sensor in SENSORS:
-                if self._could_raise(sensor, a, b):
+            for j, sensor in enumerate(SENSORS):
+                if self._could_raise(sensor, a, b, bool(fast[j])):
                     raised.append(self._raised(sensor, a, b))
             a = b
         self._forget()
-        return pd.concat([no_alarms(), *raised], ignore_index=True).astype(ALARM_TYPES)
+        raised = [r for r in raised if len(r)]
+        return pd.concat(raised, ignore_index=True).astype(ALARM_TYPES) if raised else None
 
-    def _add_windows(self, sensor: str, mine: pd.DataFrame) -> None:
-        held, threshold = self._windows[sensor], self.monitor.sensors[sensor].threshold
-        probabilities = mine[[f"p_{c}" for c in CLASSES]].to_numpy(float)
-        held.starts = np.r_[held.starts, mine["start"].to_numpy(np.int64)]
-        held.ends = np.r_[held.ends, mine["end"].to_numpy(np.int64)]
-        held.probabilities = np.r_[held.probabilities, probabilities]
-        held.over = np.r_[held.over, 1.0 - probabilities[:, _NORMAL] >= threshold]
+    def _add_windows(self, windows: pd.DataFrame) -> None:
+        """Each sensor's new windows, in order of their start (as arrays: a feed's frame costs more)."""
+        numbers = windows[["start", "end", *PROBABILITIES]].to_numpy(float)
+        order = np.argsort(numbers[:, 0], kind="stable")
+        numbers, sensors = numbers[order], windows["sensor"].to_numpy()[order]
+        for sensor, held in self._windows.items():
+            mine = numbers[sensors == sensor]
+            if not len(mine):
+                continue
+            over = 1.0 - mine[:, 2 + _NORMAL] >= self.monitor.sensors[sensor].threshold
+            held.starts = np.concatenate([held.starts, mine[:, 0].astype(np.int64)])
+            held.ends = np.concatenate([held.ends, mine[:, 1].astype(np.int64)])
+            held.probabilities = np.concatenate([held.probabilities, mine[:, 2:]])
+            held.over = np.concatenate([held.over, over])
 
     def _span(self, sensor: str, b: int) -> tuple[int, int, int] | None:
         """The (first, raised, last) windows (held indices) of the sensor's last alarm span among the windows
@@ -178,9 +199,10 @@ class LiveMonitor:
         reaching = held.starts[last] + self.window > b - self.stride - self.pad
         return spans[-1] if still_open or reaching else None
 
-    def _could_raise(self, sensor: str, a: int, b: int) -> bool:
-        """Whether the step [a, b) could raise an alarm on the sensor (never False where it does)."""
-        span, held, j = self._span(sensor, b), self._windows[sensor], SENSORS.index(sensor)
+    def _could_raise(self, sensor: str, a: int, b: int, fast: bool) -> bool:
+        """Whether the step [a, b) could raise an alarm on the sensor (never False where it does); `fast`:
+        whether a fast path could (`_fast_paths`)."""
+        span, held = self._span(sensor, b), self._windows[sensor]
         waiting = span is not None and held.first + span[0] != held.told
         if waiting:
             raised = span[1]
@@ -188,8 +210,7 @@ class LiveMonitor:
             new = new[(new >= raised) & (new <= span[2])]
             if any(is_look(int(np.count_nonzero(held.over[raised : k + 1])) - 1) for k in new):
                 return True
-        frozen = self.monitor.sensors[sensor].frozen_samples
-        if self._reading_fault(sensor, a, b, frozen) or self._spiking(sensor, j, a, b):
+        if fast:
             return True
         # a loop sensor's fault may have masked the span: it is told at the first window over the
         # threshold that reaches past the masking's end, a window after it, maybe at no look
@@ -198,36 +219,29 @@ class LiveMonitor:
             b - self._loop_fault[loop] <= lead for loop in self._loop_fault if loop != sensor
         )
 
-    def _reading_fault(self, sensor: str, a: int, b: int, frozen: int) -> bool:
-        """Whether the reading over [a, b) touches an end of its range, or repeats `frozen` times in a row
-        reaching into it."""
-        j, span = SENSORS.index(sensor), self.ranges[sensor]
-        lo = max(a - frozen + 1, self._rows.first)
-        reading = self._rows.get(lo, b)[1][:, j]
-        margin = self.monitor.range_margin * (span.max - span.min)
-        ends = reading[max(a - lo, 0) :]
-        if np.any(ends <= span.min + margin) or np.any(ends >= span.max - margin):
-            return True
-        starts, stops = repeats(reading)
-        return bool(np.any(stops - starts >= frozen))
-
-    def _spiking(self, sensor: str, j: int, a: int, b: int) -> bool:
-        """Whether a residual sample whose spike would be known in [a, b) is past the spike threshold."""
-        rule, calibration = self.monitor.spike, self.monitor.sensors[sensor]
-        if rule is None or calibration.spike_scale <= 0:
-            return False
+    def _fast_paths(self, a: int, b: int) -> np.ndarray:
+        """Per sensor (SENSORS order), whether a fast path could raise an alarm in [a, b): the reading
+        touches an end of its range there or repeats `frozen_samples` times in a row into it, or a
+        residual sample whose spike would be known then passes the spike threshold."""
+        lo = max(a - self._frozen.max() + 1, self._rows.first)
+        _, reading, residual, _ = self._rows.get(lo, b)
+        new = reading[max(a - lo, 0) :]
+        hit = ((new <= self._low) | (new >= self._high)).any(axis=0)
+        repeating = (np.diff(reading, axis=0) == 0).any(axis=0)
+        for j in np.flatnonzero(repeating & ~hit):
+            starts, stops = repeats(reading[:, j])
+            hit[j] = bool(np.any(stops - starts >= self._frozen[j]))
+        rule = self.monitor.spike
+        first, stop = a - self._spike_reach, b - self._spike_reach  # the first samples of those spikes
+        if rule is None or stop <= 0:
+            return hit
         half = rule.median_samples // 2
-        first, stop = a - self._spike_reach, b - self._spike_reach  # the spikes' first samples
-        if stop <= 0:
-            return False
         lo = max(first - half, self._rows.first)
-        deviation = spike_deviation(self._rows.get(lo, stop + half)[2][:, j], rule)
-        return bool(
-            np.any(
-                deviation[max(first - lo, 0) : stop - lo]
-                > calibration.spike_threshold * calibration.spike_scale
-            )
-        )
+        residual = self._rows.get(lo, stop + half)[2]
+        for j in np.flatnonzero(np.isfinite(self._spike_limit) & ~hit):
+            deviation = spike_deviation(residual[:, j], rule)[max(first - lo, 0) : stop - lo]
+            hit[j] = bool(np.any(deviation > self._spike_limit[j]))
+        return hit
 
     def _raised(self, sensor: str, a: int, b: int) -> pd.DataFrame:
         """The sensor's events of the recording up to sample `b` that are known in [a, b), with their times."""

@@ -98,7 +98,7 @@ class StreamingDiagnoser:
             if monitor is not None and monitor.causal
             else None
         )
-        self._alarms = no_alarms()
+        self._alarms: pd.DataFrame | None = None  # the last feed's alarms (None: none)
 
     @property
     def predicted_rows(self) -> int:
@@ -121,14 +121,14 @@ class StreamingDiagnoser:
                 "no live alarms: this diagnoser's monitor judges each event on its whole course, or it has "
                 "none (models/monitor.json); re-run the pipeline's `calibrate` stage for a causal one"
             )
-        return self._alarms
+        return no_alarms() if self._alarms is None else self._alarms
 
     def feed(self, chunk: pd.DataFrame) -> pd.DataFrame:
         """Check, predict and classify the next rows; the windows they complete (WINDOW_COLUMNS). The alarms
         they raise are `alarms`."""
         channels = self._check(chunk)
         settings, scaler = self.diagnoser.settings, self.diagnoser.scaler
-        self._alarms = no_alarms()  # none before the first rows are checked
+        self._alarms = None
         if channels is None:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
         done = self._rows
