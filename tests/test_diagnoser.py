@@ -325,7 +325,7 @@ def test_the_healthy_level_streamed_in_parts_is_removed_as_in_the_batch_run(diag
     assert np.ptp(moved[80:], axis=0).max() < 1e-12 and 0 < np.abs(moved[80]).max() <= 0.5
 
 
-LIVE_SAMPLES = 5400  # the last fault ends at 4500: a healthy stretch follows
+LIVE_SAMPLES = 6000  # the last fault ends at 4500: a healthy stretch follows, longer than the horizon
 
 
 @pytest.fixture(scope="module")

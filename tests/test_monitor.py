@@ -540,7 +540,9 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     course would drop, a drift that departs from its floor some windows after the raise, spikes (one
     whose neighbours have not all come is none yet), a spike while a window alarm stands (past the
     event's end as the cut knows it, inside it as the whole course has it: part of the alarm either
-    way), and an event a loop sensor's fault masks (known once it is seen to run on past the masking)."""
+    way), an event a loop sensor's fault masks (known once it is seen to run on past the masking), a
+    spike told before the windows' alarm it falls in (the alarm is the spike's, at its onset), and a
+    spike just before the reading freezes (the freeze is not yet known when the spike is)."""
     causal = monitor().model_copy(update={"causal": True})
     torn = causal.sensors["N1"].model_copy(update={"unknown_below": 0.5, "unknown_spread": 3.0})
     p, noise = level_alarm(5)
@@ -552,6 +554,13 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     standing = 500.0 + 5.0 * noise
     standing[LEVEL_ONSET + 35] += 75.0  # the windows' alarm raised at 419; the spike at 425, known at 438
     standing, standing_spike, _ = spiking(standing)
+    first = 500.0 + 5.0 * noise
+    first[LEVEL_ONSET + 10] += 75.0  # a spike known (413) before the windows raise their alarm (419)
+    first, first_spike, _ = spiking(first)
+    freezing = np.random.default_rng(22).normal(500.0, 5.0, 3000)
+    freezing[1000] += 75.0  # known at 1013; the reading freezes from 1007, stuck once known at 1026
+    freezing[1007:1100] = freezing[1007]
+    freezing, freezing_spike, _ = spiking(freezing)
     long, _ = level_alarm(6, windows=25)
     masking = np.zeros(len(noise), bool)
     masking[LEVEL_ONSET - 40 : LEVEL_ONSET + 90] = True  # the onset (390) inside, its end (480) too
@@ -572,6 +581,8 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
             None,
         ),
         "masked": (track(long), causal.sensors["N1"], causal, masking),
+        "spike first": (replace(first, probabilities=track(p).probabilities), first_spike, spike_rules, None),
+        "then frozen": (freezing, freezing_spike, spike_rules, None),
     }
 
     def told(t: SensorTrack, calibration: SensorCalibration, rules: Monitor, mask: np.ndarray | None) -> list:
@@ -594,6 +605,9 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     (drift,) = sensor_events(*cases["departs"][:1], SPAN, *cases["departs"][1:3]).itertuples()
     assert drift.kind == "drift" and drift.known > LEVEL_ONSET + 3 * STRIDE  # told after its raise
     assert told(*cases["standing"]) == [(LEVEL_ONSET, LEVEL_ONSET + 29)]  # one alarm: the spike is in it
+    # the spike told first is the alarm, its onset the spike's; the spike before the freeze stands
+    assert told(*cases["spike first"]) == [(LEVEL_ONSET + 10, LEVEL_ONSET + 23)]
+    assert told(*cases["then frozen"]) == [(1000, 1013), (1007, 1026)]
     # masked to 480: seen past it with the window that starts at 480, known at its end
     assert told(*cases["masked"]) == [(480, 480 + WINDOW - 1)]
     hindsight = causal.model_copy(update={"causal": False})

@@ -31,6 +31,7 @@ from aerofdi.diagnoser.monitor import (
     alarm_spans,
     is_look,
     loop_masks,
+    quiet_around,
     repeats,
     sensor_events,
     spike_deviation,
@@ -123,6 +124,7 @@ class LiveMonitor:
         margins = [monitor.range_margin * (ranges[s].max - ranges[s].min) for s in SENSORS]
         self._low = np.array([ranges[s].min + m for s, m in zip(SENSORS, margins, strict=True)])
         self._high = np.array([ranges[s].max - m for s, m in zip(SENSORS, margins, strict=True)])
+        self._spike_scale = np.array([c.spike_scale for c in calibrations])
         self._spike_limit = np.array(  # the deviation that is a spike (inf: no spike path)
             [
                 c.spike_threshold * c.spike_scale if spike and c.spike_scale > 0 else np.inf
@@ -185,38 +187,53 @@ class LiveMonitor:
             held.probabilities = np.concatenate([held.probabilities, mine[:, 2:]])
             held.over = np.concatenate([held.over, over])
 
-    def _span(self, sensor: str, b: int) -> tuple[int, int, int] | None:
-        """The (first, raised, last) windows (held indices) of the sensor's last alarm span among the windows
-        that end by sample `b`, where it is still open or its event could reach the samples an evaluation
-        at `b` reads; else None."""
+    def _spans(self, sensor: str, b: int) -> list[tuple[int, int, int]]:
+        """The (first, raised, last) windows (held indices) of the sensor's alarm spans among the windows
+        that end by sample `b` that are still open or whose alarm could stand into the samples an
+        evaluation at `b` reads (its `clears`), in order."""
         held = self._windows[sensor]
         count = int(np.searchsorted(held.ends, b, side="right"))
         spans = alarm_spans(held.over[:count], self.monitor.raise_windows, self.monitor.clear_windows)
-        if not spans:
+        clears = self.window + self.monitor.clear_windows * self.stride
+        return [
+            span
+            for span in spans
+            if count - 1 - span[2] < self.monitor.clear_windows
+            or held.starts[span[2]] + clears > b - self.stride - self.pad
+        ]
+
+    def _waiting(self, sensor: str, b: int) -> tuple[int, int, int] | None:
+        """The sensor's open alarm span by sample `b` whose alarm has not been raised; else None."""
+        spans, held = self._spans(sensor, b), self._windows[sensor]
+        if not spans or held.first + spans[-1][0] == held.told:
             return None
-        last = spans[-1][2]
-        still_open = count - 1 - last < self.monitor.clear_windows
-        reaching = held.starts[last] + self.window > b - self.stride - self.pad
-        return spans[-1] if still_open or reaching else None
+        count = int(np.searchsorted(held.ends, b, side="right"))
+        return spans[-1] if count - 1 - spans[-1][2] < self.monitor.clear_windows else None
+
+    def _masked(self, sensor: str, first: int) -> bool:
+        """Whether a loop sensor's fault may mask the onset of the sensor's span from held window `first`
+        (a superset: the last fault of each is held, at or after the onset less the settling)."""
+        onset = int(self._windows[sensor].ends[first]) - self.stride
+        since = onset - self.monitor.settle_samples - self.stride
+        return any(at >= since for loop, at in self._loop_fault.items() if loop != sensor)
 
     def _could_raise(self, sensor: str, a: int, b: int, fast: bool) -> bool:
         """Whether the step [a, b) could raise an alarm on the sensor (never False where it does); `fast`:
         whether a fast path could (`_fast_paths`)."""
-        span, held = self._span(sensor, b), self._windows[sensor]
-        waiting = span is not None and held.first + span[0] != held.told
-        if waiting:
-            raised = span[1]
-            new = np.flatnonzero((held.ends > a) & (held.ends <= b) & held.over)
-            new = new[(new >= raised) & (new <= span[2])]
-            if any(is_look(int(np.count_nonzero(held.over[raised : k + 1])) - 1) for k in new):
-                return True
         if fast:
             return True
-        # a loop sensor's fault may have masked the span: it is told at the first window over the
-        # threshold that reaches past the masking's end, a window after it, maybe at no look
-        lead = self.monitor.settle_samples + self.window + 2 * self.stride
-        return waiting and any(
-            b - self._loop_fault[loop] <= lead for loop in self._loop_fault if loop != sensor
+        span, held = self._waiting(sensor, b), self._windows[sensor]
+        if span is None:
+            return False
+        first, raised, last = span
+        new = np.flatnonzero((held.ends > a) & (held.ends <= b) & held.over)
+        new = new[(new >= raised) & (new <= last)]
+        if not new.size:
+            return False
+        # a masked span is told at the first window over the threshold that reaches past the masking's
+        # end, a look or not; else at a look
+        return self._masked(sensor, first) or any(
+            is_look(int(np.count_nonzero(held.over[raised : k + 1])) - 1) for k in new
         )
 
     def _fast_paths(self, a: int, b: int) -> np.ndarray:
@@ -235,20 +252,24 @@ class LiveMonitor:
         first, stop = a - self._spike_reach, b - self._spike_reach  # the first samples of those spikes
         if rule is None or stop <= 0:
             return hit
-        half = rule.median_samples // 2
-        lo = max(first - half, self._rows.first)
-        residual = self._rows.get(lo, stop + half)[2]
+        # the deviations about each candidate that `quiet_around` reads: its neighbours either side,
+        # each with its running median's samples; the last of them is b - 1
+        lo = max(first - self._spike_reach, self._rows.first)
+        residual = self._rows.get(lo, b)[2]
         for j in np.flatnonzero(np.isfinite(self._spike_limit) & ~hit):
-            deviation = spike_deviation(residual[:, j], rule)[max(first - lo, 0) : stop - lo]
-            hit[j] = bool(np.any(deviation > self._spike_limit[j]))
+            deviation = spike_deviation(residual[:, j], rule)
+            at = max(first - lo, 0) + np.flatnonzero(
+                deviation[max(first - lo, 0) : stop - lo] > self._spike_limit[j]
+            )
+            hit[j] = bool(at.size) and bool(quiet_around(deviation, at, rule, self._spike_scale[j]).size)
         return hit
 
     def _raised(self, sensor: str, a: int, b: int) -> pd.DataFrame:
         """The sensor's events of the recording up to sample `b` that are known in [a, b), with their times."""
-        held, span = self._windows[sensor], self._span(sensor, b)
+        held, spans, span = self._windows[sensor], self._spans(sensor, b), self._waiting(sensor, b)
         self.evaluations += 1
         count = int(np.searchsorted(held.ends, b, side="right"))
-        before = count if span is None else max(span[0] - 1, 0)  # the windows from the one before the span
+        before = max(spans[0][0] - 1, 0) if spans else count  # from the window before the spans
         h = max(min(int(held.starts[before]) if before < count else a, a) - self.pad, self._rows.first)
         time, reading, residual, prediction = self._rows.get(h, b)
         empty = (np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, len(CLASSES))))
@@ -269,7 +290,9 @@ class LiveMonitor:
         )
         events = events.assign(**{c: events[c] + h for c in ("start", "end", "known")})
         new = events[(events["known"] >= a) & (events["known"] < b)]
-        if span is not None:  # an alarm over the span's onset: nothing the span brings later raises another
+        if span is not None and not self._masked(sensor, span[0]):
+            # an alarm over the span's onset: nothing the span brings later raises another (a masked
+            # one's event may start where the masking ends, apart from what covered the onset)
             onset = int(held.ends[span[0]]) - self.stride
             if np.any((events["start"] <= onset) & (events["end"] > onset)):
                 held.told = held.first + span[0]
@@ -288,9 +311,9 @@ class LiveMonitor:
         """Drop the windows and samples no later evaluation reads."""
         keep = self._rows.n - self.pad - self.stride
         for sensor, held in self._windows.items():
-            span = self._span(sensor, self._rows.n)
-            if span is not None:
-                cut = max(span[0] - 1, 0)
+            spans = self._spans(sensor, self._rows.n)
+            if spans:
+                cut = max(spans[0][0] - 1, 0)
             else:  # from the window before the trailing run over the threshold: it may become a span
                 under = np.flatnonzero(~held.over)
                 cut = max(int(under[-1]) if under.size else 0, 0)

@@ -617,40 +617,69 @@ def frozen_events(reading: np.ndarray, span: Interval, frozen_samples: int, moni
 
 def merged(fast: pd.DataFrame, windowed: pd.DataFrame, standing: bool = True) -> pd.DataFrame:
     """The window events, the fast paths' absorbing those they overlap: events joined by overlaps, where
-    one of them is a fast path's, are one event over their union, known when the first was. A window
-    event or a spike reaches as far as its alarm stands (`clears`): a sensor in alarm raises no second one
-    until it clears, and whether it stands at a sample is known then, where the event's end (the start of
-    its last window over the threshold and a stride, its last spike) is not. A pinned or frozen reading
-    is a fault of its own, never part of an alarm that stood before it. Its type is the reading's
-    where the reading decided one (pinned or frozen, which is certain), else that of the event told
-    first, a spike's on a tie: a spiking fault seen by the windows in between is one alarm, not one per
-    burst of spikes, and a spike late in a fault the windows typed does not retype it. Without `standing`
-    (monitors that judge whole courses), an event reaches to its end and a reading joins what it overlaps,
-    as they did: with hindsight, as how far an event runs on is not known when the next one starts."""
+    one of them is a fast path's, are one event over their union, known when the first was. Its type is
+    the reading's where the reading decided one (pinned or frozen, which is certain), else that of the
+    event told first, a spike's on a tie: a spiking fault seen by the windows in between is one alarm,
+    not one per burst of spikes, and a spike late in a fault the windows typed does not retype it.
+
+    With `standing` (a causal monitor), what an alarm is joined by is decided as it is known
+    (`standing_groups`): events are taken in the order they are known, and each joins the last alarm
+    still standing where it starts (a window event's or a spike's stands until it `clears`, a reading's
+    to its end): a sensor in alarm raises no second one until it clears. The alarm keeps the onset and
+    the type of its first-known event. A pinned or frozen reading is a fault of its own, never part of
+    an alarm that stood before it. Without (monitors that judge whole courses), events join what they
+    overlap over their whole courses, sorted by onset: with hindsight, as how far an event runs is not
+    known when the next starts, nor is an event known before its raise."""
     if fast.empty:
         return windowed.reset_index(drop=True)
     events = pd.concat(
         [fast.assign(rank=np.where(fast["kind"].isin(READING_KINDS), 0, 1)), windowed.assign(rank=2)],
         ignore_index=True,
-    ).sort_values(["start", "rank"], kind="stable")
-    start, reading = events["start"].to_numpy(np.int64), standing & (events["rank"].to_numpy() == 0)
-    reach = (events["clears"].fillna(events["end"]) if standing else events["end"]).to_numpy(np.int64)
-    # a new one past every reach, and at each pinned or frozen reading: a certain fault of its own
-    group = np.r_[0, np.cumsum((start[1:] >= np.maximum.accumulate(reach)[:-1]) | reading[1:])]
+    )
+    if standing:
+        events = events.sort_values(["known", "rank"], kind="stable")
+        group = standing_groups(events)
+    else:
+        events = events.sort_values(["start", "rank"], kind="stable")
+        start, end = events["start"].to_numpy(np.int64), events["end"].to_numpy(np.int64)
+        group = np.r_[0, np.cumsum(start[1:] >= np.maximum.accumulate(end)[:-1])]  # a new one past every end
     rows = []
     for _, members in events.groupby(group, sort=True):
         if members["rank"].min() == 2:  # window events alone stay as they are
             rows.extend(members.to_dict("records"))
             continue
-        certain = members["rank"].min() == 0
-        lead = members.sort_values(["rank"] if certain else ["known", "rank"], kind="stable").iloc[0]
+        if standing:  # in the order known: the first is the alarm
+            lead, start = members.iloc[0], members["start"].iloc[0]
+        else:
+            certain = members["rank"].min() == 0
+            lead = members.sort_values(["rank"] if certain else ["known", "rank"], kind="stable").iloc[0]
+            start = members["start"].min()
         rows.append(
-            lead.to_dict()
-            | {"start": members["start"].min(), "end": members["end"].max(), "known": members["known"].min()}
+            lead.to_dict() | {"start": start, "end": members["end"].max(), "known": members["known"].min()}
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS).astype(
         {"start": np.int64, "end": np.int64, "known": np.int64}
     )
+
+
+def standing_groups(events: pd.DataFrame) -> np.ndarray:
+    """`merged`'s alarm for each of `events` (sorted by known, with `rank` 0 for a reading's): each joins
+    the last alarm known before it whose reach (`clears`, else the end) passes its start, unless it is
+    a reading's, which is an alarm of its own."""
+    start, reading = events["start"].to_numpy(np.int64), events["rank"].to_numpy() == 0
+    reach = events["clears"].fillna(events["end"]).to_numpy(np.int64)
+    group, reaches = np.empty(len(events), np.int64), []  # per alarm so far, the furthest its events reach
+    for i in range(len(events)):
+        joined = (
+            None
+            if reading[i]
+            else next((g for g in reversed(range(len(reaches))) if start[i] < reaches[g]), None)
+        )
+        if joined is None:
+            joined = len(reaches)
+            reaches.append(reach[i])
+        group[i], reaches[joined] = joined, max(reaches[joined], reach[i])
+    return group
 
 
 def reading_events(track: SensorTrack, span: Interval, frozen_samples: int, monitor: Monitor) -> pd.DataFrame:
@@ -734,7 +763,9 @@ def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Mo
             "share": 1.0,
             "signature": float("nan"),
             # its alarm stands until `gap_samples` pass without a spike (`merged`), as far as is known
-            "clears": np.minimum(last + monitor.spike.gap_samples, len(track.residual)),
+            "clears": np.minimum(
+                np.maximum(last + monitor.spike.gap_samples, np.maximum(last, known) + 1), len(track.residual)
+            ),
         },
         columns=EVENT_COLUMNS,
     )
@@ -750,7 +781,12 @@ def fast_events(
     if len(reading) and len(spikes):
         reach = monitor.spike.guard_samples
         lo, hi = reading["start"].to_numpy(np.int64) - reach, reading["end"].to_numpy(np.int64) + reach
-        near = [bool(np.any((lo < end) & (hi > start))) for start, end in spikes[["start", "end"]].to_numpy()]
+        # causal: only a reading known by the spike's raise explains it; one told later was not yet there
+        told = reading["known"].to_numpy(np.int64)
+        near = [
+            bool(np.any((lo < end) & (hi > start) & (~monitor.causal | (told <= known))))
+            for start, end, known in spikes[["start", "end", "known"]].to_numpy(np.int64)
+        ]
         spikes = spikes[~np.array(near)]
     return pd.concat([reading, spikes], ignore_index=True) if len(spikes) else reading
 

@@ -126,9 +126,9 @@ class StreamingDiagnoser:
     def feed(self, chunk: pd.DataFrame) -> pd.DataFrame:
         """Check, predict and classify the next rows; the windows they complete (WINDOW_COLUMNS). The alarms
         they raise are `alarms`."""
+        self._alarms = None  # also where the rows are refused
         channels = self._check(chunk)
         settings, scaler = self.diagnoser.settings, self.diagnoser.scaler
-        self._alarms = None
         if channels is None:
             return pd.DataFrame(columns=WINDOW_COLUMNS)
         done = self._rows
