@@ -7,10 +7,11 @@ up to it that were not known before. Evaluating the monitor over the whole past 
 more with every hour, and almost always find nothing. `LiveMonitor` takes the new rows in steps of at
 most a stride (one window end each) and evaluates a sensor only at a step where the step could raise an
 alarm on it (`_could_raise`: a window over its threshold at a look of an alarm span not yet raised, the
-reading at an end of its range or repeating, a residual sample past the spike threshold, or a loop
-sensor's reading fault while a span waits), and then over a horizon that holds what the evaluation
-reads: the span from the window before it (its onset fits read that far), and `pad` samples for the
-fast paths and the loop masking. A step's cost is bounded by the open event, not by the history.
+reading at an end of its range or repeating, a lone residual sample past the spike threshold, or any
+window over the threshold of a waiting span whose onset a loop sensor's fault may mask), and then over
+a horizon that holds what the evaluation reads: the spans from the window before them (their onset fits
+read that far), and `pad` samples for the fast paths and the loop masking. A step's cost is bounded by
+the open event, not by the history.
 
 What it reports is the event as known at its raise: its type and confidence on the course so far. The
 batch run (and `StreamingDiagnoser.close()`) types an event on its whole course, so the type can differ;
@@ -24,7 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from aerofdi.channels import CLASSES, NORMAL, SENSORS
+from aerofdi.channels import CLASSES, SENSORS
+from aerofdi.diagnoser.core import NORMAL_INDEX, PROBABILITIES
 from aerofdi.diagnoser.monitor import (
     Monitor,
     SensorTrack,
@@ -35,11 +37,11 @@ from aerofdi.diagnoser.monitor import (
     repeats,
     sensor_events,
     spike_deviation,
+    spike_wait,
     with_confidence,
 )
 from aerofdi.schema import Interval
 
-PROBABILITIES = [f"p_{c}" for c in CLASSES]
 ALARM_COLUMNS = ["sensor", "kind", "start", "start_time", "confidence", "detected_at"]
 ALARM_TYPES = {"sensor": "str", "kind": "str", "start": np.int64} | dict.fromkeys(ALARM_COLUMNS[3:], float)
 
@@ -47,9 +49,6 @@ ALARM_TYPES = {"sensor": "str", "kind": "str", "start": np.int64} | dict.fromkey
 def no_alarms() -> pd.DataFrame:
     """No alarm, in ALARM_COLUMNS typed as the batch run's intervals are."""
     return pd.DataFrame(columns=ALARM_COLUMNS).astype(ALARM_TYPES)
-
-
-_NORMAL = CLASSES.index(NORMAL)
 
 
 class _Rows:
@@ -110,7 +109,7 @@ class LiveMonitor:
             )
         self.monitor, self.ranges, self.window, self.stride = monitor, ranges, window, stride
         spike = monitor.spike
-        self._spike_reach = 0 if spike is None else spike.guard_samples + spike.median_samples // 2
+        self._spike_reach = 0 if spike is None else spike_wait(monitor)  # from a spike to when it is known
         frozen = max(c.frozen_samples for c in monitor.sensors.values())
         fast = max(frozen, monitor.pinned_samples)
         # before a step (or the window before a span), what an evaluation reads: a loop sensor's fault
@@ -133,7 +132,7 @@ class LiveMonitor:
         )
         self._rows = _Rows()
         self._windows = {s: _Windows() for s in SENSORS}
-        # per loop sensor, the end of the last step whose reading touched a range end or repeated
+        # per loop sensor, the end of the last step at which a fast path could raise an alarm on it
         self._loop_fault = dict.fromkeys(monitor.loop_sensors, -(10**12))
         self.evaluations = 0  # the monitor's runs over a sensor's horizon, all feeds together: the work done
 
@@ -181,7 +180,7 @@ class LiveMonitor:
             mine = numbers[sensors == sensor]
             if not len(mine):
                 continue
-            over = 1.0 - mine[:, 2 + _NORMAL] >= self.monitor.sensors[sensor].threshold
+            over = 1.0 - mine[:, 2 + NORMAL_INDEX] >= self.monitor.sensors[sensor].threshold
             held.starts = np.concatenate([held.starts, mine[:, 0].astype(np.int64)])
             held.ends = np.concatenate([held.ends, mine[:, 1].astype(np.int64)])
             held.probabilities = np.concatenate([held.probabilities, mine[:, 2:]])
@@ -202,9 +201,9 @@ class LiveMonitor:
             or held.starts[span[2]] + clears > b - self.stride - self.pad
         ]
 
-    def _waiting(self, sensor: str, b: int) -> tuple[int, int, int] | None:
-        """The sensor's open alarm span by sample `b` whose alarm has not been raised; else None."""
-        spans, held = self._spans(sensor, b), self._windows[sensor]
+    def _waiting(self, sensor: str, b: int, spans: list[tuple[int, int, int]]) -> tuple[int, int, int] | None:
+        """Of the sensor's `spans` by sample `b`, the open one whose alarm has not been raised; else None."""
+        held = self._windows[sensor]
         if not spans or held.first + spans[-1][0] == held.told:
             return None
         count = int(np.searchsorted(held.ends, b, side="right"))
@@ -222,7 +221,7 @@ class LiveMonitor:
         whether a fast path could (`_fast_paths`)."""
         if fast:
             return True
-        span, held = self._waiting(sensor, b), self._windows[sensor]
+        span, held = self._waiting(sensor, b, self._spans(sensor, b)), self._windows[sensor]
         if span is None:
             return False
         first, raised, last = span
@@ -241,7 +240,7 @@ class LiveMonitor:
         touches an end of its range there or repeats `frozen_samples` times in a row into it, or a
         residual sample whose spike would be known then passes the spike threshold."""
         lo = max(a - self._frozen.max() + 1, self._rows.first)
-        _, reading, residual, _ = self._rows.get(lo, b)
+        reading = self._rows.get(lo, b)[1]
         new = reading[max(a - lo, 0) :]
         hit = ((new <= self._low) | (new >= self._high)).any(axis=0)
         repeating = (np.diff(reading, axis=0) == 0).any(axis=0)
@@ -266,7 +265,8 @@ class LiveMonitor:
 
     def _raised(self, sensor: str, a: int, b: int) -> pd.DataFrame:
         """The sensor's events of the recording up to sample `b` that are known in [a, b), with their times."""
-        held, spans, span = self._windows[sensor], self._spans(sensor, b), self._waiting(sensor, b)
+        held, spans = self._windows[sensor], self._spans(sensor, b)
+        span = self._waiting(sensor, b, spans)
         self.evaluations += 1
         count = int(np.searchsorted(held.ends, b, side="right"))
         before = max(spans[0][0] - 1, 0) if spans else count  # from the window before the spans
@@ -316,7 +316,7 @@ class LiveMonitor:
                 cut = max(spans[0][0] - 1, 0)
             else:  # from the window before the trailing run over the threshold: it may become a span
                 under = np.flatnonzero(~held.over)
-                cut = max(int(under[-1]) if under.size else 0, 0)
+                cut = int(under[-1]) if under.size else 0
             if cut > 0:
                 held.starts, held.ends = held.starts[cut:], held.ends[cut:]
                 held.probabilities, held.over = held.probabilities[cut:], held.over[cut:]
