@@ -36,7 +36,7 @@ from aerofdi.diagnoser.files import DiagnoserFileError, load_diagnoser, save_dia
 from aerofdi.diagnoser.monitor import Monitor, SensorCalibration, SpikeRule, spike_deviation
 from aerofdi.diagnoser.params import DiagnoserParams
 from aerofdi.diagnoser.pyfunc import log_diagnoser
-from aerofdi.diagnoser.report import envelope
+from aerofdi.diagnoser.report import envelope, format_intervals
 from aerofdi.diagnoser.streaming import StreamingDiagnoser
 from aerofdi.predictor.model import Predictor
 from aerofdi.predictor.params import PredictorParams, PredictParams
@@ -180,6 +180,7 @@ def test_while_a_spool_speed_is_pinned_the_engine_moving_off_its_model_raises_no
     assert intervals[["sensor", "kind"]].values.tolist() == [["N2", "open_circuit"]]
     (n2,) = intervals.itertuples(index=False)
     assert n2.start == 400 and n2.detected_at == rig["time"].iat[400 + 2]  # the third pinned sample
+    assert n2.cleared_at >= rig["time"].iat[601]  # not before the reading left the range
     alone = diagnoser.diagnose(spilled, "spilled").intervals  # without masking P31 raises its own
     assert sorted(alone["sensor"]) == ["N2", "P31"]
 
@@ -191,6 +192,23 @@ def test_a_fault_interval_has_its_type_confidence_and_first_detection(diagnosis)
     assert 0.5 < interval.confidence <= 1.0
     assert interval.detected_at in set(diagnosis.windows["end_time"])
     assert interval.start_time < interval.detected_at <= interval.start_time + WINDOW / 40
+
+
+def test_an_alarm_clears_with_the_quiet_windows_after_it_and_one_standing_at_the_end_has_no_clear(
+    diagnoser, rig, diagnosis
+):
+    (interval,) = diagnosis.intervals.itertuples(index=False)
+    n1 = diagnosis.windows[diagnosis.windows["sensor"] == "N1"].reset_index(drop=True)
+    over = np.flatnonzero(1.0 - n1["p_normal"] >= diagnoser.monitor.sensors["N1"].threshold)
+    # known cleared at the end of the clear_windows-th window under the threshold after its last over it
+    assert interval.cleared_at == n1["end_time"].iat[over[-1] + diagnoser.monitor.clear_windows]
+    assert interval.detected_at < interval.cleared_at
+    to_end = rig.copy()
+    to_end.loc[BIAS_ROWS.start :, "N1"] += 6 * rig["N1"].std()
+    standing = diagnoser.diagnose(to_end, "to the end")
+    (alarm,) = standing.intervals.itertuples(index=False)
+    assert (alarm.sensor, alarm.start) == ("N1", interval.start) and np.isnan(alarm.cleared_at)
+    assert "standing" in format_intervals(standing, "to the end")
 
 
 def test_a_recording_without_ambient_inputs_is_diagnosed_as_on_the_standard_day(diagnoser, faulty):

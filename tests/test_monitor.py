@@ -542,7 +542,10 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     event's end as the cut knows it, inside it as the whole course has it: part of the alarm either
     way), an event a loop sensor's fault masks (known once it is seen to run on past the masking), a
     spike told before the windows' alarm it falls in (the alarm is the spike's, at its onset), and a
-    spike just before the reading freezes (the freeze is not yet known when the spike is)."""
+    spike just before the reading freezes (the freeze is not yet known when the spike is). Each alarm
+    clears where the whole recording has it clear, once the cut has come that far (until then it
+    stands to the cut), and a spike known only after the alarm it fell in has cleared is an alarm of its
+    own."""
     causal = monitor().model_copy(update={"causal": True})
     torn = causal.sensors["N1"].model_copy(update={"unknown_below": 0.5, "unknown_spread": 3.0})
     p, noise = level_alarm(5)
@@ -562,6 +565,9 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     freezing[1007:1100] = freezing[1007]
     freezing, freezing_spike, _ = spiking(freezing)
     long, _ = level_alarm(6, windows=25)
+    cleared = 500.0 + 5.0 * noise
+    cleared[LEVEL_ONSET + 164] += 75.0  # 5 samples before the windows' alarm clears (559), known at 567
+    cleared, cleared_spike, _ = spiking(cleared)
     masking = np.zeros(len(noise), bool)
     masking[LEVEL_ONSET - 40 : LEVEL_ONSET + 90] = True  # the onset (390) inside, its end (480) too
     cases = {
@@ -583,33 +589,50 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
         "masked": (track(long), causal.sensors["N1"], causal, masking),
         "spike first": (replace(first, probabilities=track(p).probabilities), first_spike, spike_rules, None),
         "then frozen": (freezing, freezing_spike, spike_rules, None),
+        "after the clear": (
+            replace(cleared, probabilities=track(p).probabilities),
+            cleared_spike,
+            spike_rules,
+            None,
+        ),
     }
 
     def told(t: SensorTrack, calibration: SensorCalibration, rules: Monitor, mask: np.ndarray | None) -> list:
         events = sensor_events(t, SPAN, calibration, rules, None if mask is None else mask[: len(t.reading)])
         assert (events["end"] > events["known"]).all()
-        return [(e.start, e.known) for e in events.itertuples()]
+        assert (events["clears"] > events["known"]).all() and (events["clears"] <= len(t.reading)).all()
+        return [(e.start, e.known, e.clears) for e in events.itertuples()]
 
     def live_as_batch(t: SensorTrack, calibration: SensorCalibration, rules: Monitor, mask=None) -> bool:
         whole = told(t, calibration, rules, mask)
-        # evenly over the recording, and about each alarm's raise (at its known sample, the cut holds it)
-        near = np.array([e[1] + d for e in whole for d in (0, 1, 2)], int)
-        cuts = np.r_[np.linspace(t.ends[0], len(t.reading), 30).astype(int), near]
+        # evenly over the recording, and about each alarm's raise and clear (at its sample, the cut has it)
+        near = np.array([e[i] + d for e in whole for i in (1, 2) for d in (0, 1, 2)], int)
+        cuts = np.r_[np.linspace(t.ends[0], len(t.reading), 30).astype(int), near[near <= len(t.reading)]]
         return all(
-            told(cut(t, at), calibration, rules, mask) == [e for e in whole if e[1] < at] for at in cuts
+            told(cut(t, at), calibration, rules, mask)
+            == [(start, known, min(clears, at)) for start, known, clears in whole if known < at]
+            for at in cuts
         )
+
+    def raised(*case) -> list:
+        return [(start, known) for start, known, _ in told(*case)]
 
     for name, (t, calibration, rules, mask) in cases.items():
         assert told(t, calibration, rules, mask), name  # each case raises an alarm
         assert live_as_batch(t, calibration, rules, mask), name
     (drift,) = sensor_events(*cases["departs"][:1], SPAN, *cases["departs"][1:3]).itertuples()
     assert drift.kind == "drift" and drift.known > LEVEL_ONSET + 3 * STRIDE  # told after its raise
-    assert told(*cases["standing"]) == [(LEVEL_ONSET, LEVEL_ONSET + 29)]  # one alarm: the spike is in it
+    assert raised(*cases["standing"]) == [(LEVEL_ONSET, LEVEL_ONSET + 29)]  # one alarm: the spike is in it
     # the spike told first is the alarm, its onset the spike's; the spike before the freeze stands
-    assert told(*cases["spike first"]) == [(LEVEL_ONSET + 10, LEVEL_ONSET + 23)]
-    assert told(*cases["then frozen"]) == [(1000, 1013), (1007, 1026)]
+    assert raised(*cases["spike first"]) == [(LEVEL_ONSET + 10, LEVEL_ONSET + 23)]
+    assert raised(*cases["then frozen"]) == [(1000, 1013), (1007, 1026)]
     # masked to 480: seen past it with the window that starts at 480, known at its end
-    assert told(*cases["masked"]) == [(480, 480 + WINDOW - 1)]
+    assert raised(*cases["masked"]) == [(480, 480 + WINDOW - 1)]
+    # the windows' alarm clears at the end of the clear_windows-th quiet window after its last (the
+    # 45th): the spike in it, told after that, is an alarm of its own
+    (_, _, clears), spike = told(*cases["after the clear"])
+    assert clears == (44 + causal.clear_windows) * STRIDE + WINDOW - 1 == LEVEL_ONSET + 169
+    assert spike[:2] == (LEVEL_ONSET + 164, LEVEL_ONSET + 177)
     hindsight = causal.model_copy(update={"causal": False})
     assert not live_as_batch(cases["withdrawn"][0], torn, hindsight)  # judged whole, it drops what was raised
     assert not live_as_batch(cases["masked"][0], causal.sensors["N1"], hindsight, masking)  # dated at 480

@@ -62,7 +62,17 @@ from aerofdi.schema import Strict
 
 PROBABILITIES = [f"p_{c}" for c in CLASSES]
 WINDOW_COLUMNS = ["sensor", "start", "end", "start_time", "end_time", "class", *PROBABILITIES]
-INTERVAL_COLUMNS = ["sensor", "kind", "start", "end", "start_time", "end_time", "confidence", "detected_at"]
+INTERVAL_COLUMNS = [
+    "sensor",
+    "kind",
+    "start",
+    "end",
+    "start_time",
+    "end_time",
+    "confidence",
+    "detected_at",
+    "cleared_at",  # when the alarm is known cleared (the monitor's `clears`); NaN: it stands at the end
+]
 NORMAL_INDEX = CLASS_INDEX[NORMAL]
 READ = ["recording", "time", *INPUTS, *AMBIENT, *SENSORS]  # what the diagnosis reads of a recording
 
@@ -305,12 +315,15 @@ class Diagnoser:
             ]
             samples |= dict(zip(sample_columns(sensor), values))
             start, end = events["start"].to_numpy(int), events["end"].to_numpy(int)
+            clears = events["clears"].to_numpy(float)
+            cleared = clears < n  # else it stands at the recording's end
             intervals.append(
                 events.assign(
                     sensor=sensor,
                     start_time=time[start],
                     end_time=time[end - 1],
                     detected_at=time[events["known"].to_numpy(int)],
+                    cleared_at=np.where(cleared, time[np.where(cleared, clears, 0).astype(int)], np.nan),
                 )
             )
         return Diagnosis(

@@ -99,8 +99,9 @@ WINDOW_KINDS = [c for c in FAULT_CLASSES if c not in READING_KINDS]
 # and where too little precedes it); spread: how much more the residual moves than before its onset
 # (`spread`; NaN for the fast paths and where too little precedes it); clears: the sample the alarm of a
 # window event or a spike is known cleared at (`clear_windows` under the threshold, `gap_samples` without
-# a spike; the track's length where it stands at its end), until which another event that starts on the
-# sensor is part of it (`merged`; NaN: its end, as a pinned or frozen reading's is known at each sample)
+# a spike; the track's length where it stands at its end), until which another event known on the
+# sensor is part of it (`merged`, which gives each alarm its events' furthest; NaN before: its end, as a
+# pinned or frozen reading's is known at each sample)
 EVENT_COLUMNS = [
     "kind",
     "start",
@@ -624,14 +625,19 @@ def merged(fast: pd.DataFrame, windowed: pd.DataFrame, standing: bool = True) ->
 
     With `standing` (a causal monitor), what an alarm is joined by is decided as it is known
     (`standing_groups`): events are taken in the order they are known, and each joins the last alarm
-    still standing where it starts (a window event's or a spike's stands until it `clears`, a reading's
-    to its end): a sensor in alarm raises no second one until it clears. The alarm keeps the onset and
-    the type of its first-known event. A pinned or frozen reading is a fault of its own, never part of
-    an alarm that stood before it. Without (monitors that judge whole courses), events join what they
-    overlap over their whole courses, sorted by onset: with hindsight, as how far an event runs is not
-    known when the next starts, nor is an event known before its raise."""
+    still standing when it is known (a window event's or a spike's stands until it `clears`, a reading's
+    to its end): a sensor in alarm raises no second one until it clears, and one known after the clear
+    is a new alarm, even where it started before. The alarm keeps the onset and the type of its
+    first-known event. A pinned or frozen reading is a fault of its own, never part of an alarm that
+    stood before it. Without (monitors that judge whole courses), events join what they overlap over
+    their whole courses, sorted by onset: with hindsight, as how far an event runs is not known when
+    the next starts, nor is an event known before its raise.
+
+    Each alarm's `clears` is where the last of its events' stands to (a reading's: its end): the sample
+    it is known cleared at, or the track's length where it still stands."""
     if fast.empty:
         return windowed.reset_index(drop=True)
+    fast = fast.assign(clears=fast["clears"].fillna(fast["end"]))  # a reading's stands to its end
     events = pd.concat(
         [fast.assign(rank=np.where(fast["kind"].isin(READING_KINDS), 0, 1)), windowed.assign(rank=2)],
         ignore_index=True,
@@ -655,25 +661,33 @@ def merged(fast: pd.DataFrame, windowed: pd.DataFrame, standing: bool = True) ->
             lead = members.sort_values(["rank"] if certain else ["known", "rank"], kind="stable").iloc[0]
             start = members["start"].min()
         rows.append(
-            lead.to_dict() | {"start": start, "end": members["end"].max(), "known": members["known"].min()}
+            lead.to_dict()
+            | {
+                "start": start,
+                "end": members["end"].max(),
+                "known": members["known"].min(),
+                "clears": members["clears"].max(),
+            }
         )
     return pd.DataFrame(rows, columns=EVENT_COLUMNS).astype(
-        {"start": np.int64, "end": np.int64, "known": np.int64}
+        {"start": np.int64, "end": np.int64, "known": np.int64, "clears": np.int64}
     )
 
 
 def standing_groups(events: pd.DataFrame) -> np.ndarray:
     """`merged`'s alarm for each of `events` (sorted by known, with `rank` 0 for a reading's): each joins
-    the last alarm known before it whose reach (`clears`, else the end) passes its start, unless it is
-    a reading's, which is an alarm of its own."""
-    start, reading = events["start"].to_numpy(np.int64), events["rank"].to_numpy() == 0
+    the last alarm known before it that still stands when it is known (its events' reach, `clears`,
+    passes the sample it is known at; an event starts by then), unless it is a reading's, which is an
+    alarm of its own. Where it stood only at the start, the operator was told it cleared before
+    this event was known: joined to it, the event would never raise an alarm."""
+    known, reading = events["known"].to_numpy(np.int64), events["rank"].to_numpy() == 0
     reach = events["clears"].fillna(events["end"]).to_numpy(np.int64)
     group, reaches = np.empty(len(events), np.int64), []  # per alarm so far, the furthest its events reach
     for i in range(len(events)):
         joined = (
             None
             if reading[i]
-            else next((g for g in reversed(range(len(reaches))) if start[i] < reaches[g]), None)
+            else next((g for g in reversed(range(len(reaches))) if known[i] < reaches[g]), None)
         )
         if joined is None:
             joined = len(reaches)

@@ -7,7 +7,8 @@ Output, chosen by the `output` param of `predict`:
   class probabilities p_short_circuit ... p_normal;
 - `samples`: one row per sample: per sensor the reading, the prediction (pred_, physical units), the
   residual (normalised), the sample's class and confidence, and the reconstructed signal;
-- `intervals`: one row per fault interval: sensor, kind, start, end, times, confidence, detected_at.
+- `intervals`: one row per fault interval: sensor, kind, start, end, times, confidence, detected_at
+  (when its alarm was raised) and cleared_at (when it cleared; NaN: standing at the recording's end).
 
 The model folder holds the diagnoser folder as its artifact (weights as state_dicts, loaded with
 `weights_only=True`), the aerofdi source as code (the model runs the code it was trained with) and

@@ -34,10 +34,12 @@ def envelope(
 
 
 def format_intervals(diagnosis: Diagnosis, name: str) -> str:
-    """Per sensor, each fault interval: type, start, end, confidence, time of first detection."""
+    """Per sensor, each fault interval: type, start, end, confidence, when its alarm was raised and
+    when it cleared ("standing": not by the recording's end)."""
     lines = [
         name,
-        f"  {'sensor':6} {'fault':13} {'start s':>9} {'end s':>9} {'confidence':>10} {'detected s':>10}",
+        f"  {'sensor':6} {'fault':13} {'start s':>9} {'end s':>9} {'confidence':>10} {'detected s':>10}"
+        f" {'cleared s':>9}",
     ]
     for sensor in SENSORS:
         mine = diagnosis.intervals[diagnosis.intervals["sensor"] == sensor]
@@ -45,9 +47,10 @@ def format_intervals(diagnosis: Diagnosis, name: str) -> str:
             lines.append(f"  {sensor:6} {'no fault':13}")
         for row in mine.itertuples(index=False):
             detected = "-" if np.isnan(row.detected_at) else f"{row.detected_at:.2f}"
+            cleared = "standing" if np.isnan(row.cleared_at) else f"{row.cleared_at:.2f}"
             lines.append(
                 f"  {sensor:6} {row.kind:13} {row.start_time:9.2f} {row.end_time:9.2f} "
-                f"{row.confidence:10.2f} {detected:>10}"
+                f"{row.confidence:10.2f} {detected:>10} {cleared:>9}"
             )
     return "\n".join(lines)
 
