@@ -379,7 +379,8 @@ def live(diagnoser, params) -> tuple[Diagnoser, pd.DataFrame]:
 @pytest.mark.parametrize("chunk", [40, 37, 333])
 def test_a_stream_raises_each_alarm_with_the_rows_that_bring_its_raise_as_the_batch_run_dates_it(live, chunk):
     """Live, each alarm comes with the feed that holds the sample the batch run says it was known at, no
-    earlier and no later, with the batch run's onset; the P6 bias starts while N2's short circuit masks
+    earlier and no later, with the batch run's onset, and its clear with the feed that holds the batch
+    run's cleared_at; the P6 bias starts while N2's short circuit masks
     the others, and is raised when it is seen to run on past the masking. The work: no evaluation of the
     monitor in healthy running, and the samples held do not grow with the recording."""
     diagnoser, frame = live
@@ -387,14 +388,16 @@ def test_a_stream_raises_each_alarm_with_the_rows_that_bring_its_raise_as_the_ba
     assert sorted(batch["sensor"] + " " + batch["kind"]) == [
         "N1 bias", "N2 short_circuit", "P31 stuck", "P6 bias", "PH bias", "T25 spike"
     ]  # fmt: skip
-    stream, raised, quiet = StreamingDiagnoser(diagnoser, "live"), [], []
+    stream, raised, cleared, quiet = StreamingDiagnoser(diagnoser, "live"), [], [], []
     for first in range(0, LIVE_SAMPLES, chunk):
         rows = frame.iloc[first : first + chunk]
         before = stream._live.evaluations
         stream.feed(rows)
-        alarms = stream.alarms
+        alarms, clears = stream.alarms, stream.clears
         assert alarms["detected_at"].between(rows["time"].iloc[0], rows["time"].iloc[-1]).all()
+        assert clears["cleared_at"].between(rows["time"].iloc[0], rows["time"].iloc[-1]).all()
         raised.append(alarms)
+        cleared.append(clears)
         if first >= 4800 or first + chunk <= 500:  # healthy running, after the last fault has cleared
             quiet.append(stream._live.evaluations - before)
     live_alarms = pd.concat(raised, ignore_index=True)
@@ -402,11 +405,42 @@ def test_a_stream_raises_each_alarm_with_the_rows_that_bring_its_raise_as_the_ba
     pd.testing.assert_frame_equal(
         live_alarms[key].sort_values(key, ignore_index=True), batch[key].sort_values(key, ignore_index=True)
     )
+    # each alarm cleared once, with the feed that holds the batch run's cleared_at (all clear by 4800)
+    key = ["sensor", "start", "start_time", "cleared_at"]
+    assert batch["cleared_at"].lt(frame["time"].iloc[4800]).all()
+    pd.testing.assert_frame_equal(
+        pd.concat(cleared, ignore_index=True)[key].sort_values(key, ignore_index=True),
+        batch[key].sort_values(key, ignore_index=True),
+    )
     masked = live_alarms[live_alarms["sensor"] == "P6"].iloc[0]
     assert masked["start"] == 3701 + 40 and masked["detected_at"] > frame["time"].iloc[3741]
     assert quiet and sum(quiet) == 0
     assert stream._live.held <= stream._live.pad + WINDOW + 2 * STRIDE
     assert_same_diagnosis(stream.close(), diagnoser.diagnose(frame, "live"))
+
+
+def test_an_alarm_that_stands_longer_than_the_live_horizon_clears_live_as_the_batch_run_has_it(live):
+    """T25 spikes every 300 samples keep one alarm standing for 3,100 samples, more than the horizon
+    (`pad`) a raise is evaluated on and with no window over the threshold to hold the samples: the live
+    monitor holds them from its onset until it clears, a gap after the last spike."""
+    diagnoser, _ = live
+    frame = recording(np.random.default_rng(6), "spiking", LIVE_SAMPLES, fault=False)
+    spikes = np.arange(620, 3700, 300)
+    frame.loc[spikes, "T25"] += 40 * frame["T25"].std()
+    batch = diagnoser.diagnose(frame, "spiking").intervals
+    gap = diagnoser.monitor.spike.gap_samples
+    assert batch[["sensor", "kind", "start"]].values.tolist() == [["T25", "spike", spikes[0]]]
+    assert batch["cleared_at"].iat[0] == frame["time"].iat[spikes[-1] + gap]
+    stream, cleared, held = StreamingDiagnoser(diagnoser, "spiking"), [], 0
+    for first in range(0, LIVE_SAMPLES, 40):
+        stream.feed(frame.iloc[first : first + 40])
+        cleared.append(stream.clears)
+        held = max(held, stream._live.held)
+    key = ["sensor", "start", "start_time", "cleared_at"]
+    pd.testing.assert_frame_equal(pd.concat(cleared, ignore_index=True)[key], batch[key])
+    assert spikes[-1] + gap - spikes[0] > 2 * stream._live.pad  # it stood longer than the horizon
+    assert held > stream._live.pad + spikes[-1] - spikes[0]  # and was held from its onset on
+    assert stream._live.held <= stream._live.pad + WINDOW + 2 * STRIDE  # and no longer
 
 
 def test_a_stream_whose_monitor_judges_whole_courses_says_it_raises_no_live_alarms(diagnoser, rig):

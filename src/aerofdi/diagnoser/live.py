@@ -16,6 +16,13 @@ the open event, not by the history.
 What it reports is the event as known at its raise: its type and confidence on the course so far. The
 batch run (and `StreamingDiagnoser.close()`) types an event on its whole course, so the type can differ;
 the onset and the raise are the same.
+
+An alarm raised stands until the batch run's `cleared_at`, and is reported cleared with the rows that
+bring it. Its clear can only come at a step where the last of its events' can: the `clear_windows`-th
+window under the threshold after one over it ends there, a spike's gap passes, or the reading leaves an
+end of its range or stops repeating (`_could_clear`). Only there is the sensor evaluated, over a horizon
+from before the alarm's onset, so that the evaluation sees the alarm whole; the samples since are held
+while it stands.
 """
 
 from __future__ import annotations
@@ -44,11 +51,18 @@ from aerofdi.schema import Interval
 
 ALARM_COLUMNS = ["sensor", "kind", "start", "start_time", "confidence", "detected_at"]
 ALARM_TYPES = {"sensor": "str", "kind": "str", "start": np.int64} | dict.fromkeys(ALARM_COLUMNS[3:], float)
+CLEAR_COLUMNS = ["sensor", "start", "start_time", "cleared_at"]  # the alarm by its sensor and onset
+CLEAR_TYPES = {c: ALARM_TYPES.get(c, float) for c in CLEAR_COLUMNS}
 
 
 def no_alarms() -> pd.DataFrame:
     """No alarm, in ALARM_COLUMNS typed as the batch run's intervals are."""
     return pd.DataFrame(columns=ALARM_COLUMNS).astype(ALARM_TYPES)
+
+
+def no_clears() -> pd.DataFrame:
+    """No alarm cleared, in CLEAR_COLUMNS."""
+    return pd.DataFrame(columns=CLEAR_COLUMNS).astype(CLEAR_TYPES)
 
 
 class _Rows:
@@ -99,7 +113,7 @@ class _Windows:
 
 class LiveMonitor:
     """Feed a recording's rows and their windows in time order (`feed`); each call returns the alarms they
-    raise (ALARM_COLUMNS), each as the batch run dates it."""
+    raise (ALARM_COLUMNS) and those they clear (CLEAR_COLUMNS), each as the batch run dates it."""
 
     def __init__(self, monitor: Monitor, ranges: dict[str, Interval], window: int, stride: int):
         if not monitor.causal:
@@ -134,11 +148,16 @@ class LiveMonitor:
         self._windows = {s: _Windows() for s in SENSORS}
         # per loop sensor, the end of the last step at which a fast path could raise an alarm on it
         self._loop_fault = dict.fromkeys(monitor.loop_sensors, -(10**12))
+        # per sensor, the alarms raised and not yet cleared: (onset, its time); and the samples that
+        # could be spikes in the last gap (a spike alarm clears a gap after its last spike)
+        self._standing: dict[str, list[tuple[int, float]]] = {s: [] for s in SENSORS}
+        self._spikes = {s: np.empty(0, np.int64) for s in SENSORS}
         self.evaluations = 0  # the monitor's runs over a sensor's horizon, all feeds together: the work done
 
     @property
     def held(self) -> int:
-        """Samples held for later evaluations: `pad` and a stride, and an open alarm span's."""
+        """Samples held for later evaluations: `pad` and a stride, and an open alarm span's or a standing
+        alarm's."""
         return self._rows.n - self._rows.first
 
     def feed(
@@ -148,15 +167,16 @@ class LiveMonitor:
         residual: np.ndarray,
         prediction: np.ndarray,
         windows: pd.DataFrame,
-    ) -> pd.DataFrame | None:
+    ) -> tuple[pd.DataFrame | None, pd.DataFrame | None]:
         """New rows (readings in physical units, residuals and predictions normalised, columns in SENSORS
         order) and the windows they complete (WINDOW_COLUMNS; all end within the samples fed); the
-        alarms they raise (ALARM_COLUMNS), None where they raise none (most feeds: a frame costs)."""
+        alarms they raise (ALARM_COLUMNS) and those they clear (CLEAR_COLUMNS), each None where there
+        is none (most feeds: a frame costs)."""
         done = self._rows.n
         self._rows.append(time, reading, residual, prediction)
         if len(windows):
             self._add_windows(windows)
-        raised, a = [], done
+        raised, cleared, a = [], [], done
         while a < self._rows.n:  # steps that end on the stride grid: one window end each at most
             b = min((a // self.stride + 1) * self.stride, self._rows.n)
             fast = self._fast_paths(a, b)
@@ -166,10 +186,15 @@ class LiveMonitor:
             for j, sensor in enumerate(SENSORS):
                 if self._could_raise(sensor, a, b, bool(fast[j])):
                     raised.append(self._raised(sensor, a, b))
+                if self._could_clear(sensor, j, a, b):  # after: a reading pinned for a moment clears at once
+                    cleared.extend(self._cleared(sensor, b))
             a = b
         self._forget()
         raised = [r for r in raised if len(r)]
-        return pd.concat(raised, ignore_index=True).astype(ALARM_TYPES) if raised else None
+        return (
+            pd.concat(raised, ignore_index=True).astype(ALARM_TYPES) if raised else None,
+            pd.DataFrame(cleared, columns=CLEAR_COLUMNS).astype(CLEAR_TYPES) if cleared else None,
+        )
 
     def _add_windows(self, windows: pd.DataFrame) -> None:
         """Each sensor's new windows, in order of their start (as arrays: a feed's frame costs more)."""
@@ -238,7 +263,8 @@ class LiveMonitor:
     def _fast_paths(self, a: int, b: int) -> np.ndarray:
         """Per sensor (SENSORS order), whether a fast path could raise an alarm in [a, b): the reading
         touches an end of its range there or repeats `frozen_samples` times in a row into it, or a
-        residual sample whose spike would be known then passes the spike threshold."""
+        residual sample whose spike would be known then passes the spike threshold (those samples are
+        kept a gap, for `_could_clear`)."""
         lo = max(a - self._frozen.max() + 1, self._rows.first)
         reading = self._rows.get(lo, b)[1]
         new = reading[max(a - lo, 0) :]
@@ -255,21 +281,88 @@ class LiveMonitor:
         # each with its running median's samples; the last of them is b - 1
         lo = max(first - self._spike_reach, self._rows.first)
         residual = self._rows.get(lo, b)[2]
-        for j in np.flatnonzero(np.isfinite(self._spike_limit) & ~hit):
+        for j in np.flatnonzero(np.isfinite(self._spike_limit)):
             deviation = spike_deviation(residual[:, j], rule)
             at = max(first - lo, 0) + np.flatnonzero(
                 deviation[max(first - lo, 0) : stop - lo] > self._spike_limit[j]
             )
-            hit[j] = bool(at.size) and bool(quiet_around(deviation, at, rule, self._spike_scale[j]).size)
+            spikes = lo + quiet_around(deviation, at, rule, self._spike_scale[j]) if at.size else at
+            if spikes.size:  # kept for a gap: an alarm of spikes clears a gap after its last
+                hit[j], held = True, self._spikes[SENSORS[j]]
+                wait = max(rule.gap_samples, self._spike_reach + 1)
+                self._spikes[SENSORS[j]] = np.r_[held[held + wait >= a], spikes]
         return hit
+
+    def _could_clear(self, sensor: str, j: int, a: int, b: int) -> bool:
+        """Whether the step [a, b) could clear an alarm standing on the sensor (never False where it
+        does): the `clear_windows`-th window under the threshold after one over it ends in it, a gap
+        passes since a sample that could be a spike, or the reading leaves an end of its range or stops
+        repeating in it (a pinned or frozen reading's alarm stands to its end)."""
+        if not self._standing[sensor]:
+            return False
+        held, quiet = self._windows[sensor], self.monitor.clear_windows
+        for k in np.flatnonzero((held.ends > a) & (held.ends <= b)):
+            if k >= quiet and held.over[k - quiet] and not held.over[k - quiet + 1 : k + 1].any():
+                return True
+        if self.monitor.spike is not None:  # a gap after the last spike, or (a gap that short) once told
+            spikes = self._spikes[sensor]
+            passed = np.r_[spikes + self.monitor.spike.gap_samples, spikes + self._spike_reach + 1]
+            if np.any((passed >= a) & (passed < b)):
+                return True
+        reading = self._rows.get(max(a - 2, self._rows.first), b)[1][:, j]
+        pinned = (reading <= self._low[j]) | (reading >= self._high[j])
+        same = np.diff(reading) == 0
+        return bool(np.any(pinned[:-1] & ~pinned[1:]) or np.any(same[:-1] & ~same[1:]))
 
     def _raised(self, sensor: str, a: int, b: int) -> pd.DataFrame:
         """The sensor's events of the recording up to sample `b` that are known in [a, b), with their times."""
         held, spans = self._windows[sensor], self._spans(sensor, b)
         span = self._waiting(sensor, b, spans)
+        before = max(spans[0][0] - 1, 0) if spans else None  # from the window before the spans
+        events, time, h = self._evaluated(sensor, a, b, before)
+        new = events[(events["known"] >= a) & (events["known"] < b)]
+        if span is not None and not self._masked(sensor, span[0]):
+            # an alarm over the span's onset: nothing the span brings later raises another (a masked
+            # one's event may start where the masking ends, apart from what covered the onset)
+            onset = int(held.ends[span[0]]) - self.stride
+            if np.any((events["start"] <= onset) & (events["end"] > onset)):
+                held.told = held.first + span[0]
+        starts = new["start"].to_numpy(np.int64)
+        self._standing[sensor].extend(zip(starts.tolist(), time[starts - h].tolist(), strict=True))
+        return pd.DataFrame(
+            {
+                "sensor": sensor,
+                "kind": new["kind"].to_numpy(),
+                "start": starts,
+                "start_time": time[starts - h],
+                "confidence": new["confidence"].to_numpy(float),
+                "detected_at": time[new["known"].to_numpy(np.int64) - h],
+            }
+        )
+
+    def _cleared(self, sensor: str, b: int) -> list[tuple]:
+        """The sensor's standing alarms that the recording up to sample `b` has cleared (CLEAR_COLUMNS
+        rows), seen whole: from the window before the first one's onset or before the spans."""
+        standing, held, spans = self._standing[sensor], self._windows[sensor], self._spans(sensor, b)
+        onset = min(start for start, _ in standing)
+        before = max(int(np.searchsorted(held.ends, onset, side="right")) - 1, 0)
+        before = min(before, max(spans[0][0] - 1, 0)) if spans else before
+        events, time, h = self._evaluated(sensor, onset, b, before)
+        clears = dict(zip(events["start"].tolist(), events["clears"].tolist(), strict=True))
+        done = [(start, t) for start, t in standing if clears.get(start, b) < b]
+        self._standing[sensor] = [alarm for alarm in standing if alarm not in done]
+        return [(sensor, start, t, float(time[clears[start] - h])) for start, t in done]
+
+    def _evaluated(
+        self, sensor: str, a: int, b: int, before: int | None
+    ) -> tuple[pd.DataFrame, np.ndarray, int]:
+        """The sensor's events (EVENT_COLUMNS, in samples of the recording) of the recording up to sample
+        `b`, over the horizon from `pad` before `a` or before held window `before`; the horizon's times
+        and its first sample."""
+        held = self._windows[sensor]
         self.evaluations += 1
         count = int(np.searchsorted(held.ends, b, side="right"))
-        before = max(spans[0][0] - 1, 0) if spans else count  # from the window before the spans
+        before = count if before is None else before
         h = max(min(int(held.starts[before]) if before < count else a, a) - self.pad, self._rows.first)
         time, reading, residual, prediction = self._rows.get(h, b)
         empty = (np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, len(CLASSES))))
@@ -288,24 +381,7 @@ class LiveMonitor:
         events = with_confidence(
             sensor_events(mine, self.ranges[sensor], calibration, self.monitor, mask), self.monitor
         )
-        events = events.assign(**{c: events[c] + h for c in ("start", "end", "known")})
-        new = events[(events["known"] >= a) & (events["known"] < b)]
-        if span is not None and not self._masked(sensor, span[0]):
-            # an alarm over the span's onset: nothing the span brings later raises another (a masked
-            # one's event may start where the masking ends, apart from what covered the onset)
-            onset = int(held.ends[span[0]]) - self.stride
-            if np.any((events["start"] <= onset) & (events["end"] > onset)):
-                held.told = held.first + span[0]
-        return pd.DataFrame(
-            {
-                "sensor": sensor,
-                "kind": new["kind"].to_numpy(),
-                "start": new["start"].to_numpy(np.int64),
-                "start_time": time[new["start"].to_numpy(np.int64) - h],
-                "confidence": new["confidence"].to_numpy(float),
-                "detected_at": time[new["known"].to_numpy(np.int64) - h],
-            }
-        )
+        return events.assign(**{c: events[c] + h for c in ("start", "end", "known", "clears")}), time, h
 
     def _forget(self) -> None:
         """Drop the windows and samples no later evaluation reads."""
@@ -317,6 +393,10 @@ class LiveMonitor:
             else:  # from the window before the trailing run over the threshold: it may become a span
                 under = np.flatnonzero(~held.over)
                 cut = int(under[-1]) if under.size else 0
+            if self._standing[sensor]:  # from the window before a standing alarm's onset (`_cleared`)
+                onset = min(start for start, _ in self._standing[sensor])
+                cut = min(cut, max(int(np.searchsorted(held.ends, onset, side="right")) - 1, 0))
+                keep = min(keep, onset - self.pad)
             if cut > 0:
                 held.starts, held.ends = held.starts[cut:], held.ends[cut:]
                 held.probabilities, held.over = held.probabilities[cut:], held.over[cut:]

@@ -36,7 +36,7 @@ from aerofdi.channels import INPUTS, SAMPLE_RATE_HZ, SENSORS, physics_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.data.contract import OPTIONAL, ContractError, Problem
 from aerofdi.diagnoser.core import WINDOW_COLUMNS, Diagnoser, Diagnosis, checked_frame
-from aerofdi.diagnoser.live import LiveMonitor, no_alarms
+from aerofdi.diagnoser.live import LiveMonitor, no_alarms, no_clears
 from aerofdi.physics.linear_model import discretise
 from aerofdi.physics.simulation import simulate_from
 from aerofdi.predictor.data import FEATURES
@@ -99,6 +99,7 @@ class StreamingDiagnoser:
             else None
         )
         self._alarms: pd.DataFrame | None = None  # the last feed's alarms (None: none)
+        self._clears: pd.DataFrame | None = None  # and the alarms it cleared
 
     @property
     def predicted_rows(self) -> int:
@@ -116,17 +117,26 @@ class StreamingDiagnoser:
     def alarms(self) -> pd.DataFrame:
         """The alarms the last feed raised (`live.ALARM_COLUMNS`), each with the feed that brings the sample it
         is known at, typed on its course so far (`close()` types each event on its whole course)."""
+        return self._told(self._alarms, no_alarms)
+
+    @property
+    def clears(self) -> pd.DataFrame:
+        """The alarms the last feed cleared (`live.CLEAR_COLUMNS`: the alarm by its sensor and onset, and
+        `cleared_at`), each with the feed that brings the sample the batch run says it cleared at."""
+        return self._told(self._clears, no_clears)
+
+    def _told(self, told: pd.DataFrame | None, empty: Callable[[], pd.DataFrame]) -> pd.DataFrame:
         if self._live is None:
             raise ValueError(
                 "no live alarms: this diagnoser's monitor judges each event on its whole course, or it has "
                 "none (models/monitor.json); re-run the pipeline's `calibrate` stage for a causal one"
             )
-        return no_alarms() if self._alarms is None else self._alarms
+        return empty() if told is None else told
 
     def feed(self, chunk: pd.DataFrame) -> pd.DataFrame:
         """Check, predict and classify the next rows; the windows they complete (WINDOW_COLUMNS). The alarms
-        they raise are `alarms`."""
-        self._alarms = None  # also where the rows are refused
+        they raise are `alarms`, those they clear `clears`."""
+        self._alarms = self._clears = None  # also where the rows are refused
         channels = self._check(chunk)
         settings, scaler = self.diagnoser.settings, self.diagnoser.scaler
         if channels is None:
@@ -152,7 +162,9 @@ class StreamingDiagnoser:
             self._windows.append(windows)
         if self._live is not None:
             physical = np.column_stack([channels[s] for s in SENSORS])
-            self._alarms = self._live.feed(channels["time"], physical, residuals, predicted, windows)
+            self._alarms, self._clears = self._live.feed(
+                channels["time"], physical, residuals, predicted, windows
+            )
         return windows
 
     def close(self) -> Diagnosis:
