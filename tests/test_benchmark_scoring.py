@@ -57,6 +57,21 @@ def test_a_wrong_type_is_detected_but_not_isolated():
     assert row["reported"] == "drift"
 
 
+def test_isolation_at_the_raise_is_the_type_the_first_alarm_was_raised_as():
+    """An alarm raised as a bias and typed a drift on its whole course: isolated, not at the raise."""
+    told = reports({"kind": "drift"}, {"start_time": 152.0, "detected_at": 155.0}).assign(
+        raised_as=["bias", "drift"]  # the second, after the first, is not what the operator was told first
+    )
+    row = match_events(events({"kind": "drift"}), told).iloc[0]
+    assert row["isolated"] and not row["isolated_at_raise"] and row["raised_as"] == "bias"
+    summary = score(events({"kind": "drift"}), told, {"r1": 600.0}, resamples=10).summary
+    assert summary["headline"]["isolation_accuracy"]["value"] == 1.0
+    assert summary["headline"]["isolation_at_raise"]["value"] == 0.0
+    # without the column (a diagnoser that judges whole courses) the raise is told as the whole course
+    assert match_events(events({}), reports({})).iloc[0]["isolated_at_raise"]
+    assert match_events(events({}), reports({})).iloc[0]["raised_as"] == "bias"
+
+
 def test_delay_is_measured_from_detected_at_not_the_interval_start():
     row = match_events(events({}), reports({"start_time": 100.5, "detected_at": 131.0})).iloc[0]
     assert row["delay_s"] == pytest.approx(31.0)

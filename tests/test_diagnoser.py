@@ -24,6 +24,7 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
+from aerofdi.benchmark.run import raised_as
 from aerofdi.channels import AMBIENT, CLASSES, NORMAL, SENSORS, STANDARD_DAY, fault_column
 from aerofdi.classifier.cnn import CNNBank, LeNet1d, predict_cnn
 from aerofdi.classifier.params import BaselineParams, CNNParams
@@ -441,6 +442,50 @@ def test_an_alarm_that_stands_longer_than_the_live_horizon_clears_live_as_the_ba
     assert spikes[-1] + gap - spikes[0] > 2 * stream._live.pad  # it stood longer than the horizon
     assert held > stream._live.pad + spikes[-1] - spikes[0]  # and was held from its onset on
     assert stream._live.held <= stream._live.pad + WINDOW + 2 * STRIDE  # and no longer
+
+
+def test_a_reading_that_creeps_onto_its_range_end_raises_live_at_the_sample_that_tells_it(live, params):
+    """No jump and no repeat, so neither the spike nor the stuck path fires with it: the pinned run
+    itself must bring the live raise, at its `pinned_samples`-th sample; a long pinned run is not
+    evaluated at every step after that."""
+    diagnoser, _ = live
+    frame = recording(np.random.default_rng(7), "creeping", LIVE_SAMPLES, fault=False)
+    span = params.contract.sensor_range["P6"]
+    top, margin = span.max, diagnoser.monitor.range_margin * (span.max - span.min)
+    frame.loc[2000:2399, "P6"] = np.linspace(frame["P6"].iat[2000], top, 400)
+    # at the end of the range, within its margin, never twice the same: the stuck path does not fire
+    frame.loc[2400:3600, "P6"] = top - np.random.default_rng(8).uniform(0.0, 0.5, 1201) * margin
+    batch = diagnoser.diagnose(frame, "creeping").intervals
+    # the windows' alarm as it creeps up, and the pinned reading's, told at its third sample at the end
+    assert batch[["sensor", "kind"]].values.tolist() == [["P6", "bias"], ["P6", "open_circuit"]]
+    pinned = batch.iloc[1]
+    assert pinned["detected_at"] == frame["time"].iat[pinned["start"] + diagnoser.monitor.pinned_samples - 1]
+    stream, raised = StreamingDiagnoser(diagnoser, "creeping"), []
+    for first in range(0, LIVE_SAMPLES, 40):
+        stream.feed(frame.iloc[first : first + 40])
+        raised.append(stream.alarms)
+        if first == 2480:
+            during = stream._live.evaluations
+    key = ["sensor", "start", "start_time", "detected_at"]
+    live_alarms = pd.concat(raised, ignore_index=True)[key].sort_values(key, ignore_index=True)
+    pd.testing.assert_frame_equal(live_alarms, batch[key].sort_values(key, ignore_index=True))
+    assert stream._live.evaluations - during < (3600 - 2480) // 40  # not one a step while pinned
+
+
+def test_the_benchmark_scores_each_alarms_type_at_its_raise_as_a_stream_reports_it(live):
+    diagnoser, frame = live
+    scored = diagnoser.scored(frame, "live")
+    diagnosis = diagnoser.assemble(*scored)
+    stream, alarms = StreamingDiagnoser(diagnoser, "live"), []
+    for first in range(0, LIVE_SAMPLES, 333):
+        stream.feed(frame.iloc[first : first + 333])
+        alarms.append(stream.alarms)
+    told = pd.concat(alarms).set_index(["sensor", "start"])["kind"]
+    onsets = zip(diagnosis.intervals["sensor"], diagnosis.intervals["start"], strict=True)
+    assert raised_as(diagnoser, scored, diagnosis).tolist() == [told[onset] for onset in onsets]
+    whole = replace(diagnoser, monitor=diagnoser.monitor.model_copy(update={"causal": False}))
+    judged = whole.assemble(*scored)  # a monitor that judges whole courses: told as the whole course
+    assert raised_as(whole, scored, judged).tolist() == judged.intervals["kind"].tolist()
 
 
 def test_a_stream_whose_monitor_judges_whole_courses_says_it_raises_no_live_alarms(diagnoser, rig):

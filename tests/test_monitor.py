@@ -520,19 +520,6 @@ def test_an_alarm_a_causal_monitor_raised_stands_though_its_whole_course_would_h
     assert sensor_events(t, SPAN, calibration, rules.model_copy(update={"causal": False})).empty
 
 
-def cut(t: SensorTrack, at: int) -> SensorTrack:
-    """The track as a live monitor holds it at sample `at`: the windows that have ended, the samples in."""
-    done = t.ends <= at
-    return SensorTrack(
-        t.starts[done],
-        t.ends[done],
-        t.probabilities[done],
-        t.reading[:at],
-        t.residual[:at],
-        t.prediction[:at],
-    )
-
-
 def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_it_says():
     """At every cut, the alarms the recording up to it raises are the whole recording's alarms known by
     then, their onsets and raises the same, and no event ends before it is known: the batch run dates
@@ -609,7 +596,7 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
         near = np.array([e[i] + d for e in whole for i in (1, 2) for d in (0, 1, 2)], int)
         cuts = np.r_[np.linspace(t.ends[0], len(t.reading), 30).astype(int), near[near <= len(t.reading)]]
         return all(
-            told(cut(t, at), calibration, rules, mask)
+            told(t.upto(at), calibration, rules, mask)
             == [(start, known, min(clears, at)) for start, known, clears in whole if known < at]
             for at in cuts
         )

@@ -127,6 +127,7 @@ def markdown(summary: dict, provenance: dict) -> str:
         "|---|---|",
         f"| detection rate | {_pct(h['detection_rate'])} |",
         f"| isolation accuracy | {_pct(h['isolation_accuracy'])} |",
+        f"| isolation at the raise (the type a live operator was told first) | {_pct(h['isolation_at_raise'])} |",
         f"| Cohen's kappa | {_num(h['kappa'].get('value'))} |",
         f"| false alarms per sensor-hour | {_num(fa.get('value'), 3)} (upper 95 % {_num(fa.get('upper95'), 3)}) |",
         f"| untrained kinds reported unknown | {_pct(h.get('unknown_reported'))} |",

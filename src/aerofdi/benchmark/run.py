@@ -28,7 +28,8 @@ from aerofdi.benchmark.scoring import Scores, paired_difference, score
 from aerofdi.channels import SENSORS, physics_column, true_column
 from aerofdi.classifier.windows import residual_column
 from aerofdi.config import Params
-from aerofdi.diagnoser.core import Diagnoser
+from aerofdi.diagnoser.core import Diagnoser, Diagnosis, Scored
+from aerofdi.diagnoser.monitor import loop_masks, sensor_events
 from aerofdi.physics.predict import predict_recordings as predict_physics
 from aerofdi.tracking import input_md5
 from aerofdi.workers import process_pool
@@ -138,14 +139,15 @@ def diagnose_recording(
     from aerofdi.data.recordings import read_recording
 
     frame = read_recording(folder / RECORDINGS / f"{name}.parquet")
-    diagnosis = diagnoser.diagnose(frame, name=name)
+    scored = diagnoser.scored(frame, name)
+    diagnosis = diagnoser.assemble(*scored)
     time, samples = diagnosis.samples["time"].to_numpy(), diagnosis.samples
     moments = {}
     if healthy:
         for s in SENSORS:
             r = samples[residual_column(s)].to_numpy(float)
             moments[s] = np.array([r.size, r.sum(), (r**2).sum()])
-    scored = []
+    scored_events = []
     if len(events):
         physics = predict_physics(diagnoser.linear_model, diagnoser.check(frame, name))
         for row, event in events.iterrows():
@@ -157,8 +159,29 @@ def diagnose_recording(
                 "reading": samples[s].to_numpy(float)[inside],
             }
             errors = {e: float(((values - true) ** 2).sum()) for e, values in estimates.items()}
-            scored.append((row, s, true.mean(), errors | {"samples": float(inside.sum())}))
-    return RecordingResult(diagnosis.intervals.assign(recording=name), moments, scored)
+            scored_events.append((row, s, true.mean(), errors | {"samples": float(inside.sum())}))
+    intervals = diagnosis.intervals.assign(recording=name, raised_as=raised_as(diagnoser, scored, diagnosis))
+    return RecordingResult(intervals, moments, scored_events)
+
+
+def raised_as(diagnoser: Diagnoser, scored: Scored, diagnosis: Diagnosis) -> np.ndarray:
+    """Per interval of `diagnosis`, the kind its alarm was raised as: the monitor's on the recording up to
+    the sample it is known at (`SensorTrack.upto`; a stream reports the course up to the end of that
+    sample's stride), or its kind where the monitor judges whole courses. One evaluation per alarm,
+    where running the live monitor over the recording would evaluate at each look of every open span."""
+    intervals, monitor = diagnosis.intervals, diagnoser.monitor
+    kinds = intervals["kind"].to_numpy(object).copy()
+    if intervals.empty or not monitor.causal:
+        return kinds
+    tracks, ranges = diagnoser.tracks_of(scored), diagnoser.settings.contract.sensor_range
+    known = np.searchsorted(scored.checked["time"].to_numpy(float), intervals["detected_at"].to_numpy(float))
+    for i, (sensor, start, at) in enumerate(zip(intervals["sensor"], intervals["start"], known, strict=True)):
+        cut = {s: track.upto(int(at) + 1) for s, track in tracks.items()}
+        mask = loop_masks(cut, ranges, monitor)[sensor]
+        events = sensor_events(cut[sensor], ranges[sensor], monitor.sensors[sensor], monitor, mask)
+        told = events.loc[events["start"] == start, "kind"]
+        kinds[i] = told.iat[0] if len(told) else kinds[i]
+    return kinds
 
 
 _WORKER: dict = {}  # a worker process's diagnoser, set once when it starts
@@ -294,6 +317,7 @@ def _headline(scored: dict) -> dict[str, float | None]:
         "benchmark/confidence_ece": scored.get("confidence", {}).get("ece"),
         "benchmark/detection_rate": h["detection_rate"].get("value"),
         "benchmark/isolation_accuracy": h["isolation_accuracy"].get("value"),
+        "benchmark/isolation_at_raise": h["isolation_at_raise"].get("value"),
         "benchmark/kappa": h["kappa"].get("value"),
         "benchmark/false_alarms_per_sensor_hour": h["false_alarms_per_sensor_hour"].get("value"),
         "benchmark/false_alarms_per_sensor_hour_upper95": h["false_alarms_per_sensor_hour"].get("upper95"),

@@ -3,7 +3,9 @@
 An event is detected when an interval on its sensor overlaps [onset, end + grace_s): windows lag, so an
 interval opened just after a fault ends is still that fault's. The first overlapping interval the diagnoser
 knew of (`detected_at`; one without it at its `end_time`) is what the operator is told: its kind decides
-isolation and the confusion, its `detected_at` the delay (counted from the onset at the earliest). An
+isolation and the confusion, its `detected_at` the delay (counted from the onset at the earliest), and
+the kind its alarm was raised as, live (`raised_as`, where the intervals carry it), isolation at the raise
+(the type a live operator was told first; the kind is the event's whole course). An
 interval that overlaps none of its sensor's events is a false alarm; a sensor's healthy time is the rest
 of its recordings. Headline, per-sensor and per-type figures count events of amplitude ≥
 `headline_min_amplitude` and every event of a kind without one (circuits, stuck); the bands show all.
@@ -32,7 +34,17 @@ TRUTH_COLUMNS = ["recording", "sensor", "kind", "amplitude", "onset_s", "end_s"]
 REPORT_COLUMNS = ["recording", "sensor", "kind", "start_time", "end_time", "confidence", "detected_at"]
 KEYS = ["recording", "sensor"]
 # Per recording, the sums every headline is a ratio of (`_recording_sums`), in this order.
-SUMS = ["events", "detected", "isolated", "unknown", "unknown_reported", "unknown_wrong", "alarms", "hours"]
+COUNTED = [
+    "events",
+    "detected",
+    "isolated",
+    "isolated_at_raise",
+    "unknown",
+    "unknown_reported",
+    "unknown_wrong",
+]
+SUMS = [*COUNTED, "alarms", "hours"]
+RAISED_AS = "raised_as"  # an interval's kind as its alarm was raised, live (optional: else its kind)
 
 
 @dataclass(frozen=True)
@@ -98,6 +110,7 @@ def overlaps(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float) -> pd
     reports = reports[REPORT_COLUMNS].assign(
         interval=np.arange(len(reports)),
         known_at=reports["detected_at"].fillna(reports["end_time"]),
+        raised_as=reports[RAISED_AS] if RAISED_AS in reports else reports["kind"],
     )
     pairs = events.merge(reports, on=KEYS)
     return pairs[_overlapping(pairs, grace_s)]
@@ -112,8 +125,9 @@ def match_events(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float = 
     """One row per event: what the operator was told first about it, and when; the report's figures use it.
 
     Adds `expected` (the kind, or `unknown` for a kind outside FAULT_TYPES), `reported` (the first
-    interval's kind, or `missed`), `detected`, `isolated` (reported == expected), `confidence`, `delay_s`
-    (from the onset) and `delay_visible_s` (from `drift_visible_s`, NaN where there is none).
+    interval's kind, or `missed`), `detected`, `isolated` (reported == expected), `raised_as` (the first
+    interval's kind at its raise, or `missed`), `isolated_at_raise`, `confidence`, `delay_s` (from the
+    onset) and `delay_visible_s` (from `drift_visible_s`, NaN where there is none).
     """
     truth = _truth(truth)
     first = (
@@ -125,12 +139,15 @@ def match_events(truth: pd.DataFrame, intervals: pd.DataFrame, grace_s: float = 
     )
     expected = truth["kind"].where(truth["kind"].isin(FAULT_TYPES), UNKNOWN)
     reported = first["kind"].fillna(MISSED).to_numpy(object)
+    raised_as = first[RAISED_AS].fillna(MISSED).to_numpy(object)
     told = np.maximum(first["known_at"].to_numpy(float), truth["onset_s"].to_numpy(float))
     return truth.assign(
         expected=expected,
         reported=reported,
         detected=first["kind"].notna().to_numpy(),
         isolated=reported == expected.to_numpy(object),
+        raised_as=raised_as,
+        isolated_at_raise=raised_as == expected.to_numpy(object),
         confidence=first["confidence"].to_numpy(float),
         delay_s=told - truth["onset_s"].to_numpy(float),
         delay_visible_s=told - truth["drift_visible_s"].to_numpy(float),
@@ -337,6 +354,7 @@ def rates(events: pd.DataFrame) -> dict:
         "events": n,
         "detection_rate": _num(events["detected"].mean()) if n else None,
         "isolation_accuracy": _num(events["isolated"].mean()) if n else None,
+        "isolation_at_raise": _num(events["isolated_at_raise"].mean()) if n else None,
         "delay_s": _delays(events["delay_s"]),
         "delay_visible_s": _delays(events["delay_visible_s"]),
     }
@@ -355,12 +373,13 @@ def _recording_sums(
                 "events": 1,
                 "detected": events["detected"],
                 "isolated": events["isolated"],
+                "isolated_at_raise": events["isolated_at_raise"],
                 "unknown": outside,
                 "unknown_reported": outside & events["isolated"],
                 "unknown_wrong": outside & events["reported"].isin(FAULT_TYPES),
             }
         )
-        .groupby("recording")[SUMS[:6]]
+        .groupby("recording")[COUNTED]
         .sum()
     )
     per = pd.concat(
@@ -384,6 +403,7 @@ def _headlines(sums: np.ndarray, confusion: np.ndarray) -> dict[str, np.ndarray]
         return {
             "detection_rate": s["detected"] / s["events"],
             "isolation_accuracy": s["isolated"] / s["events"],
+            "isolation_at_raise": s["isolated_at_raise"] / s["events"],
             "kappa": _kappa(confusion),
             "false_alarms_per_sensor_hour": s["alarms"] / s["hours"],
             "unknown_reported": s["unknown_reported"] / s["unknown"],

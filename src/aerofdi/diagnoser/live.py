@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from numpy.lib.stride_tricks import sliding_window_view
 
 from aerofdi.channels import CLASSES, SENSORS
 from aerofdi.diagnoser.core import NORMAL_INDEX, PROBABILITIES
@@ -111,6 +112,17 @@ class _Windows:
     told: int = -1
 
 
+def _told_in(flags: np.ndarray, length: int, first: int) -> np.ndarray:
+    """Per column of `flags` (samples, sensors), whether a run of `length` flagged samples in a row
+    reaches that length at or after row `first`: the sample that tells a pinned or frozen reading."""
+    if length <= 0:
+        return flags[first:].any(axis=0)
+    window = sliding_window_view(flags, length, axis=0).all(axis=-1)  # rows t .. t + length - 1 flagged
+    before = np.r_[np.zeros((1, flags.shape[1]), bool), flags[:-length]]  # the sample before each run
+    onset = window & ~before[: len(window)]
+    return onset[max(first - length + 1, 0) :].any(axis=0)
+
+
 class LiveMonitor:
     """Feed a recording's rows and their windows in time order (`feed`); each call returns the alarms they
     raise (ALARM_COLUMNS) and those they clear (CLEAR_COLUMNS), each as the batch run dates it."""
@@ -179,12 +191,12 @@ class LiveMonitor:
         raised, cleared, a = [], [], done
         while a < self._rows.n:  # steps that end on the stride grid: one window end each at most
             b = min((a // self.stride + 1) * self.stride, self._rows.n)
-            fast = self._fast_paths(a, b)
+            fast, known = self._fast_paths(a, b)
             for loop in self._loop_fault:  # where the controller's sensors last read a fault (or spiked)
                 if fast[SENSORS.index(loop)]:
                     self._loop_fault[loop] = b
             for j, sensor in enumerate(SENSORS):
-                if self._could_raise(sensor, a, b, bool(fast[j])):
+                if self._could_raise(sensor, a, b, bool(known[j])):
                     raised.append(self._raised(sensor, a, b))
                 if self._could_clear(sensor, j, a, b):  # after: a reading pinned for a moment clears at once
                     cleared.extend(self._cleared(sensor, b))
@@ -260,23 +272,31 @@ class LiveMonitor:
             is_look(int(np.count_nonzero(held.over[raised : k + 1])) - 1) for k in new
         )
 
-    def _fast_paths(self, a: int, b: int) -> np.ndarray:
-        """Per sensor (SENSORS order), whether a fast path could raise an alarm in [a, b): the reading
-        touches an end of its range there or repeats `frozen_samples` times in a row into it, or a
-        residual sample whose spike would be known then passes the spike threshold (those samples are
-        kept a gap, for `_could_clear`)."""
-        lo = max(a - self._frozen.max() + 1, self._rows.first)
+    def _fast_paths(self, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per sensor (SENSORS order), whether its fast paths fire in [a, b), and whether they could raise
+        an alarm there. They fire where the reading touches an end of its range or repeats
+        `frozen_samples` times in a row into the step, or a residual sample whose spike would be known
+        then passes the spike threshold (those samples are kept a gap, for `_could_clear`). They could
+        raise where a spike does, or where the reading's run at a range end or of equal samples reaches
+        the length that tells it (`pinned_samples`, `frozen_samples`) in the step: a longer run was
+        told before, and its later samples raise nothing (a pinned minute, evaluated at every step,
+        cost 0.2 s a step)."""
+        reach = max(self._frozen.max(), self.monitor.pinned_samples)
+        lo = max(a - reach, self._rows.first)
         reading = self._rows.get(lo, b)[1]
-        new = reading[max(a - lo, 0) :]
-        hit = ((new <= self._low) | (new >= self._high)).any(axis=0)
-        repeating = (np.diff(reading, axis=0) == 0).any(axis=0)
-        for j in np.flatnonzero(repeating & ~hit):
+        low, high = reading <= self._low, reading >= self._high
+        hit = (low | high)[a - lo :].any(axis=0)
+        known = _told_in(low, self.monitor.pinned_samples, a - lo)
+        known |= _told_in(high, self.monitor.pinned_samples, a - lo)
+        same = np.r_[np.zeros((1, len(SENSORS)), bool), np.diff(reading, axis=0) == 0]
+        for j in np.flatnonzero(same[a - lo :].any(axis=0)):
             starts, stops = repeats(reading[:, j])
-            hit[j] = bool(np.any(stops - starts >= self._frozen[j]))
+            hit[j] |= bool(np.any((stops - starts >= self._frozen[j]) & (stops > a - lo)))
+            known[j] |= bool(_told_in(same[:, j : j + 1], self._frozen[j] - 1, a - lo)[0])
         rule = self.monitor.spike
         first, stop = a - self._spike_reach, b - self._spike_reach  # the first samples of those spikes
         if rule is None or stop <= 0:
-            return hit
+            return hit, known
         # the deviations about each candidate that `quiet_around` reads: its neighbours either side,
         # each with its running median's samples; the last of them is b - 1
         lo = max(first - self._spike_reach, self._rows.first)
@@ -288,10 +308,10 @@ class LiveMonitor:
             )
             spikes = lo + quiet_around(deviation, at, rule, self._spike_scale[j]) if at.size else at
             if spikes.size:  # kept for a gap: an alarm of spikes clears a gap after its last
-                hit[j], held = True, self._spikes[SENSORS[j]]
-                wait = max(rule.gap_samples, self._spike_reach + 1)
+                hit[j] = known[j] = True
+                held, wait = self._spikes[SENSORS[j]], max(rule.gap_samples, self._spike_reach + 1)
                 self._spikes[SENSORS[j]] = np.r_[held[held + wait >= a], spikes]
-        return hit
+        return hit, known
 
     def _could_clear(self, sensor: str, j: int, a: int, b: int) -> bool:
         """Whether the step [a, b) could clear an alarm standing on the sensor (never False where it

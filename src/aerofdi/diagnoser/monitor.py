@@ -266,6 +266,19 @@ class SensorTrack:
     def fault_probability(self) -> np.ndarray:
         return 1.0 - self.probabilities[:, CLASSES.index(NORMAL)]
 
+    def upto(self, at: int) -> SensorTrack:
+        """The track as a live monitor holds it at sample `at`: the windows that have ended, the samples in.
+        A causal monitor's alarms on it are the whole track's known by then (its type: the course so far)."""
+        done = self.ends <= at
+        return SensorTrack(
+            self.starts[done],
+            self.ends[done],
+            self.probabilities[done],
+            self.reading[:at],
+            self.residual[:at],
+            self.prediction[:at],
+        )
+
 
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Starts and (exclusive) ends of the runs of True."""
