@@ -279,8 +279,7 @@ class LiveMonitor:
         then passes the spike threshold (those samples are kept a gap, for `_could_clear`). They could
         raise where a spike does, or where the reading's run at a range end or of equal samples reaches
         the length that tells it (`pinned_samples`, `frozen_samples`) in the step: a longer run was
-        told before, and its later samples raise nothing (a pinned minute, evaluated at every step,
-        cost 0.2 s a step)."""
+        told before, and its later samples raise nothing."""
         reach = max(self._frozen.max(), self.monitor.pinned_samples)
         lo = max(a - reach, self._rows.first)
         reading = self._rows.get(lo, b)[1]
