@@ -472,6 +472,32 @@ def test_a_reading_that_creeps_onto_its_range_end_raises_live_at_the_sample_that
     assert stream._live.evaluations - during < (3600 - 2480) // 40  # not one a step while pinned
 
 
+def test_a_short_circuit_that_turns_into_an_open_one_clears_live_where_the_open_one_starts(live, params):
+    """The reading jitters at one end of its range, then at the other: two alarms, the first clearing at
+    the second's start, each clear in the feed that holds it (a reviewer's case: 'at an end' as one
+    state saw no change there)."""
+    diagnoser, _ = live
+    frame = recording(np.random.default_rng(11), "ends", LIVE_SAMPLES, fault=False)
+    span = params.contract.sensor_range["P6"]
+    margin, jitter = diagnoser.monitor.range_margin * (span.max - span.min), np.random.default_rng(0)
+    frame.loc[1000:1099, "P6"] = span.min + margin * jitter.uniform(0.1, 0.9, 100)
+    frame.loc[1100:1199, "P6"] = span.max - margin * jitter.uniform(0.1, 0.9, 100)
+    batch = diagnoser.diagnose(frame, "ends").intervals
+    ends = batch[batch["kind"].isin(["short_circuit", "open_circuit"])]
+    assert ends["kind"].tolist() == ["short_circuit", "open_circuit"]
+    assert ends["cleared_at"].iat[0] >= frame["time"].iat[1100]
+    for chunk in (40, 37):
+        stream, cleared = StreamingDiagnoser(diagnoser, "ends"), []
+        for first in range(0, LIVE_SAMPLES, chunk):
+            rows = frame.iloc[first : first + chunk]
+            stream.feed(rows)
+            assert stream.clears["cleared_at"].between(rows["time"].iloc[0], rows["time"].iloc[-1]).all()
+            cleared.append(stream.clears)
+        key = ["sensor", "start", "start_time", "cleared_at"]
+        live_clears = pd.concat(cleared, ignore_index=True)[key].sort_values(key, ignore_index=True)
+        pd.testing.assert_frame_equal(live_clears, batch[key].dropna().sort_values(key, ignore_index=True))
+
+
 def test_the_benchmark_scores_each_alarms_type_at_its_raise_as_a_stream_reports_it(live):
     diagnoser, frame = live
     scored = diagnoser.scored(frame, "live")

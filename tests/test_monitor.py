@@ -529,7 +529,8 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     event's end as the cut knows it, inside it as the whole course has it: part of the alarm either
     way), an event a loop sensor's fault masks (known once it is seen to run on past the masking), a
     spike told before the windows' alarm it falls in (the alarm is the spike's, at its onset), and a
-    spike just before the reading freezes (the freeze is not yet known when the spike is). Each alarm
+    spike just before the reading freezes (the freeze is not yet known when the spike is), two spikes
+    395 samples apart (the second, known after the first's alarm cleared, is an alarm of its own). Each alarm
     clears where the whole recording has it clear, once the cut has come that far (until then it
     stands to the cut), and a spike known only after the alarm it fell in has cleared is an alarm of its
     own."""
@@ -552,6 +553,9 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     freezing[1007:1100] = freezing[1007]
     freezing, freezing_spike, _ = spiking(freezing)
     long, _ = level_alarm(6, windows=25)
+    late = np.random.default_rng(23).normal(500.0, 5.0, 3000)
+    late[[1000, 1395]] += 75.0  # the second known (1408) after the first's alarm clears (1400)
+    late, late_spike, _ = spiking(late)
     cleared = 500.0 + 5.0 * noise
     cleared[LEVEL_ONSET + 164] += 75.0  # 5 samples before the windows' alarm clears (559), known at 567
     cleared, cleared_spike, _ = spiking(cleared)
@@ -576,6 +580,7 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
         "masked": (track(long), causal.sensors["N1"], causal, masking),
         "spike first": (replace(first, probabilities=track(p).probabilities), first_spike, spike_rules, None),
         "then frozen": (freezing, freezing_spike, spike_rules, None),
+        "late in the gap": (late, late_spike, spike_rules, None),
         "after the clear": (
             replace(cleared, probabilities=track(p).probabilities),
             cleared_spike,
@@ -615,6 +620,7 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     assert raised(*cases["then frozen"]) == [(1000, 1013), (1007, 1026)]
     # masked to 480: seen past it with the window that starts at 480, known at its end
     assert raised(*cases["masked"]) == [(480, 480 + WINDOW - 1)]
+    assert raised(*cases["late in the gap"]) == [(1000, 1013), (1395, 1408)]  # two alarms
     # the windows' alarm clears at the end of the clear_windows-th quiet window after its last (the
     # 45th): the spike in it, told after that, is an alarm of its own
     (_, _, clears), spike = told(*cases["after the clear"])

@@ -315,8 +315,10 @@ class LiveMonitor:
     def _could_clear(self, sensor: str, j: int, a: int, b: int) -> bool:
         """Whether the step [a, b) could clear an alarm standing on the sensor (never False where it
         does): the `clear_windows`-th window under the threshold after one over it ends in it, a gap
-        passes since a sample that could be a spike, or the reading leaves an end of its range or stops
-        repeating in it (a pinned or frozen reading's alarm stands to its end)."""
+        passes since a sample that could be a spike, or the reading leaves an end of its range (each end
+        apart: a short circuit can turn into an open one) or a run of `frozen_samples` equal samples in
+        it (a pinned or frozen reading's alarm stands to its end; shorter repeats, as a quantised
+        reading has, end no alarm)."""
         if not self._standing[sensor]:
             return False
         held, quiet = self._windows[sensor], self.monitor.clear_windows
@@ -328,10 +330,12 @@ class LiveMonitor:
             passed = np.r_[spikes + self.monitor.spike.gap_samples, spikes + self._spike_reach + 1]
             if np.any((passed >= a) & (passed < b)):
                 return True
-        reading = self._rows.get(max(a - 2, self._rows.first), b)[1][:, j]
-        pinned = (reading <= self._low[j]) | (reading >= self._high[j])
-        same = np.diff(reading) == 0
-        return bool(np.any(pinned[:-1] & ~pinned[1:]) or np.any(same[:-1] & ~same[1:]))
+        lo = max(a - int(self._frozen[j]) - 1, self._rows.first)
+        reading = self._rows.get(lo, b)[1][:, j]
+        left = [(end[:-1] & ~end[1:]).any() for end in (reading <= self._low[j], reading >= self._high[j])]
+        starts, stops = repeats(reading)  # a frozen run ends at its first differing sample, in the step
+        frozen = (stops - starts >= self._frozen[j]) & (stops + lo >= a) & (stops < len(reading))
+        return bool(any(left) or frozen.any())
 
     def _raised(self, sensor: str, a: int, b: int) -> pd.DataFrame:
         """The sensor's events of the recording up to sample `b` that are known in [a, b), with their times."""

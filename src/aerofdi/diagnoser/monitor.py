@@ -773,11 +773,13 @@ def spike_samples(track: SensorTrack, calibration: SensorCalibration, monitor: M
 
 def spike_events(track: SensorTrack, calibration: SensorCalibration, monitor: Monitor) -> pd.DataFrame:
     """Spikes (`spike_samples`): those closer than `gap_samples` are one event, known once the neighbours
-    after its first have come (`spike_wait`)."""
+    after its first have come (`spike_wait`). For a causal monitor, a spike known only once the gap
+    after the one before has passed (that alarm cleared) starts an event of its own."""
     at = spike_samples(track, calibration, monitor)
     if not at.size:
         return pd.DataFrame(columns=EVENT_COLUMNS)
-    breaks = np.flatnonzero(np.diff(at) >= monitor.spike.gap_samples)
+    told = spike_wait(monitor) if monitor.causal else 0
+    breaks = np.flatnonzero(np.diff(at) + told >= monitor.spike.gap_samples)
     first, last = at[np.r_[0, breaks + 1]], at[np.r_[breaks, at.size - 1]]
     known = np.minimum(first + spike_wait(monitor), len(track.residual) - 1)
     return pd.DataFrame(
