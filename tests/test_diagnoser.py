@@ -498,6 +498,31 @@ def test_a_short_circuit_that_turns_into_an_open_one_clears_live_where_the_open_
         pd.testing.assert_frame_equal(live_clears, batch[key].dropna().sort_values(key, ignore_index=True))
 
 
+def test_an_event_that_joined_a_standing_alarm_before_its_onset_is_read_whole_until_the_alarm_clears(live):
+    """A reviewer's case: a T25 drift whose windows pass the threshold before a spike, told only later
+    (a departure floor), joins the spike's alarm; later spikes keep the alarm standing long after the
+    drift's span has aged out of what a raise reads. Read from the drift's first window on, the
+    alarm clears live where the batch run has it (read from the alarm's onset, mid-drift, the drift
+    no longer joined and the clear came 62 s early)."""
+    diagnoser, _ = live
+    floors = {"bias": 8.0, "drift": 8.0}
+    diagnoser = replace(diagnoser, monitor=diagnoser.monitor.model_copy(update={"departure_floors": floors}))
+    frame = recording(np.random.default_rng(11), "r11", LIVE_SAMPLES, fault=False)
+    size = frame["T25"].std()
+    ramp = np.clip((np.arange(LIVE_SAMPLES) - 1000) / 600.0, 0, 1) * 8 * size
+    ramp[2600:] = 0
+    frame["T25"] += ramp
+    frame.loc[[1602, 2582, 2882, 3182, 3482, 3782, 4082], "T25"] += 40 * size
+    batch = diagnoser.diagnose(frame, "r11").intervals
+    assert batch[["sensor", "kind", "start"]].values.tolist() == [["T25", "spike", 1602]]
+    stream, cleared = StreamingDiagnoser(diagnoser, "r11"), []
+    for first in range(0, LIVE_SAMPLES, 40):
+        stream.feed(frame.iloc[first : first + 40])
+        cleared.append(stream.clears)
+    key = ["sensor", "start", "start_time", "cleared_at"]
+    pd.testing.assert_frame_equal(pd.concat(cleared, ignore_index=True)[key], batch[key])
+
+
 def test_the_benchmark_scores_each_alarms_type_at_its_raise_as_a_stream_reports_it(live):
     diagnoser, frame = live
     scored = diagnoser.scored(frame, "live")

@@ -117,6 +117,8 @@ def _told_in(flags: np.ndarray, length: int, first: int) -> np.ndarray:
     reaches that length at or after row `first`: the sample that tells a pinned or frozen reading."""
     if length <= 0:
         return flags[first:].any(axis=0)
+    if len(flags) < length:  # the recording's first samples: no run that long yet
+        return np.zeros(flags.shape[1], bool)
     window = sliding_window_view(flags, length, axis=0).all(axis=-1)  # rows t .. t + length - 1 flagged
     before = np.r_[np.zeros((1, flags.shape[1]), bool), flags[:-length]]  # the sample before each run
     onset = window & ~before[: len(window)]
@@ -163,6 +165,9 @@ class LiveMonitor:
         # per sensor, the alarms raised and not yet cleared: (onset, its time); and the samples that
         # could be spikes in the last gap (a spike alarm clears a gap after its last spike)
         self._standing: dict[str, list[tuple[int, float]]] = {s: [] for s in SENSORS}
+        # while one stands, the first window (an index among all the sensor's) an evaluation reads: every
+        # span seen since its raise, so that an event that joined it is seen whole (`_reading_from`)
+        self._since: dict[str, int | None] = dict.fromkeys(SENSORS)
         self._spikes = {s: np.empty(0, np.int64) for s in SENSORS}
         self.evaluations = 0  # the monitor's runs over a sensor's horizon, all feeds together: the work done
 
@@ -341,8 +346,7 @@ class LiveMonitor:
         """The sensor's events of the recording up to sample `b` that are known in [a, b), with their times."""
         held, spans = self._windows[sensor], self._spans(sensor, b)
         span = self._waiting(sensor, b, spans)
-        before = max(spans[0][0] - 1, 0) if spans else None  # from the window before the spans
-        events, time, h = self._evaluated(sensor, a, b, before)
+        events, time, h = self._evaluated(sensor, a, b, self._reading_from(sensor, spans))
         new = events[(events["known"] >= a) & (events["known"] < b)]
         if span is not None and not self._masked(sensor, span[0]):
             # an alarm over the span's onset: nothing the span brings later raises another (a masked
@@ -352,6 +356,8 @@ class LiveMonitor:
                 held.told = held.first + span[0]
         starts = new["start"].to_numpy(np.int64)
         self._standing[sensor].extend(zip(starts.tolist(), time[starts - h].tolist(), strict=True))
+        if starts.size:
+            self._since[sensor] = held.first + self._reading_from(sensor, spans)
         return pd.DataFrame(
             {
                 "sensor": sensor,
@@ -365,16 +371,29 @@ class LiveMonitor:
 
     def _cleared(self, sensor: str, b: int) -> list[tuple]:
         """The sensor's standing alarms that the recording up to sample `b` has cleared (CLEAR_COLUMNS
-        rows), seen whole: from the window before the first one's onset or before the spans."""
-        standing, held, spans = self._standing[sensor], self._windows[sensor], self._spans(sensor, b)
+        rows), seen whole (`_reading_from`)."""
+        standing, spans = self._standing[sensor], self._spans(sensor, b)
         onset = min(start for start, _ in standing)
-        before = max(int(np.searchsorted(held.ends, onset, side="right")) - 1, 0)
-        before = min(before, max(spans[0][0] - 1, 0)) if spans else before
-        events, time, h = self._evaluated(sensor, onset, b, before)
+        events, time, h = self._evaluated(sensor, onset, b, self._reading_from(sensor, spans))
         clears = dict(zip(events["start"].tolist(), events["clears"].tolist(), strict=True))
         done = [(start, t) for start, t in standing if clears.get(start, b) < b]
         self._standing[sensor] = [alarm for alarm in standing if alarm not in done]
+        if not self._standing[sensor]:
+            self._since[sensor] = None
         return [(sensor, start, t, float(time[clears[start] - h])) for start, t in done]
+
+    def _reading_from(self, sensor: str, spans: list[tuple[int, int, int]]) -> int | None:
+        """The held window an evaluation of the sensor reads from (None: none, `pad` before the step):
+        the one before the spans, and while an alarm stands, before its onset and every span seen
+        since its raise: an event that joined it, begun before it, is then read whole."""
+        held = self._windows[sensor]
+        first = [max(spans[0][0] - 1, 0)] if spans else []
+        if self._standing[sensor]:
+            onset = min(start for start, _ in self._standing[sensor])
+            first.append(max(int(np.searchsorted(held.ends, onset, side="right")) - 1, 0))
+            if self._since[sensor] is not None:
+                first.append(self._since[sensor] - held.first)
+        return min(first) if first else None
 
     def _evaluated(
         self, sensor: str, a: int, b: int, before: int | None
@@ -416,10 +435,11 @@ class LiveMonitor:
             else:  # from the window before the trailing run over the threshold: it may become a span
                 under = np.flatnonzero(~held.over)
                 cut = int(under[-1]) if under.size else 0
-            if self._standing[sensor]:  # from the window before a standing alarm's onset (`_cleared`)
-                onset = min(start for start, _ in self._standing[sensor])
-                cut = min(cut, max(int(np.searchsorted(held.ends, onset, side="right")) - 1, 0))
-                keep = min(keep, onset - self.pad)
+            if self._standing[sensor]:  # what an evaluation reads while an alarm stands (`_reading_from`)
+                first = self._reading_from(sensor, spans)
+                self._since[sensor] = held.first + first
+                cut = min(cut, first)
+                keep = min(keep, min(start for start, _ in self._standing[sensor]) - self.pad)
             if cut > 0:
                 held.starts, held.ends = held.starts[cut:], held.ends[cut:]
                 held.probabilities, held.over = held.probabilities[cut:], held.over[cut:]
