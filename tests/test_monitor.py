@@ -542,12 +542,15 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     spiky[[1000, 1250, 2500]] += 75.0
     spikes, spiked, spike_rules = spiking(spiky)
     spike_rules = spike_rules.model_copy(update={"causal": True})
-    standing = 500.0 + 5.0 * noise
-    standing[LEVEL_ONSET + 35] += 75.0  # the windows' alarm raised at 419; the spike at 425, known at 438
-    standing, standing_spike, _ = spiking(standing)
-    first = 500.0 + 5.0 * noise
-    first[LEVEL_ONSET + 10] += 75.0  # a spike known (413) before the windows raise their alarm (419)
-    first, first_spike, _ = spiking(first)
+
+    def spiked_alarm(after_onset: int) -> tuple[SensorTrack, SensorCalibration, Monitor, None]:
+        """The windows' level alarm (raised at 419, clearing at 559) with a spike `after_onset` samples
+        after its onset: the cut test's case."""
+        reading = 500.0 + 5.0 * noise
+        reading[LEVEL_ONSET + after_onset] += 75.0
+        t, calibration, _ = spiking(reading)
+        return replace(t, probabilities=track(p).probabilities), calibration, spike_rules, None
+
     freezing = np.random.default_rng(22).normal(500.0, 5.0, 3000)
     freezing[1000] += 75.0  # known at 1013; the reading freezes from 1007, stuck once known at 1026
     freezing[1007:1100] = freezing[1007]
@@ -556,9 +559,6 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
     late = np.random.default_rng(23).normal(500.0, 5.0, 3000)
     late[[1000, 1395]] += 75.0  # the second known (1408) after the first's alarm clears (1400)
     late, late_spike, _ = spiking(late)
-    cleared = 500.0 + 5.0 * noise
-    cleared[LEVEL_ONSET + 164] += 75.0  # 5 samples before the windows' alarm clears (559), known at 567
-    cleared, cleared_spike, _ = spiking(cleared)
     masking = np.zeros(len(noise), bool)
     masking[LEVEL_ONSET - 40 : LEVEL_ONSET + 90] = True  # the onset (390) inside, its end (480) too
     cases = {
@@ -571,22 +571,12 @@ def test_what_a_causal_monitor_knows_at_any_sample_is_what_the_recording_up_to_i
             None,
         ),
         "spikes": (spikes, spiked, spike_rules, None),
-        "standing": (
-            replace(standing, probabilities=track(p).probabilities),
-            standing_spike,
-            spike_rules,
-            None,
-        ),
+        "standing": spiked_alarm(35),  # the spike at 425, known at 438, while the alarm stands
         "masked": (track(long), causal.sensors["N1"], causal, masking),
-        "spike first": (replace(first, probabilities=track(p).probabilities), first_spike, spike_rules, None),
+        "spike first": spiked_alarm(10),  # a spike known (413) before the windows raise their alarm
         "then frozen": (freezing, freezing_spike, spike_rules, None),
         "late in the gap": (late, late_spike, spike_rules, None),
-        "after the clear": (
-            replace(cleared, probabilities=track(p).probabilities),
-            cleared_spike,
-            spike_rules,
-            None,
-        ),
+        "after the clear": spiked_alarm(164),  # 5 samples before the alarm clears (559), known at 567
     }
 
     def told(t: SensorTrack, calibration: SensorCalibration, rules: Monitor, mask: np.ndarray | None) -> list:

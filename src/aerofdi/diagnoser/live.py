@@ -20,9 +20,9 @@ the onset and the raise are the same.
 An alarm raised stands until the batch run's `cleared_at`, and is reported cleared with the rows that
 bring it. Its clear can only come at a step where the last of its events' can: the `clear_windows`-th
 window under the threshold after one over it ends there, a spike's gap passes, or the reading leaves an
-end of its range or stops repeating (`_could_clear`). Only there is the sensor evaluated, over a horizon
-from before the alarm's onset, so that the evaluation sees the alarm whole; the samples since are held
-while it stands.
+end of its range or ends a frozen run (`_could_clear`). Only there is the sensor evaluated for it. While
+an alarm stands, every evaluation of its sensor reads from before its onset and every span seen since
+its raise (`_reading_from`), so that it sees the alarm whole, and those samples are held.
 """
 
 from __future__ import annotations
