@@ -171,9 +171,6 @@ diagnoser:
     settle_s: 10.0           # while one is pinned or frozen and this long after, other sensors raise no alarm
     gain_prior: 0.5          # a bias or drift must depart from the level before it moved with the operating
                              # point: prior std of the predictor's gain error in that fit (0: the level held)
-    gain_bound: true         # the slope held within the gain error healthy validation running shows on the
-                             # sensor (its 1 - unknown_rate quantile) instead of the ridge (gain_prior: only
-                             # where no healthy segment's operating point moved)
     level_by_shape: true     # bias or drift: the shape (a step, a ramp) that fits the onset the closer, not
                              # the windows' vote
     operating_point_first: true  # the departure's fit: what the operating point explains (within the gain
@@ -184,8 +181,6 @@ diagnoser:
                              # sensors' pooled gets its own, higher departure floors (never lower ones)
     unknown_spread: true     # an event that would be unknown raises no alarm unless its residual, beyond the
                              # operating point, moves more than healthy validation running's 1 - unknown_rate
-    threshold_under_rules: true  # each threshold chosen again once the rules above are set, its false alarms
-                             # counted with them in force (false: the windows alone keep within the budget)
     causal: true             # a window event raises its alarm at the first window at which its course so far
                              # passes the rules above (false: judged on its whole course, dated at the raise)
     spike:                   # fast path: a residual sample far off its running median, its neighbours quiet

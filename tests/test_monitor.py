@@ -10,24 +10,17 @@ import pytest
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS
 from aerofdi.diagnoser.monitor import (
-    Gain,
     Monitor,
     SensorCalibration,
     SensorTrack,
     SpikeRule,
-    _clean,
-    _threshold,
-    _Validation,
-    _wholly,
     alarm_spans,
     calibrate,
     departed,
     departure,
     departure_floor,
     frozen_events,
-    gain_bound,
     looked_at,
-    loop_masks,
     pinned_events,
     recording_events,
     sensor_events,
@@ -191,41 +184,9 @@ def test_calibration_takes_the_lowest_threshold_within_the_false_alarm_budget():
 
 def test_calibration_says_so_when_no_threshold_keeps_within_the_budget():
     tracks, healthy = validation(np.random.default_rng(5), spikes=5)
-    ranges = dict.fromkeys(SENSORS, SPAN)
-    params = MonitorParams(thresholds=[0.5, 0.9], false_alarm_budget=0.1, threshold_under_rules=False)
-    chosen = calibrate([tracks], [healthy], ranges, params, 40.0).sensors["P31"]
-    assert (chosen.threshold, chosen.false_alarms) == (0.9, 5)  # the windows alone: every burst
-    # with the rules it set in force, it counts what the monitor it returns raises there
-    rules = calibrate(
-        [tracks], [healthy], ranges, params.model_copy(update={"threshold_under_rules": True}), 40.0
-    )
-    p31 = rules.sensors["P31"]
-    raised = sensor_events(tracks["P31"], SPAN, p31, rules, loop_masks(tracks, ranges, rules)["P31"])
-    false = int(_wholly(_clean(healthy["P31"] == NORMAL, 80), raised["start"], raised["end"]).sum())
-    assert p31.threshold == 0.9 and p31.false_alarms == false and 0 < false < 5
-
-
-def test_the_threshold_is_chosen_with_the_monitors_rules_in_force():
-    """Windows that the rules would reject raise no alarm, so they do not push the threshold up."""
-    tracks, healthy = validation(np.random.default_rng(5), spikes=5)
-    ranges = dict.fromkeys(SENSORS, SPAN)
-    rules = monitor()
-    on = _Validation(
-        [tracks],
-        [healthy],
-        [{s: h == NORMAL for s, h in healthy.items()}],
-        [loop_masks(tracks, ranges, rules)],
-        ranges,
-        80,
-    )
-    params = MonitorParams(thresholds=[0.5, 0.99], false_alarm_budget=0.1)
-    assert _threshold("N1", bare(), rules, on, params)[0].threshold == 0.99  # the bursts raise alarms at 0.5
-    strict = rules.model_copy(
-        update={"departure_floors": {"bias": 1e9, "drift": 1e9}}
-    )  # no level departs so far
-    lowest, labelled = _threshold("N1", bare(), strict, on, params)
-    assert (lowest.threshold, lowest.false_alarms) == (0.5, 0)
-    assert set(labelled["labelled"]) == {"bias"}  # the labelled fault's windows, at 0.5
+    params = MonitorParams(thresholds=[0.5, 0.9], false_alarm_budget=0.1)
+    chosen = calibrate([tracks], [healthy], dict.fromkeys(SENSORS, SPAN), params, 40.0).sensors["P31"]
+    assert (chosen.threshold, chosen.false_alarms) == (0.9, 5)
 
 
 def test_a_monitor_without_every_sensor_is_refused():
@@ -480,14 +441,13 @@ def test_a_causal_monitors_floors_hold_healthy_running_at_every_look_it_takes():
     clean = [dict.fromkeys(SENSORS, np.ones(tracks["N1"].reading.size, bool))]
     typed = pd.DataFrame({"start": [0], "end": [800], "departure": [5.0]})  # events 20 s long
     causal, whole = MonitorParams(), MonitorParams(causal=False)
-    rules = monitor().model_copy(update={"gain_prior": 0.5, "operating_point_first": True})
     for kind in ("bias", "drift"):
         assert (
-            departure_floor(kind, typed, noisy, clean, rules, causal)[0]
-            > departure_floor(kind, typed, noisy, clean, rules, whole)[0]
+            departure_floor(kind, typed, noisy, clean, causal)[0]
+            > departure_floor(kind, typed, noisy, clean, whole)[0]
         )
-    assert min(spread_floors(noisy, clean, 800, rules, causal).values()) > max(
-        spread_floors(noisy, clean, 800, rules, whole).values()
+    assert min(spread_floors(noisy, clean, 800, causal).values()) > max(
+        spread_floors(noisy, clean, 800, whole).values()
     )
     rules = MonitorParams(raise_windows=3)
     assert looked_at(1000, 40, rules) == list(range(120, 1001, 40))  # from the raise, every stride
@@ -776,44 +736,6 @@ def test_the_onset_tells_a_bias_from_a_drift_whichever_the_windows_voted_for():
         assert window_events(replace(t, residual=ramp), bare(0.5), monitor()).iloc[0]["kind"] == voted
 
 
-def test_the_slope_a_departure_gives_the_operating_point_is_held_within_the_gain_bound():
-    """A bias that steps as the throttle does: a ridge weighs its prior against every sample and lets
-    the slope take the step; held within the bound, the slope leaves it, and still takes an engine's
-    gain error within it."""
-    p, noise = level_alarm(11)
-    at, onset = np.arange(noise.size), LEVEL_ONSET
-    throttle = np.where(at >= onset, 2.0, 0.0)
-    windows = track(p)
-
-    def departs(residual: np.ndarray, gain: Gain) -> float:
-        t = replace(windows, residual=residual, prediction=throttle)
-        return departure(t, "bias", onset, onset + 150, gain, operating_point_first=True)
-
-    bias = 0.1 * noise + np.where(at >= onset, 1.0, 0.0)  # ten spreads
-    assert departs(bias, Gain(prior=0.5)) < 1.0  # the ridge: the slope took it
-    assert departs(bias, Gain(prior=0.5, bound=0.05)) == pytest.approx(9.0, rel=0.15)  # 1.0 less 2 x 0.05
-    assert departs(bias, Gain(prior=0.0)) == pytest.approx(10.0, rel=0.15)  # no slope at all
-    engine = 0.01 * noise + 0.04 * throttle  # a gain error within the bound: eight spreads, all the slope's
-    assert departs(engine, Gain(prior=0.0, bound=0.05)) < 1.0 < departs(engine, Gain(prior=0.0))
-
-
-def test_the_gain_bound_is_the_gain_error_healthy_running_shows():
-    rng = np.random.default_rng(12)
-    n, window = 8000, 100
-    starts = np.arange(0, n - window + 1, 10)
-    prediction = np.sin(np.arange(n) / 150.0) * rng.uniform(0.5, 1.5)  # the operating point moving
-    gains = np.where(np.arange(n) < n // 2, 0.1, -0.3)  # half the time 0.1 off, half -0.3
-    residual = gains * prediction + 0.01 * rng.standard_normal(n)
-    moving = SensorTrack(
-        starts, starts + window, np.zeros((len(starts), len(CLASSES))), prediction, residual, prediction
-    )
-    clean = [dict.fromkeys(SENSORS, np.ones(n, bool))]
-    assert gain_bound([dict.fromkeys(SENSORS, moving)], clean, "N1", 0.95) == pytest.approx(0.3, rel=0.05)
-    assert gain_bound([dict.fromkeys(SENSORS, moving)], clean, "N1", 0.2) == pytest.approx(0.1, rel=0.1)
-    steady = replace(moving, prediction=np.full(n, 0.5))
-    assert gain_bound([dict.fromkeys(SENSORS, steady)], clean, "N1", 0.95) is None
-
-
 def test_a_bias_that_stepped_before_the_windows_onset_departs_from_where_it_stepped():
     """The windows' onset lags a step by up to a window; the window before then holds the step, which
     read as its spread. Searched for, the step is where it fits best, and healthy running's level is
@@ -824,7 +746,7 @@ def test_a_bias_that_stepped_before_the_windows_onset_departs_from_where_it_step
     t = replace(track(p), residual=stepped)
 
     def departs(kind: str, search: bool) -> float:
-        return departure(t, kind, onset, onset + 150, Gain(prior=0.0), True, onset_search=search)
+        return departure(t, kind, onset, onset + 150, 0.0, True, onset_search=search)
 
     assert departs("bias", search=False) < 1.5 and departs("bias", search=True) == pytest.approx(3.0, rel=0.2)
     ramped = noise + np.clip(at - (onset - 60), 0, None) * 0.03  # a drift from 60 samples before

@@ -141,9 +141,6 @@ class SensorCalibration(Strict):
     # deviation, in that scale, that is a spike
     spike_scale: float = Field(default=0.0, ge=0.0)
     spike_threshold: float = Field(default=0.0, ge=0.0)
-    # the most the slope of the residual on the prediction (this engine's gain error) may take in a
-    # departure's fit (`Gain`; none: the monitor's ridge prior, as monitors before it)
-    gain_bound: float | None = Field(default=None, ge=0.0)
 
     def model_post_init(self, _) -> None:
         _levels_only(self.departure_floors, "sensor calibration")
@@ -205,8 +202,8 @@ class Monitor(Strict):
     # per level type, the departure under which an event of it raises no alarm (none: no such test), on
     # every sensor without its own (SensorCalibration.departure_floors)
     departure_floors: dict[str, float] = {}
-    # prior standard deviation of the predictor's gain error that a departure's fit allows on a sensor
-    # without its own (0: none, the level before the onset is held, as monitors before it held it)
+    # prior standard deviation of the predictor's gain error that a departure's fit allows (0: none, the
+    # level before the onset is held, as monitors before it held it)
     gain_prior: float = Field(default=0.0, ge=0.0)
     # whether bias and drift are told apart by the shape that fits the event (`level_type`) rather than
     # by the windows' probabilities (monitors before it: by the windows)
@@ -235,25 +232,6 @@ class Monitor(Strict):
         if untyped:
             raise ValueError(f"monitor: no signature for {sorted(untyped)}")
         _levels_only(self.departure_floors, "monitor")
-
-    def gain_of(self, calibration: SensorCalibration) -> Gain:
-        """How a sensor's departure fits let the operating point explain its residual."""
-        return Gain(self.gain_prior, calibration.gain_bound)
-
-
-@dataclass(frozen=True)
-class Gain:
-    """How much of the residual a departure's fit lets the operating point explain, by a slope on the
-    sensor's prediction (the predictor's gain error on this engine): the least-squares slope held within
-    +-`bound`, the gain error healthy running shows on the sensor; without a bound, the slope shrunk by
-    a ridge, a zero-mean prior of standard deviation `prior` (0: no slope, the level held).
-
-    The ridge weighs the prior against every sample as independent, where the residual's error is slow:
-    over two windows of 500 samples its shrinkage is nil, and the slope took a sensor's own bias that
-    began during a throttle change (docs/diagnosing.md)."""
-
-    prior: float
-    bound: float | None = None
 
 
 @dataclass(frozen=True)
@@ -360,7 +338,7 @@ def departure(
     kind: str,
     start: int,
     end: int,
-    gain: Gain,
+    gain_prior: float,
     operating_point_first: bool = False,
     onset_search: bool = False,
 ) -> float:
@@ -372,24 +350,23 @@ def departure(
     A bias steps at its onset: the shape is a step at `start`, the departure its height. A drift ramps,
     and is told late, when it has ramped for a while already: the shape is a straight line in time over
     the whole span, the departure its rise. Beside the shape and a level, the fit has a slope on the
-    sensor's prediction: the predictor's gain error on this engine (`Gain`). Where the operating point
-    moved, the slope follows the engine, and a sensor's own bias or drift is the shape. Fitted together,
-    the shape takes what the two share: a throttle ramp is a line in time too, so an aged engine's
-    residual that follows a ramp reads as a drift. With `operating_point_first` the
+    sensor's prediction: the predictor's gain error on this engine, given a zero-mean prior of standard
+    deviation `gain_prior` (0: no slope). The prior keeps the slope near zero where the operating point
+    hardly moved; where it moved, the slope follows the engine, and a sensor's own bias or drift is the
+    shape. Fitted together, the shape takes what the two share: a throttle ramp is a line in time too, so
+    an aged engine's residual that follows a ramp reads as a drift. With `operating_point_first` the
     slope is fitted first and the shape gets what it leaves: the engine has the benefit of the doubt,
     and a drift during a ramp is told once the residual moves where the operating point does not.
     """
     fit = (
-        _level_fit(track, kind, start, end, gain, operating_point_first, onset_search)
+        _level_fit(track, kind, start, end, gain_prior, operating_point_first, onset_search)
         if kind in LEVEL_KINDS
         else None
     )
     return float("nan") if fit is None else fit[0]
 
 
-def level_type(
-    track: SensorTrack, kind: str, start: int, end: int, monitor: Monitor, gain: Gain
-) -> tuple[str, float]:
+def level_type(track: SensorTrack, kind: str, start: int, end: int, monitor: Monitor) -> tuple[str, float]:
     """A level event's type and its `departure`. With `monitor.level_by_shape`, the type is bias or drift,
     whichever shape fits the residual over the window before `start` and [start, end) the closer (least
     squares; `kind`, the windows' vote, where too little precedes): a CNN that sees 12.5 s from the
@@ -397,7 +374,9 @@ def level_type(
     ramps from zero."""
     kinds = LEVEL_KINDS if monitor.level_by_shape else (kind,)
     fits = {
-        k: _level_fit(track, k, start, end, gain, monitor.operating_point_first, monitor.onset_search)
+        k: _level_fit(
+            track, k, start, end, monitor.gain_prior, monitor.operating_point_first, monitor.onset_search
+        )
         for k in kinds
     }
     if fits[kind] is None:  # the fits need the same samples whatever the shape
@@ -411,28 +390,31 @@ def _level_fit(
     kind: str,
     start: int,
     end: int,
-    gain: Gain,
+    gain_prior: float,
     operating_point_first: bool,
     onset_search: bool = False,
 ) -> tuple[float, float] | None:
     """`departure`'s fit: the shape's height in the spread of the window before, and the sum of squares
     left over the whole span; None where it cannot be fitted. The shape starts at `start`, a bias's
     step, or at the span's first sample, a drift's ramp; with `onset_search`, where it fits best from
-    there to `start` (`_best_onset`)."""
+    there to `start` (`_best_onset`, on the residual beyond the operating point)."""
     first = _fit_start(track, start, end)
     if first is None:
         return None
-    beyond = _beyond_operating_point(track, first, start, end, gain)
+    y = track.residual[first:end]
+    beyond = _beyond_operating_point(track, first, start, end, gain_prior) if gain_prior > 0 else y - y.mean()
     onset = _best_onset(kind, beyond, start - first) if onset_search else (start - first) * (kind == "bias")
     at = np.arange(end - first)
     shape = (
         (at >= onset).astype(float) if kind == "bias" else np.maximum(at - onset, 0) / (end - first - onset)
     )
-    columns = [np.ones(end - first), shape]
-    if operating_point_first:
-        coefficients, left = _ridge_fit(columns, [0.0, 0.0], beyond)
-    else:
-        coefficients, left = _with_gain(track, first, start, end, gain, columns)
+    columns, ridge = [np.ones(end - first), shape], [0.0, 0.0]
+    if gain_prior > 0 and operating_point_first:
+        y = beyond
+    elif gain_prior > 0:
+        columns.append(_gain_slope(track, first, end))
+        ridge.append(_gain_penalty(track, first, start, gain_prior))
+    coefficients, left = _ridge_fit(columns, ridge, y)
     spread = float(np.std(left[: start - first]))
     return float(abs(coefficients[1]) / max(spread, 1e-12)), float(left @ left)
 
@@ -462,7 +444,7 @@ def _best_onset(kind: str, y: np.ndarray, latest: int) -> int:
     return lowest + int(np.argmax(explained[lowest : latest + 1]))
 
 
-def spread(track: SensorTrack, start: int, end: int, gain: Gain) -> float:
+def spread(track: SensorTrack, start: int, end: int, gain_prior: float) -> float:
     """How much more the residual moves over [start, end) than over the window before, once a level and
     what the operating point explains are fitted out (as `departure` fits them first): the event's root
     mean square in standard deviations of the window before. A fault of a kind no class describes (a
@@ -472,7 +454,7 @@ def spread(track: SensorTrack, start: int, end: int, gain: Gain) -> float:
     first = _fit_start(track, start, end)
     if first is None:
         return float("nan")
-    left = _beyond_operating_point(track, first, start, end, gain)
+    left = _beyond_operating_point(track, first, start, end, gain_prior)
     before = start - first
     return float(np.sqrt(np.mean(left[before:] ** 2)) / max(float(np.std(left[:before])), 1e-12))
 
@@ -497,30 +479,20 @@ def _gain_slope(track: SensorTrack, first: int, end: int) -> np.ndarray:
     return point - point.mean()
 
 
-def _with_gain(
-    track: SensorTrack, first: int, start: int, end: int, gain: Gain, columns: list[np.ndarray]
-) -> tuple[np.ndarray, np.ndarray]:
-    """The residual over [first, end) fitted by `columns` and the slope on the prediction `gain` allows:
-    the coefficients (the slope's last, where there is one) and what they leave."""
-    y = track.residual[first:end]
-    free = [0.0] * len(columns)
-    if gain.bound is None and gain.prior <= 0:
-        return _ridge_fit(columns, free, y)
-    slope = _gain_slope(track, first, end)
-    if gain.bound is None:
-        window_before = max(float(track.residual[first:start].var()), 1e-12)
-        return _ridge_fit([*columns, slope], [*free, window_before / gain.prior**2], y)
-    coefficients, left = _ridge_fit([*columns, slope], [*free, 0.0], y)
-    if abs(coefficients[-1]) <= gain.bound:
-        return coefficients, left
-    held = float(np.sign(coefficients[-1])) * gain.bound
-    coefficients, left = _ridge_fit(columns, free, y - held * slope)
-    return np.r_[coefficients, held], left
+def _gain_penalty(track: SensorTrack, first: int, start: int, gain_prior: float) -> float:
+    """The ridge on the gain slope: the window before's variance over the prior's (zero-mean, std `gain_prior`)."""
+    return max(float(track.residual[first:start].var()), 1e-12) / gain_prior**2
 
 
-def _beyond_operating_point(track: SensorTrack, first: int, start: int, end: int, gain: Gain) -> np.ndarray:
-    """The residual over [first, end) less a level and the slope on the prediction `gain` allows."""
-    return _with_gain(track, first, start, end, gain, [np.ones(end - first)])[1]
+def _beyond_operating_point(
+    track: SensorTrack, first: int, start: int, end: int, gain_prior: float
+) -> np.ndarray:
+    """The residual over [first, end) less a level and, with a gain prior, the slope on the prediction."""
+    level, y = np.ones(end - first), track.residual[first:end]
+    if gain_prior <= 0:
+        return y - y.mean()
+    slope, penalty = _gain_slope(track, first, end), _gain_penalty(track, first, start, gain_prior)
+    return _ridge_fit([level, slope], [0.0, penalty], y)[1]
 
 
 def _ridge_fit(columns: list[np.ndarray], ridge: list[float], y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -572,13 +544,11 @@ def window_events(track: SensorTrack, calibration: SensorCalibration, monitor: M
                 continue
         cleared = last + monitor.clear_windows  # the window that clears it: its end, or none yet
         clears = int(track.ends[cleared] - 1) if cleared < len(track.ends) else len(track.reading)
-        rows.append(_window_event(track, first, last, known, calibration, monitor) | {"clears": clears})
+        rows.append(_window_event(track, first, last, known, monitor) | {"clears": clears})
     return pd.DataFrame(rows, columns=EVENT_COLUMNS)
 
 
-def _window_event(
-    track: SensorTrack, first: int, last: int, known: int, calibration: SensorCalibration, monitor: Monitor
-) -> dict:
+def _window_event(track: SensorTrack, first: int, last: int, known: int, monitor: Monitor) -> dict:
     """The event of windows [first, last], its alarm known at sample `known` (one row of EVENT_COLUMNS)."""
     stride = (
         track.ends[first] - track.ends[first - 1] if first > 0 else track.ends[first] - track.starts[first]
@@ -588,9 +558,9 @@ def _window_event(
     summed = faults.sum(axis=0)
     kind = FAULT_CLASSES[max((FAULT_CLASSES.index(c) for c in WINDOW_KINDS), key=lambda i: summed[i])]
     end = int(max(track.starts[last] + stride, known + 1))  # not before it was raised: it saw that far
-    chosen, departed, gain = [kind], float("nan"), monitor.gain_of(calibration)
+    chosen, departed = [kind], float("nan")
     if kind in LEVEL_KINDS:
-        kind, departed = level_type(track, kind, onset, end, monitor, gain)
+        kind, departed = level_type(track, kind, onset, end, monitor)
         if monitor.level_by_shape:  # the windows say the level changed, the onset how: one probability
             chosen = list(LEVEL_KINDS)
     columns = [FAULT_CLASSES.index(c) for c in chosen]
@@ -603,7 +573,7 @@ def _window_event(
         "share": float(summed[columns].sum() / max(summed.sum(), 1e-12)),
         "signature": signature(kind, track.residual[onset:end]),
         "departure": departed,
-        "spread": spread(track, onset, end, gain),
+        "spread": spread(track, onset, end, monitor.gain_prior),
     }
 
 
@@ -643,9 +613,7 @@ def told_at(
     windows = raised + np.flatnonzero(over[raised : last + 1])
     for k in windows[looks(len(windows))]:
         seen = int(track.ends[k] - 1)
-        so_far = pd.DataFrame(
-            [_window_event(track, first, int(k), seen, calibration, monitor)], columns=EVENT_COLUMNS
-        )
+        so_far = pd.DataFrame([_window_event(track, first, int(k), seen, monitor)], columns=EVENT_COLUMNS)
         if alarmed(so_far, calibration, monitor)[0]:
             return seen
     return None
@@ -1089,10 +1057,6 @@ def calibrate(
             default=0,
         )
         frozen[sensor] = max(params.min_frozen_samples, math.ceil(params.frozen_margin * longest[sensor]))
-    bounds = {
-        s: gain_bound(tracks, clean, s, 1.0 - params.unknown_rate) if params.gain_bound else None
-        for s in SENSORS
-    }
     rule = spike_rule(params.spike, sample_rate_hz)
     spikes = {
         s: spike_calibration(tracks, clean, s, rule, params.spike, sample_rate_hz) if rule else (0.0, 0.0)
@@ -1120,17 +1084,34 @@ def calibrate(
                 longest_repeat=longest[s],
                 spike_scale=spikes[s][0],
                 spike_threshold=spikes[s][1],
-                gain_bound=bounds[s],
             )
             for s in SENSORS
         },
     )
     masks = [loop_masks(t, ranges, base) for t in tracks]
-    validation = _Validation(tracks, labels, healthy, masks, ranges, grace)
     calibrated, typed = {}, []
     for sensor in SENSORS:
-        calibrated[sensor], labelled = _threshold(sensor, base.sensors[sensor], base, validation, params)
+        allowed = math.floor(params.false_alarm_budget * base.sensors[sensor].healthy_hours)
+        for threshold in sorted(params.thresholds):
+            choice = base.sensors[sensor].model_copy(update={"threshold": threshold})
+            events = [
+                sensor_events(t[sensor], ranges[sensor], choice, base, m[sensor])
+                for t, m in zip(tracks, masks, strict=True)
+            ]
+            count = sum(_false(e, h[sensor], grace) for e, h in zip(events, healthy, strict=True))
+            if count <= allowed:
+                break
+        labelled = pd.concat(
+            [
+                _labelled_events(t[sensor], ranges[sensor], choice, base, r[sensor])
+                for t, r in zip(tracks, labels, strict=True)
+            ],
+            ignore_index=True,
+        )
         typed.append(labelled[labelled["kind"] == labelled["labelled"]])
+        calibrated[sensor] = choice.model_copy(
+            update={"false_alarms": count, "unknown_below": _lower(labelled["share"], params.unknown_rate)}
+        )
     typed = pd.concat(typed, ignore_index=True)
     floors = {
         kind: signature_floor(kind, events, tracks, clean, params.unknown_rate)
@@ -1144,7 +1125,7 @@ def calibrate(
     }
     departures, own = {}, {}
     for kind, events in levels.items():
-        departures[kind], own[kind] = departure_floor(kind, events, tracks, clean, base, params)
+        departures[kind], own[kind] = departure_floor(kind, events, tracks, clean, params)
     if params.departure_per_sensor:
         calibrated = {
             sensor: calibration.model_copy(update={"departure_floors": {k: own[k][sensor] for k in own}})
@@ -1153,54 +1134,11 @@ def calibrate(
     if params.unknown_spread and len(typed):
         calibrated = {
             sensor: calibrated[sensor].model_copy(update={"unknown_spread": floor})
-            for sensor, floor in spread_floors(tracks, clean, _event_length(typed), base, params).items()
+            for sensor, floor in spread_floors(tracks, clean, _event_length(typed), params).items()
         }
-    monitor = base.model_copy(
+    return base.model_copy(
         update={"sensors": calibrated, "signature_floors": floors, "departure_floors": departures}
     )
-    if params.threshold_under_rules:
-        calibrated = {s: _threshold(s, c, monitor, validation, params)[0] for s, c in calibrated.items()}
-    return monitor.model_copy(update={"sensors": calibrated})
-
-
-@dataclass(frozen=True)
-class _Validation:
-    """What a threshold is chosen on: per validation recording, the tracks, each sample's fault label,
-    whether it is healthy, and the loop masks; the sensors' ranges and the grace after a fault."""
-
-    tracks: Sequence[dict[str, SensorTrack]]
-    labels: Sequence[dict[str, np.ndarray]]
-    healthy: Sequence[dict[str, np.ndarray]]
-    masks: Sequence[dict[str, np.ndarray]]
-    ranges: dict[str, Interval]
-    grace: int
-
-
-def _threshold(
-    sensor: str, calibration: SensorCalibration, monitor: Monitor, on: _Validation, params: MonitorParams
-) -> tuple[SensorCalibration, pd.DataFrame]:
-    """`calibration` at the lowest threshold whose alarms under `monitor`'s rules keep within the budget
-    in healthy validation time (the highest where none does; its false alarms say so), with its unknown
-    share refitted there, and the window events over labelled faults at it (`_labelled_events`)."""
-    allowed = math.floor(params.false_alarm_budget * calibration.healthy_hours)
-    span = on.ranges[sensor]
-    for threshold in sorted(params.thresholds):
-        choice = calibration.model_copy(update={"threshold": threshold})
-        labelled = pd.concat(
-            [
-                _labelled_events(t[sensor], span, choice, monitor, r[sensor])
-                for t, r in zip(on.tracks, on.labels, strict=True)
-            ],
-            ignore_index=True,
-        )
-        choice = choice.model_copy(update={"unknown_below": _lower(labelled["share"], params.unknown_rate)})
-        count = sum(
-            _false(sensor_events(t[sensor], span, choice, monitor, m[sensor]), h[sensor], on.grace)
-            for t, m, h in zip(on.tracks, on.masks, on.healthy, strict=True)
-        )
-        if count <= allowed:
-            break
-    return choice.model_copy(update={"false_alarms": count}), labelled
 
 
 def spike_rule(params: SpikeParams, sample_rate_hz: float) -> SpikeRule | None:
@@ -1276,7 +1214,6 @@ def departure_floor(
     typed: pd.DataFrame,
     tracks: Sequence[dict[str, SensorTrack]],
     clean: Sequence[dict[str, np.ndarray]],
-    monitor: Monitor,
     params: MonitorParams,
 ) -> tuple[float, dict[str, float]]:
     """The departure under which an event of a level type raises no alarm: healthy running's 1 -
@@ -1298,10 +1235,9 @@ def departure_floor(
         tracks,
         clean,
         length,
-        lambda t, a, end, gain: departure(
-            t, kind, a, end, gain, monitor.operating_point_first, monitor.onset_search
+        lambda t, a, end: departure(
+            t, kind, a, end, params.gain_prior, params.operating_point_first, params.onset_search
         ),
-        monitor,
         params,
     )
     rate = 1.0 - params.unknown_rate
@@ -1313,7 +1249,6 @@ def spread_floors(
     tracks: Sequence[dict[str, SensorTrack]],
     clean: Sequence[dict[str, np.ndarray]],
     length: int,
-    monitor: Monitor,
     params: MonitorParams,
 ) -> dict[str, float]:
     """Per sensor, the `spread` under which an event that would be unknown raises no alarm: the
@@ -1322,7 +1257,7 @@ def spread_floors(
     is higher than all sensors' pooled. No validation event is of an untrained kind, so healthy running
     alone sets it."""
     healthy = _healthy_by_sensor(
-        tracks, clean, length, lambda t, a, end, gain: spread(t, a, end, gain), monitor, params
+        tracks, clean, length, lambda t, a, end: spread(t, a, end, params.gain_prior), params
     )
     rate = 1.0 - params.unknown_rate
     return _raised(lambda values: float(np.quantile(values, rate)) if values else 0.0, healthy)[1]
@@ -1343,46 +1278,19 @@ def _healthy_by_sensor(
     tracks: Sequence[dict[str, SensorTrack]],
     clean: Sequence[dict[str, np.ndarray]],
     length: int,
-    statistic: Callable[[SensorTrack, int, int, Gain], float],
-    monitor: Monitor,
+    statistic: Callable[[SensorTrack, int, int], float],
     params: MonitorParams,
 ) -> dict[str, list[float]]:
-    """Per sensor, `statistic(track, first sample, end, the sensor's Gain)` of each healthy
-    validation segment `length` long that has a window of healthy running before it, at its worst over
-    the ends the monitor judges it at (`looked_at`)."""
+    """Per sensor, `statistic(track, first sample, end)` of each healthy validation segment `length`
+    long that has a window of healthy running before it, at its worst over the ends the monitor judges
+    it at (`looked_at`)."""
     return {
         sensor: [
-            max(statistic(t, a, a + n, gain) for n in looked_at(length, _stride(t), params))
+            max(statistic(t, a, a + n) for n in looked_at(length, _stride(t), params))
             for t, a in _segments(tracks, clean, length, lead=True, sensors=(sensor,))
         ]
-        for sensor, gain in ((s, monitor.gain_of(monitor.sensors[s])) for s in SENSORS)
+        for sensor in SENSORS
     }
-
-
-def gain_bound(
-    tracks: Sequence[dict[str, SensorTrack]],
-    clean: Sequence[dict[str, np.ndarray]],
-    sensor: str,
-    rate: float,
-) -> float | None:
-    """The gain error healthy validation running shows on `sensor`: the `rate` quantile of the size of the
-    least-squares slope of its residual on its prediction over segments two windows long (a departure's
-    fit spans the window before and the event), each weighted by how far its operating point moved
-    (where it hardly moved the slope is noise, and it explains little either way); None where no
-    segment's operating point moved."""
-    length = 2 * next((t[sensor].window for t in tracks), 0)
-    slopes, moved = [], []
-    for t, a in _segments(tracks, clean, length, sensors=(sensor,)):
-        y, x = t.residual[a : a + length], t.prediction[a : a + length]
-        x = x - x.mean()
-        if np.isfinite(y).all() and np.isfinite(x).all() and x @ x > 1e-12:
-            slopes.append(abs(float(x @ y) / float(x @ x)))
-            moved.append(float(x @ x))
-    if not slopes:
-        return None
-    order = np.argsort(slopes)
-    weight = np.cumsum(np.asarray(moved)[order])
-    return float(np.asarray(slopes)[order][np.searchsorted(weight, rate * weight[-1])])
 
 
 def _raised(

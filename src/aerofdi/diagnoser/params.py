@@ -50,13 +50,11 @@ class MonitorParams(Strict):
     loop_sensors: list[str] = ["N1", "N2"]  # what the rig's controller reads: its pinned/frozen faults mask
     settle_s: float = Field(default=10.0, ge=0.0)  # after such a fault, how long the masking lasts
     gain_prior: float = Field(default=0.5, ge=0.0)  # prior std of the predictor's gain error (`departure`)
-    gain_bound: bool = True  # the slope held within healthy validation's gain error (`gain_bound`), no ridge
     level_by_shape: bool = True  # bias or drift: the shape that fits the onset (False: the windows' vote)
     operating_point_first: bool = True  # the departure's fit: the operating point first, then the shape
     onset_search: bool = True  # the shape starts where it fits best up to the windows' onset
     departure_per_sensor: bool = True  # a sensor's own healthy running may raise its departure floors
     unknown_spread: bool = True  # an unknown must move the residual more than healthy running does
-    threshold_under_rules: bool = True  # the threshold chosen again with the rules it set in force
     causal: bool = True  # a window event raises its alarm when its course so far passes the rules
     spike: SpikeParams = SpikeParams()
 

@@ -62,8 +62,6 @@ def summary(monitor: Monitor) -> dict[str, float]:
         for key, value in calibration.model_dump().items():
             named = value.items() if isinstance(value, dict) else [(None, value)]
             for kind, number in named:
-                if number is None:  # a setting it takes from the monitor
-                    continue
                 metrics[f"calibrate/{sensor}/{key}" + (f"/{kind}" if kind else "")] = float(number)
     return metrics
 
