@@ -175,8 +175,6 @@ diagnoser:
                              # the windows' vote
     operating_point_first: true  # the departure's fit: what the operating point explains (within the gain
                              # prior) first, the fault's shape on what is left (false: both together)
-    onset_search: true       # a bias's step, a drift's ramp, start where they fit best in the window before
-                             # the windows' onset (which lags a step by up to a window); false: at it
     departure_per_sensor: true   # a sensor whose healthy validation running departs further than all six
                              # sensors' pooled gets its own, higher departure floors (never lower ones)
     unknown_spread: true     # an event that would be unknown raises no alarm unless its residual, beyond the

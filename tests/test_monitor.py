@@ -17,7 +17,6 @@ from aerofdi.diagnoser.monitor import (
     alarm_spans,
     calibrate,
     departed,
-    departure,
     departure_floor,
     frozen_events,
     looked_at,
@@ -734,29 +733,6 @@ def test_the_onset_tells_a_bias_from_a_drift_whichever_the_windows_voted_for():
             assert event.kind == told and event.confidence == pytest.approx(0.9) and event.share == 1.0
         # by the windows' vote where the monitor does not look at the shape
         assert window_events(replace(t, residual=ramp), bare(0.5), monitor()).iloc[0]["kind"] == voted
-
-
-def test_a_bias_that_stepped_before_the_windows_onset_departs_from_where_it_stepped():
-    """The windows' onset lags a step by up to a window; the window before then holds the step, which
-    read as its spread. Searched for, the step is where it fits best, and healthy running's level is
-    what it departs from."""
-    p, noise = level_alarm(13)
-    at, onset = np.arange(noise.size), LEVEL_ONSET
-    stepped = noise + np.where(at >= onset - 60, 3.0, 0.0)  # 60 samples before the windows' onset
-    t = replace(track(p), residual=stepped)
-
-    def departs(kind: str, search: bool) -> float:
-        return departure(t, kind, onset, onset + 150, 0.0, True, onset_search=search)
-
-    assert departs("bias", search=False) < 1.5 and departs("bias", search=True) == pytest.approx(3.0, rel=0.2)
-    ramped = noise + np.clip(at - (onset - 60), 0, None) * 0.03  # a drift from 60 samples before
-    t = replace(t, residual=ramped)
-    assert departs("drift", search=True) > 3.0
-    # the shape still tells them apart, with a step as free to start early as a ramp
-    rules = monitor().model_copy(update={"gain_prior": 0.5, "level_by_shape": True, "onset_search": True})
-    for residual, told in ((stepped, "bias"), (ramped, "drift")):
-        (event,) = window_events(replace(t, residual=residual), bare(0.5), rules).itertuples(index=False)
-        assert event.kind == told
 
 
 def test_a_short_alarm_lasts_until_it_was_raised_and_its_departure_is_taken_over_that():

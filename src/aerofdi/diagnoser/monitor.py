@@ -211,9 +211,6 @@ class Monitor(Strict):
     # whether the operating point explains what it can of the residual before the fault's shape is fitted
     # (`departure`; monitors before it fitted the two together)
     operating_point_first: bool = False
-    # whether a departure's shape starts where it fits best up to the windows' onset (`_best_onset`;
-    # monitors before it: a bias's step at the onset, a drift's ramp at the window before's start)
-    onset_search: bool = False
     # per confidence group, and "all" for a group validation had too few alarms of (none: raw confidence)
     confidence: dict[str, ConfidenceMap] = {}
     spike: SpikeRule | None = None  # the spike fast path (none: monitors before it had none)
@@ -340,7 +337,6 @@ def departure(
     end: int,
     gain_prior: float,
     operating_point_first: bool = False,
-    onset_search: bool = False,
 ) -> float:
     """How far the residual departs, over the window before `start` and [start, end), in the shape a
     fault of the level type `kind` gives it and beyond what the operating point explains: in the standard
@@ -359,7 +355,7 @@ def departure(
     and a drift during a ramp is told once the residual moves where the operating point does not.
     """
     fit = (
-        _level_fit(track, kind, start, end, gain_prior, operating_point_first, onset_search)
+        _level_fit(track, kind, start, end, gain_prior, operating_point_first)
         if kind in LEVEL_KINDS
         else None
     )
@@ -374,10 +370,7 @@ def level_type(track: SensorTrack, kind: str, start: int, end: int, monitor: Mon
     ramps from zero."""
     kinds = LEVEL_KINDS if monitor.level_by_shape else (kind,)
     fits = {
-        k: _level_fit(
-            track, k, start, end, monitor.gain_prior, monitor.operating_point_first, monitor.onset_search
-        )
-        for k in kinds
+        k: _level_fit(track, k, start, end, monitor.gain_prior, monitor.operating_point_first) for k in kinds
     }
     if fits[kind] is None:  # the fits need the same samples whatever the shape
         return kind, float("nan")
@@ -386,62 +379,25 @@ def level_type(track: SensorTrack, kind: str, start: int, end: int, monitor: Mon
 
 
 def _level_fit(
-    track: SensorTrack,
-    kind: str,
-    start: int,
-    end: int,
-    gain_prior: float,
-    operating_point_first: bool,
-    onset_search: bool = False,
+    track: SensorTrack, kind: str, start: int, end: int, gain_prior: float, operating_point_first: bool
 ) -> tuple[float, float] | None:
     """`departure`'s fit: the shape's height in the spread of the window before, and the sum of squares
-    left over the whole span; None where it cannot be fitted. The shape starts at `start`, a bias's
-    step, or at the span's first sample, a drift's ramp; with `onset_search`, where it fits best from
-    there to `start` (`_best_onset`, on the residual beyond the operating point)."""
+    left over the whole span; None where it cannot be fitted."""
     first = _fit_start(track, start, end)
     if first is None:
         return None
-    y = track.residual[first:end]
-    beyond = _beyond_operating_point(track, first, start, end, gain_prior) if gain_prior > 0 else y - y.mean()
-    onset = _best_onset(kind, beyond, start - first) if onset_search else (start - first) * (kind == "bias")
-    at = np.arange(end - first)
-    shape = (
-        (at >= onset).astype(float) if kind == "bias" else np.maximum(at - onset, 0) / (end - first - onset)
-    )
-    columns, ridge = [np.ones(end - first), shape], [0.0, 0.0]
+    at = np.arange(first, end)
+    shape = (at >= start).astype(float) if kind == "bias" else (at - first) / (end - first)
+    level, y = np.ones(end - first), track.residual[first:end]
+    columns, ridge = [level, shape], [0.0, 0.0]
     if gain_prior > 0 and operating_point_first:
-        y = beyond
+        y = _beyond_operating_point(track, first, start, end, gain_prior)
     elif gain_prior > 0:
         columns.append(_gain_slope(track, first, end))
         ridge.append(_gain_penalty(track, first, start, gain_prior))
     coefficients, left = _ridge_fit(columns, ridge, y)
     spread = float(np.std(left[: start - first]))
     return float(abs(coefficients[1]) / max(spread, 1e-12)), float(left @ left)
-
-
-def _best_onset(kind: str, y: np.ndarray, latest: int) -> int:
-    """Where, in the span's samples up to `latest` (the windows' onset), a bias's step or a drift's ramp
-    that starts there explains the most of `y` beside a level (least squares, in closed form for every
-    start at once). The windows' onset lags a step by up to a window (a window fires once enough of the
-    fault is in it), and a window before the onset that holds the step reads the step as the spread:
-    a 3.5 % P31 bias departed 1.2 spreads of a window before that held its first 4 s."""
-    n = len(y)
-    y = y - y.mean()
-    after = np.cumsum(y[::-1])[::-1]  # sum of y from each sample on
-    k = np.arange(n, dtype=float)
-    if kind == "bias":  # a step at k: explained (sum after)^2 / (m (n - m) / n), m samples from k
-        m = n - k
-        explained = after**2 / np.maximum(m * (n - m) / n, 1e-12)
-        lowest = MIN_SIGNATURE_SAMPLES
-    else:  # a ramp max(t - k, 0): its products and moments from suffix sums
-        weighted = np.cumsum((np.arange(n) * y)[::-1])[::-1]
-        later = np.r_[after[1:], 0.0]
-        dot = np.r_[weighted[1:], 0.0] - k * later
-        m = n - 1 - k
-        size = m * (m + 1) * (2 * m + 1) / 6 - (m * (m + 1) / 2) ** 2 / n
-        explained = dot**2 / np.maximum(size, 1e-12)
-        lowest = 0
-    return lowest + int(np.argmax(explained[lowest : latest + 1]))
 
 
 def spread(track: SensorTrack, start: int, end: int, gain_prior: float) -> float:
@@ -1072,7 +1028,6 @@ def calibrate(
         gain_prior=params.gain_prior,
         level_by_shape=params.level_by_shape,
         operating_point_first=params.operating_point_first,
-        onset_search=params.onset_search,
         spike=rule,
         causal=params.causal,
         sensors={
@@ -1235,9 +1190,7 @@ def departure_floor(
         tracks,
         clean,
         length,
-        lambda t, a, end: departure(
-            t, kind, a, end, params.gain_prior, params.operating_point_first, params.onset_search
-        ),
+        lambda t, a, end: departure(t, kind, a, end, params.gain_prior, params.operating_point_first),
         params,
     )
     rate = 1.0 - params.unknown_rate

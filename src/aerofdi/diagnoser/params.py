@@ -52,7 +52,6 @@ class MonitorParams(Strict):
     gain_prior: float = Field(default=0.5, ge=0.0)  # prior std of the predictor's gain error (`departure`)
     level_by_shape: bool = True  # bias or drift: the shape that fits the onset (False: the windows' vote)
     operating_point_first: bool = True  # the departure's fit: the operating point first, then the shape
-    onset_search: bool = True  # the shape starts where it fits best up to the windows' onset
     departure_per_sensor: bool = True  # a sensor's own healthy running may raise its departure floors
     unknown_spread: bool = True  # an unknown must move the residual more than healthy running does
     causal: bool = True  # a window event raises its alarm when its course so far passes the rules
