@@ -373,14 +373,17 @@ class LiveMonitor:
         """The sensor's standing alarms that the recording up to sample `b` has cleared (CLEAR_COLUMNS
         rows), seen whole (`_reading_from`)."""
         standing, spans = self._standing[sensor], self._spans(sensor, b)
-        onset = min(start for start, _ in standing)
-        events, time, h = self._evaluated(sensor, onset, b, self._reading_from(sensor, spans))
+        events, time, h = self._evaluated(sensor, self._onset(sensor), b, self._reading_from(sensor, spans))
         clears = dict(zip(events["start"].tolist(), events["clears"].tolist(), strict=True))
         done = [(start, t) for start, t in standing if clears.get(start, b) < b]
         self._standing[sensor] = [alarm for alarm in standing if alarm not in done]
         if not self._standing[sensor]:
             self._since[sensor] = None
         return [(sensor, start, t, float(time[clears[start] - h])) for start, t in done]
+
+    def _onset(self, sensor: str) -> int:
+        """The earliest onset of the sensor's standing alarms (there is one)."""
+        return min(start for start, _ in self._standing[sensor])
 
     def _reading_from(self, sensor: str, spans: list[tuple[int, int, int]]) -> int | None:
         """The held window an evaluation of the sensor reads from (None: none, `pad` before the step):
@@ -389,7 +392,7 @@ class LiveMonitor:
         held = self._windows[sensor]
         first = [max(spans[0][0] - 1, 0)] if spans else []
         if self._standing[sensor]:
-            onset = min(start for start, _ in self._standing[sensor])
+            onset = self._onset(sensor)
             first.append(max(int(np.searchsorted(held.ends, onset, side="right")) - 1, 0))
             if self._since[sensor] is not None:
                 first.append(self._since[sensor] - held.first)
@@ -439,7 +442,7 @@ class LiveMonitor:
                 first = self._reading_from(sensor, spans)
                 self._since[sensor] = held.first + first
                 cut = min(cut, first)
-                keep = min(keep, min(start for start, _ in self._standing[sensor]) - self.pad)
+                keep = min(keep, self._onset(sensor) - self.pad)
             if cut > 0:
                 held.starts, held.ends = held.starts[cut:], held.ends[cut:]
                 held.probabilities, held.over = held.probabilities[cut:], held.over[cut:]
