@@ -268,6 +268,7 @@ stages:
       - predictor.trainer.threads
       - residuals.baseline
       - residuals.injection
+      - residuals.window
     outs:
       - data/residuals
     metrics:

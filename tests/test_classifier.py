@@ -103,17 +103,69 @@ def levelled_recordings() -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)
 
 
+def level_only(samples: int):
+    return lambda: Baseline(samples, 0.2)
+
+
 def test_each_recordings_healthy_level_is_learnt_over_its_start_bounded_and_a_later_fault_kept():
     frame = levelled_recordings()
-    out = remove_baseline(frame, samples=100, limit=0.2)
+    out = remove_baseline(frame, level_only(100))
     a, b = (out[out["recording"] == r][residual_column("N1")].to_numpy() for r in "AB")
     assert abs(a[100:300].mean()) < 0.005  # A's own level is gone
     assert abs(a[300:].mean() - 1.0) < 0.005  # the step after the baseline stays whole
     assert abs(b[100:].mean() - 0.3) < 0.005  # B's 0.5 is removed only to the limit
     # Causal: the first 50 samples come out the same whether the recording goes on or not.
-    short = remove_baseline(frame[frame["recording"] == "A"].iloc[:50], samples=100, limit=0.2)
+    short = remove_baseline(frame[frame["recording"] == "A"].iloc[:50], level_only(100))
     np.testing.assert_array_equal(short[residual_column("N1")], a[:50])
-    assert remove_baseline(frame, samples=0, limit=0.2) is frame
+    assert remove_baseline(frame, level_only(0)) is frame
+
+
+def aged_recording(rows: int = 4000, gain: float = 0.05, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Predictions that step between operating points every 5 s, and residuals that follow them by `gain`
+    (an aged engine's slope on its operating point), on a level of 0.1 and noise of 0.01."""
+    rng = np.random.default_rng(seed)
+    predicted = np.repeat(rng.uniform(-1, 1, (rows // 200, len(SENSORS))), 200, axis=0)
+    residual = 0.1 + gain * predicted + 0.01 * rng.standard_normal(predicted.shape)
+    return residual, predicted
+
+
+GAINED = {"gain_lag": 500, "gain_prior": 400.0}
+
+
+def test_the_recordings_gain_on_its_operating_point_is_learnt_as_it_runs_and_a_later_bias_kept():
+    residual, predicted = aged_recording()
+    level = Baseline(600, 0.2).remove(residual)
+    out = Baseline(600, 0.2, **GAINED).remove(residual, predicted)
+    np.testing.assert_array_equal(out[:1100], level[:1100])  # nothing learnt within a lag of the level's end
+    # The slope goes as the recording teaches it: by 3000 rows most of it, the ridge holding back the rest.
+    assert (out[3000:].std(0) < 0.6 * level[3000:].std(0)).all()
+    assert (out[3000:].std(0) < out[1100:2000].std(0)).all()
+    biased = residual.copy()
+    biased[3000:3400] += 0.1  # a bias, within the limit: it teaches the gain only from a lag on
+    kept = Baseline(600, 0.2, **GAINED).remove(biased, predicted)[3000:3400] - out[3000:3400]
+    assert np.abs(kept[:, 0].mean() - 0.1) < 0.01
+
+
+def test_a_residual_beyond_the_limit_teaches_the_gain_nothing():
+    residual, predicted = aged_recording()
+    pinned = residual.copy()
+    pinned[2000:2600] = -20.0  # a short circuit: far beyond any engine's gain
+    clean = Baseline(600, 0.2, **GAINED).remove(residual, predicted)
+    out = Baseline(600, 0.2, **GAINED).remove(pinned, predicted)
+    np.testing.assert_allclose(out[3200:], clean[3200:], atol=0.02)
+    assert np.abs(out[3200:]).max() < 0.06
+
+
+def test_a_rows_gain_is_taught_only_by_rows_a_lag_before_it():
+    residual, predicted = aged_recording()
+    moved = residual.copy()
+    moved[2000:2100] += 0.05
+    a = Baseline(600, 0.2, **GAINED).remove(residual, predicted)
+    b = Baseline(600, 0.2, **GAINED).remove(moved, predicted)
+    np.testing.assert_array_equal(
+        np.delete(a, np.s_[2000:2100], 0)[: 2500 - 100], np.delete(b, np.s_[2000:2100], 0)[: 2500 - 100]
+    )
+    assert not np.array_equal(a[2600:], b[2600:])
 
 
 def test_the_healthy_level_fed_in_parts_is_bit_for_bit_the_whole_recordings():
@@ -123,6 +175,13 @@ def test_the_healthy_level_fed_in_parts_is_bit_for_bit_the_whole_recordings():
     whole = Baseline(100, 0.2).remove(one)
     parted = Baseline(100, 0.2)
     parts = [parted.remove(one[a:b]) for a, b in ((0, 37), (37, 99), (99, 101), (101, 400))]
+    np.testing.assert_array_equal(np.vstack(parts), whole)
+    residual, predicted = aged_recording(1500)
+    residual[[5, 700]], predicted[[9, 800], 2] = np.nan, np.nan
+    whole = Baseline(600, 0.2, **GAINED).remove(residual, predicted)
+    parted = Baseline(600, 0.2, **GAINED)
+    cuts = ((0, 37), (37, 599), (599, 601), (601, 1100), (1100, 1101), (1101, 1500))
+    parts = [parted.remove(residual[a:b], predicted[a:b]) for a, b in cuts]
     np.testing.assert_array_equal(np.vstack(parts), whole)
 
 

@@ -329,19 +329,35 @@ def test_cnns_that_read_context_see_it_at_their_windows_rows_and_stream_as_they_
     assert_same_diagnosis(stream.close(), batch)
 
 
-def test_the_healthy_level_streamed_in_parts_is_removed_as_in_the_batch_run(diagnoser, faulty, diagnosis):
+@pytest.mark.parametrize("gain", [False, True], ids=["level", "level and gain"])
+def test_the_healthy_level_streamed_in_parts_is_removed_as_in_the_batch_run(
+    diagnoser, faulty, diagnosis, gain
+):
+    baseline = BaselineParams(seconds=2.0, limit=0.5, gain=gain, gain_prior_s=1.0)
     levelled = dataclasses.replace(
-        diagnoser,
-        settings=diagnoser.settings.model_copy(update={"baseline": BaselineParams(seconds=2.0, limit=0.5)}),
+        diagnoser, settings=diagnoser.settings.model_copy(update={"baseline": baseline})
     )
     batch = levelled.diagnose(faulty, "faulty")
     stream = StreamingDiagnoser(levelled, "faulty")
     for first in range(0, SAMPLES, 37):  # parts that end inside the 80-sample baseline and beyond it
         stream.feed(faulty.iloc[first : first + 37])
     assert_same_diagnosis(stream.close(), batch)
-    # Held after its 80 samples: the residual moves by one constant per sensor, at most the limit.
+    # Held after its 80 samples: the level moves the residual by one constant per sensor, at most the limit;
+    # the gain moves it more, from a window (80 samples) after the level on.
     moved = (diagnosis.samples[RESIDUALS] - batch.samples[RESIDUALS]).to_numpy()
-    assert np.ptp(moved[80:], axis=0).max() < 1e-12 and 0 < np.abs(moved[80]).max() <= 0.5
+    assert 0 < np.abs(moved[80]).max() <= 0.5
+    assert np.ptp(moved[80:160], axis=0).max() < 1e-12
+    assert (np.ptp(moved[160:], axis=0).max() > 1e-6) == gain
+
+
+def test_a_saved_diagnoser_from_before_the_gain_diagnoses_without_one(diagnoser, tmp_path):
+    gained = diagnoser.settings.model_copy(update={"baseline": BaselineParams(seconds=2.0, gain=True)})
+    folder = save_diagnoser(dataclasses.replace(diagnoser, settings=gained), tmp_path / "diagnoser")
+    saved = json.loads((folder / "diagnoser.json").read_text())
+    assert load_diagnoser(folder).settings.baseline.gain
+    del saved["settings"]["baseline"]["gain"]  # as the files saved before it are
+    (folder / "diagnoser.json").write_text(json.dumps(saved))
+    assert not load_diagnoser(folder).settings.baseline.gain
 
 
 LIVE_SAMPLES = 6000  # the last fault ends at 4500: a healthy stretch follows, longer than the horizon

@@ -324,7 +324,13 @@ def test_every_predictors_residuals_carry_the_same_injected_faults(params):
     frames = {split: normalised_recording(f"{split}-0", rng) for split in ("val", "test")}
 
     def residuals(level: float, baseline: BaselineParams):
-        sections = (params.residuals.injection, baseline, params.faults, params.contract)
+        sections = (
+            params.residuals.injection,
+            baseline,
+            params.residuals.window,
+            params.faults,
+            params.contract,
+        )
         return residual_frames(frames, flat_predictions(frames, level), *sections, SCALER, prediction_column)
 
     off = BaselineParams(seconds=0)
@@ -359,7 +365,7 @@ def test_a_sparsely_labelled_rig_is_topped_up_with_injected_faults_in_copies_of_
         "test": [normalised_recording("x-drift", rng, ("P6", "drift"))],
     }
     frames = {split: pd.concat(parts, ignore_index=True) for split, parts in frames.items()}
-    sections = (params.residuals.baseline, params.faults, params.contract)
+    sections = (params.residuals.baseline, params.residuals.window, params.faults, params.contract)
 
     def topped(frames, top_up):
         injection = params.residuals.injection.model_copy(update={"top_up": top_up})

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable, Mapping
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -19,7 +20,7 @@ from aerofdi.benchmark.scoring import fault_events
 from aerofdi.channels import FAULT_TYPES, NORMAL, SENSORS, fault_column
 from aerofdi.classifier.injection import has_fault_labels, inject_faults
 from aerofdi.classifier.params import BaselineParams, InjectionParams
-from aerofdi.classifier.windows import remove_baseline, residual_frame
+from aerofdi.classifier.windows import Baseline, remove_baseline, residual_frame
 from aerofdi.config import SPLITS, ContractParams, FaultParams
 from aerofdi.data.normalise import Scaler
 
@@ -104,19 +105,20 @@ def residual_frames(
     predicted: Mapping[str, pd.DataFrame],
     injection: InjectionParams,
     baseline: BaselineParams,
+    window: int,
     faults: FaultParams,
     contract: ContractParams,
     scaler: Scaler,
     predicted_column: Callable[[str], str],
 ) -> tuple[dict[str, pd.DataFrame], list[pd.DataFrame]]:
     """Residual frame of each split (processed frames, row-aligned predictions), each recording's healthy
-    level removed (`baseline`), and the injected faults.
+    level and gain removed (`baseline`, the gain a `window` behind), and the injected faults.
 
     The prediction reads only the inputs and the physics, so it is made before the injection:
     a sensor fault cannot reach it. Unlabelled data is injected throughout; labelled data is topped up
     (`top_up`) in the splits of TOPPED_UP.
     """
-    samples = baseline.samples(contract.sample_rate_hz)
+    of_recording = partial(Baseline.of, baseline, contract.sample_rate_hz, window)
     inject = injection.mode == "auto" and not any(has_fault_labels(f) for f in frames.values() if len(f))
     out, events = {}, []
     for split, frame in frames.items():
@@ -141,5 +143,6 @@ def residual_frames(
             if len(injected):
                 events.append(injected.assign(split=split))
         residuals = residual_frame(frame, prediction, predicted_column=predicted_column)
-        out[split] = remove_baseline(residuals, samples, baseline.limit)
+        values = prediction[[predicted_column(s) for s in SENSORS]].to_numpy(float)
+        out[split] = remove_baseline(residuals, of_recording, values)
     return out, events

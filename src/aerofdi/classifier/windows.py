@@ -31,7 +31,7 @@ from aerofdi.channels import (
     physics_column,
     true_column,
 )
-from aerofdi.classifier.params import Context, ResidualParams
+from aerofdi.classifier.params import BaselineParams, Context, ResidualParams
 from aerofdi.frames import Columns, with_columns
 
 CLASS_INDEX = {name: i for i, name in enumerate(CLASSES)}
@@ -95,46 +95,128 @@ def residual_frame(
 
 @dataclass
 class Baseline:
-    """One recording's healthy residual level (`residuals.baseline`), learnt over its first `samples`
-    samples and removed from every residual of the recording.
+    """One recording's healthy residual level, and its gain on the operating point, removed from every
+    residual of the recording (`residuals.baseline`).
 
-    Causal: the level at a sample is the mean of the finite residuals up to it (then held), so a stream
-    fed in parts removes, bit for bit, what the whole recording removes. Bounded by `limit`.
+    The level is learnt over the first `samples` samples, then held: an engine that has aged, or differs
+    from the engines trained on, sits off the predictor from its first second. Such an engine's residual
+    also moves with the operating point, as a slope on the sensor's prediction that the engines trained on
+    did not have (on the benchmark's 400-600 h engine P31's slow residual wandered 2.8 times as far as on
+    the young engine, two thirds of it a slope on its own prediction). With `gain_prior` > 0 that slope is
+    learnt as the recording runs, after the level is held: by ridge least squares of the residual on the
+    prediction's departure from its mean over the level's samples, over the rows at least `gain_lag`
+    behind (a window never judges with a gain its own rows taught), pulled towards none by `gain_prior`
+    rows' worth of unit departure. A residual beyond `limit` teaches it nothing: that is a fault, not the
+    engine.
+
+    Causal: the level at a sample is the mean of the finite residuals up to it (then held), and the gain
+    uses only rows before it, so a stream fed in parts removes, bit for bit, what the whole recording removes.
     """
 
     samples: int
     limit: float
+    gain_lag: int = 0  # rows between the last row that teaches the gain and the row it is removed from
+    gain_prior: float = 0.0  # the ridge, in rows of unit departure (0: no gain)
     seen: int = 0  # rows of the recording passed so far
     total: np.ndarray = field(default_factory=lambda: np.zeros(len(SENSORS)))
     count: np.ndarray = field(default_factory=lambda: np.zeros(len(SENSORS)))
+    operating: np.ndarray = field(default_factory=lambda: np.zeros(len(SENSORS)))  # predictions summed
+    operating_count: np.ndarray = field(default_factory=lambda: np.zeros(len(SENSORS)))
+    # the running sums of departure x residual and departure^2 at the last rows (at least one, at most
+    # `gain_lag`): what a later row's gain still needs
+    gain_sums: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, len(SENSORS))))
 
-    def remove(self, residual: np.ndarray) -> np.ndarray:
-        """The recording's next rows of residual (n, sensors) less the level; the state advanced past them."""
-        inside = min(max(self.samples - self.seen, 0), len(residual))  # rows still learning the level
-        head = residual[:inside]
-        used = np.isfinite(head)
+    @classmethod
+    def of(cls, params: BaselineParams, rate_hz: float, window: int) -> Baseline:
+        """A new recording's baseline as `params` set it, the gain one `window` behind; no gain without a
+        level, whose rows are the operating point it is measured from."""
+        samples = params.samples(rate_hz)
+        gained = params.gain and samples > 0
+        return cls(
+            samples,
+            params.limit,
+            gain_lag=window,
+            gain_prior=params.gain_prior_s * rate_hz if gained else 0.0,
+        )
+
+    def remove(self, residual: np.ndarray, predicted: np.ndarray | None = None) -> np.ndarray:
+        """The recording's next rows of residual (n, sensors) less the level, and less the gain times the
+        departure of `predicted` (the same rows' predictions; needed with a gain); the state advanced."""
+        start = self.seen
+        inside = min(max(self.samples - start, 0), len(residual))  # rows still learning the level
+        level = self._level(residual[:inside], len(residual) - inside)
+        if self.gain_prior <= 0:
+            return residual - level
+        if predicted is None:
+            raise ValueError("a baseline with a gain needs the rows' predictions")
+        operating = self._operating(predicted[:inside])
+        departure = predicted - operating
+        levelled = residual - level
+        taught = np.isfinite(levelled) & np.isfinite(departure) & (np.abs(levelled) <= self.limit)
+        taught[: max(self.samples - start, 0)] = False  # nothing is learnt while the level is
+        pairs = np.stack(
+            [np.where(taught, departure * levelled, 0.0), np.where(taught, departure**2, 0.0)], 1
+        )
+        previous = self.gain_sums[-1:] if len(self.gain_sums) else np.zeros((1, *pairs.shape[1:]))
         # One running sum from the first row on (carried as its first term), so parts add as the whole does.
+        sums = np.concatenate([self.gain_sums, np.cumsum(np.concatenate([previous, pairs]), axis=0)[1:]])
+        kept = len(self.gain_sums)
+        # The row `gain_lag` behind each new row: sums' index kept + j - lag; before the recording: none.
+        behind = kept + np.arange(len(residual)) - self.gain_lag
+        lagged = np.where((start + np.arange(len(residual)) - self.gain_lag >= 0)[:, None, None], 1.0, 0.0)
+        lagged = lagged * sums[np.clip(behind, 0, None)]
+        gain = lagged[:, 0] / (lagged[:, 1] + self.gain_prior)
+        self.gain_sums = sums[-max(self.gain_lag, 1) :]
+        return levelled - gain * np.where(np.isfinite(departure), departure, 0.0)
+
+    def _level(self, head: np.ndarray, after: int) -> np.ndarray:
+        """The level at each of the rows: the running mean over `head` (rows still learning it), then held
+        for `after` more rows; the state advanced past them."""
+        used = np.isfinite(head)
         total = np.cumsum(np.vstack([self.total, np.where(used, head, 0.0)]), axis=0)
         count = np.cumsum(np.vstack([self.count, used]), axis=0)
         self.total, self.count = total[-1], count[-1]
-        self.seen += len(residual)
+        self.seen += len(head) + after
         level = np.divide(total[1:], count[1:], out=np.zeros_like(total[1:]), where=count[1:] > 0)
         held = np.divide(self.total, self.count, out=np.zeros_like(self.total), where=self.count > 0)
-        level = np.vstack([level, np.broadcast_to(held, (len(residual) - inside, len(held)))])
-        return residual - np.clip(level, -self.limit, self.limit)
+        level = np.vstack([level, np.broadcast_to(held, (after, len(held)))])
+        return np.clip(level, -self.limit, self.limit)
 
-    def remove_frame(self, frame: pd.DataFrame) -> pd.DataFrame:
-        """`remove` on the residual_* columns of the recording's next rows."""
+    def _operating(self, head: np.ndarray) -> np.ndarray:
+        """The prediction's mean over the level's rows, as it stands after `head`: the operating point the
+        level was learnt at, which the gain's departure is measured from."""
+        used = np.isfinite(head)
+        # carried as the sums' first term, as the level's are: parts add as the whole does
+        self.operating = np.cumsum(np.vstack([self.operating, np.where(used, head, 0.0)]), axis=0)[-1]
+        self.operating_count = self.operating_count + used.sum(0)
+        return np.divide(
+            self.operating,
+            self.operating_count,
+            out=np.zeros_like(self.operating),
+            where=self.operating_count > 0,
+        )
+
+    def remove_frame(self, frame: pd.DataFrame, predicted: np.ndarray | None = None) -> pd.DataFrame:
+        """`remove` on the residual_* columns of the recording's next rows (`predicted`: their predictions)."""
         columns = [residual_column(s) for s in SENSORS]
-        removed = self.remove(frame[columns].to_numpy(float))
+        removed = self.remove(frame[columns].to_numpy(float), predicted)
         return with_columns(frame, dict(zip(columns, removed.T, strict=True)))
 
 
-def remove_baseline(frame: pd.DataFrame, samples: int, limit: float) -> pd.DataFrame:
-    """`frame`'s residual_* columns less each recording's own healthy level (`Baseline`); unchanged at 0 samples."""
-    if samples == 0 or frame.empty:
+def remove_baseline(
+    frame: pd.DataFrame, baseline: Callable[[], Baseline], predicted: np.ndarray | None = None
+) -> pd.DataFrame:
+    """`frame`'s residual_* columns less each recording's own healthy level and gain (a new `baseline()`
+    per recording; `predicted`: the frame's rows' predictions, (n, sensors)); unchanged where it learns
+    over no samples."""
+    if baseline().samples == 0 or frame.empty:
         return frame
-    parts = [Baseline(samples, limit).remove_frame(g) for _, g in frame.groupby("recording", sort=False)]
+    parts = [
+        baseline().remove_frame(g, None if predicted is None else predicted[rows])
+        for rows, g in (
+            (frame.index.get_indexer(g.index), g) for _, g in frame.groupby("recording", sort=False)
+        )
+    ]
     return pd.concat(parts).loc[frame.index]
 
 

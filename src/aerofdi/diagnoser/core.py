@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 import torch
-from pydantic import Field
+from pydantic import Field, field_validator
 from torch import nn
 
 from aerofdi.channels import (
@@ -85,12 +85,20 @@ class DiagnoserSettings(Strict):
     predict: PredictParams  # the predictor's chunks and warm-up, as the residual stage ran it
     contract: ContractParams  # time base and columns of a recording
     # each recording's healthy level, as the residual stage removed it (`residuals.baseline`); off for
-    # models trained before it
-    baseline: BaselineParams = BaselineParams(seconds=0)
+    # models trained before it, and so is the gain of those trained before that
+    baseline: BaselineParams = BaselineParams(seconds=0, gain=False)
+
+    @field_validator("baseline", mode="before")
+    @classmethod
+    def _no_gain_before_it(cls, baseline):
+        """A saved baseline without a `gain` is a model's from before the gain: it was trained without one."""
+        return (
+            {**baseline, "gain": False} if isinstance(baseline, dict) and "gain" not in baseline else baseline
+        )
 
     def baseline_of_recording(self) -> Baseline:
         """A new recording's healthy level, before its first row."""
-        return Baseline(self.baseline.samples(self.contract.sample_rate_hz), self.baseline.limit)
+        return Baseline.of(self.baseline, self.contract.sample_rate_hz, self.window)
 
 
 @dataclass(frozen=True)
@@ -181,7 +189,8 @@ class Diagnoser:
         """residual_* (normalised reading - prediction, less the recording's healthy level), as the
         classifiers were trained on."""
         frame = residual_frame(normalised, predicted, predicted_column=prediction_column)
-        return self.settings.baseline_of_recording().remove_frame(frame)
+        prediction = predicted[[prediction_column(s) for s in SENSORS]].to_numpy(float)
+        return self.settings.baseline_of_recording().remove_frame(frame, prediction)
 
     def classify(
         self, residuals: Columns, offset: int = 0, cover_end: bool = False, banked: bool = False

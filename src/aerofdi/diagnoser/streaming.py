@@ -151,7 +151,7 @@ class StreamingDiagnoser:
         features = np.column_stack([scaler.normalise(self._scales[c], named[c]) for c in FEATURES])
         readings = np.column_stack([scaler.normalise(s, channels[s]) for s in SENSORS])
         predicted = self._predict(features.astype(np.float32), done)
-        residuals = self._baseline.remove(readings - predicted)  # as `Diagnoser.residuals`
+        residuals = self._baseline.remove(readings - predicted, predicted)  # as `Diagnoser.residuals`
         self._parts.append(_Part(channels, predicted, residuals, readings))
         windows = pd.DataFrame(columns=WINDOW_COLUMNS)
         if self._rows - settings.window >= self._next_start:

@@ -39,6 +39,7 @@ def main() -> None:
         predicted,
         params.residuals.injection,
         params.residuals.baseline,
+        params.residuals.window,
         params.faults,
         params.contract,
         scaler,

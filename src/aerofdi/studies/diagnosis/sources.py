@@ -61,7 +61,7 @@ def source_residuals(source: Source, params) -> dict[str, pd.DataFrame]:
         predicted, column = lstm_predictions(frames, scaler, params.predictor), prediction_column
     r = params.residuals
     return residual_frames(
-        frames, predicted, r.injection, r.baseline, params.faults, params.contract, scaler, column
+        frames, predicted, r.injection, r.baseline, r.window, params.faults, params.contract, scaler, column
     )[0]
 
 
