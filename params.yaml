@@ -125,7 +125,8 @@ residuals:
   baseline:                  # each recording's healthy residual level, removed before the classifiers
     seconds: 15              # learnt over the first seconds (taken as healthy; 0: off), then held
     limit: 0.2               # the most it removes (normalised): a fault there from the start still shows
-    gain: true               # and the recording's own gain on its operating point, learnt as it runs, a window behind
+    gain: false              # and the recording's own gain on its operating point, learnt as it runs, a window behind;
+    #                          on: 0.010 false alarms per sensor-hour against 0.053 but isolation -2.8 points (seed 1607)
     gain_prior_s: 10.0       # its ridge towards no gain: seconds of unit departure of the prediction
 
 # One classifier per sensor: the CNN (PGNN-CNN).

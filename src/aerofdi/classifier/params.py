@@ -36,8 +36,9 @@ class BaselineParams(Strict):
     seconds: float = Field(default=15.0, ge=0)  # from each recording's start (0: off); taken as healthy
     limit: float = Field(default=0.2, ge=0)  # the most it removes (normalised units): a fault there from
     #                                          the start still shows beyond it; no larger residual teaches the gain
-    # and the recording's own gain on its operating point, learnt as it runs (`windows.Baseline`)
-    gain: bool = True
+    # and the recording's own gain on its operating point, learnt as it runs (`windows.Baseline`); off:
+    # it cost detection on validation and on the benchmark (docs/pipeline.md, "The recording's own gain")
+    gain: bool = False
     gain_prior_s: float = Field(default=10.0, gt=0)  # its ridge towards none: seconds of unit departure
 
     def samples(self, rate_hz: float) -> int:

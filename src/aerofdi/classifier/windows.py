@@ -122,8 +122,8 @@ class Baseline:
     count: np.ndarray = field(default_factory=lambda: np.zeros(len(SENSORS)))
     operating: np.ndarray = field(default_factory=lambda: np.zeros(len(SENSORS)))  # predictions summed
     operating_count: np.ndarray = field(default_factory=lambda: np.zeros(len(SENSORS)))
-    # the running sums of departure x residual and departure^2 at the last rows (at least one, at most
-    # `gain_lag`): what a later row's gain still needs
+    # the running sums of departure x residual and departure^2 at the last max(gain_lag, 1) rows: what a
+    # later row's gain still needs
     gain_sums: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, len(SENSORS))))
 
     @classmethod
@@ -161,10 +161,9 @@ class Baseline:
         # One running sum from the first row on (carried as its first term), so parts add as the whole does.
         sums = np.concatenate([self.gain_sums, np.cumsum(np.concatenate([previous, pairs]), axis=0)[1:]])
         kept = len(self.gain_sums)
-        # The row `gain_lag` behind each new row: sums' index kept + j - lag; before the recording: none.
+        # The row `gain_lag` behind each new row is sums' row kept + j - lag; one before the recording: none.
         behind = kept + np.arange(len(residual)) - self.gain_lag
-        lagged = np.where((start + np.arange(len(residual)) - self.gain_lag >= 0)[:, None, None], 1.0, 0.0)
-        lagged = lagged * sums[np.clip(behind, 0, None)]
+        lagged = np.where((behind >= 0)[:, None, None], sums[np.clip(behind, 0, None)], 0.0)
         gain = lagged[:, 0] / (lagged[:, 1] + self.gain_prior)
         self.gain_sums = sums[-max(self.gain_lag, 1) :]
         return levelled - gain * np.where(np.isfinite(departure), departure, 0.0)
@@ -211,11 +210,10 @@ def remove_baseline(
     over no samples."""
     if baseline().samples == 0 or frame.empty:
         return frame
+    recordings = frame.groupby("recording", sort=False).indices.values()  # each one's rows, by position
     parts = [
-        baseline().remove_frame(g, None if predicted is None else predicted[rows])
-        for rows, g in (
-            (frame.index.get_indexer(g.index), g) for _, g in frame.groupby("recording", sort=False)
-        )
+        baseline().remove_frame(frame.iloc[rows], None if predicted is None else predicted[rows])
+        for rows in recordings
     ]
     return pd.concat(parts).loc[frame.index]
 

@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 import torch
-from pydantic import Field, field_validator
+from pydantic import Field
 from torch import nn
 
 from aerofdi.channels import (
@@ -85,16 +85,8 @@ class DiagnoserSettings(Strict):
     predict: PredictParams  # the predictor's chunks and warm-up, as the residual stage ran it
     contract: ContractParams  # time base and columns of a recording
     # each recording's healthy level, as the residual stage removed it (`residuals.baseline`); off for
-    # models trained before it, and so is the gain of those trained before that
+    # models trained before it
     baseline: BaselineParams = BaselineParams(seconds=0, gain=False)
-
-    @field_validator("baseline", mode="before")
-    @classmethod
-    def _no_gain_before_it(cls, baseline):
-        """A saved baseline without a `gain` is a model's from before the gain: it was trained without one."""
-        return (
-            {**baseline, "gain": False} if isinstance(baseline, dict) and "gain" not in baseline else baseline
-        )
 
     def baseline_of_recording(self) -> Baseline:
         """A new recording's healthy level, before its first row."""
