@@ -776,6 +776,14 @@ def spiking(reading: np.ndarray) -> tuple[SensorTrack, SensorCalibration, Monito
     return t, calibration, monitor().model_copy(update={"spike": RULE})
 
 
+def test_the_spike_deviation_of_several_residuals_at_once_is_each_ones_alone_bit_for_bit():
+    residuals = np.random.default_rng(19).standard_normal((400, 3))
+    residuals[[0, 200, 399], 1] = 9.0  # spikes at both ends and inside: the padding and the window alike
+    together = spike_deviation(residuals, RULE)
+    for j in range(3):
+        np.testing.assert_array_equal(together[:, j], spike_deviation(residuals[:, j], RULE))
+
+
 def test_a_lone_large_sample_is_a_spike_known_once_the_neighbours_after_it_are_in():
     reading = np.random.default_rng(21).normal(500.0, 5.0, 3000)
     for at in (1000, 1250, 1390, 2500):  # 2500: more than 400 samples after the last, a new event

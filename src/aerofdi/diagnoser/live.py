@@ -215,7 +215,8 @@ class LiveMonitor:
 
     def _add_windows(self, windows: pd.DataFrame) -> None:
         """Each sensor's new windows, in order of their start (as arrays: a feed's frame costs more)."""
-        numbers = windows[["start", "end", *PROBABILITIES]].to_numpy(float)
+        # column by column: selecting the columns as a frame first costs twice as much
+        numbers = np.column_stack([windows[c].to_numpy(float) for c in ("start", "end", *PROBABILITIES)])
         order = np.argsort(numbers[:, 0], kind="stable")
         numbers, sensors = numbers[order], windows["sensor"].to_numpy()[order]
         for sensor, held in self._windows.items():
@@ -263,11 +264,14 @@ class LiveMonitor:
         whether a fast path could (`_fast_paths`)."""
         if fast:
             return True
-        span, held = self._waiting(sensor, b, self._spans(sensor, b)), self._windows[sensor]
+        held = self._windows[sensor]
+        new = np.flatnonzero((held.ends > a) & (held.ends <= b) & held.over)
+        if not new.size:  # most steps: no window over the threshold ends in it, and the spans are not read
+            return False
+        span = self._waiting(sensor, b, self._spans(sensor, b))
         if span is None:
             return False
         first, raised, last = span
-        new = np.flatnonzero((held.ends > a) & (held.ends <= b) & held.over)
         new = new[(new >= raised) & (new <= last)]
         if not new.size:
             return False
@@ -304,9 +308,9 @@ class LiveMonitor:
         # the deviations about each candidate that `quiet_around` reads: its neighbours either side,
         # each with its running median's samples; the last of them is b - 1
         lo = max(first - self._spike_reach, self._rows.first)
-        residual = self._rows.get(lo, b)[2]
-        for j in np.flatnonzero(np.isfinite(self._spike_limit)):
-            deviation = spike_deviation(residual[:, j], rule)
+        spiking = np.flatnonzero(np.isfinite(self._spike_limit))
+        deviations = spike_deviation(self._rows.get(lo, b)[2][:, spiking], rule)  # one pass for them all
+        for deviation, j in zip(deviations.T, spiking, strict=True):
             at = max(first - lo, 0) + np.flatnonzero(
                 deviation[max(first - lo, 0) : stop - lo] > self._spike_limit[j]
             )

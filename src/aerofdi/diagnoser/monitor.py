@@ -721,15 +721,18 @@ def reading_events(track: SensorTrack, span: Interval, frozen_samples: int, moni
 
 
 def _running_median(x: np.ndarray, width: int) -> np.ndarray:
-    """The centred running median of an odd `width`, the ends padded with the end values (a partition,
-    three times as fast as `np.median` over the windows and equal to it)."""
+    """The centred running median of an odd `width` along the first axis (each column of a 2-D `x` its
+    own), the ends padded with the end values (a partition, three times as fast as `np.median` over the
+    windows and equal to it; the median is one of the samples, so a column's is the same bits alone)."""
     half = width // 2
-    return np.partition(sliding_window_view(np.pad(x, half, mode="edge"), width), half, axis=1)[:, half]
+    padded = np.pad(x, [(half, half)] + [(0, 0)] * (x.ndim - 1), mode="edge")
+    return np.partition(sliding_window_view(padded, width, axis=0), half, axis=-1)[..., half]
 
 
 def spike_deviation(residual: np.ndarray, rule: SpikeRule) -> np.ndarray:
-    """How far each sample of the residual is from its running median: a step, a ramp, a dropout of
-    some samples and the operating point carry the median with them; a lone sample does not."""
+    """How far each sample of the residual (or each column's, of a 2-D one) is from its running median:
+    a step, a ramp, a dropout of some samples and the operating point carry the median with them; a
+    lone sample does not."""
     r = np.asarray(residual, float)
     return np.abs(r - _running_median(r, rule.median_samples))
 

@@ -153,13 +153,14 @@ class StreamingDiagnoser:
         predicted = self._predict(features.astype(np.float32), done)
         residuals = self._baseline.remove(readings - predicted, predicted)  # as `Diagnoser.residuals`
         self._parts.append(_Part(channels, predicted, residuals, readings))
-        windows = pd.DataFrame(columns=WINDOW_COLUMNS)
         if self._rows - settings.window >= self._next_start:
             windows = self.diagnoser.classify(
                 self._residuals_from(self._next_start), offset=self._next_start, banked=True
             )
             self._next_start = int(windows["start"].max()) + settings.stride
             self._windows.append(windows)
+        else:  # built only here: an empty frame costs half a millisecond, a tenth of a chunk's classification
+            windows = pd.DataFrame(columns=WINDOW_COLUMNS)
         if self._live is not None:
             physical = np.column_stack([channels[s] for s in SENSORS])
             self._alarms, self._clears = self._live.feed(
