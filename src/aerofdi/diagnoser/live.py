@@ -424,8 +424,13 @@ class LiveMonitor:
             sensor,
             (held.starts[before:count] - h, held.ends[before:count] - h, held.probabilities[before:count]),
         )
-        tracks = {sensor: mine} | {s: track(s) for s in self.monitor.loop_sensors if s != sensor}
-        mask = loop_masks(tracks, self.ranges, self.monitor)[sensor]
+        loops = [s for s in self.monitor.loop_sensors if s != sensor]
+        if any(self._loop_fault[s] > h for s in loops):
+            mask = loop_masks({sensor: mine} | {s: track(s) for s in loops}, self.ranges, self.monitor)[
+                sensor
+            ]
+        else:  # no loop sensor's fast path fired in the horizon: no pinned or frozen reading there to mask it
+            mask = np.zeros(len(time), bool)
         calibration = self.monitor.sensors[sensor]
         events = with_confidence(
             sensor_events(mine, self.ranges[sensor], calibration, self.monitor, mask), self.monitor
