@@ -171,35 +171,32 @@ class Baseline:
     def _level(self, head: np.ndarray, after: int) -> np.ndarray:
         """The level at each of the rows: the running mean over `head` (rows still learning it), then held
         for `after` more rows; the state advanced past them."""
-        used = np.isfinite(head)
-        total = np.cumsum(np.vstack([self.total, np.where(used, head, 0.0)]), axis=0)
-        count = np.cumsum(np.vstack([self.count, used]), axis=0)
-        self.total, self.count = total[-1], count[-1]
+        mean, self.total, self.count = _running_mean(self.total, self.count, head)
         self.seen += len(head) + after
-        level = np.divide(total[1:], count[1:], out=np.zeros_like(total[1:]), where=count[1:] > 0)
-        held = np.divide(self.total, self.count, out=np.zeros_like(self.total), where=self.count > 0)
-        level = np.vstack([level, np.broadcast_to(held, (after, len(held)))])
+        level = np.vstack([mean[1:], np.broadcast_to(mean[-1], (after, len(mean[-1])))])
         return np.clip(level, -self.limit, self.limit)
 
     def _operating(self, head: np.ndarray) -> np.ndarray:
         """The prediction's mean over the level's rows, as it stands after `head`: the operating point the
         level was learnt at, which the gain's departure is measured from."""
-        used = np.isfinite(head)
-        # carried as the sums' first term, as the level's are: parts add as the whole does
-        self.operating = np.cumsum(np.vstack([self.operating, np.where(used, head, 0.0)]), axis=0)[-1]
-        self.operating_count = self.operating_count + used.sum(0)
-        return np.divide(
-            self.operating,
-            self.operating_count,
-            out=np.zeros_like(self.operating),
-            where=self.operating_count > 0,
-        )
+        mean, self.operating, self.operating_count = _running_mean(self.operating, self.operating_count, head)
+        return mean[-1]
 
     def remove_frame(self, frame: pd.DataFrame, predicted: np.ndarray | None = None) -> pd.DataFrame:
         """`remove` on the residual_* columns of the recording's next rows (`predicted`: their predictions)."""
         columns = [residual_column(s) for s in SENSORS]
         removed = self.remove(frame[columns].to_numpy(float), predicted)
         return with_columns(frame, dict(zip(columns, removed.T, strict=True)))
+
+
+def _running_mean(total: np.ndarray, count: np.ndarray, head: np.ndarray):
+    """Per column, the mean of the finite values so far before `head` and after each of its rows (n + 1
+    rows), and the sum and count after it. The sums run from the first row on, carried in as their first
+    term, so a recording fed in parts adds as the whole does."""
+    used = np.isfinite(head)
+    total = np.cumsum(np.vstack([total, np.where(used, head, 0.0)]), axis=0)
+    count = np.cumsum(np.vstack([count, used]), axis=0)
+    return np.divide(total, count, out=np.zeros_like(total), where=count > 0), total[-1], count[-1]
 
 
 def remove_baseline(

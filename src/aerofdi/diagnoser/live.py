@@ -425,12 +425,12 @@ class LiveMonitor:
             (held.starts[before:count] - h, held.ends[before:count] - h, held.probabilities[before:count]),
         )
         loops = [s for s in self.monitor.loop_sensors if s != sensor]
+        mask = np.zeros(
+            len(time), bool
+        )  # where no loop sensor's fast path fired in the horizon: nothing masks
         if any(self._loop_fault[s] > h for s in loops):
-            mask = loop_masks({sensor: mine} | {s: track(s) for s in loops}, self.ranges, self.monitor)[
-                sensor
-            ]
-        else:  # no loop sensor's fast path fired in the horizon: no pinned or frozen reading there to mask it
-            mask = np.zeros(len(time), bool)
+            tracks = {sensor: mine} | {s: track(s) for s in loops}
+            mask = loop_masks(tracks, self.ranges, self.monitor)[sensor]
         calibration = self.monitor.sensors[sensor]
         events = with_confidence(
             sensor_events(mine, self.ranges[sensor], calibration, self.monitor, mask), self.monitor
