@@ -90,7 +90,10 @@ predictor:
   network: {hidden: [128, 64], dropout: [0.2, 0.1], fc: 50}     # Table 3
   optimiser: {lr: 0.005, decay: 0.2, period: 250}              # x0.2 every 250 steps (the paper: 125 of 400)
   window: {length: 240, stride: 120, burn_in: 40, batch_size: 32, val_batch_size: 256}
-  loss: {w_phy: 1.0, labels: healthy, consistency: envelope, lam: auto, lam_max: 2.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
+  loss: {w_phy: 1.0, labels: healthy, consistency: envelope, lam: auto, lam_max: 2.0, reading_units: 0.0}   # MSE + w_phy |Y - Y_phy|^2 + lam R_mono; lam auto = std(Y)/std(Y_hat)
+  #                          reading_units: each sensor's MSE error in its spread (0, z) or as a share of its mean reading (1): P31's
+  #                          slow validation error 0.457 % of its reading at 0, 0.377 at 0.5, 0.351 at 1 (T25's 0.154, 0.168, 0.305);
+  #                          validation detection 0.857, 0.857, 0.786 (session 33; docs/pipeline.md)
   #                          labels: healthy, a reading is a label only where every sensor is normal; sensor, wherever
   #                          its own sensor is: val RMSE 0.0387 against 0.0481, but the monitor calibrated on it
   #                          raised 0.290 false alarms per sensor-hour on the aged engine against 0.077 (session 25)

@@ -48,8 +48,10 @@ from aerofdi.predictor.loss import (
     gain_table,
     inconsistency,
     level_offsets,
+    masked_mse,
     monotonicity_penalty,
     perturb,
+    sensor_weights,
     window_gains,
 )
 from aerofdi.predictor.metrics import physics_rmse_metrics, rmse_metrics
@@ -308,6 +310,30 @@ def test_the_module_trains_what_the_variant_resolves_and_keeps_the_section_whole
     assert rebuilt.params == paper.params and rebuilt.resolved == paper.resolved
     with pytest.raises(ValueError, match="priors need the physics model's gains"):
         PredictorModule(PredictorParams())
+
+
+def test_reading_units_weigh_each_sensors_error_as_a_share_of_its_mean_reading():
+    spread = {"N1": 0.1, "N2": 0.1, "P31": 0.4, "P6": 0.1, "T25": 0.05, "PH": 0.1}  # std / mean
+    scaler = Scaler(
+        mean=dict.fromkeys([*INPUTS, *SENSORS], 100.0),
+        std={c: 100.0 * spread.get(c, 1.0) for c in (*INPUTS, *SENSORS)},
+    )
+    assert sensor_weights(scaler, 0.0) is None  # z: every sensor alike, the loss as before
+    weights = np.array(sensor_weights(scaler, 1.0))
+    assert weights.mean() == pytest.approx(1.0)
+    # an error of e z is e * spread of the reading: weighed by spread^2, every share counts alike
+    assert weights / weights[SENSORS.index("N1")] == pytest.approx([1, 1, 16, 1, 0.25, 1])
+    assert np.array(sensor_weights(scaler, 0.5)) / np.sqrt(weights) == pytest.approx(
+        1 / np.sqrt(weights).mean()
+    )
+    y, y_hat = torch.zeros(2, 3, 6), torch.ones(2, 3, 6) * torch.arange(1.0, 7.0)
+    scored = torch.ones(2, 3, 6)
+    outputs = torch.tensor(weights, dtype=torch.float32)
+    expected = float((outputs * torch.arange(1.0, 7.0) ** 2).mean())
+    assert float(masked_mse(y_hat, y, scored, outputs)) == pytest.approx(expected)
+    table = gain_table(hand_model(), unit_scaler()).to_dict()
+    module = PredictorModule(tiny(), table, weights=weights.tolist())
+    assert torch.equal(module.weights, outputs) and "weights" not in module.state_dict()
 
 
 def test_default_network_is_table_3():

@@ -21,7 +21,7 @@ def predictor_training(root: Path, steps: int = 100, repeats: int = 2) -> dict:
     from aerofdi.config import load_params
     from aerofdi.data.normalise import Scaler
     from aerofdi.physics.model_file import load_linear_model
-    from aerofdi.predictor.loss import gain_table
+    from aerofdi.predictor.loss import gain_table, sensor_weights
     from aerofdi.predictor.module import PredictorDataModule, PredictorModule
 
     params = load_params(root / paths.PARAMS).predictor.model_copy(update={"variant": "pgnn_lstm"})
@@ -35,7 +35,8 @@ def predictor_training(root: Path, steps: int = 100, repeats: int = 2) -> dict:
     def module(**mono):
         p = params.model_copy(update={"mono": params.mono.model_copy(update=mono)})
         L.seed_everything(params.seed, verbose=False)
-        return PredictorModule(p, table.to_dict(), data.envelope(params.loss.labels))
+        weights = sensor_weights(scaler, params.loss.reading_units)
+        return PredictorModule(p, table.to_dict(), data.envelope(params.loss.labels), weights)
 
     def lightning(net) -> float:
         trainer = L.Trainer(

@@ -120,11 +120,26 @@ def _per_output(weight: Tensor, like: Tensor) -> Tensor:
     return (weight if weight.ndim == like.ndim else weight[..., None]).expand_as(like)
 
 
-def masked_mse(y_hat: Tensor, y: Tensor, weight: Tensor) -> Tensor:
+def masked_mse(y_hat: Tensor, y: Tensor, weight: Tensor, outputs: Tensor | None = None) -> Tensor:
     """Mean squared error over the values of weight 1: weight (B, T) weighs a sample's outputs alike,
-    (B, T, O) each output on its own."""
+    (B, T, O) each output on its own; `outputs` (O, mean 1) weighs each output's squared error."""
     w = _per_output(weight, y)
-    return (((y_hat - y) ** 2) * w).sum() / w.sum().clamp_min(1.0)
+    squared = (y_hat - y) ** 2 if outputs is None else (y_hat - y) ** 2 * outputs
+    return (squared * w).sum() / w.sum().clamp_min(1.0)
+
+
+def sensor_weights(scaler: Scaler, reading_units: float) -> list[float] | None:
+    """Each sensor's weight in the supervised MSE (SENSORS order, mean 1): (std / mean)^(2 reading_units)
+    of its training readings; None at 0 (every z-scored error alike).
+
+    The loss sees z-scored errors, but faults are sized in shares of the reading, and the sensors' spreads
+    are not alike shares of their readings: on the virtual rig's throttle range P31 spans 40 % of its
+    mean, T25 4 %, so an error of 0.01 z is 0.4 % of P31's reading and 0.04 % of T25's. At 1 the loss
+    weighs each error as a share of the sensor's mean reading."""
+    if reading_units == 0:
+        return None
+    spread = np.array([scaler.std[s] / abs(scaler.mean[s]) for s in SENSORS]) ** (2 * reading_units)
+    return (spread / spread.mean()).tolist()
 
 
 def physics_deviation(y_hat: Tensor, y_phy: Tensor, weight: Tensor) -> Tensor:

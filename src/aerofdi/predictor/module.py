@@ -42,12 +42,18 @@ class PredictorModule(L.LightningModule):
     """
 
     def __init__(
-        self, params: PredictorParams | dict, gains: dict | None = None, envelope: Envelope | None = None
+        self,
+        params: PredictorParams | dict,
+        gains: dict | None = None,
+        envelope: Envelope | None = None,
+        weights: list[float] | None = None,
     ):
         """`params` as the section or its JSON dump (a checkpoint's); `gains` is GainTable.to_dict();
-        `envelope` the labelled training samples' (consistency "envelope" needs it to train)."""
+        `envelope` the labelled training samples' (consistency "envelope" needs it to train); `weights`
+        each sensor's in the MSE and in val/rmse (`loss.sensor_weights`; None: alike)."""
         super().__init__()
         self.predictor = Predictor(params, gains)
+        self.register_buffer("weights", None if weights is None else torch.tensor(weights), persistent=False)
         self.params, self.resolved = self.predictor.params, self.predictor.resolved
         self.save_hyperparameters(self.predictor.description)
         self.priors = [(p.output, p.input, p.sign) for p in self.resolved.priors]  # none: no R_mono
@@ -88,7 +94,7 @@ class PredictorModule(L.LightningModule):
         f_hat = self(fx) if free is not batch else y_hat
         deviation = self.consistency_weight(fx, f_valid, self.labelled(free))
         terms = {
-            "mse": masked_mse(y_hat, y, scored),
+            "mse": masked_mse(y_hat, y, scored, self.weights),
             "phy": physics_deviation(f_hat, self.predictor.start(fx), deviation),
         }
         loss = terms["mse"] + self.resolved.w_phy * terms["phy"]
@@ -145,7 +151,8 @@ class PredictorModule(L.LightningModule):
     def on_validation_epoch_end(self) -> None:
         total = self.trainer.strategy.reduce(self._val, reduce_op="sum")
         p = len(SENSORS)
-        rmse = (total[:p] / total[p : 2 * p].clamp_min(1)).sqrt().mean()
+        rmse = total[:p] / total[p : 2 * p].clamp_min(1)
+        rmse = (rmse if self.weights is None else rmse * self.weights).sqrt().mean()  # in the MSE's units
         self.best_rmse = min(self.best_rmse, float(rmse))
         # Already summed over ranks: identical everywhere, so the sync is a no-op that keeps Lightning quiet.
         self.log("val/rmse", rmse.float(), sync_dist=True)

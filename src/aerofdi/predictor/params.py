@@ -97,6 +97,10 @@ class LossParams(Strict):
     # Where the residual PGNNs' physics deviation counts (see Setup.consistency).
     consistency: Literal["unlabelled", "envelope"] = "envelope"
     lam: Literal["auto"] | float = "auto"
+    # The unit of each sensor's error in the MSE, between its training spread (0: z, every sensor alike,
+    # the paper's) and its mean reading (1: a share of the reading, the unit faults are sized in); see
+    # `loss.sensor_weights`.
+    reading_units: float = Field(default=0.0, ge=0, le=1)
     # Cap of the auto lambda: an untrained network's outputs barely vary, so std(Y)/std(Y_hat) starts
     # near 200 (see mono.start).
     lam_max: float = Field(default=2.0, gt=0)

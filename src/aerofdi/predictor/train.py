@@ -30,7 +30,7 @@ from aerofdi.predictor.data import (
     split_arrays,
     training_subset,
 )
-from aerofdi.predictor.loss import GainTable, check_priors, gain_table
+from aerofdi.predictor.loss import GainTable, check_priors, gain_table, sensor_weights
 from aerofdi.predictor.metrics import inconsistency_metrics, rmse_metrics
 from aerofdi.predictor.model import HPARAMS, WEIGHTS, Predictor, save_predictor
 from aerofdi.predictor.module import PredictorDataModule, PredictorModule
@@ -119,7 +119,9 @@ def train_predictor(
             free = frames["train"]
         frames["train"] = training_subset(frames["train"], params.train_samples, params.train_segments)
     data = PredictorDataModule(frames["train"], frames["val"], params.window, free)
-    module = PredictorModule(params, table.to_dict())
+    module = PredictorModule(
+        params, table.to_dict(), weights=sensor_weights(scaler, params.loss.reading_units)
+    )
     trainer = build_trainer(params, checkpoint_dir, loggers, callbacks)
     started = time.perf_counter()
     day_metrics = {}
