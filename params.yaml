@@ -196,6 +196,8 @@ diagnoser:
       guard: 2.0             # noise burst moves them all): within this x healthy running's; 0.25 s to tell
       lone: 0.4              # the two samples beside it deviate less than this share of it (a tone's peak is wide)
       gap_s: 10.0            # spikes closer than this are one event (a spiking fault spikes now and then)
+      levels: 8              # equal-count bins of the prediction over which healthy running's deviation scale is
+                             # taken: a transducer's noise grows with its reading (1: one scale throughout)
 
 tracking:
   experiment: aerofdi        # the MLflow experiment every run of the project goes to

@@ -25,7 +25,15 @@ import yaml
 from typer.testing import CliRunner
 
 from aerofdi.benchmark.run import raised_as
-from aerofdi.channels import AMBIENT, CLASSES, NORMAL, SENSORS, STANDARD_DAY, fault_column
+from aerofdi.channels import (
+    AMBIENT,
+    CLASSES,
+    NORMAL,
+    SENSORS,
+    STANDARD_DAY,
+    fault_column,
+    prediction_column,
+)
 from aerofdi.classifier.cnn import CNNBank, LeNet1d, predict_cnn
 from aerofdi.classifier.params import BaselineParams, CNNParams
 from aerofdi.classifier.windows import CLASS_INDEX, input_series, residual_column
@@ -371,8 +379,12 @@ def live(diagnoser, params) -> tuple[Diagnoser, pd.DataFrame]:
     that masks and that runs on past it, past the monitor's first 64 looks, a T25 spike, a PH bias."""
     healthy = recording(np.random.default_rng(5), "live", LIVE_SAMPLES, fault=False)
     rule = SpikeRule(median_samples=7, guard_samples=10, guard=2.0, lone=0.4, gap_samples=400)
-    residual = diagnoser.diagnose(healthy, "healthy").samples[residual_column("T25")].to_numpy()
-    t25 = {"spike_scale": float(np.median(spike_deviation(residual, rule))), "spike_threshold": 12.0}
+    scored = diagnoser.scored(healthy, "healthy")
+    residual = scored.residuals[residual_column("T25")].to_numpy()
+    scale = float(np.median(spike_deviation(residual, rule)))
+    level = scored.predicted[prediction_column("T25")]
+    t25 = {"spike_scale": scale, "spike_threshold": 12.0}  # and a scale that grows with the operating point
+    t25 |= {"spike_levels": level.quantile([0.2, 0.8]).tolist(), "spike_scales": [scale, 1.1 * scale]}
     rules = hand_monitor()
     causal = rules.model_copy(
         update={

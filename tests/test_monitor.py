@@ -26,6 +26,8 @@ from aerofdi.diagnoser.monitor import (
     signature,
     spike_deviation,
     spike_events,
+    spike_samples,
+    spike_scale_at,
     spread_floors,
     tail_threshold,
     unmasked,
@@ -899,6 +901,32 @@ def test_calibration_scales_each_sensors_spike_path_on_its_healthy_running():
         [tracks], [healthy], ranges, params.model_copy(update={"spike": SpikeParams(budget=0.0)}), 40.0
     )
     assert off.spike is None and off.sensors["N1"].spike_scale == 0.0
+
+
+def test_the_spike_scale_follows_the_operating_point_where_the_noise_grows_with_the_reading():
+    tracks, healthy = validation(np.random.default_rng(28), spikes=0)
+    level = np.linspace(-1.0, 1.0, len(tracks["N1"].residual))  # the throttle swept over the hour
+    noise = np.random.default_rng(29).standard_normal(len(level)) * (2.0 + 1.5 * level)  # sd 0.5 to 3.5
+    tracks = tracks | {"P31": replace(tracks["N1"], residual=noise, prediction=level)}
+    params, ranges = MonitorParams(thresholds=[0.99]), dict.fromkeys(SENSORS, SPAN)
+    chosen = calibrate([tracks], [healthy], ranges, params, 40.0)
+    p31 = chosen.sensors["P31"]
+    assert len(p31.spike_levels) == 8 and chosen.sensors["N1"].spike_levels == []  # N1's prediction is flat
+    low, high = spike_scale_at(p31, np.array([-0.8, 0.8]))
+    assert high / low == pytest.approx((2.0 + 1.2) / (2.0 - 1.2), rel=0.1)
+    one = calibrate(
+        [tracks], [healthy], ranges, params.model_copy(update={"spike": SpikeParams(levels=1)}), 40.0
+    )
+    assert one.sensors["P31"].spike_levels == [] and one.sensors["P31"].spike_scale == p31.spike_scale
+    # at the bottom of the throttle a spike of 12 noise sds: seen in the scale there, not in one for all
+    bottom = np.random.default_rng(30).standard_normal(4000) * 0.5
+    bottom[2000] += 6.0
+    t = replace(tracks["P31"], residual=bottom, prediction=np.full(4000, -0.9), reading=bottom)
+    assert spike_samples(t, p31, chosen).tolist() == [2000]
+    assert spike_samples(t, one.sensors["P31"], one).size == 0
+    louder = np.random.default_rng(31).standard_normal(4000) * 3.5
+    louder[2000] += 6.0  # the same sample at the top of the throttle, in its noise there
+    assert spike_samples(replace(t, residual=louder, prediction=np.full(4000, 0.9)), p31, chosen).size == 0
 
 
 def test_the_spike_signature_floor_is_set_from_validation_spikes_the_fast_path_sees_too():

@@ -45,6 +45,7 @@ from aerofdi.diagnoser.monitor import (
     repeats,
     sensor_events,
     spike_deviation,
+    spike_scale_at,
     spike_wait,
     with_confidence,
 )
@@ -151,13 +152,9 @@ class LiveMonitor:
         margins = [monitor.range_margin * (ranges[s].max - ranges[s].min) for s in SENSORS]
         self._low = np.array([ranges[s].min + m for s, m in zip(SENSORS, margins, strict=True)])
         self._high = np.array([ranges[s].max - m for s, m in zip(SENSORS, margins, strict=True)])
-        self._spike_scale = np.array([c.spike_scale for c in calibrations])
-        self._spike_limit = np.array(  # the deviation that is a spike (inf: no spike path)
-            [
-                c.spike_threshold * c.spike_scale if spike and c.spike_scale > 0 else np.inf
-                for c in calibrations
-            ]
-        )
+        # the sensors with a spike path (SENSORS indices), and each one's calibration
+        self._spiking = [j for j, c in enumerate(calibrations) if spike and c.spike_scale > 0]
+        self._calibrations = calibrations
         self._rows = _Rows()
         self._windows = {s: _Windows() for s in SENSORS}
         # per loop sensor, the end of the last step at which a fast path could raise an alarm on it
@@ -308,13 +305,15 @@ class LiveMonitor:
         # the deviations about each candidate that `quiet_around` reads: its neighbours either side,
         # each with its running median's samples; the last of them is b - 1
         lo = max(first - self._spike_reach, self._rows.first)
-        spiking = np.flatnonzero(np.isfinite(self._spike_limit))
-        deviations = spike_deviation(self._rows.get(lo, b)[2][:, spiking], rule)  # one pass for them all
-        for deviation, j in zip(deviations.T, spiking, strict=True):
-            at = max(first - lo, 0) + np.flatnonzero(
-                deviation[max(first - lo, 0) : stop - lo] > self._spike_limit[j]
-            )
-            spikes = lo + quiet_around(deviation, at, rule, self._spike_scale[j]) if at.size else at
+        _, _, residual, prediction = self._rows.get(lo, b)
+        deviations = spike_deviation(residual[:, self._spiking], rule)  # one pass for them all
+        for deviation, j in zip(deviations.T, self._spiking, strict=True):
+            calibration = self._calibrations[j]
+            scale = spike_scale_at(calibration, prediction[:, j])
+            candidates = slice(max(first - lo, 0), stop - lo)
+            limit = calibration.spike_threshold * (scale[candidates] if np.ndim(scale) else scale)
+            at = candidates.start + np.flatnonzero(deviation[candidates] > limit)
+            spikes = lo + quiet_around(deviation, at, rule, scale) if at.size else at
             if spikes.size:  # kept for a gap: an alarm of spikes clears a gap after its last
                 hit[j] = known[j] = True
                 held, wait = self._spikes[SENSORS[j]], max(rule.gap_samples, self._spike_reach + 1)

@@ -51,6 +51,7 @@ type decided on the event's whole course (issue 16):
   range's minimum are a short circuit, at its maximum an open circuit (within `range_margin` of the
   span), and a reading that repeats exactly for `frozen_samples` samples is stuck. On the residual, a
   spike: a sample that deviates from its running median by more than the sensor's `spike_threshold`
+  (in healthy running's deviation at its operating point, `spike_scale_at`)
   and stands alone (`quiet_around`: the samples beside it deviate much less, as a smooth tone's wide
   peak does not, and its neighbours either side no more than healthy running, as a fast tone or a
   noise burst does not), known `guard_samples` after it (`spike_events`); the threshold is where the
@@ -141,9 +142,18 @@ class SensorCalibration(Strict):
     # deviation, in that scale, that is a spike
     spike_scale: float = Field(default=0.0, ge=0.0)
     spike_threshold: float = Field(default=0.0, ge=0.0)
+    # that scale along the operating point: healthy running's median deviation (`spike_scales`) in bins
+    # of the sensor's prediction, at each bin's median prediction (`spike_levels`, normalised), linear
+    # between them and flat beyond (none: `spike_scale` throughout, as before them; `spike_scale_at`)
+    spike_levels: list[float] = []
+    spike_scales: list[float] = []
 
     def model_post_init(self, _) -> None:
         _levels_only(self.departure_floors, "sensor calibration")
+        if len(self.spike_levels) != len(self.spike_scales) or np.any(np.diff(self.spike_levels) <= 0):
+            raise ValueError("sensor calibration: spike levels must pair with scales, strictly increasing")
+        if any(scale <= 0 for scale in self.spike_scales):
+            raise ValueError("sensor calibration: spike scales must be positive")
 
 
 class ConfidenceMap(Strict):
@@ -746,13 +756,34 @@ def neighbour_scale(deviation: np.ndarray, guard_samples: int, at: np.ndarray) -
     return np.maximum(np.median(sides[at], axis=1), np.median(sides[at + g + 1], axis=1))
 
 
-def quiet_around(deviation: np.ndarray, at: np.ndarray, rule: SpikeRule, scale: float) -> np.ndarray:
+def quiet_around(
+    deviation: np.ndarray, at: np.ndarray, rule: SpikeRule, scale: float | np.ndarray
+) -> np.ndarray:
     """The samples of `at` that stand alone: the two beside each deviate by less than `lone` of it (a
     smooth tone's peak is wide, and its deviation from the running median gathers there), and the
-    neighbours either side are as quiet as healthy running (`neighbour_scale`)."""
+    neighbours either side are as quiet as healthy running (`neighbour_scale`), in `scale` (one, or
+    each sample's)."""
     beside = np.maximum(deviation[np.maximum(at - 1, 0)], deviation[np.minimum(at + 1, len(deviation) - 1)])
     at = at[beside < rule.lone * deviation[at]]
-    return at[neighbour_scale(deviation, rule.guard_samples, at) <= rule.guard * scale]
+    local = scale[at] if np.ndim(scale) else scale
+    return at[neighbour_scale(deviation, rule.guard_samples, at) <= rule.guard * local]
+
+
+def spike_scale_at(calibration: SensorCalibration, prediction: np.ndarray) -> float | np.ndarray:
+    """The sensor's spike scale at each sample, from its prediction: the operating point, which a fault on
+    the sensor does not move. On the virtual rig P31's healthy deviations are four times as large at
+    the throttle's top as at its bottom (its transducer's noise is a share of the reading): one scale
+    for all set the threshold by the top, where a spike of 7 % of the reading passed unseen below."""
+    return _scale_along(
+        calibration.spike_levels, calibration.spike_scales, calibration.spike_scale, prediction
+    )
+
+
+def _scale_along(
+    levels: list[float], scales: list[float], scale: float, prediction: np.ndarray
+) -> float | np.ndarray:
+    """`scales` at `levels` interpolated at each prediction, flat beyond; `scale` throughout without."""
+    return np.interp(prediction, levels, scales) if levels else scale
 
 
 def spike_wait(monitor: Monitor) -> int:
@@ -766,10 +797,10 @@ def spike_samples(track: SensorTrack, calibration: SensorCalibration, monitor: M
     """The samples whose `spike_deviation` passes the sensor's threshold and that stand alone
     (`quiet_around`); for a causal monitor, those known by the track's end (`spike_wait`): one whose
     neighbours have not all come is no spike yet, nor does it join an event."""
-    rule, scale = monitor.spike, calibration.spike_scale
-    if rule is None or scale <= 0:
+    rule = monitor.spike
+    if rule is None or calibration.spike_scale <= 0:
         return np.empty(0, np.int64)
-    deviation = spike_deviation(track.residual, rule)
+    deviation, scale = spike_deviation(track.residual, rule), spike_scale_at(calibration, track.prediction)
     at = quiet_around(deviation, np.flatnonzero(deviation > calibration.spike_threshold * scale), rule, scale)
     return at[at + spike_wait(monitor) < len(deviation)] if monitor.causal else at
 
@@ -1018,7 +1049,7 @@ def calibrate(
         frozen[sensor] = max(params.min_frozen_samples, math.ceil(params.frozen_margin * longest[sensor]))
     rule = spike_rule(params.spike, sample_rate_hz)
     spikes = {
-        s: spike_calibration(tracks, clean, s, rule, params.spike, sample_rate_hz) if rule else (0.0, 0.0)
+        s: spike_calibration(tracks, clean, s, rule, params.spike, sample_rate_hz) if rule else {}
         for s in SENSORS
     }
     base = Monitor(
@@ -1040,8 +1071,7 @@ def calibrate(
                 healthy_hours=sum(int(c[s].sum()) for c in clean) / sample_rate_hz / 3600.0,
                 false_alarms=0,
                 longest_repeat=longest[s],
-                spike_scale=spikes[s][0],
-                spike_threshold=spikes[s][1],
+                **spikes[s],
             )
             for s in SENSORS
         },
@@ -1119,24 +1149,56 @@ def spike_calibration(
     rule: SpikeRule,
     params: SpikeParams,
     sample_rate_hz: float,
-) -> tuple[float, float]:
-    """A sensor's spike scale and threshold from its healthy validation running: the scale is the median
-    `spike_deviation`; the threshold, in it, is where an exponential fitted to the tail of the deviations
-    whose neighbours are quiet (`tail_threshold`) is passed `budget` times a sensor-hour. Validation's
-    own largest deviation would not do: it grows with the hours looked at, and a benchmark or a
-    campaign holds ten or a hundred times validation's. (0, 0), no spike path, where there is no scale."""
-    deviations = [
-        (spike_deviation(t[sensor].residual, rule), c[sensor]) for t, c in zip(tracks, clean, strict=True)
+) -> dict[str, float | list[float]]:
+    """A sensor's spike fields of SensorCalibration from its healthy validation running: the scale is the
+    median `spike_deviation`, over all of it and in `levels` equal-count bins of the prediction
+    (`spike_scale_at`); the threshold, in the scale at each sample, is where an exponential fitted to the
+    tail of the deviations whose neighbours are quiet (`tail_threshold`) is passed `budget` times a
+    sensor-hour. Validation's own largest deviation would not do: it grows with the hours looked at, and
+    a benchmark or a campaign holds ten or a hundred times validation's. Zeros, no spike path, where
+    there is no scale."""
+    off = {"spike_scale": 0.0, "spike_threshold": 0.0}
+    runs = [
+        (spike_deviation(t[sensor].residual, rule), t[sensor].prediction, c[sensor])
+        for t, c in zip(tracks, clean, strict=True)
     ]
-    healthy = np.concatenate([d[c] for d, c in deviations]) if deviations else np.empty(0)
+    healthy = np.concatenate([d[c] for d, _, c in runs]) if runs else np.empty(0)
     scale = float(np.median(healthy)) if healthy.size else 0.0
     if not scale > 0:
-        return 0.0, 0.0
-    quiet = np.concatenate([d[quiet_around(d, np.flatnonzero(c), rule, scale)] for d, c in deviations])
+        return off
+    levels, scales = _binned_scale(np.concatenate([p[c] for _, p, c in runs]), healthy, params.levels)
+    quiet = []
+    for deviation, prediction, c in runs:
+        local = _scale_along(levels, scales, scale, prediction)
+        quiet.append((deviation / local)[quiet_around(deviation, np.flatnonzero(c), rule, local)])
+    quiet = np.concatenate(quiet)
     if not quiet.size:
-        return 0.0, 0.0
+        return off
     rate = params.budget / (sample_rate_hz * 3600.0)  # per healthy sample
-    return scale, tail_threshold(quiet / scale, params.tail, rate)
+    threshold = tail_threshold(quiet, params.tail, rate)
+    return {
+        "spike_scale": scale,
+        "spike_threshold": threshold,
+        "spike_levels": levels,
+        "spike_scales": scales,
+    }
+
+
+def _binned_scale(
+    prediction: np.ndarray, deviation: np.ndarray, bins: int
+) -> tuple[list[float], list[float]]:
+    """The median deviation in `bins` equal-count bins of the prediction, at each bin's median prediction
+    (strictly increasing; none where fewer than two bins remain, or `bins` is 1)."""
+    if bins < 2:
+        return [], []
+    order = np.argsort(prediction, kind="stable")
+    levels, scales = [], []
+    for part in np.array_split(order, bins):
+        level, scale = float(np.median(prediction[part])), float(np.median(deviation[part]))
+        if part.size and scale > 0 and (not levels or level > levels[-1]):
+            levels.append(level)
+            scales.append(scale)
+    return (levels, scales) if len(levels) > 1 else ([], [])
 
 
 def tail_threshold(values: np.ndarray, tail: float, rate: float) -> float:

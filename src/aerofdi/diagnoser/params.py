@@ -23,6 +23,10 @@ class SpikeParams(Strict):
         default=0.4, gt=0.0, le=1.0
     )  # the samples beside it deviate less than this share of it
     gap_s: float = Field(default=10.0, gt=0.0)  # spikes closer than this are one event
+    # equal-count bins of the sensor's prediction (its operating point) over which healthy running's
+    # deviation scale is taken, interpolated between them: a transducer's noise grows with its reading
+    # (1: one scale throughout, as before session 33)
+    levels: int = Field(default=8, ge=1)
 
     def model_post_init(self, _) -> None:
         if self.median_samples % 2 == 0:

@@ -56,10 +56,11 @@ def main() -> None:
 
 def summary(monitor: Monitor) -> dict[str, float]:
     """Per sensor: the threshold, the stuck length, the unknown share, the departure floors (one metric
-    per level type), and the validation hours and false alarms behind them."""
+    per level type), the spike path's scale and threshold, and the validation hours and false alarms
+    behind them. The spike scale along the operating point is a curve: monitor.json holds it."""
     metrics = {}
     for sensor, calibration in monitor.sensors.items():
-        for key, value in calibration.model_dump().items():
+        for key, value in calibration.model_dump(exclude={"spike_levels", "spike_scales"}).items():
             named = value.items() if isinstance(value, dict) else [(None, value)]
             for kind, number in named:
                 metrics[f"calibrate/{sensor}/{key}" + (f"/{kind}" if kind else "")] = float(number)
