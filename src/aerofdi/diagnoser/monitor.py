@@ -1194,8 +1194,10 @@ def _binned_scale(
     order = np.argsort(prediction, kind="stable")
     levels, scales = [], []
     for part in np.array_split(order, bins):
+        if not part.size:  # fewer samples than bins
+            continue
         level, scale = float(np.median(prediction[part])), float(np.median(deviation[part]))
-        if part.size and scale > 0 and (not levels or level > levels[-1]):
+        if scale > 0 and (not levels or level > levels[-1]):
             levels.append(level)
             scales.append(scale)
     return (levels, scales) if len(levels) > 1 else ([], [])
