@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from aerofdi.channels import CLASSES, NORMAL, SENSORS
+from aerofdi.diagnoser.live import LiveMonitor
 from aerofdi.diagnoser.monitor import (
     Monitor,
     SensorCalibration,
@@ -28,6 +29,7 @@ from aerofdi.diagnoser.monitor import (
     spike_events,
     spike_samples,
     spike_scale_at,
+    spike_wait,
     spread_floors,
     tail_threshold,
     unmasked,
@@ -927,6 +929,42 @@ def test_the_spike_scale_follows_the_operating_point_where_the_noise_grows_with_
     louder = np.random.default_rng(31).standard_normal(4000) * 3.5
     louder[2000] += 6.0  # the same sample at the top of the throttle, in its noise there
     assert spike_samples(replace(t, residual=louder, prediction=np.full(4000, 0.9)), p31, chosen).size == 0
+
+
+def test_a_live_monitor_reads_a_spike_in_the_scale_at_its_operating_point_as_the_batch_run_does():
+    n, level = 6000, np.linspace(-1.0, 1.0, 6000)
+    residual = np.random.default_rng(32).standard_normal(n) * (2.0 + 1.5 * level)
+    residual[[900, 5100]] += 8.0  # 14 noise sds at the bottom; 2.3 at the top, no spike there
+    scale = float(np.median(spike_deviation(residual, RULE)))
+    curve = {"spike_levels": [-1.0, 1.0], "spike_scales": [0.25 * scale, 1.75 * scale]}
+    p31 = bare().model_copy(update={"spike_scale": scale, "spike_threshold": 12.0} | curve)
+    rules = monitor().model_copy(
+        update={"spike": RULE, "causal": True, "sensors": monitor().sensors | {"P31": p31}}
+    )
+    empty = (np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, len(CLASSES))))
+    reading = np.full(n, 500.0) + np.arange(n) % 7  # away from the range's ends, never frozen
+    tracks = {s: SensorTrack(*empty, reading, np.zeros(n), np.zeros(n)) for s in SENSORS}
+    tracks["P31"] = SensorTrack(*empty, reading, residual, level)
+    ranges = dict.fromkeys(SENSORS, SPAN)
+    batch = recording_events(tracks, ranges, rules)["P31"]
+    assert batch[["kind", "start"]].values.tolist() == [["spike", 900]]
+    live, raised = LiveMonitor(rules, ranges, WINDOW, STRIDE), []
+    columns = {
+        c: np.column_stack([getattr(tracks[s], c) for s in SENSORS])
+        for c in ("reading", "residual", "prediction")
+    }
+    for a in range(0, n, 40):
+        rows = slice(a, a + 40)
+        alarms, _ = live.feed(
+            np.arange(n)[rows] / 40.0,
+            columns["reading"][rows],
+            columns["residual"][rows],
+            columns["prediction"][rows],
+            pd.DataFrame(),
+        )
+        raised += [] if alarms is None else alarms[["sensor", "kind", "start"]].values.tolist()
+    assert raised == [["P31", "spike", 900]]
+    assert batch["known"].iat[0] == 900 + spike_wait(rules)
 
 
 def test_the_spike_signature_floor_is_set_from_validation_spikes_the_fast_path_sees_too():
