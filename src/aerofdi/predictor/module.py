@@ -151,8 +151,8 @@ class PredictorModule(L.LightningModule):
     def on_validation_epoch_end(self) -> None:
         total = self.trainer.strategy.reduce(self._val, reduce_op="sum")
         p = len(SENSORS)
-        rmse = total[:p] / total[p : 2 * p].clamp_min(1)
-        rmse = (rmse if self.weights is None else rmse * self.weights).sqrt().mean()  # in the MSE's units
+        mse = total[:p] / total[p : 2 * p].clamp_min(1)
+        rmse = (mse if self.weights is None else mse * self.weights).sqrt().mean()  # in the MSE's units
         self.best_rmse = min(self.best_rmse, float(rmse))
         # Already summed over ranks: identical everywhere, so the sync is a no-op that keeps Lightning quiet.
         self.log("val/rmse", rmse.float(), sync_dist=True)
