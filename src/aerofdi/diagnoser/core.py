@@ -86,7 +86,7 @@ class DiagnoserSettings(Strict):
     contract: ContractParams  # time base and columns of a recording
     # each recording's healthy level, as the residual stage removed it (`residuals.baseline`); off for
     # models trained before it
-    baseline: BaselineParams = BaselineParams(seconds=0, gain=False)
+    baseline: BaselineParams = BaselineParams(seconds=0)
 
     def baseline_of_recording(self) -> Baseline:
         """A new recording's healthy level, before its first row."""

@@ -311,7 +311,7 @@ class LiveMonitor:
             calibration = self._calibrations[j]
             scale = spike_scale_at(calibration, prediction[:, j])
             candidates = slice(max(first - lo, 0), stop - lo)
-            limit = calibration.spike_threshold * (scale[candidates] if np.ndim(scale) else scale)
+            limit = calibration.spike_threshold * scale[candidates]
             at = candidates.start + np.flatnonzero(deviation[candidates] > limit)
             spikes = lo + quiet_around(deviation, at, rule, scale) if at.size else at
             if spikes.size:  # kept for a gap: an alarm of spikes clears a gap after its last
@@ -424,9 +424,8 @@ class LiveMonitor:
             (held.starts[before:count] - h, held.ends[before:count] - h, held.probabilities[before:count]),
         )
         loops = [s for s in self.monitor.loop_sensors if s != sensor]
-        mask = np.zeros(
-            len(time), bool
-        )  # where no loop sensor's fast path fired in the horizon: nothing masks
+        # where no loop sensor's fast path fired in the horizon, nothing masks
+        mask = np.zeros(len(time), bool)
         if any(self._loop_fault[s] > h for s in loops):
             tracks = {sensor: mine} | {s: track(s) for s in loops}
             mask = loop_masks(tracks, self.ranges, self.monitor)[sensor]

@@ -756,20 +756,17 @@ def neighbour_scale(deviation: np.ndarray, guard_samples: int, at: np.ndarray) -
     return np.maximum(np.median(sides[at], axis=1), np.median(sides[at + g + 1], axis=1))
 
 
-def quiet_around(
-    deviation: np.ndarray, at: np.ndarray, rule: SpikeRule, scale: float | np.ndarray
-) -> np.ndarray:
+def quiet_around(deviation: np.ndarray, at: np.ndarray, rule: SpikeRule, scale: np.ndarray) -> np.ndarray:
     """The samples of `at` that stand alone: the two beside each deviate by less than `lone` of it (a
     smooth tone's peak is wide, and its deviation from the running median gathers there), and the
-    neighbours either side are as quiet as healthy running (`neighbour_scale`), in `scale` (one, or
-    each sample's)."""
+    neighbours either side are as quiet as healthy running (`neighbour_scale`), in each sample's
+    `scale` (`spike_scale_at`)."""
     beside = np.maximum(deviation[np.maximum(at - 1, 0)], deviation[np.minimum(at + 1, len(deviation) - 1)])
     at = at[beside < rule.lone * deviation[at]]
-    local = scale[at] if np.ndim(scale) else scale
-    return at[neighbour_scale(deviation, rule.guard_samples, at) <= rule.guard * local]
+    return at[neighbour_scale(deviation, rule.guard_samples, at) <= rule.guard * scale[at]]
 
 
-def spike_scale_at(calibration: SensorCalibration, prediction: np.ndarray) -> float | np.ndarray:
+def spike_scale_at(calibration: SensorCalibration, prediction: np.ndarray) -> np.ndarray:
     """The sensor's spike scale at each sample, from its prediction: the operating point, which a fault on
     the sensor does not move. On the virtual rig P31's healthy deviations are four times as large at
     the throttle's top as at its bottom (its transducer's noise is a share of the reading): one scale
@@ -781,9 +778,9 @@ def spike_scale_at(calibration: SensorCalibration, prediction: np.ndarray) -> fl
 
 def _scale_along(
     levels: list[float], scales: list[float], scale: float, prediction: np.ndarray
-) -> float | np.ndarray:
+) -> np.ndarray:
     """`scales` at `levels` interpolated at each prediction, flat beyond; `scale` throughout without."""
-    return np.interp(prediction, levels, scales) if levels else scale
+    return np.interp(prediction, levels, scales) if levels else np.full(len(prediction), scale)
 
 
 def spike_wait(monitor: Monitor) -> int:

@@ -124,7 +124,9 @@ def masked_mse(y_hat: Tensor, y: Tensor, weight: Tensor, outputs: Tensor | None 
     """Mean squared error over the values of weight 1: weight (B, T) weighs a sample's outputs alike,
     (B, T, O) each output on its own; `outputs` (O, mean 1) weighs each output's squared error."""
     w = _per_output(weight, y)
-    squared = (y_hat - y) ** 2 if outputs is None else (y_hat - y) ** 2 * outputs
+    squared = (y_hat - y) ** 2
+    if outputs is not None:
+        squared = squared * outputs
     return (squared * w).sum() / w.sum().clamp_min(1.0)
 
 
